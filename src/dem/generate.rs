@@ -1,0 +1,281 @@
+//! Polydisperse particle generation with seeded, platform-independent random numbers
+//! (ChaCha8 via rand_chacha), so a block of particles is the same on every machine.
+
+use rand_chacha::ChaCha8Rng;
+use rand_core::{Rng, SeedableRng};
+use serde::{Deserialize, Serialize};
+
+use super::V3;
+
+/// Distribution of particle diameters [m].
+///
+/// For a sieved size range the default is `uniform_number`: diameters uniform in [min, max] by
+/// number. `uniform_volume` draws them so that each diameter interval holds the same *volume*
+/// (mass) of powder, the flat mass-frequency curve sieve analyses often report.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "distribution", rename_all = "snake_case", deny_unknown_fields)]
+pub enum DiameterDistribution {
+    /// Every particle has diameter `value` [m].
+    Fixed { value: f64 },
+    /// Uniform by number in [min, max] [m].
+    UniformNumber { min: f64, max: f64 },
+    /// Uniform by volume in [min, max] [m]: number density ∝ d⁻³.
+    UniformVolume { min: f64, max: f64 },
+    /// Log-normal by number with median `median` [m] and log-standard deviation `sigma`,
+    /// truncated to [min, max] (a fines tail is a log-normal reaching below the sieve).
+    Lognormal {
+        median: f64,
+        sigma: f64,
+        min: f64,
+        max: f64,
+    },
+}
+
+/// A uniform f64 in [0, 1) from 53 random bits.
+pub fn unit(rng: &mut ChaCha8Rng) -> f64 {
+    (rng.next_u64() >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
+}
+
+/// A standard normal deviate (Box–Muller; written here to keep the stream platform-independent).
+fn normal(rng: &mut ChaCha8Rng) -> f64 {
+    let u1 = 1.0 - unit(rng);
+    let u2 = unit(rng);
+    (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+}
+
+impl DiameterDistribution {
+    /// The largest diameter the distribution can produce [m].
+    pub fn max_diameter(&self) -> f64 {
+        match *self {
+            Self::Fixed { value } => value,
+            Self::UniformNumber { max, .. }
+            | Self::UniformVolume { max, .. }
+            | Self::Lognormal { max, .. } => max,
+        }
+    }
+
+    /// The smallest diameter the distribution can produce [m].
+    pub fn min_diameter(&self) -> f64 {
+        match *self {
+            Self::Fixed { value } => value,
+            Self::UniformNumber { min, .. }
+            | Self::UniformVolume { min, .. }
+            | Self::Lognormal { min, .. } => min,
+        }
+    }
+
+    /// Checks the parameters; the error names the bad one.
+    pub fn validate(&self) -> Result<(), String> {
+        let (lo, hi) = (self.min_diameter(), self.max_diameter());
+        if !(lo > 0.0 && lo.is_finite() && hi.is_finite()) {
+            return Err(format!("min diameter {lo} m must be positive and finite"));
+        }
+        if hi < lo {
+            return Err(format!("max diameter {hi} m is below min diameter {lo} m"));
+        }
+        if let Self::Lognormal { median, sigma, .. } = *self
+            && !(median > 0.0 && sigma > 0.0)
+        {
+            return Err(format!(
+                "median {median} and sigma {sigma} must be positive"
+            ));
+        }
+        Ok(())
+    }
+
+    /// Draws one diameter [m].
+    pub fn sample(&self, rng: &mut ChaCha8Rng) -> f64 {
+        match *self {
+            Self::Fixed { value } => value,
+            Self::UniformNumber { min, max } => min + (max - min) * unit(rng),
+            Self::UniformVolume { min, max } => {
+                // Inverse CDF of p(d) ∝ d⁻³ on [min, max].
+                let u = unit(rng);
+                let (a, b) = (min.powi(-2), max.powi(-2));
+                (a - u * (a - b)).powf(-0.5)
+            }
+            Self::Lognormal {
+                median,
+                sigma,
+                min,
+                max,
+            } => loop {
+                let d = median * (sigma * normal(rng)).exp();
+                if (min..=max).contains(&d) {
+                    break d;
+                }
+            },
+        }
+    }
+}
+
+/// How generated particles are placed in their region.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Placement {
+    /// A simple cubic lattice with spacing max diameter × 1.02, filled in x, then y, then z,
+    /// each particle jittered within its site: dense and never overlapping.
+    #[default]
+    Lattice,
+    /// Random sequential addition (uniform positions, overlaps rejected).
+    Random,
+}
+
+/// Generates `count` spheres with diameters from `dist` inside the box [`lo`, `hi`] [m],
+/// returning (centre, radius) pairs. Deterministic in `seed`.
+pub fn generate_block(
+    count: usize,
+    dist: &DiameterDistribution,
+    lo: V3,
+    hi: V3,
+    placement: Placement,
+    seed: u64,
+) -> Result<Vec<(V3, f64)>, String> {
+    dist.validate()?;
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let diameters: Vec<f64> = (0..count).map(|_| dist.sample(&mut rng)).collect();
+    let dmax = dist.max_diameter();
+    let size = hi - lo;
+    if size.iter().any(|s| *s < dmax) {
+        return Err(format!(
+            "region {size:?} m is smaller than one particle ({dmax} m)"
+        ));
+    }
+    match placement {
+        Placement::Lattice => {
+            let a = dmax * 1.02;
+            let n = [0, 1, 2].map(|k| (size[k] / a).floor() as usize);
+            let sites = n[0] * n[1] * n[2];
+            if sites < count {
+                return Err(format!(
+                    "region holds {sites} lattice sites of {a:.3e} m, fewer than {count} particles"
+                ));
+            }
+            Ok(diameters
+                .iter()
+                .enumerate()
+                .map(|(k, &d)| {
+                    let (ix, iy, iz) = (k % n[0], (k / n[0]) % n[1], k / (n[0] * n[1]));
+                    let slack = 0.5 * (a - d);
+                    let jitter = V3::new(
+                        (2.0 * unit(&mut rng) - 1.0) * slack,
+                        (2.0 * unit(&mut rng) - 1.0) * slack,
+                        (2.0 * unit(&mut rng) - 1.0) * slack,
+                    );
+                    let c = lo + V3::new(ix as f64 + 0.5, iy as f64 + 0.5, iz as f64 + 0.5) * a;
+                    (c + jitter, 0.5 * d)
+                })
+                .collect())
+        }
+        Placement::Random => {
+            // A hash grid of cell size dmax keeps overlap checks local.
+            let dims = [0, 1, 2].map(|k| ((size[k] / dmax).floor() as usize).max(1));
+            let mut cells: Vec<Vec<usize>> = vec![Vec::new(); dims[0] * dims[1] * dims[2]];
+            let cell = |p: &V3| {
+                let c = [0, 1, 2].map(|k| {
+                    (((p[k] - lo[k]) / size[k] * dims[k] as f64) as usize).min(dims[k] - 1)
+                });
+                (c, (c[2] * dims[1] + c[1]) * dims[0] + c[0])
+            };
+            let mut out: Vec<(V3, f64)> = Vec::with_capacity(count);
+            for &d in &diameters {
+                let r = 0.5 * d;
+                let mut placed = false;
+                for _ in 0..10_000 {
+                    let p = V3::new(
+                        lo.x + r + (size.x - d) * unit(&mut rng),
+                        lo.y + r + (size.y - d) * unit(&mut rng),
+                        lo.z + r + (size.z - d) * unit(&mut rng),
+                    );
+                    let (c, _) = cell(&p);
+                    let mut free = true;
+                    'scan: for z in c[2].saturating_sub(1)..=(c[2] + 1).min(dims[2] - 1) {
+                        for y in c[1].saturating_sub(1)..=(c[1] + 1).min(dims[1] - 1) {
+                            for x in c[0].saturating_sub(1)..=(c[0] + 1).min(dims[0] - 1) {
+                                for &o in &cells[(z * dims[1] + y) * dims[0] + x] {
+                                    let (q, ro) = out[o];
+                                    if (p - q).norm_squared() < (r + ro) * (r + ro) {
+                                        free = false;
+                                        break 'scan;
+                                    }
+                                }
+                            }
+                        }
+                    }
+                    if free {
+                        cells[cell(&p).1].push(out.len());
+                        out.push((p, r));
+                        placed = true;
+                        break;
+                    }
+                }
+                if !placed {
+                    return Err(format!(
+                        "could not place particle {} of {count} without overlap: enlarge the region \
+                         or use placement: lattice",
+                        out.len() + 1
+                    ));
+                }
+            }
+            Ok(out)
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn uniform_number_mean_is_the_midpoint() {
+        let d = DiameterDistribution::UniformNumber {
+            min: 45e-6,
+            max: 75e-6,
+        };
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let n = 100_000;
+        let mean = (0..n).map(|_| d.sample(&mut rng)).sum::<f64>() / n as f64;
+        // σ of the mean = 30e-6/√12/√n ≈ 2.7e-8; allow 5σ.
+        assert!((mean - 60e-6).abs() < 1.4e-7, "{mean}");
+    }
+
+    #[test]
+    fn uniform_volume_puts_equal_volume_in_each_half() {
+        let (lo, hi) = (45e-6, 75e-6);
+        let d = DiameterDistribution::UniformVolume { min: lo, max: hi };
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        let mid = 0.5 * (lo + hi);
+        let (mut a, mut b) = (0.0, 0.0);
+        for _ in 0..200_000 {
+            let x: f64 = d.sample(&mut rng);
+            if x < mid {
+                a += x.powi(3)
+            } else {
+                b += x.powi(3)
+            }
+        }
+        // Volume-weighted density is uniform: equal halves within 2 %.
+        assert!((a / b - 1.0).abs() < 0.02, "{}", a / b);
+    }
+
+    #[test]
+    fn placements_never_overlap_and_stay_inside() {
+        let d = DiameterDistribution::UniformNumber {
+            min: 45e-6,
+            max: 75e-6,
+        };
+        for placement in [Placement::Lattice, Placement::Random] {
+            let lo = V3::zeros();
+            let hi = V3::new(1e-3, 1e-3, 1e-3);
+            let ps = generate_block(500, &d, lo, hi, placement, 9).unwrap();
+            for (k, (p, r)) in ps.iter().enumerate() {
+                for q in 0..3 {
+                    assert!(p[q] - r >= lo[q] - 1e-12 && p[q] + r <= hi[q] + 1e-12);
+                }
+                for (p2, r2) in &ps[..k] {
+                    assert!((p - p2).norm() >= r + r2);
+                }
+            }
+        }
+    }
+}

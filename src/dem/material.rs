@@ -1,0 +1,209 @@
+//! Materials and the rules that combine two materials into the parameters of one contact.
+//!
+//! Mixing rules (all stated so that a pair of identical materials gives back that material):
+//! - effective Young's modulus, the paper's Eq. (2): `E* = ((1-ν_i²)/E_i + (1-ν_j²)/E_j)⁻¹` [Pa];
+//! - effective shear modulus for Mindlin's tangential stiffness (Mindlin 1949; as LAMMPS
+//!   `pair granular` mixes it): `G* = ((2-ν_i)/G_i + (2-ν_j)/G_j)⁻¹` with `G = E/(2(1+ν))` [Pa];
+//! - restitution, sliding friction, rolling friction and surface energy: geometric mean
+//!   `sqrt(p_i·p_j)`, the rule LAMMPS `pair granular` applies to mixed coefficients
+//!   (`mix_geom`). Any of them can be overridden for a named pair of materials, which is how a
+//!   wall of a rougher or smoother finish is described.
+
+use serde::{Deserialize, Serialize};
+
+/// Bulk and surface properties of one material. SI units.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Material {
+    /// Density ρ [kg/m³].
+    pub density: f64,
+    /// Young's modulus E [Pa] (DEM practice reduces it for a usable time step).
+    pub youngs_modulus: f64,
+    /// Poisson's ratio ν [-], in [0, 0.5).
+    pub poisson_ratio: f64,
+    /// Coefficient of normal restitution e [-], in (0, 1] (1 = no damping).
+    pub restitution: f64,
+    /// Coefficient of sliding friction μ_s [-].
+    pub friction: f64,
+    /// Coefficient of rolling friction μ_r [-] (0 switches rolling resistance off).
+    #[serde(default)]
+    pub rolling_friction: f64,
+    /// Surface energy γ [J/m²] of the JKR model, as in LAMMPS `jkr` (0 = Hertz).
+    #[serde(default)]
+    pub surface_energy: f64,
+}
+
+impl Material {
+    /// Shear modulus G = E/(2(1+ν)) [Pa].
+    pub fn shear_modulus(&self) -> f64 {
+        self.youngs_modulus / (2.0 * (1.0 + self.poisson_ratio))
+    }
+
+    /// Checks that every property is physically possible; the error names the property.
+    pub fn validate(&self) -> Result<(), String> {
+        let checks: [(&str, f64, bool, &str); 7] = [
+            (
+                "density",
+                self.density,
+                self.density > 0.0,
+                "must be > 0 kg/m³",
+            ),
+            (
+                "youngs_modulus",
+                self.youngs_modulus,
+                self.youngs_modulus > 0.0,
+                "must be > 0 Pa",
+            ),
+            (
+                "poisson_ratio",
+                self.poisson_ratio,
+                (0.0..0.5).contains(&self.poisson_ratio),
+                "must lie in [0, 0.5)",
+            ),
+            (
+                "restitution",
+                self.restitution,
+                self.restitution > 0.0 && self.restitution <= 1.0,
+                "must lie in (0, 1]",
+            ),
+            (
+                "friction",
+                self.friction,
+                self.friction >= 0.0,
+                "must be >= 0",
+            ),
+            (
+                "rolling_friction",
+                self.rolling_friction,
+                self.rolling_friction >= 0.0,
+                "must be >= 0",
+            ),
+            (
+                "surface_energy",
+                self.surface_energy,
+                self.surface_energy >= 0.0,
+                "must be >= 0 J/m²",
+            ),
+        ];
+        for (key, value, ok, why) in checks {
+            if !ok || !value.is_finite() {
+                return Err(format!("{key} = {value}: {why}"));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Optional per-pair overrides of the mixed coefficients (e.g. a rough blade).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PairOverride {
+    /// Coefficient of restitution e [-].
+    pub restitution: Option<f64>,
+    /// Sliding friction μ_s [-].
+    pub friction: Option<f64>,
+    /// Rolling friction μ_r [-].
+    pub rolling_friction: Option<f64>,
+    /// Surface energy γ [J/m²].
+    pub surface_energy: Option<f64>,
+}
+
+/// Everything the contact law needs about the two materials of one contact. SI units.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PairParams {
+    /// Effective Young's modulus E* [Pa], Eq. (2).
+    pub e_eff: f64,
+    /// Effective shear modulus G* [Pa].
+    pub g_eff: f64,
+    /// Coefficient of restitution e [-] the damping reproduces.
+    pub restitution: f64,
+    /// Dimensionless damping coefficient α: F_d = −α·sqrt(m*·k_n)·v_n (see `contact`).
+    pub alpha: f64,
+    /// Sliding friction μ_s [-].
+    pub mu_s: f64,
+    /// Rolling friction μ_r [-].
+    pub mu_r: f64,
+    /// Surface energy γ [J/m²].
+    pub gamma: f64,
+}
+
+fn geometric_mean(a: f64, b: f64) -> f64 {
+    (a * b).sqrt()
+}
+
+impl PairParams {
+    /// Mixes two materials (see the module doc) and applies an optional override.
+    /// `alpha_of` turns a restitution coefficient into the damping coefficient α.
+    pub fn mix(
+        a: &Material,
+        b: &Material,
+        over: Option<&PairOverride>,
+        mut alpha_of: impl FnMut(f64) -> f64,
+    ) -> Self {
+        let e_eff = 1.0
+            / ((1.0 - a.poisson_ratio.powi(2)) / a.youngs_modulus
+                + (1.0 - b.poisson_ratio.powi(2)) / b.youngs_modulus);
+        let g_eff = 1.0
+            / ((2.0 - a.poisson_ratio) / a.shear_modulus()
+                + (2.0 - b.poisson_ratio) / b.shear_modulus());
+        let o = over.cloned().unwrap_or_default();
+        let restitution = o
+            .restitution
+            .unwrap_or_else(|| geometric_mean(a.restitution, b.restitution));
+        PairParams {
+            e_eff,
+            g_eff,
+            restitution,
+            alpha: alpha_of(restitution),
+            mu_s: o
+                .friction
+                .unwrap_or_else(|| geometric_mean(a.friction, b.friction)),
+            mu_r: o
+                .rolling_friction
+                .unwrap_or_else(|| geometric_mean(a.rolling_friction, b.rolling_friction)),
+            gamma: o
+                .surface_energy
+                .unwrap_or_else(|| geometric_mean(a.surface_energy, b.surface_energy)),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn ti() -> Material {
+        Material {
+            density: 4430.0,
+            youngs_modulus: 1.0e7,
+            poisson_ratio: 0.34,
+            restitution: 0.5,
+            friction: 0.5,
+            rolling_friction: 0.0,
+            surface_energy: 1.0e-4,
+        }
+    }
+
+    #[test]
+    fn identical_materials_mix_to_half_plane_strain_modulus() {
+        // Eq. (2) with i = j: E* = E / (2 (1 - ν²)).
+        let m = ti();
+        let p = PairParams::mix(&m, &m, None, |e| e);
+        let expect = m.youngs_modulus / (2.0 * (1.0 - 0.34f64.powi(2)));
+        assert!((p.e_eff - expect).abs() < 1e-9 * expect);
+        let g = m.shear_modulus();
+        assert!((p.g_eff - g / (2.0 * (2.0 - 0.34))).abs() < 1e-9 * g);
+        assert_eq!(p.gamma, 1.0e-4);
+        assert_eq!(p.restitution, 0.5);
+    }
+
+    #[test]
+    fn validation_names_the_property() {
+        let mut m = ti();
+        m.poisson_ratio = 0.6;
+        assert!(m.validate().unwrap_err().contains("poisson_ratio"));
+        let mut m = ti();
+        m.density = -1.0;
+        assert!(m.validate().unwrap_err().contains("density"));
+    }
+}

@@ -1,0 +1,1084 @@
+//! The simulation: state, time stepping, the parallel force loop and diagnostics.
+//!
+//! **Determinism.** Every floating-point sum has a fixed order that depends on the particle and
+//! pair indices only, never on the thread count: the force loop runs over blocks of particles in
+//! parallel, each particle sums its own row of the half neighbour list (and its walls) in row
+//! order and writes the reaction on its partner into that pair's slot; a second parallel pass
+//! adds, for each particle, the reactions stored for it, in increasing pair order (the transposed
+//! index). The only cross-thread reductions are maxima, which are order-independent.
+
+use rayon::prelude::*;
+use std::f64::consts::PI;
+
+use super::contact::{self, ContactGeometry, ContactKinematics, ContactModel, History};
+use super::material::{Material, PairOverride, PairParams};
+use super::neighbor::{CellGrid, Csr, Periodicity, split_by};
+use super::restitution;
+use super::walls::Wall;
+use super::{DampingModel, V3};
+
+/// Particles per parallel work item. Results do not depend on it.
+const BLOCK: usize = 256;
+
+/// The simulation box [m]. Non-periodic faces are open: a particle that leaves is removed and
+/// counted as lost (walls, not the box, confine particles).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Domain {
+    /// Lower corner [m].
+    pub min: V3,
+    /// Upper corner [m].
+    pub max: V3,
+    /// Periodic axes.
+    pub periodic: [bool; 3],
+}
+
+/// One particle's initial state. SI units.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ParticleInit {
+    /// Index into the material table.
+    pub material: usize,
+    /// Radius [m].
+    pub radius: f64,
+    /// Centre [m].
+    pub position: V3,
+    /// Velocity [m/s].
+    pub velocity: V3,
+    /// Angular velocity [rad/s].
+    pub angular_velocity: V3,
+}
+
+/// Time-step choice.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum TimeStep {
+    /// `fraction` × the Rayleigh time of the smallest particle.
+    Auto { fraction: f64 },
+    /// A fixed step [s]; more than [`MAX_RAYLEIGH_FRACTION`] × the Rayleigh time is an error.
+    Fixed(f64),
+}
+
+/// Default fraction of the Rayleigh time used by `time_step: auto` (DEM practice: 10–30 %).
+pub const AUTO_RAYLEIGH_FRACTION: f64 = 0.2;
+/// Largest fixed step accepted, as a fraction of the smallest Rayleigh time. Beyond about half
+/// the Rayleigh time a Hertz contact between the smallest spheres is resolved by too few steps
+/// for velocity Verlet to stay stable at the contact speeds of a dense bed.
+pub const MAX_RAYLEIGH_FRACTION: f64 = 0.5;
+
+/// Everything needed to start a simulation.
+#[derive(Debug, Clone)]
+pub struct SimulationSpec {
+    /// Material table; particles and walls refer to it by index.
+    pub materials: Vec<Material>,
+    /// Overrides of mixed coefficients for (material, material) pairs.
+    pub overrides: Vec<((usize, usize), PairOverride)>,
+    /// The contact law.
+    pub contact: ContactModel,
+    /// Gravitational acceleration [m/s²].
+    pub gravity: V3,
+    /// The box.
+    pub domain: Domain,
+    /// Initial particles, in id order.
+    pub particles: Vec<ParticleInit>,
+    /// Walls.
+    pub walls: Vec<Wall>,
+    /// Particles whose centre falls below this height [m] are removed and counted.
+    pub remove_below: Option<f64>,
+    /// Time step.
+    pub time_step: TimeStep,
+    /// Verlet skin [m]; default 0.1 × the smallest diameter.
+    pub skin: Option<f64>,
+    /// A step with an overlap above this fraction of the smaller radius is a blow-up (default 0.2).
+    pub max_overlap_fraction: f64,
+}
+
+/// Errors of the engine. Messages say what to change.
+#[derive(Debug, thiserror::Error)]
+pub enum EngineError {
+    /// The specification is impossible.
+    #[error("{0}")]
+    Invalid(String),
+    /// The fixed time step exceeds the stable limit.
+    #[error(
+        "time_step = {dt:.3e} s exceeds the stable limit {limit:.3e} s ({frac} × the Rayleigh time \
+         {rayleigh:.3e} s of the smallest particle): use a smaller step or `time_step: auto`"
+    )]
+    TimeStepTooLarge {
+        dt: f64,
+        limit: f64,
+        rayleigh: f64,
+        frac: f64,
+    },
+    /// The integration blew up.
+    #[error(
+        "blow-up at step {step} (t = {time:.6e} s), particle {particle}: {what}; \
+         reduce time_step (now {dt:.3e} s), e.g. to {suggest:.3e} s"
+    )]
+    BlowUp {
+        step: u64,
+        time: f64,
+        particle: usize,
+        what: String,
+        dt: f64,
+        suggest: f64,
+    },
+}
+
+/// Energies of the particles [J].
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Energies {
+    /// Σ ½ m v².
+    pub kinetic_translational: f64,
+    /// Σ ½ I ω².
+    pub kinetic_rotational: f64,
+    /// −Σ m g·x (zero at the origin).
+    pub potential_gravity: f64,
+}
+
+/// Rayleigh time [s] of a sphere: `t_R = πR·sqrt(ρ/G)/(0.1631ν + 0.8766)` (Li, Xu & Thornton 2005).
+pub fn rayleigh_time(radius: f64, m: &Material) -> f64 {
+    PI * radius * (m.density / m.shear_modulus()).sqrt() / (0.1631 * m.poisson_ratio + 0.8766)
+}
+
+/// The reaction stored for the partner j of a pair: force and torque on j.
+#[derive(Debug, Clone, Copy, Default)]
+struct Reaction {
+    force: V3,
+    torque: V3,
+}
+
+/// Contact storage: half pair list and particle–wall list, each with history.
+#[derive(Debug, Default)]
+struct Contacts {
+    pairs: Csr,
+    pair_hist: Vec<History>,
+    pair_roll: Vec<[f64; 3]>,
+    reaction: Vec<Reaction>,
+    /// For each particle, the pair entries where it is the partner j.
+    reverse: Csr,
+    /// `walls.partner` holds wall indices.
+    walls: Csr,
+    wall_hist: Vec<History>,
+    wall_roll: Vec<[f64; 3]>,
+}
+
+/// Diagnostics of one force evaluation.
+#[derive(Debug, Clone, Copy, Default)]
+struct StepStats {
+    /// Largest overlap over the smaller radius, and the particle it belongs to.
+    max_overlap_ratio: f64,
+    worst: usize,
+}
+
+impl StepStats {
+    fn merge(a: StepStats, b: StepStats) -> StepStats {
+        // Ties broken by particle index so the result is order-independent.
+        if b.max_overlap_ratio > a.max_overlap_ratio
+            || (b.max_overlap_ratio == a.max_overlap_ratio && b.worst < a.worst)
+        {
+            b
+        } else {
+            a
+        }
+    }
+}
+
+/// A running DEM simulation.
+pub struct Simulation {
+    materials: Vec<Material>,
+    pair_table: Vec<PairParams>,
+    wall_table: Vec<PairParams>,
+    n_materials: usize,
+    model: ContactModel,
+    gravity: V3,
+    domain: Domain,
+    per: Periodicity,
+    walls: Vec<Wall>,
+    remove_below: Option<f64>,
+    dt: f64,
+    skin: f64,
+    max_overlap_fraction: f64,
+    rayleigh_min: f64,
+
+    time: f64,
+    step: u64,
+    /// Radius [m].
+    radius: Vec<f64>,
+    mass: Vec<f64>,
+    inv_mass: Vec<f64>,
+    inv_inertia: Vec<f64>,
+    material: Vec<u16>,
+    pos: Vec<V3>,
+    vel: Vec<V3>,
+    omega: Vec<V3>,
+    force: Vec<V3>,
+    torque: Vec<V3>,
+    alive: Vec<bool>,
+
+    contacts: Contacts,
+    ref_pos: Vec<V3>,
+    ref_wall_shift: Vec<V3>,
+    max_radius: f64,
+    rebuilds: u64,
+    removed: usize,
+    lost: usize,
+    last_stats: StepStats,
+}
+
+impl Simulation {
+    /// Validates the specification and prepares the first step (forces at t = 0).
+    pub fn new(spec: SimulationSpec) -> Result<Self, EngineError> {
+        let inv = |s: String| EngineError::Invalid(s);
+        if spec.materials.is_empty() {
+            return Err(inv("no materials defined".into()));
+        }
+        for (k, m) in spec.materials.iter().enumerate() {
+            m.validate()
+                .map_err(|e| inv(format!("material {k}: {e}")))?;
+        }
+        let nm = spec.materials.len();
+        let d = &spec.domain;
+        for k in 0..3 {
+            if !(d.max[k] > d.min[k]) {
+                return Err(inv(format!("domain: max[{k}] must exceed min[{k}]")));
+            }
+        }
+        let alpha_of = |e: f64| match spec.contact.damping {
+            DampingModel::Restitution => restitution::alpha_for_restitution(e),
+            DampingModel::TsujiPolynomial => restitution::alpha_tsuji_polynomial(e),
+        };
+        let find_over = |a: usize, b: usize| {
+            spec.overrides
+                .iter()
+                .find(|((x, y), _)| (*x == a && *y == b) || (*x == b && *y == a))
+                .map(|(_, o)| o)
+        };
+        let mut alpha_cache: Vec<(f64, f64)> = Vec::new();
+        let mut alpha = |e: f64| {
+            if let Some((_, a)) = alpha_cache.iter().find(|(x, _)| *x == e) {
+                *a
+            } else {
+                let a = alpha_of(e);
+                alpha_cache.push((e, a));
+                a
+            }
+        };
+        let mut pair_table = Vec::with_capacity(nm * nm);
+        for a in 0..nm {
+            for b in 0..nm {
+                pair_table.push(PairParams::mix(
+                    &spec.materials[a],
+                    &spec.materials[b],
+                    find_over(a, b),
+                    &mut alpha,
+                ));
+            }
+        }
+        let mut wall_table = Vec::with_capacity(nm * spec.walls.len());
+        for a in 0..nm {
+            for (w, wall) in spec.walls.iter().enumerate() {
+                if wall.material >= nm {
+                    return Err(inv(format!(
+                        "wall {w}: material index {} undefined",
+                        wall.material
+                    )));
+                }
+                wall_table.push(PairParams::mix(
+                    &spec.materials[a],
+                    &spec.materials[wall.material],
+                    find_over(a, wall.material),
+                    &mut alpha,
+                ));
+            }
+        }
+
+        let n = spec.particles.len();
+        let mut radius = Vec::with_capacity(n);
+        let mut mass = Vec::with_capacity(n);
+        let mut material = Vec::with_capacity(n);
+        let mut rayleigh_min = f64::INFINITY;
+        let mut r_min = f64::INFINITY;
+        for (i, p) in spec.particles.iter().enumerate() {
+            if p.material >= nm {
+                return Err(inv(format!(
+                    "particle {i}: material index {} undefined",
+                    p.material
+                )));
+            }
+            if !(p.radius > 0.0 && p.radius.is_finite()) {
+                return Err(inv(format!(
+                    "particle {i}: radius {} m must be positive",
+                    p.radius
+                )));
+            }
+            let m = &spec.materials[p.material];
+            radius.push(p.radius);
+            mass.push(m.density * 4.0 / 3.0 * PI * p.radius.powi(3));
+            material.push(p.material as u16);
+            rayleigh_min = rayleigh_min.min(rayleigh_time(p.radius, m));
+            r_min = r_min.min(p.radius);
+        }
+        if n == 0 {
+            rayleigh_min = f64::INFINITY;
+        }
+        let max_radius = radius.iter().cloned().fold(0.0, f64::max);
+        let dt = match spec.time_step {
+            TimeStep::Auto { fraction } => {
+                if !(fraction > 0.0 && fraction <= MAX_RAYLEIGH_FRACTION) {
+                    return Err(inv(format!(
+                        "time_step auto fraction {fraction} must lie in (0, {MAX_RAYLEIGH_FRACTION}]"
+                    )));
+                }
+                if n == 0 {
+                    1e-6
+                } else {
+                    fraction * rayleigh_min
+                }
+            }
+            TimeStep::Fixed(dt) => {
+                if !(dt > 0.0 && dt.is_finite()) {
+                    return Err(inv(format!("time_step {dt} s must be positive")));
+                }
+                let limit = MAX_RAYLEIGH_FRACTION * rayleigh_min;
+                if dt > limit {
+                    return Err(EngineError::TimeStepTooLarge {
+                        dt,
+                        limit,
+                        rayleigh: rayleigh_min,
+                        frac: MAX_RAYLEIGH_FRACTION,
+                    });
+                }
+                dt
+            }
+        };
+        // The skin must exceed the range over which JKR contacts survive in tension.
+        let max_pulloff = pair_table
+            .iter()
+            .chain(&wall_table)
+            .map(|p| -contact::pulloff_overlap(p, max_radius.max(1e-30)))
+            .fold(0.0, f64::max);
+        let skin = spec
+            .skin
+            .unwrap_or(0.2 * r_min.min(1.0))
+            .max(4.0 * max_pulloff);
+        if !(skin > 0.0 && skin.is_finite()) {
+            return Err(inv(format!("neighbour skin {skin} m must be positive")));
+        }
+        let length = [0, 1, 2].map(|k| d.max[k] - d.min[k]);
+        for k in 0..3 {
+            if d.periodic[k] && length[k] < 2.0 * (2.0 * max_radius + skin) {
+                return Err(inv(format!(
+                    "domain: periodic axis {k} is {:.3e} m wide, less than twice the interaction \
+                     range {:.3e} m (largest diameter + skin): widen the box",
+                    length[k],
+                    2.0 * max_radius + skin
+                )));
+            }
+        }
+        // Particles overlapping at the start are an input error, not physics to resolve.
+        let per = Periodicity {
+            length,
+            periodic: d.periodic,
+        };
+        let pos: Vec<V3> = spec.particles.iter().map(|p| p.position).collect();
+        let alive = vec![true; n];
+        if n > 0 {
+            let grid = CellGrid::build(d.min, length, d.periodic, 2.0 * max_radius, &pos, &alive);
+            for i in 0..n {
+                let mut bad = None;
+                grid.for_each_near(&pos[i], |j| {
+                    if j > i && bad.is_none() {
+                        let r = per.delta(&pos[i], &pos[j]).norm();
+                        if r < radius[i] + radius[j] {
+                            bad = Some(j);
+                        }
+                    }
+                });
+                if let Some(j) = bad {
+                    return Err(inv(format!(
+                        "particles {i} and {j} overlap at the start (centres {:.4e} m apart, radii \
+                         {:.4e} + {:.4e} m): move them apart",
+                        per.delta(&pos[i], &pos[j]).norm(),
+                        radius[i],
+                        radius[j]
+                    )));
+                }
+            }
+        }
+        for (i, p) in spec.particles.iter().enumerate() {
+            for k in 0..3 {
+                if !d.periodic[k] && (p.position[k] < d.min[k] || p.position[k] > d.max[k]) {
+                    return Err(inv(format!(
+                        "particle {i}: position[{k}] lies outside the domain"
+                    )));
+                }
+            }
+        }
+        if !(spec.max_overlap_fraction > 0.0) {
+            return Err(inv("max_overlap_fraction must be positive".into()));
+        }
+        let inv_mass: Vec<f64> = mass.iter().map(|m| 1.0 / m).collect();
+        let inv_inertia: Vec<f64> = mass
+            .iter()
+            .zip(&radius)
+            .map(|(m, r)| 1.0 / (0.4 * m * r * r))
+            .collect();
+
+        let mut sim = Simulation {
+            materials: spec.materials,
+            pair_table,
+            wall_table,
+            n_materials: nm,
+            model: spec.contact,
+            gravity: spec.gravity,
+            domain: spec.domain,
+            per,
+            remove_below: spec.remove_below,
+            dt,
+            skin,
+            max_overlap_fraction: spec.max_overlap_fraction,
+            rayleigh_min,
+            time: 0.0,
+            step: 0,
+            radius,
+            mass,
+            inv_mass,
+            inv_inertia,
+            material,
+            vel: spec.particles.iter().map(|p| p.velocity).collect(),
+            omega: spec.particles.iter().map(|p| p.angular_velocity).collect(),
+            force: vec![V3::zeros(); n],
+            torque: vec![V3::zeros(); n],
+            pos,
+            alive,
+            contacts: Contacts::default(),
+            ref_pos: Vec::new(),
+            ref_wall_shift: Vec::new(),
+            max_radius,
+            rebuilds: 0,
+            removed: 0,
+            lost: 0,
+            last_stats: StepStats::default(),
+            walls: spec.walls,
+        };
+        sim.rebuild();
+        sim.compute_forces()?;
+        Ok(sim)
+    }
+
+    /// Advances one time step (velocity Verlet, as LAMMPS `fix nve/sphere`): half kick, drift,
+    /// neighbour rebuild if needed, forces at the new positions, half kick.
+    pub fn step(&mut self) -> Result<(), EngineError> {
+        let needs_rebuild = self.kick_and_drift()?;
+        self.time = (self.step + 1) as f64 * self.dt;
+        self.step += 1;
+        if needs_rebuild || self.walls_moved_past_skin() {
+            self.rebuild();
+        }
+        self.compute_forces()?;
+        self.kick();
+        Ok(())
+    }
+
+    /// Steps until `time() >= t_end` (to within half a step).
+    pub fn run_until(&mut self, t_end: f64) -> Result<(), EngineError> {
+        while self.time + 0.5 * self.dt < t_end {
+            self.step()?;
+        }
+        Ok(())
+    }
+
+    fn kick_and_drift(&mut self) -> Result<bool, EngineError> {
+        let dt = self.dt;
+        let half = 0.5 * dt;
+        let (dom, per, floor) = (&self.domain, &self.per, self.remove_below);
+        let skin_half2 = 0.25 * self.skin * self.skin;
+        let out: Vec<(bool, usize, usize, Option<usize>)> = self
+            .pos
+            .par_chunks_mut(BLOCK)
+            .zip(self.vel.par_chunks_mut(BLOCK))
+            .zip(self.omega.par_chunks_mut(BLOCK))
+            .zip(self.alive.par_chunks_mut(BLOCK))
+            .enumerate()
+            .map(|(b, (((pos, vel), omega), alive))| {
+                let mut rebuild = false;
+                let (mut removed, mut lost, mut bad) = (0, 0, None);
+                for k in 0..pos.len() {
+                    let i = b * BLOCK + k;
+                    if !alive[k] {
+                        continue;
+                    }
+                    vel[k] += self.force[i] * (half * self.inv_mass[i]);
+                    omega[k] += self.torque[i] * (half * self.inv_inertia[i]);
+                    pos[k] += vel[k] * dt;
+                    let p = &mut pos[k];
+                    if !(p.x.is_finite() && p.y.is_finite() && p.z.is_finite()) {
+                        bad = bad.or(Some(i));
+                        continue;
+                    }
+                    for a in 0..3 {
+                        if per.periodic[a] {
+                            if p[a] >= dom.max[a] {
+                                p[a] -= per.length[a];
+                            } else if p[a] < dom.min[a] {
+                                p[a] += per.length[a];
+                            }
+                        } else if p[a] < dom.min[a] || p[a] > dom.max[a] {
+                            alive[k] = false;
+                        }
+                    }
+                    if !alive[k] {
+                        lost += 1;
+                        rebuild = true;
+                    } else if floor.is_some_and(|f| p.z < f) {
+                        alive[k] = false;
+                        removed += 1;
+                        rebuild = true;
+                    }
+                    if !alive[k] {
+                        vel[k] = V3::zeros();
+                        omega[k] = V3::zeros();
+                    } else if per.delta(p, &self.ref_pos[i]).norm_squared() > skin_half2 {
+                        rebuild = true;
+                    }
+                }
+                (rebuild, removed, lost, bad)
+            })
+            .collect();
+        let mut rebuild = false;
+        for (r, removed, lost, bad) in out {
+            if let Some(i) = bad {
+                return Err(self.blow_up(i, "position is not finite".into()));
+            }
+            rebuild |= r;
+            self.removed += removed;
+            self.lost += lost;
+        }
+        Ok(rebuild)
+    }
+
+    fn kick(&mut self) {
+        let half = 0.5 * self.dt;
+        let (force, torque, inv_m, inv_i, alive) = (
+            &self.force,
+            &self.torque,
+            &self.inv_mass,
+            &self.inv_inertia,
+            &self.alive,
+        );
+        self.vel
+            .par_iter_mut()
+            .zip(self.omega.par_iter_mut())
+            .enumerate()
+            .for_each(|(i, (v, w))| {
+                if alive[i] {
+                    *v += force[i] * (half * inv_m[i]);
+                    *w += torque[i] * (half * inv_i[i]);
+                }
+            });
+    }
+
+    fn walls_moved_past_skin(&self) -> bool {
+        let lim2 = 0.25 * self.skin * self.skin;
+        self.walls
+            .iter()
+            .zip(&self.ref_wall_shift)
+            .any(|(w, s)| (w.shift(self.time) - s).norm_squared() > lim2)
+    }
+
+    fn blow_up(&self, particle: usize, what: String) -> EngineError {
+        EngineError::BlowUp {
+            step: self.step,
+            time: self.time,
+            particle,
+            what,
+            dt: self.dt,
+            suggest: 0.5 * self.dt.min(AUTO_RAYLEIGH_FRACTION * self.rayleigh_min),
+        }
+    }
+
+    /// Rebuilds the cell grid, the pair and wall lists, and moves the contact history over.
+    fn rebuild(&mut self) {
+        let n = self.pos.len();
+        let d = &self.domain;
+        let grid = CellGrid::build(
+            d.min,
+            self.per.length,
+            d.periodic,
+            2.0 * self.max_radius + self.skin,
+            &self.pos,
+            &self.alive,
+        );
+        let old = std::mem::take(&mut self.contacts);
+        let rolling = self.model.has_rolling();
+        let (pos, radius, alive, per, skin) =
+            (&self.pos, &self.radius, &self.alive, self.per, self.skin);
+        let shifts: Vec<V3> = self.walls.iter().map(|w| w.shift(self.time)).collect();
+        let walls = &self.walls;
+
+        struct Block {
+            rows: Vec<Vec<u32>>,
+            hist: Vec<History>,
+            roll: Vec<[f64; 3]>,
+            wrows: Vec<Vec<u32>>,
+            whist: Vec<History>,
+            wroll: Vec<[f64; 3]>,
+        }
+        let blocks: Vec<Block> = (0..n.div_ceil(BLOCK))
+            .into_par_iter()
+            .map(|b| {
+                let mut blk = Block {
+                    rows: Vec::new(),
+                    hist: Vec::new(),
+                    roll: Vec::new(),
+                    wrows: Vec::new(),
+                    whist: Vec::new(),
+                    wroll: Vec::new(),
+                };
+                for i in b * BLOCK..((b + 1) * BLOCK).min(n) {
+                    let mut row = Vec::new();
+                    let mut wrow = Vec::new();
+                    if alive[i] {
+                        grid.for_each_near(&pos[i], |j| {
+                            if j > i {
+                                let cut = radius[i] + radius[j] + skin;
+                                if per.delta(&pos[i], &pos[j]).norm_squared() < cut * cut {
+                                    row.push(j as u32);
+                                }
+                            }
+                        });
+                        row.sort_unstable();
+                        for (w, wall) in walls.iter().enumerate() {
+                            let (dist, _) = wall.shape.distance(&pos[i], &shifts[w]);
+                            if dist < radius[i] + skin {
+                                wrow.push(w as u32);
+                            }
+                        }
+                    }
+                    for &j in &row {
+                        let e = if old.pairs.start.len() > i + 1 {
+                            old.pairs.find(i, j)
+                        } else {
+                            None
+                        };
+                        blk.hist
+                            .push(e.map(|e| old.pair_hist[e]).unwrap_or_default());
+                        if rolling {
+                            blk.roll
+                                .push(e.map(|e| old.pair_roll[e]).unwrap_or_default());
+                        }
+                    }
+                    for &w in &wrow {
+                        let e = if old.walls.start.len() > i + 1 {
+                            old.walls.find(i, w)
+                        } else {
+                            None
+                        };
+                        blk.whist
+                            .push(e.map(|e| old.wall_hist[e]).unwrap_or_default());
+                        if rolling {
+                            blk.wroll
+                                .push(e.map(|e| old.wall_roll[e]).unwrap_or_default());
+                        }
+                    }
+                    blk.rows.push(row);
+                    blk.wrows.push(wrow);
+                }
+                blk
+            })
+            .collect();
+        drop(old);
+        let mut c = Contacts::default();
+        let mut rows = Vec::with_capacity(n);
+        let mut wrows = Vec::with_capacity(n);
+        for b in blocks {
+            rows.extend(b.rows);
+            wrows.extend(b.wrows);
+            c.pair_hist.extend(b.hist);
+            c.pair_roll.extend(b.roll);
+            c.wall_hist.extend(b.whist);
+            c.wall_roll.extend(b.wroll);
+        }
+        c.pairs = Csr::from_rows(n, rows.into_iter());
+        c.walls = Csr::from_rows(n, wrows.into_iter());
+        c.reverse = c.pairs.transpose(n);
+        c.reaction = vec![Reaction::default(); c.pairs.partner.len()];
+        self.contacts = c;
+        self.ref_pos = self.pos.clone();
+        self.ref_wall_shift = shifts;
+        self.rebuilds += 1;
+    }
+
+    /// Computes all contact forces and torques plus gravity at the current state.
+    fn compute_forces(&mut self) -> Result<(), EngineError> {
+        let n = self.pos.len();
+        let nb = n.div_ceil(BLOCK);
+        let pb: Vec<usize> = (0..=nb)
+            .map(|b| self.contacts.pairs.start[(b * BLOCK).min(n)] as usize)
+            .collect();
+        let wb: Vec<usize> = (0..=nb)
+            .map(|b| self.contacts.walls.start[(b * BLOCK).min(n)] as usize)
+            .collect();
+        let c = &mut self.contacts;
+        let hist = split_by(&mut c.pair_hist, &pb);
+        let roll = split_by(&mut c.pair_roll, &pb);
+        let react = split_by(&mut c.reaction, &pb);
+        let whist = split_by(&mut c.wall_hist, &wb);
+        let wroll = split_by(&mut c.wall_roll, &wb);
+        let (pairs, wlinks) = (&c.pairs, &c.walls);
+        let (pos, vel, omega, radius, mass, material, alive) = (
+            &self.pos,
+            &self.vel,
+            &self.omega,
+            &self.radius,
+            &self.mass,
+            &self.material,
+            &self.alive,
+        );
+        let (per, model, dt, t) = (self.per, &self.model, self.dt, self.time);
+        let (pair_table, wall_table, nm, walls) = (
+            &self.pair_table,
+            &self.wall_table,
+            self.n_materials,
+            &self.walls,
+        );
+        let nw = walls.len();
+        let wall_state: Vec<(V3, V3, bool)> = walls
+            .iter()
+            .map(|w| (w.shift(t), w.surface_velocity(t), w.active(t)))
+            .collect();
+
+        let stats: StepStats = self
+            .force
+            .par_chunks_mut(BLOCK)
+            .zip(self.torque.par_chunks_mut(BLOCK))
+            .zip(
+                hist.into_par_iter()
+                    .zip(roll)
+                    .zip(react)
+                    .zip(whist)
+                    .zip(wroll),
+            )
+            .enumerate()
+            .map(
+                |(b, ((force, torque), ((((hist, roll), react), whist), wroll)))| {
+                    let mut st = StepStats::default();
+                    let (p0, w0) = (pb[b], wb[b]);
+                    for k in 0..force.len() {
+                        let i = b * BLOCK + k;
+                        let mut f = V3::zeros();
+                        let mut tq = V3::zeros();
+                        if !alive[i] {
+                            force[k] = f;
+                            torque[k] = tq;
+                            continue;
+                        }
+                        let (ri, mi, xi) = (radius[i], mass[i], pos[i]);
+                        let mat_i = material[i] as usize;
+                        for e in pairs.row(i) {
+                            let j = pairs.partner[e] as usize;
+                            let le = e - p0;
+                            let h = &mut hist[le];
+                            let dvec = per.delta(&xi, &pos[j]);
+                            let radsum = ri + radius[j];
+                            let r2 = dvec.norm_squared();
+                            if r2 >= radsum * radsum && !h.touch {
+                                react[le] = Reaction::default();
+                                continue;
+                            }
+                            let r = r2.sqrt();
+                            let delta = radsum - r;
+                            let r_eff = ri * radius[j] / radsum;
+                            let p = &pair_table[mat_i * nm + material[j] as usize];
+                            if !contact::in_contact(delta, h.touch, p, r_eff) {
+                                *h = History::default();
+                                if let Some(x) = roll.get_mut(le) {
+                                    *x = [0.0; 3];
+                                }
+                                react[le] = Reaction::default();
+                                continue;
+                            }
+                            let ratio = delta / ri.min(radius[j]);
+                            if ratio > st.max_overlap_ratio {
+                                st.max_overlap_ratio = ratio;
+                                st.worst = i;
+                            }
+                            let nrm = dvec / r;
+                            let g = ContactGeometry {
+                                normal: nrm,
+                                delta,
+                                r_eff,
+                                m_eff: mi * mass[j] / (mi + mass[j]),
+                            };
+                            let kin = ContactKinematics {
+                                v_rel: vel[i] - vel[j],
+                                w_sum: omega[i] * ri + omega[j] * radius[j],
+                                w_rel: omega[i] - omega[j],
+                            };
+                            let out =
+                                contact::evaluate(model, p, &g, &kin, h, roll.get_mut(le), dt);
+                            f += out.force;
+                            tq += out.torque_roll - out.n_cross_ft * (ri - 0.5 * delta);
+                            react[le] = Reaction {
+                                force: -out.force,
+                                torque: -out.torque_roll
+                                    - out.n_cross_ft * (radius[j] - 0.5 * delta),
+                            };
+                        }
+                        for e in wlinks.row(i) {
+                            let w = wlinks.partner[e] as usize;
+                            let le = e - w0;
+                            let h = &mut whist[le];
+                            let (shift, wvel, active) = wall_state[w];
+                            if !active {
+                                *h = History::default();
+                                continue;
+                            }
+                            let (dist, nrm) = walls[w].shape.distance(&xi, &shift);
+                            let delta = ri - dist;
+                            let p = &wall_table[mat_i * nw + w];
+                            if !contact::in_contact(delta, h.touch, p, ri) {
+                                *h = History::default();
+                                if let Some(x) = wroll.get_mut(le) {
+                                    *x = [0.0; 3];
+                                }
+                                continue;
+                            }
+                            let ratio = delta / ri;
+                            if ratio > st.max_overlap_ratio {
+                                st.max_overlap_ratio = ratio;
+                                st.worst = i;
+                            }
+                            let g = ContactGeometry {
+                                normal: nrm,
+                                delta,
+                                r_eff: ri,
+                                m_eff: mi,
+                            };
+                            let kin = ContactKinematics {
+                                v_rel: vel[i] - wvel,
+                                w_sum: omega[i] * ri,
+                                w_rel: omega[i],
+                            };
+                            let out =
+                                contact::evaluate(model, p, &g, &kin, h, wroll.get_mut(le), dt);
+                            f += out.force;
+                            tq += out.torque_roll - out.n_cross_ft * (ri - 0.5 * delta);
+                        }
+                        force[k] = f;
+                        torque[k] = tq;
+                    }
+                    st
+                },
+            )
+            .reduce(StepStats::default, StepStats::merge);
+
+        // Gather the reactions in a fixed order, then add gravity.
+        let (reverse, reaction, gravity) = (
+            &self.contacts.reverse,
+            &self.contacts.reaction,
+            self.gravity,
+        );
+        self.force
+            .par_chunks_mut(BLOCK)
+            .zip(self.torque.par_chunks_mut(BLOCK))
+            .enumerate()
+            .for_each(|(b, (force, torque))| {
+                for k in 0..force.len() {
+                    let i = b * BLOCK + k;
+                    if !alive[i] {
+                        continue;
+                    }
+                    let mut f = force[k];
+                    let mut tq = torque[k];
+                    for e in reverse.row(i) {
+                        let r = &reaction[reverse.partner[e] as usize];
+                        f += r.force;
+                        tq += r.torque;
+                    }
+                    force[k] = f + gravity * mass[i];
+                    torque[k] = tq;
+                }
+            });
+        self.last_stats = stats;
+        if stats.max_overlap_ratio > self.max_overlap_fraction {
+            return Err(self.blow_up(
+                stats.worst,
+                format!(
+                    "overlap reached {:.3} of the smaller radius (limit {})",
+                    stats.max_overlap_ratio, self.max_overlap_fraction
+                ),
+            ));
+        }
+        Ok(())
+    }
+
+    // ---- read access -------------------------------------------------------------------
+
+    /// Current time [s].
+    pub fn time(&self) -> f64 {
+        self.time
+    }
+    /// Steps taken.
+    pub fn steps(&self) -> u64 {
+        self.step
+    }
+    /// Time step [s].
+    pub fn dt(&self) -> f64 {
+        self.dt
+    }
+    /// Verlet skin [m].
+    pub fn skin(&self) -> f64 {
+        self.skin
+    }
+    /// Smallest Rayleigh time among the particles [s].
+    pub fn rayleigh_time_min(&self) -> f64 {
+        self.rayleigh_min
+    }
+    /// Number of particles, removed ones included.
+    pub fn len(&self) -> usize {
+        self.pos.len()
+    }
+    /// Whether there are no particles.
+    pub fn is_empty(&self) -> bool {
+        self.pos.is_empty()
+    }
+    /// Positions [m] (periodic axes wrapped into the box).
+    pub fn positions(&self) -> &[V3] {
+        &self.pos
+    }
+    /// Velocities [m/s].
+    pub fn velocities(&self) -> &[V3] {
+        &self.vel
+    }
+    /// Angular velocities [rad/s].
+    pub fn angular_velocities(&self) -> &[V3] {
+        &self.omega
+    }
+    /// Radii [m].
+    pub fn radii(&self) -> &[f64] {
+        &self.radius
+    }
+    /// Masses [kg].
+    pub fn masses(&self) -> &[f64] {
+        &self.mass
+    }
+    /// Material index per particle.
+    pub fn material_of(&self, i: usize) -> usize {
+        self.material[i] as usize
+    }
+    /// Materials.
+    pub fn materials(&self) -> &[Material] {
+        &self.materials
+    }
+    /// Whether particle i is still in the simulation.
+    pub fn alive(&self) -> &[bool] {
+        &self.alive
+    }
+    /// Total forces [N] of the last evaluation.
+    pub fn forces(&self) -> &[V3] {
+        &self.force
+    }
+    /// Walls.
+    pub fn walls(&self) -> &[Wall] {
+        &self.walls
+    }
+    /// The domain.
+    pub fn domain(&self) -> &Domain {
+        &self.domain
+    }
+    /// Particles removed below the removal floor.
+    pub fn removed(&self) -> usize {
+        self.removed
+    }
+    /// Particles lost through an open face of the domain.
+    pub fn lost(&self) -> usize {
+        self.lost
+    }
+    /// Neighbour-list builds so far.
+    pub fn rebuilds(&self) -> u64 {
+        self.rebuilds
+    }
+    /// Largest overlap over the smaller diameter at the last force evaluation [-].
+    pub fn max_overlap_over_diameter(&self) -> f64 {
+        0.5 * self.last_stats.max_overlap_ratio
+    }
+    /// Number of established particle–particle and particle–wall contacts.
+    pub fn contact_counts(&self) -> (usize, usize) {
+        (
+            self.contacts.pair_hist.iter().filter(|h| h.touch).count(),
+            self.contacts.wall_hist.iter().filter(|h| h.touch).count(),
+        )
+    }
+    /// Established particle–particle contacts as (i, j) index pairs, i < j.
+    pub fn contact_pairs(&self) -> Vec<(usize, usize)> {
+        let c = &self.contacts;
+        let mut out = Vec::new();
+        for i in 0..self.len() {
+            for e in c.pairs.row(i) {
+                if c.pair_hist[e].touch {
+                    out.push((i, c.pairs.partner[e] as usize));
+                }
+            }
+        }
+        out
+    }
+    /// Minimum-image separation of two positions.
+    pub fn separation(&self, a: &V3, b: &V3) -> V3 {
+        self.per.delta(a, b)
+    }
+    /// Energies of the live particles (summed in index order).
+    pub fn energies(&self) -> Energies {
+        let mut e = Energies::default();
+        for i in 0..self.len() {
+            if self.alive[i] {
+                let m = self.mass[i];
+                e.kinetic_translational += 0.5 * m * self.vel[i].norm_squared();
+                e.kinetic_rotational += 0.5 / self.inv_inertia[i] * self.omega[i].norm_squared();
+                e.potential_gravity -= m * self.gravity.dot(&self.pos[i]);
+            }
+        }
+        e
+    }
+    /// Total linear momentum of the live particles [kg·m/s].
+    pub fn momentum(&self) -> V3 {
+        let mut p = V3::zeros();
+        for i in 0..self.len() {
+            if self.alive[i] {
+                p += self.vel[i] * self.mass[i];
+            }
+        }
+        p
+    }
+    /// Total angular momentum about the origin [kg·m²/s] (meaningful without periodic wrap).
+    pub fn angular_momentum(&self) -> V3 {
+        let mut l = V3::zeros();
+        for i in 0..self.len() {
+            if self.alive[i] {
+                l += self.pos[i].cross(&self.vel[i]) * self.mass[i]
+                    + self.omega[i] / self.inv_inertia[i];
+            }
+        }
+        l
+    }
+    /// Approximate heap bytes held by the engine's per-particle and per-contact arrays.
+    pub fn memory_bytes(&self) -> usize {
+        use std::mem::size_of;
+        let n = self.len();
+        let c = &self.contacts;
+        let per_particle =
+            7 * size_of::<V3>() + 4 * size_of::<f64>() + size_of::<u16>() + size_of::<bool>();
+        let csr = |x: &Csr| (x.start.capacity() + x.partner.capacity()) * 4;
+        n * per_particle
+            + csr(&c.pairs)
+            + csr(&c.reverse)
+            + csr(&c.walls)
+            + c.pair_hist.capacity() * size_of::<History>()
+            + c.pair_roll.capacity() * 24
+            + c.reaction.capacity() * size_of::<Reaction>()
+            + c.wall_hist.capacity() * size_of::<History>()
+            + c.wall_roll.capacity() * 24
+    }
+    /// Listed neighbour pairs (within contact distance + skin).
+    pub fn neighbor_pairs(&self) -> usize {
+        self.contacts.pairs.partner.len()
+    }
+}

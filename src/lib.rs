@@ -1,0 +1,9 @@
+//! rakedem: a DEM engine and a reproducible pipeline replicating "Raking Process for Powder Bed
+//! Fusion of Ti-6Al-4V Alloy Powder Analyzed by Discrete Element Method" (Materials
+//! Transactions, doi:10.2320/matertrans.MT-MLA2022010).
+//!
+//! - [`dem`]: the engine (spheres, Hertz–Mindlin + JKR contacts, walls, blade, funnel).
+
+pub mod dem;
+pub mod output;
+pub mod scenario;

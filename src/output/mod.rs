@@ -1,0 +1,313 @@
+//! Writing a run to disk: trajectory and final-state CSV, a LAMMPS text dump (OVITO and ParaView
+//! read it), a log of energies and contacts, and a summary. Also the loop that drives a scenario
+//! with a progress bar.
+//!
+//! Numbers are printed with Rust's shortest round-trip formatting (`{:e}`), so every value reads
+//! back as the same f64.
+
+use std::fs::{self, File};
+use std::io::{BufWriter, Write};
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{Context, Result};
+use serde::Serialize;
+
+use crate::dem::{EngineError, Simulation, WallShape};
+use crate::scenario::Scenario;
+
+/// The exact header of `trajectory.csv` and `final.csv`.
+pub const SNAPSHOT_HEADER: &str = "time,id,x,y,z,vx,vy,vz,wx,wy,wz,radius";
+
+/// Appends one CSV row per live particle at the current time.
+pub fn write_snapshot_rows(sim: &Simulation, w: &mut impl Write) -> std::io::Result<()> {
+    let t = sim.time();
+    let (x, v, om, r, alive) = (
+        sim.positions(),
+        sim.velocities(),
+        sim.angular_velocities(),
+        sim.radii(),
+        sim.alive(),
+    );
+    for i in 0..sim.len() {
+        if alive[i] {
+            writeln!(
+                w,
+                "{t:e},{i},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e}",
+                x[i].x, x[i].y, x[i].z, v[i].x, v[i].y, v[i].z, om[i].x, om[i].y, om[i].z, r[i]
+            )?;
+        }
+    }
+    Ok(())
+}
+
+/// Writes a file atomically: to a temporary name beside it, then renamed into place.
+pub fn write_atomic(
+    path: &Path,
+    f: impl FnOnce(&mut BufWriter<File>) -> std::io::Result<()>,
+) -> Result<()> {
+    let tmp = path.with_extension("partial");
+    {
+        let mut w = BufWriter::new(
+            File::create(&tmp).with_context(|| format!("creating {}", tmp.display()))?,
+        );
+        f(&mut w).with_context(|| format!("writing {}", tmp.display()))?;
+        w.flush()?;
+        w.get_ref().sync_all()?;
+    }
+    fs::rename(&tmp, path).with_context(|| format!("moving {} into place", path.display()))?;
+    Ok(())
+}
+
+/// Writes `final.csv`-style snapshot of the current state to `path`, atomically.
+pub fn write_snapshot(sim: &Simulation, path: &Path) -> Result<()> {
+    write_atomic(path, |w| {
+        writeln!(w, "{SNAPSHOT_HEADER}")?;
+        write_snapshot_rows(sim, w)
+    })
+}
+
+/// Appends one frame of a LAMMPS text dump (`ITEM: ATOMS id type radius x y z ...`).
+pub fn write_dump_frame(sim: &Simulation, w: &mut impl Write) -> std::io::Result<()> {
+    let d = sim.domain();
+    let alive = sim.alive();
+    let n = alive.iter().filter(|a| **a).count();
+    let b = |k: usize| if d.periodic[k] { "pp" } else { "ff" };
+    writeln!(
+        w,
+        "ITEM: TIMESTEP\n{}\nITEM: NUMBER OF ATOMS\n{n}",
+        sim.steps()
+    )?;
+    writeln!(w, "ITEM: BOX BOUNDS {} {} {}", b(0), b(1), b(2))?;
+    for k in 0..3 {
+        writeln!(w, "{:e} {:e}", d.min[k], d.max[k])?;
+    }
+    writeln!(
+        w,
+        "ITEM: ATOMS id type radius x y z vx vy vz omegax omegay omegaz"
+    )?;
+    let (x, v, om, r) = (
+        sim.positions(),
+        sim.velocities(),
+        sim.angular_velocities(),
+        sim.radii(),
+    );
+    for i in 0..sim.len() {
+        if alive[i] {
+            writeln!(
+                w,
+                "{} {} {:e} {:e} {:e} {:e} {:e} {:e} {:e} {:e} {:e} {:e}",
+                i + 1,
+                sim.material_of(i) + 1,
+                r[i],
+                x[i].x,
+                x[i].y,
+                x[i].z,
+                v[i].x,
+                v[i].y,
+                v[i].z,
+                om[i].x,
+                om[i].y,
+                om[i].z
+            )?;
+        }
+    }
+    Ok(())
+}
+
+/// The header of `log.csv`.
+pub const LOG_HEADER: &str = "time,step,kinetic_translational,kinetic_rotational,potential_gravity,\
+pair_contacts,wall_contacts,max_overlap_over_diameter,particles,removed,lost,rebuilds,blade_x";
+
+/// Appends one line of `log.csv`: energies [J], contact counts, the largest overlap over the
+/// smaller diameter, particle counts, neighbour rebuilds and the blade's front x [m] (empty
+/// without a blade).
+pub fn write_log_line(sim: &Simulation, w: &mut impl Write) -> std::io::Result<()> {
+    let e = sim.energies();
+    let (pc, wc) = sim.contact_counts();
+    let live = sim.alive().iter().filter(|a| **a).count();
+    let blade = sim
+        .walls()
+        .iter()
+        .find_map(|wall| match wall.shape {
+            WallShape::Blade { front, .. } => {
+                Some(format!("{:e}", front + wall.shift(sim.time()).x))
+            }
+            _ => None,
+        })
+        .unwrap_or_default();
+    writeln!(
+        w,
+        "{:e},{},{:e},{:e},{:e},{pc},{wc},{:e},{live},{},{},{},{blade}",
+        sim.time(),
+        sim.steps(),
+        e.kinetic_translational,
+        e.kinetic_rotational,
+        e.potential_gravity,
+        sim.max_overlap_over_diameter(),
+        sim.removed(),
+        sim.lost(),
+        sim.rebuilds()
+    )
+}
+
+/// What a run reports in `summary.json` (deterministic: same bytes for the same inputs).
+#[derive(Debug, Clone, Serialize)]
+pub struct RunSummary {
+    pub particles: usize,
+    pub remaining: usize,
+    pub removed: usize,
+    pub lost: usize,
+    /// [s]
+    pub time_step: f64,
+    /// [s]
+    pub rayleigh_time_min: f64,
+    pub steps: u64,
+    /// [s]
+    pub simulated_time: f64,
+    pub neighbor_rebuilds: u64,
+}
+
+/// How long a run took, in `timing.json` (kept apart: it differs from run to run).
+#[derive(Debug, Clone, Serialize)]
+pub struct RunTiming {
+    pub wall_seconds: f64,
+    pub particle_steps_per_second: f64,
+    pub threads: usize,
+}
+
+/// Which files a run writes.
+#[derive(Debug, Clone, Copy)]
+pub struct OutputOptions {
+    /// Write `trajectory.csv` (every frame).
+    pub trajectory: bool,
+    /// Write `dump.lammpstrj` (every frame).
+    pub dump: bool,
+    /// Show a progress bar (only drawn on a terminal).
+    pub progress: bool,
+}
+
+impl Default for OutputOptions {
+    fn default() -> Self {
+        OutputOptions {
+            trajectory: true,
+            dump: true,
+            progress: true,
+        }
+    }
+}
+
+/// Runs a scenario to its duration, writing outputs into `dir`.
+pub fn run_to_dir(
+    scenario: Scenario,
+    dir: &Path,
+    opts: OutputOptions,
+) -> Result<(RunSummary, RunTiming)> {
+    fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    let mut sim = Simulation::new(scenario.spec)?;
+    let open = |name: &str| -> Result<(PathBuf, BufWriter<File>)> {
+        let p = dir.join(name);
+        let f = File::create(&p).with_context(|| format!("creating {}", p.display()))?;
+        Ok((p, BufWriter::new(f)))
+    };
+    let (_, mut log) = open("log.csv")?;
+    writeln!(log, "{LOG_HEADER}")?;
+    let mut traj = if opts.trajectory {
+        Some(open("trajectory.csv")?.1)
+    } else {
+        None
+    };
+    let mut dump = if opts.dump {
+        Some(open("dump.lammpstrj")?.1)
+    } else {
+        None
+    };
+    if let Some(t) = traj.as_mut() {
+        writeln!(t, "{SNAPSHOT_HEADER}")?;
+    }
+    let frames = (scenario.duration / scenario.output_interval)
+        .round()
+        .max(1.0) as u64;
+    let bar = if opts.progress {
+        let b = indicatif::ProgressBar::new(frames);
+        b.set_style(
+            indicatif::ProgressStyle::with_template(
+                "{bar:40} {pos}/{len} frames  {elapsed} < {eta}  {msg}",
+            )
+            .expect("static template"),
+        );
+        b
+    } else {
+        indicatif::ProgressBar::hidden()
+    };
+    let started = Instant::now();
+    let steps0 = sim.steps();
+    let mut emit = |sim: &Simulation| -> Result<()> {
+        write_log_line(sim, &mut log)?;
+        if let Some(t) = traj.as_mut() {
+            write_snapshot_rows(sim, t)?;
+        }
+        if let Some(d) = dump.as_mut() {
+            write_dump_frame(sim, d)?;
+        }
+        Ok(())
+    };
+    emit(&sim)?;
+    for k in 1..=frames {
+        let target = (k as f64 * scenario.output_interval).min(scenario.duration);
+        if let Err(e) = sim.run_until(target) {
+            // Keep what was written up to the failure, then report it.
+            emit(&sim).ok();
+            return Err(anyhow::Error::new(e).context("simulation stopped"));
+        }
+        emit(&sim)?;
+        bar.set_position(k);
+        bar.set_message(format!("t = {:.3e} s", sim.time()));
+    }
+    bar.finish_and_clear();
+    let wall = started.elapsed().as_secs_f64();
+    write_snapshot(&sim, &dir.join("final.csv"))?;
+    let live = sim.alive().iter().filter(|a| **a).count();
+    let steps = sim.steps() - steps0;
+    let summary = RunSummary {
+        particles: sim.len(),
+        remaining: live,
+        removed: sim.removed(),
+        lost: sim.lost(),
+        time_step: sim.dt(),
+        rayleigh_time_min: sim.rayleigh_time_min(),
+        steps,
+        simulated_time: sim.time(),
+        neighbor_rebuilds: sim.rebuilds(),
+    };
+    let timing = RunTiming {
+        wall_seconds: wall,
+        particle_steps_per_second: if wall > 0.0 {
+            sim.len() as f64 * steps as f64 / wall
+        } else {
+            0.0
+        },
+        threads: rayon::current_num_threads(),
+    };
+    write_json(&dir.join("summary.json"), &summary)?;
+    write_json(&dir.join("timing.json"), &timing)?;
+    Ok((summary, timing))
+}
+
+/// Writes pretty JSON atomically.
+pub fn write_json(path: &Path, value: &impl Serialize) -> Result<()> {
+    write_atomic(path, |w| {
+        serde_json::to_writer_pretty(&mut *w, value).map_err(std::io::Error::other)?;
+        writeln!(w)
+    })
+}
+
+/// Whether an error chain holds an engine blow-up (for exit codes and messages).
+pub fn is_blow_up(e: &anyhow::Error) -> bool {
+    e.chain().any(|c| {
+        matches!(
+            c.downcast_ref::<EngineError>(),
+            Some(EngineError::BlowUp { .. })
+        )
+    })
+}

@@ -1,0 +1,576 @@
+//! The scenario file that `replicate sim` reads: YAML, SI units, unknown keys rejected.
+//!
+//! Parsing goes through `serde_path_to_error`, so a type error or an unknown key is reported with
+//! its path (`walls[1].blade.gapp`) and the line; value checks that serde cannot express
+//! (a negative radius, a blade below the platform) are done in [`SimFile::to_spec`] and name the
+//! key the same way.
+
+use serde::Deserialize;
+use std::collections::BTreeMap;
+
+use crate::dem::{
+    self, ContactModel, DiameterDistribution, Domain, Material, PairOverride, ParticleInit,
+    Placement, SimulationSpec, TimeStep, V3, Wall, WallShape, v3,
+};
+
+/// A scenario file, as written.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SimFile {
+    /// Named materials.
+    pub materials: BTreeMap<String, Material>,
+    /// Overrides of mixed coefficients for named pairs of materials.
+    #[serde(default)]
+    pub interactions: Vec<InteractionSpec>,
+    /// The contact law (defaults: exact restitution damping, Mindlin, SDS rolling when μ_r > 0).
+    #[serde(default)]
+    pub contact: ContactModel,
+    /// Gravitational acceleration [m/s²].
+    pub gravity: [f64; 3],
+    /// The box.
+    pub domain: DomainSpec,
+    /// Explicit particles and generated blocks, in id order.
+    #[serde(default)]
+    pub particles: Vec<ParticleEntry>,
+    /// Walls.
+    #[serde(default)]
+    pub walls: Vec<WallEntry>,
+    /// `auto`, `{auto: fraction}` or a step in seconds.
+    #[serde(default = "auto_step")]
+    pub time_step: serde_yaml::Value,
+    /// Simulated time [s].
+    pub duration: f64,
+    /// Interval between trajectory frames and log lines [s].
+    pub output_interval: f64,
+    /// Verlet skin [m] (default 0.2 × the smallest radius).
+    #[serde(default)]
+    pub skin: Option<f64>,
+    /// Blow-up threshold: overlap over the smaller radius (default 0.2).
+    #[serde(default)]
+    pub max_overlap_fraction: Option<f64>,
+}
+
+fn auto_step() -> serde_yaml::Value {
+    serde_yaml::Value::String("auto".into())
+}
+
+/// Override for one pair of materials.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct InteractionSpec {
+    /// The two material names.
+    pub materials: [String; 2],
+    /// Coefficient of restitution e [-].
+    pub restitution: Option<f64>,
+    /// Sliding friction μ_s [-].
+    pub friction: Option<f64>,
+    /// Rolling friction μ_r [-].
+    pub rolling_friction: Option<f64>,
+    /// Surface energy γ [J/m²].
+    pub surface_energy: Option<f64>,
+}
+
+/// The box [m] and its periodic axes.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DomainSpec {
+    pub min: [f64; 3],
+    pub max: [f64; 3],
+    #[serde(default)]
+    pub periodic: [bool; 3],
+}
+
+/// One entry of `particles`: either an explicit particle or `{generate: ...}`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ParticleEntry {
+    pub material: Option<String>,
+    pub radius: Option<f64>,
+    pub position: Option<[f64; 3]>,
+    #[serde(default)]
+    pub velocity: [f64; 3],
+    #[serde(default)]
+    pub angular_velocity: [f64; 3],
+    pub generate: Option<GenerateSpec>,
+}
+
+/// A generated block of particles.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GenerateSpec {
+    pub material: String,
+    /// Number of particles.
+    pub count: usize,
+    /// Diameter distribution [m].
+    pub diameter: DiameterDistribution,
+    /// Box the particles are placed in [m].
+    pub region: RegionSpec,
+    #[serde(default)]
+    pub placement: Placement,
+    /// Seed of the ChaCha8 stream.
+    pub seed: u64,
+    /// Initial velocity of every particle [m/s].
+    #[serde(default)]
+    pub velocity: [f64; 3],
+}
+
+/// An axis-aligned box [m].
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RegionSpec {
+    pub min: [f64; 3],
+    pub max: [f64; 3],
+}
+
+/// One wall: exactly one shape key, its material, and optional activity window [s].
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WallEntry {
+    pub plane: Option<PlaneSpec>,
+    pub blade: Option<BladeSpec>,
+    pub funnel: Option<FunnelSpec>,
+    pub cylinder: Option<CylinderSpec>,
+    pub dish: Option<DishSpec>,
+    pub material: String,
+    #[serde(default)]
+    pub active_from: f64,
+    #[serde(default)]
+    pub active_until: Option<f64>,
+}
+
+/// An infinite plane; particles stay on the side `normal` points to.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PlaneSpec {
+    pub point: [f64; 3],
+    pub normal: [f64; 3],
+}
+
+/// The spreader blade, spanning the y axis.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BladeSpec {
+    /// x of the front (leading) face at t = 0 [m].
+    pub x: f64,
+    /// Height of the lower edge above the platform [m].
+    pub gap: f64,
+    /// Plate thickness along x [m].
+    pub thickness: f64,
+    /// Plate height [m].
+    pub height: f64,
+    /// Velocity [m/s].
+    pub velocity: [f64; 3],
+    /// Radius of the rounded lower edge [m] (default thickness/2).
+    pub edge_radius: Option<f64>,
+    /// Height of the platform the gap is measured from [m] (default domain.min z).
+    pub platform_z: Option<f64>,
+    /// Time the blade starts moving [s] (default 0).
+    #[serde(default)]
+    pub start: f64,
+}
+
+/// A conical funnel (thin shell), axis vertical, outlet at the bottom.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FunnelSpec {
+    /// Axis position (x, y) [m].
+    pub center: [f64; 2],
+    pub outlet_z: f64,
+    pub outlet_radius: f64,
+    pub top_z: f64,
+    pub top_radius: f64,
+}
+
+/// A vertical cylinder (thin shell) that can be lifted (the lifted-cylinder repose test).
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CylinderSpec {
+    pub center: [f64; 2],
+    pub radius: f64,
+    pub bottom_z: f64,
+    pub top_z: f64,
+    /// Lift speed [m/s] (0 = fixed).
+    #[serde(default)]
+    pub lift_speed: f64,
+    /// Time the lift starts [s].
+    #[serde(default)]
+    pub lift_from: f64,
+}
+
+/// A finite flat dish; particles whose centre falls below `floor` are removed and counted.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DishSpec {
+    pub center: [f64; 3],
+    pub radius: f64,
+    pub floor: f64,
+}
+
+/// A scenario ready to run: the engine's spec plus run control.
+#[derive(Debug, Clone)]
+pub struct Scenario {
+    pub spec: SimulationSpec,
+    /// Simulated time [s].
+    pub duration: f64,
+    /// Output interval [s].
+    pub output_interval: f64,
+}
+
+/// An error in a scenario file, with the key path.
+#[derive(Debug, thiserror::Error)]
+#[error("{key}: {message}")]
+pub struct KeyError {
+    /// Path of the offending key, e.g. `walls[1].blade.gap`.
+    pub key: String,
+    pub message: String,
+}
+
+fn err(key: impl Into<String>, message: impl Into<String>) -> KeyError {
+    KeyError {
+        key: key.into(),
+        message: message.into(),
+    }
+}
+
+/// Parses YAML text into a [`SimFile`], naming the key of any error.
+pub fn parse(text: &str) -> Result<SimFile, KeyError> {
+    let de = serde_yaml::Deserializer::from_str(text);
+    serde_path_to_error::deserialize(de).map_err(|e| {
+        let path = e.path().to_string();
+        err(
+            if path == "." {
+                "(top level)".into()
+            } else {
+                path
+            },
+            e.into_inner().to_string(),
+        )
+    })
+}
+
+fn positive(key: &str, v: f64) -> Result<f64, KeyError> {
+    if v > 0.0 && v.is_finite() {
+        Ok(v)
+    } else {
+        Err(err(key, format!("{v} must be positive")))
+    }
+}
+
+fn non_negative(key: &str, v: f64) -> Result<f64, KeyError> {
+    if v >= 0.0 && v.is_finite() {
+        Ok(v)
+    } else {
+        Err(err(key, format!("{v} must be >= 0")))
+    }
+}
+
+impl SimFile {
+    /// Checks every value and builds the engine specification.
+    pub fn to_spec(&self) -> Result<Scenario, KeyError> {
+        let names: Vec<&String> = self.materials.keys().collect();
+        if names.is_empty() {
+            return Err(err("materials", "at least one material is needed"));
+        }
+        for (name, m) in &self.materials {
+            m.validate().map_err(|e| {
+                let (k, rest) = e.split_once(" = ").unwrap_or(("", &e));
+                err(format!("materials.{name}.{k}"), format!("= {rest}"))
+            })?;
+        }
+        let mat = |key: &str, name: &str| {
+            names.iter().position(|n| *n == name).ok_or_else(|| {
+                err(
+                    key,
+                    format!(
+                        "unknown material `{name}`; defined: {}",
+                        names
+                            .iter()
+                            .map(|s| s.as_str())
+                            .collect::<Vec<_>>()
+                            .join(", ")
+                    ),
+                )
+            })
+        };
+        let mut overrides = Vec::new();
+        for (k, it) in self.interactions.iter().enumerate() {
+            let key = format!("interactions[{k}].materials");
+            let values = PairOverride {
+                restitution: it.restitution,
+                friction: it.friction,
+                rolling_friction: it.rolling_friction,
+                surface_energy: it.surface_energy,
+            };
+            overrides.push((
+                (mat(&key, &it.materials[0])?, mat(&key, &it.materials[1])?),
+                values,
+            ));
+        }
+        let dmin = v3(self.domain.min);
+        let dmax = v3(self.domain.max);
+        for k in 0..3 {
+            if !(dmax[k] > dmin[k]) {
+                return Err(err(format!("domain.max[{k}]"), "must exceed domain.min"));
+            }
+        }
+        let domain = Domain {
+            min: dmin,
+            max: dmax,
+            periodic: self.domain.periodic,
+        };
+
+        let mut particles = Vec::new();
+        for (k, p) in self.particles.iter().enumerate() {
+            let key = format!("particles[{k}]");
+            if let Some(g) = &p.generate {
+                if p.material.is_some() || p.radius.is_some() || p.position.is_some() {
+                    return Err(err(
+                        &key,
+                        "an entry is either explicit (material, radius, position) or `generate`, not both",
+                    ));
+                }
+                let gk = format!("{key}.generate");
+                let m = mat(&format!("{gk}.material"), &g.material)?;
+                g.diameter
+                    .validate()
+                    .map_err(|e| err(format!("{gk}.diameter"), e))?;
+                let block = dem::generate_block(
+                    g.count,
+                    &g.diameter,
+                    v3(g.region.min),
+                    v3(g.region.max),
+                    g.placement,
+                    g.seed,
+                )
+                .map_err(|e| err(format!("{gk}.region"), e))?;
+                for (pos, r) in block {
+                    particles.push(ParticleInit {
+                        material: m,
+                        radius: r,
+                        position: pos,
+                        velocity: v3(g.velocity),
+                        angular_velocity: V3::zeros(),
+                    });
+                }
+            } else {
+                let material = p
+                    .material
+                    .as_deref()
+                    .ok_or_else(|| err(format!("{key}.material"), "missing"))?;
+                let radius = p
+                    .radius
+                    .ok_or_else(|| err(format!("{key}.radius"), "missing"))?;
+                let position = p
+                    .position
+                    .ok_or_else(|| err(format!("{key}.position"), "missing"))?;
+                particles.push(ParticleInit {
+                    material: mat(&format!("{key}.material"), material)?,
+                    radius: positive(&format!("{key}.radius"), radius)?,
+                    position: v3(position),
+                    velocity: v3(p.velocity),
+                    angular_velocity: v3(p.angular_velocity),
+                });
+            }
+        }
+
+        let mut walls = Vec::new();
+        let mut remove_below: Option<f64> = None;
+        for (k, w) in self.walls.iter().enumerate() {
+            let key = format!("walls[{k}]");
+            let material = mat(&format!("{key}.material"), &w.material)?;
+            let shapes = [
+                w.plane.is_some(),
+                w.blade.is_some(),
+                w.funnel.is_some(),
+                w.cylinder.is_some(),
+                w.dish.is_some(),
+            ];
+            if shapes.iter().filter(|s| **s).count() != 1 {
+                return Err(err(
+                    &key,
+                    "needs exactly one of plane, blade, funnel, cylinder, dish",
+                ));
+            }
+            let mut wall = if let Some(p) = &w.plane {
+                let nrm = v3(p.normal);
+                if !(nrm.norm() > 0.0) {
+                    return Err(err(
+                        format!("{key}.plane.normal"),
+                        "must be a non-zero vector",
+                    ));
+                }
+                Wall::fixed(
+                    WallShape::Plane {
+                        point: v3(p.point),
+                        normal: nrm.normalize(),
+                    },
+                    material,
+                )
+            } else if let Some(b) = &w.blade {
+                let bk = format!("{key}.blade");
+                let thickness = positive(&format!("{bk}.thickness"), b.thickness)?;
+                let height = positive(&format!("{bk}.height"), b.height)?;
+                if !(b.gap >= 0.0) {
+                    return Err(err(
+                        format!("{bk}.gap"),
+                        format!(
+                            "{} puts the blade's lower edge below the platform; it must be >= 0",
+                            b.gap
+                        ),
+                    ));
+                }
+                let edge_radius = b.edge_radius.unwrap_or(0.5 * thickness);
+                if !(0.0..=0.5 * thickness).contains(&edge_radius) {
+                    return Err(err(
+                        format!("{bk}.edge_radius"),
+                        format!("{edge_radius} must lie in [0, thickness/2]"),
+                    ));
+                }
+                let mut wall = Wall::fixed(
+                    WallShape::Blade {
+                        front: b.x,
+                        base: b.platform_z.unwrap_or(self.domain.min[2]),
+                        gap: b.gap,
+                        thickness,
+                        height,
+                        edge_radius,
+                    },
+                    material,
+                );
+                wall.velocity = v3(b.velocity);
+                wall.move_from = non_negative(&format!("{bk}.start"), b.start)?;
+                wall
+            } else if let Some(f) = &w.funnel {
+                let fk = format!("{key}.funnel");
+                positive(&format!("{fk}.outlet_radius"), f.outlet_radius)?;
+                positive(&format!("{fk}.top_radius"), f.top_radius)?;
+                if !(f.top_z > f.outlet_z) {
+                    return Err(err(format!("{fk}.top_z"), "must be above outlet_z"));
+                }
+                Wall::fixed(
+                    WallShape::Revolved {
+                        axis_x: f.center[0],
+                        axis_y: f.center[1],
+                        rho0: f.outlet_radius,
+                        z0: f.outlet_z,
+                        rho1: f.top_radius,
+                        z1: f.top_z,
+                    },
+                    material,
+                )
+            } else if let Some(c) = &w.cylinder {
+                let ck = format!("{key}.cylinder");
+                positive(&format!("{ck}.radius"), c.radius)?;
+                if !(c.top_z > c.bottom_z) {
+                    return Err(err(format!("{ck}.top_z"), "must be above bottom_z"));
+                }
+                let mut wall = Wall::fixed(
+                    WallShape::Revolved {
+                        axis_x: c.center[0],
+                        axis_y: c.center[1],
+                        rho0: c.radius,
+                        z0: c.bottom_z,
+                        rho1: c.radius,
+                        z1: c.top_z,
+                    },
+                    material,
+                );
+                wall.velocity = V3::new(
+                    0.0,
+                    0.0,
+                    non_negative(&format!("{ck}.lift_speed"), c.lift_speed)?,
+                );
+                wall.move_from = non_negative(&format!("{ck}.lift_from"), c.lift_from)?;
+                wall
+            } else {
+                let d = w.dish.as_ref().expect("one shape");
+                let dk = format!("{key}.dish");
+                positive(&format!("{dk}.radius"), d.radius)?;
+                if !(d.floor < d.center[2]) {
+                    return Err(err(format!("{dk}.floor"), "must lie below the dish"));
+                }
+                if d.floor <= self.domain.min[2] {
+                    return Err(err(
+                        format!("{dk}.floor"),
+                        "must lie inside the domain (above domain.min z)",
+                    ));
+                }
+                remove_below = Some(remove_below.map_or(d.floor, |f: f64| f.max(d.floor)));
+                Wall::fixed(
+                    WallShape::Revolved {
+                        axis_x: d.center[0],
+                        axis_y: d.center[1],
+                        rho0: 0.0,
+                        z0: d.center[2],
+                        rho1: d.radius,
+                        z1: d.center[2],
+                    },
+                    material,
+                )
+            };
+            wall.active_from = non_negative(&format!("{key}.active_from"), w.active_from)?;
+            if let Some(u) = w.active_until {
+                if !(u > wall.active_from) {
+                    return Err(err(
+                        format!("{key}.active_until"),
+                        "must be after active_from",
+                    ));
+                }
+                wall.active_until = u;
+            }
+            walls.push(wall);
+        }
+
+        let time_step = match &self.time_step {
+            serde_yaml::Value::String(s) if s == "auto" => TimeStep::Auto {
+                fraction: dem::simulation::AUTO_RAYLEIGH_FRACTION,
+            },
+            serde_yaml::Value::Number(n) => {
+                TimeStep::Fixed(positive("time_step", n.as_f64().unwrap_or(f64::NAN))?)
+            }
+            serde_yaml::Value::Mapping(m) if m.len() == 1 && m.get("auto").is_some() => {
+                let f = m.get("auto").and_then(|v| v.as_f64()).ok_or_else(|| {
+                    err(
+                        "time_step.auto",
+                        "must be a number (fraction of the Rayleigh time)",
+                    )
+                })?;
+                TimeStep::Auto {
+                    fraction: positive("time_step.auto", f)?,
+                }
+            }
+            other => {
+                return Err(err(
+                    "time_step",
+                    format!("{other:?} is not `auto`, `{{auto: fraction}}` or a number of seconds"),
+                ));
+            }
+        };
+        let duration = positive("duration", self.duration)?;
+        let output_interval = positive("output_interval", self.output_interval)?;
+        if let Some(s) = self.skin {
+            positive("skin", s)?;
+        }
+        let max_overlap_fraction = positive(
+            "max_overlap_fraction",
+            self.max_overlap_fraction.unwrap_or(0.2),
+        )?;
+        Ok(Scenario {
+            spec: SimulationSpec {
+                materials: self.materials.values().cloned().collect(),
+                overrides,
+                contact: self.contact,
+                gravity: v3(self.gravity),
+                domain,
+                particles,
+                walls,
+                remove_below,
+                time_step,
+                skin: self.skin,
+                max_overlap_fraction,
+            },
+            duration,
+            output_interval,
+        })
+    }
+}
