@@ -480,10 +480,21 @@ impl Simulation {
 
     /// Steps until `time() >= t_end` (to within half a step).
     pub fn run_until(&mut self, t_end: f64) -> Result<(), EngineError> {
-        while self.time + 0.5 * self.dt < t_end {
-            self.step()?;
-        }
-        Ok(())
+        self.run_while(|s| s.time + 0.5 * s.dt < t_end)
+    }
+
+    /// Steps while `keep_going(self)` holds. The loop runs inside the rayon pool, so the parallel
+    /// loops of each step are dispatched from a worker thread (much cheaper than from outside).
+    pub fn run_while(
+        &mut self,
+        mut keep_going: impl FnMut(&Simulation) -> bool + Send,
+    ) -> Result<(), EngineError> {
+        rayon::scope(|_| {
+            while keep_going(self) {
+                self.step()?;
+            }
+            Ok(())
+        })
     }
 
     fn kick_and_drift(&mut self) -> Result<bool, EngineError> {
@@ -909,6 +920,11 @@ impl Simulation {
             ));
         }
         Ok(())
+    }
+
+    /// Sets a particle's velocity [m/s] (prescribed motion between steps, e.g. a test rig).
+    pub fn set_velocity(&mut self, i: usize, v: V3) {
+        self.vel[i] = v;
     }
 
     // ---- read access -------------------------------------------------------------------

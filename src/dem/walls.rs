@@ -90,11 +90,12 @@ impl WallShape {
                         (q.z - z0, V3::new(0.0, 0.0, -1.0)),
                         (z1 - q.z, V3::new(0.0, 0.0, 1.0)),
                     ];
-                    let (depth, n) = faces
-                        .into_iter()
-                        .fold((f64::INFINITY, V3::zeros()), |acc, f| {
-                            if f.0 < acc.0 { f } else { acc }
-                        });
+                    let (depth, n) =
+                        faces
+                            .into_iter()
+                            .fold((f64::INFINITY, V3::zeros()), |acc, f| {
+                                if f.0 < acc.0 { f } else { acc }
+                            });
                     (-depth - r, n)
                 }
             }
