@@ -5,6 +5,7 @@
 //! - [`dem`]: the engine (spheres, Hertz–Mindlin + JKR contacts, walls, blade, funnel).
 
 pub mod analysis;
+pub mod bench;
 pub mod dem;
 pub mod output;
 pub mod scenario;

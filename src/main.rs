@@ -36,6 +36,37 @@ enum Command {
         #[arg(long)]
         no_dump: bool,
     },
+    /// Benchmark particle-steps/s and memory on a dense cohesive bed pushed by a blade.
+    Bench {
+        /// Particle counts.
+        #[arg(long, value_delimiter = ',', default_value = "1000,4000,10000")]
+        sizes: Vec<usize>,
+        /// Thread counts (MPI ranks for LAMMPS).
+        #[arg(long, value_delimiter = ',', default_value = "1,2")]
+        threads: Vec<usize>,
+        /// Measured steps per run.
+        #[arg(long, default_value_t = 2000)]
+        steps: u64,
+        /// Also run LAMMPS (`lmp`, and `mpirun` for 2 ranks) on the same beds.
+        #[arg(long)]
+        lammps: bool,
+        /// Working directory: cached beds, decks, results.json.
+        #[arg(long, default_value = "target/bench")]
+        dir: PathBuf,
+        /// Seed of the bed's particle sizes and positions.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+    },
+    /// One benchmark measurement in this process (used by `bench`; prints JSON).
+    #[command(hide = true)]
+    BenchOne {
+        #[arg(long)]
+        particles: usize,
+        #[arg(long)]
+        steps: u64,
+        #[arg(long)]
+        bed: PathBuf,
+    },
 }
 
 fn run() -> Result<ExitCode> {
@@ -74,6 +105,35 @@ fn run() -> Result<ExitCode> {
                 t.threads,
                 out.display()
             );
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Bench {
+            sizes,
+            threads,
+            steps,
+            lammps,
+            dir,
+            seed,
+        } => {
+            let opts = rakedem::bench::BenchOptions {
+                sizes,
+                threads,
+                steps,
+                dir,
+                lammps,
+                seed,
+            };
+            let ms = rakedem::bench::run(&opts)?;
+            println!("{}", rakedem::bench::table(&ms));
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::BenchOne {
+            particles,
+            steps,
+            bed,
+        } => {
+            let m = rakedem::bench::measure_rakedem(particles, &bed, steps)?;
+            println!("{}", serde_json::to_string(&m)?);
             Ok(ExitCode::SUCCESS)
         }
     }

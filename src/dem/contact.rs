@@ -142,10 +142,20 @@ pub struct ContactKinematics {
 /// Per-contact history. SI units.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct History {
-    /// The contact is established (JKR contacts survive in tension while this is set).
-    pub touch: bool,
+    /// Contact radius a at the last step [m]; 0 when there is no contact. A positive value means
+    /// the contact is established (JKR contacts then survive in tension), and it is the warm start
+    /// of the next step's JKR solve.
+    pub a: f64,
     /// Tangential displacement ξ_t [m].
     pub xi_t: [f64; 3],
+}
+
+impl History {
+    /// Whether the contact is established.
+    #[inline]
+    pub fn touching(&self) -> bool {
+        self.a > 0.0
+    }
 }
 
 /// What one contact exerts on particle i.
@@ -172,29 +182,53 @@ pub fn in_contact(delta: f64, touch: bool, p: &PairParams, r_eff: f64) -> bool {
 /// `δ_c = −(3π²γ²R*/(16E*²))^{1/3}`.
 #[inline]
 pub fn pulloff_overlap(p: &PairParams, r_eff: f64) -> f64 {
-    -(3.0 * PI * PI * p.gamma * p.gamma * r_eff / (16.0 * p.e_eff * p.e_eff)).cbrt()
+    -p.pulloff_coeff * r_eff.cbrt()
 }
 
 /// JKR contact radius a [m] for overlap δ: the largest root of `δ = a²/R* − 2·sqrt(πγa/E*)`.
 ///
 /// Written by hand (no crate solves it): with `s = sqrt(a)` it is the quartic
-/// `s⁴ − c·s − R*δ = 0`, `c = 2R*·sqrt(πγ/E*)`, convex for s > 0, so Newton's method started above
-/// the root decreases monotonically onto it; the iteration stops when it no longer decreases.
+/// `s⁴ − c·s − R*δ = 0`, `c = 2R*·sqrt(πγ/E*)`, convex for s > 0. Newton's method started above
+/// the root decreases monotonically onto it; started below it (on the stable branch, where the
+/// slope is positive) its first step lands above, after which it decreases monotonically. So it
+/// converges from any `guess` on the stable branch (the last step's radius: one or two
+/// iterations) or, without one, from an upper bound. It stops once a step changes s by less than
+/// 1e-7 relative: by quadratic convergence the result is then within ~1e-13 of the root.
 /// Valid for δ above the pull-off overlap, where that root is the stable branch.
 #[inline]
 pub fn jkr_contact_radius(delta: f64, r_eff: f64, gamma: f64, e_eff: f64) -> f64 {
-    let c = 2.0 * r_eff * (PI * gamma / e_eff).sqrt();
+    jkr_radius_from(delta, r_eff, 2.0 * (PI * gamma / e_eff).sqrt(), 0.0)
+}
+
+/// [`jkr_contact_radius`] with `jkr_c = 2·sqrt(πγ/E*)` given and a warm start `guess` [m]
+/// (0 for none).
+#[inline]
+pub fn jkr_radius_from(delta: f64, r_eff: f64, jkr_c: f64, guess: f64) -> f64 {
+    let c = r_eff * jkr_c;
     let rd = r_eff * delta;
-    // Upper bound: if s³ ≥ 2c and s⁴ ≥ 2R*δ then s⁴ ≥ c·s + R*δ.
-    let mut s = (2.0 * c).cbrt().max((2.0 * rd.max(0.0)).sqrt().sqrt());
-    for _ in 0..60 {
+    let newton = |s: f64| {
         let s3 = s * s * s;
-        let f = s3 * s - c * s - rd;
-        let next = s - f / (4.0 * s3 - c);
-        if !(next < s) {
+        s - (s3 * s - c * s - rd) / (4.0 * s3 - c)
+    };
+    let mut s;
+    // A guess must lie on the stable branch (4s³ > c) to be used.
+    let g = guess.sqrt();
+    if guess > 0.0 && 4.0 * g * g * g > 1.0001 * c {
+        s = newton(g);
+        // The first step from below overshoots above the root; from above it descends.
+    } else {
+        // Upper bound: if s³ ≥ 2c and s⁴ ≥ 2R*δ then s⁴ ≥ c·s + R*δ.
+        s = (2.0 * c).cbrt().max((2.0 * rd.max(0.0)).sqrt().sqrt());
+    }
+    // Quadratic convergence: once a step moves s by less than 1e-7·s, the new iterate is within
+    // ~1e-14·s of the root.
+    for _ in 0..60 {
+        let next = newton(s);
+        let step = s - next;
+        s = next;
+        if step.abs() < 1e-7 * s {
             break;
         }
-        s = next;
     }
     s * s
 }
@@ -202,15 +236,20 @@ pub fn jkr_contact_radius(delta: f64, r_eff: f64, gamma: f64, e_eff: f64) -> f64
 /// Normal elastic force F_ne [N] (positive = repulsive) and contact radius a [m] at overlap δ.
 #[inline]
 pub fn normal_elastic(delta: f64, r_eff: f64, p: &PairParams) -> (f64, f64) {
+    normal_elastic_from(delta, r_eff, p, 0.0)
+}
+
+/// [`normal_elastic`] with a warm start for the JKR contact radius [m] (0 for none).
+#[inline]
+pub fn normal_elastic_from(delta: f64, r_eff: f64, p: &PairParams, guess: f64) -> (f64, f64) {
     if p.gamma > 0.0 {
-        let a = jkr_contact_radius(delta, r_eff, p.gamma, p.e_eff);
+        let a = jkr_radius_from(delta, r_eff, p.jkr_c, guess);
         let a32 = a * a.sqrt();
-        let f =
-            4.0 * p.e_eff * a32 * a32 / (3.0 * r_eff) - 4.0 * (PI * p.gamma * p.e_eff).sqrt() * a32;
+        let f = p.k43 * a32 * a32 / r_eff - p.jkr_cohesion * a32;
         (f, a)
     } else {
         let a = (r_eff * delta).sqrt();
-        (4.0 / 3.0 * p.e_eff * a * delta, a)
+        (p.k43 * a * delta, a)
     }
 }
 
@@ -232,8 +271,8 @@ fn rotate_into_plane(xi: &mut V3, n: &V3) {
 
 /// Evaluates the contact law for one established contact (see the module doc for each step).
 ///
-/// `hist.touch` must already say whether the contact existed at the previous step; it is set on
-/// return. `roll` is the rolling history, `None` when rolling history is not stored.
+/// `hist` must hold the contact's state from the previous step; it is brought up to date on
+/// return (its contact radius is updated). `roll` is the rolling history, `None` when rolling history is not stored.
 #[inline]
 pub fn evaluate(
     model: &ContactModel,
@@ -245,18 +284,19 @@ pub fn evaluate(
     dt: f64,
 ) -> ContactForce {
     let n = g.normal;
-    let was_touching = hist.touch;
-    hist.touch = true;
+    let was_touching = hist.touching();
 
     // 1. normal elastic
-    let (f_ne, a) = normal_elastic(g.delta, g.r_eff, p);
+    let (f_ne, a) = normal_elastic_from(g.delta, g.r_eff, p, hist.a);
+    // A contact that exists has a > 0 (JKR: a ≥ a at pull-off; Hertz: δ > 0 here).
+    hist.a = a.max(f64::MIN_POSITIVE);
     // 2. damping
-    let k_n = 4.0 / 3.0 * p.e_eff * a;
+    let k_n = p.k43 * a;
     let eta_n = p.alpha * (g.m_eff * k_n).sqrt();
     let v_n = k.v_rel.dot(&n);
     let f_n = f_ne - eta_n * v_n;
     // 3. critical force
-    let f_crit = (f_ne + 6.0 * PI * p.gamma * g.r_eff).abs();
+    let f_crit = (f_ne + p.pulloff2 * g.r_eff).abs();
 
     let mut force = n * f_n;
     let mut n_cross_ft = V3::zeros();
@@ -270,7 +310,7 @@ pub fn evaluate(
             rotate_into_plane(&mut xi, &n);
         }
         xi += v_t * dt;
-        let k_t = 8.0 * p.g_eff * a;
+        let k_t = p.kt8 * a;
         let eta_t = damping_ratio * eta_n;
         let mut f_t = -(xi * k_t) - v_t * eta_t;
         let cap = p.mu_s * f_crit;
@@ -333,15 +373,7 @@ mod tests {
     use super::*;
 
     fn params(gamma: f64) -> PairParams {
-        PairParams {
-            e_eff: 5.6e6,
-            g_eff: 1.1e6,
-            restitution: 0.5,
-            alpha: 0.0,
-            mu_s: 0.5,
-            mu_r: 0.0,
-            gamma,
-        }
+        PairParams::from_values(5.6e6, 1.1e6, 0.0, 0.5, 0.0, gamma)
     }
 
     #[test]
@@ -360,6 +392,27 @@ mod tests {
             assert!(
                 (back - delta).abs() < 1e-9 * dc.abs().max(delta.abs()),
                 "δ = {delta}: {back}"
+            );
+        }
+    }
+
+    #[test]
+    fn warm_started_jkr_radius_agrees_with_the_cold_solve() {
+        let p = params(1e-4);
+        let r = 2.5e-5;
+        let dc = pulloff_overlap(&p, r);
+        for (d0, d1) in [
+            (1e-8, 1.2e-8),
+            (1e-8, 0.8e-8),
+            (1e-9, 0.9 * dc),
+            (0.5 * dc, 2e-7),
+        ] {
+            let guess = jkr_contact_radius(d0, r, p.gamma, p.e_eff);
+            let cold = jkr_contact_radius(d1, r, p.gamma, p.e_eff);
+            let warm = jkr_radius_from(d1, r, p.jkr_c, guess);
+            assert!(
+                (warm - cold).abs() < 1e-12 * cold,
+                "{d0} -> {d1}: {warm} vs {cold}"
             );
         }
     }

@@ -125,6 +125,18 @@ pub struct PairParams {
     pub mu_r: f64,
     /// Surface energy γ [J/m²].
     pub gamma: f64,
+    /// Derived once per material pair, for the force loop: (4/3)·E* [Pa].
+    pub k43: f64,
+    /// 4·sqrt(πγE*) [N/m^{3/2}] (JKR cohesive term).
+    pub jkr_cohesion: f64,
+    /// 2·sqrt(πγ/E*) [m^{1/2}] (JKR overlap relation).
+    pub jkr_c: f64,
+    /// 8·G* [Pa] (Mindlin stiffness per unit contact radius).
+    pub kt8: f64,
+    /// 6πγ [N/m]: twice the pull-off force per unit R*.
+    pub pulloff2: f64,
+    /// (3π²γ²/(16E*²))^{1/3} [m^{2/3}]: δ_c = −this·R*^{1/3}.
+    pub pulloff_coeff: f64,
 }
 
 fn geometric_mean(a: f64, b: f64) -> f64 {
@@ -150,20 +162,46 @@ impl PairParams {
         let restitution = o
             .restitution
             .unwrap_or_else(|| geometric_mean(a.restitution, b.restitution));
+        let mut p = PairParams::from_values(
+            e_eff,
+            g_eff,
+            alpha_of(restitution),
+            o.friction
+                .unwrap_or_else(|| geometric_mean(a.friction, b.friction)),
+            o.rolling_friction
+                .unwrap_or_else(|| geometric_mean(a.rolling_friction, b.rolling_friction)),
+            o.surface_energy
+                .unwrap_or_else(|| geometric_mean(a.surface_energy, b.surface_energy)),
+        );
+        p.restitution = restitution;
+        p
+    }
+
+    /// Builds the parameters from the six basic values (derived constants filled in;
+    /// `restitution` is left NaN: only α matters to the force law).
+    pub fn from_values(
+        e_eff: f64,
+        g_eff: f64,
+        alpha: f64,
+        mu_s: f64,
+        mu_r: f64,
+        gamma: f64,
+    ) -> Self {
+        let pi = std::f64::consts::PI;
         PairParams {
             e_eff,
             g_eff,
-            restitution,
-            alpha: alpha_of(restitution),
-            mu_s: o
-                .friction
-                .unwrap_or_else(|| geometric_mean(a.friction, b.friction)),
-            mu_r: o
-                .rolling_friction
-                .unwrap_or_else(|| geometric_mean(a.rolling_friction, b.rolling_friction)),
-            gamma: o
-                .surface_energy
-                .unwrap_or_else(|| geometric_mean(a.surface_energy, b.surface_energy)),
+            restitution: f64::NAN,
+            alpha,
+            mu_s,
+            mu_r,
+            gamma,
+            k43: 4.0 / 3.0 * e_eff,
+            jkr_cohesion: 4.0 * (pi * gamma * e_eff).sqrt(),
+            jkr_c: 2.0 * (pi * gamma / e_eff).sqrt(),
+            kt8: 8.0 * g_eff,
+            pulloff2: 6.0 * pi * gamma,
+            pulloff_coeff: (3.0 * pi * pi * gamma * gamma / (16.0 * e_eff * e_eff)).cbrt(),
         }
     }
 }

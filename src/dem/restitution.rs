@@ -85,9 +85,33 @@ pub fn alpha_tsuji_polynomial(e: f64) -> f64 {
         + 4.8218 * e.powi(6)
 }
 
+/// The restitution to give LAMMPS 29Sep2021 `damping tsuji` so that it damps with coefficient
+/// `alpha` (its polynomial is decreasing on [0, 1]; bisection to 1e-15).
+pub fn tsuji_input_for_alpha(alpha: f64) -> f64 {
+    let (mut lo, mut hi) = (0.0f64, 1.0f64);
+    for _ in 0..200 {
+        let mid = 0.5 * (lo + hi);
+        if alpha_tsuji_polynomial(mid) > alpha {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+        if hi - lo < 1e-15 {
+            break;
+        }
+    }
+    0.5 * (lo + hi)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn tsuji_input_inverts_the_polynomial() {
+        let a = alpha_for_restitution(0.5);
+        assert!((alpha_tsuji_polynomial(tsuji_input_for_alpha(a)) - a).abs() < 1e-12);
+    }
 
     #[test]
     fn no_damping_restores_the_impact_speed() {

@@ -88,6 +88,9 @@ pub struct SimulationSpec {
     pub skin: Option<f64>,
     /// A step with an overlap above this fraction of the smaller radius is a blow-up (default 0.2).
     pub max_overlap_fraction: f64,
+    /// Accept particles that overlap at the start (a restart from a settled state); otherwise
+    /// an initial overlap is an input error.
+    pub allow_initial_overlap: bool,
 }
 
 /// Errors of the engine. Messages say what to change.
@@ -380,7 +383,7 @@ impl Simulation {
         };
         let pos: Vec<V3> = spec.particles.iter().map(|p| p.position).collect();
         let alive = vec![true; n];
-        if n > 0 {
+        if n > 0 && !spec.allow_initial_overlap {
             let grid = CellGrid::build(d.min, length, d.periodic, 2.0 * max_radius, &pos, &alive);
             for i in 0..n {
                 let mut bad = None;
@@ -791,7 +794,7 @@ impl Simulation {
                             let dvec = per.delta(&xi, &pos[j]);
                             let radsum = ri + radius[j];
                             let r2 = dvec.norm_squared();
-                            if r2 >= radsum * radsum && !h.touch {
+                            if r2 >= radsum * radsum && !h.touching() {
                                 react[le] = Reaction::default();
                                 continue;
                             }
@@ -799,7 +802,7 @@ impl Simulation {
                             let delta = radsum - r;
                             let r_eff = ri * radius[j] / radsum;
                             let p = &pair_table[mat_i * nm + material[j] as usize];
-                            if !contact::in_contact(delta, h.touch, p, r_eff) {
+                            if !contact::in_contact(delta, h.touching(), p, r_eff) {
                                 *h = History::default();
                                 if let Some(x) = roll.get_mut(le) {
                                     *x = [0.0; 3];
@@ -846,7 +849,7 @@ impl Simulation {
                             let (dist, nrm) = walls[w].shape.distance(&xi, &shift);
                             let delta = ri - dist;
                             let p = &wall_table[mat_i * nw + w];
-                            if !contact::in_contact(delta, h.touch, p, ri) {
+                            if !contact::in_contact(delta, h.touching(), p, ri) {
                                 *h = History::default();
                                 if let Some(x) = wroll.get_mut(le) {
                                     *x = [0.0; 3];
@@ -1020,8 +1023,16 @@ impl Simulation {
     /// Number of established particle–particle and particle–wall contacts.
     pub fn contact_counts(&self) -> (usize, usize) {
         (
-            self.contacts.pair_hist.iter().filter(|h| h.touch).count(),
-            self.contacts.wall_hist.iter().filter(|h| h.touch).count(),
+            self.contacts
+                .pair_hist
+                .iter()
+                .filter(|h| h.touching())
+                .count(),
+            self.contacts
+                .wall_hist
+                .iter()
+                .filter(|h| h.touching())
+                .count(),
         )
     }
     /// Established particle–particle contacts as (i, j) index pairs, i < j.
@@ -1030,7 +1041,7 @@ impl Simulation {
         let mut out = Vec::new();
         for i in 0..self.len() {
             for e in c.pairs.row(i) {
-                if c.pair_hist[e].touch {
+                if c.pair_hist[e].touching() {
                     out.push((i, c.pairs.partner[e] as usize));
                 }
             }

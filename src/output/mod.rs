@@ -311,3 +311,67 @@ pub fn is_blow_up(e: &anyhow::Error) -> bool {
         )
     })
 }
+
+/// One particle of a snapshot (`final.csv` columns). SI units.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SnapshotRow {
+    pub time: f64,
+    pub id: usize,
+    pub position: [f64; 3],
+    pub velocity: [f64; 3],
+    pub angular_velocity: [f64; 3],
+    pub radius: f64,
+}
+
+/// Reads a snapshot with exactly the columns of `final.csv`. Written by hand rather than through
+/// a dataframe library: twelve numeric columns, and errors must name the file, line and column.
+pub fn read_snapshot(path: &Path) -> Result<Vec<SnapshotRow>> {
+    let text = fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    let mut lines = text.lines();
+    let header = lines.next().unwrap_or("");
+    if header.trim() != SNAPSHOT_HEADER {
+        anyhow::bail!(
+            "{}: line 1: header must be `{SNAPSHOT_HEADER}`, found `{}`",
+            path.display(),
+            header.trim()
+        );
+    }
+    let names: Vec<&str> = SNAPSHOT_HEADER.split(',').collect();
+    let mut rows = Vec::new();
+    for (k, line) in lines.enumerate() {
+        if line.trim().is_empty() {
+            continue;
+        }
+        let f: Vec<&str> = line.split(',').collect();
+        if f.len() != names.len() {
+            anyhow::bail!(
+                "{}: line {}: {} fields, expected {}",
+                path.display(),
+                k + 2,
+                f.len(),
+                names.len()
+            );
+        }
+        let mut v = [0.0f64; 12];
+        for c in 0..12 {
+            v[c] = f[c].trim().parse().map_err(|_| {
+                anyhow::anyhow!(
+                    "{}: line {}: column `{}`: `{}` is not a number",
+                    path.display(),
+                    k + 2,
+                    names[c],
+                    f[c]
+                )
+            })?;
+        }
+        rows.push(SnapshotRow {
+            time: v[0],
+            id: v[1] as usize,
+            position: [v[2], v[3], v[4]],
+            velocity: [v[5], v[6], v[7]],
+            angular_velocity: [v[8], v[9], v[10]],
+            radius: v[11],
+        });
+    }
+    Ok(rows)
+}

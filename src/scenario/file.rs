@@ -568,6 +568,7 @@ impl SimFile {
                 time_step,
                 skin: self.skin,
                 max_overlap_fraction,
+                allow_initial_overlap: false,
             },
             duration,
             output_interval,

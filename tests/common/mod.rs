@@ -53,6 +53,7 @@ pub fn spec(
         time_step: TimeStep::Fixed(dt),
         skin: None,
         max_overlap_fraction: 0.2,
+        allow_initial_overlap: false,
     }
 }
 

@@ -1,0 +1,512 @@
+//! `replicate bench`: particle-steps per second and memory per particle on a dense cohesive bed
+//! of 45–75 µm Ti-6Al-4V (JKR + Mindlin, γ = 0.1 mJ/m², E = 10 MPa) pushed by a blade, and the
+//! same bed run by LAMMPS (`pair_style granular`) back to back.
+//!
+//! The bed is made once per N (lattice fill, settled under gravity onto a steel floor between two
+//! steel end walls, y periodic) and cached as a snapshot; each measurement then starts a fresh
+//! process from it, so peak memory belongs to that run alone. LAMMPS 29Sep2021 cannot run
+//! cohesive (JKR) walls (docs/lammps.md, Q4), so in both engines the walls are Hertz (γ = 0 for
+//! particle–wall contacts) and particle–particle contacts are JKR.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::time::Instant;
+
+use anyhow::{Context, Result, bail};
+use serde::{Deserialize, Serialize};
+
+use crate::dem::{
+    self, ContactModel, DiameterDistribution, Domain, Material, PairOverride, ParticleInit,
+    Placement, Simulation, SimulationSpec, TimeStep, V3, Wall, WallShape,
+};
+use crate::output;
+
+/// Width of the periodic y axis [m] (more than twice the interaction range).
+const WIDTH: f64 = 6.0e-4;
+/// Bed length per particle [m]: a settled bed about 0.6 mm deep.
+const LENGTH_PER_PARTICLE: f64 = 5.2e-7;
+/// Blade speed [m/s] and gap [m] during the measurement.
+const BLADE_SPEED: f64 = 0.1;
+const BLADE_GAP: f64 = 1.0e-4;
+const BLADE_THICKNESS: f64 = 1.0e-4;
+
+/// Ti-6Al-4V and steel as the benchmark uses them.
+pub fn materials() -> Vec<Material> {
+    let ti = Material {
+        density: 4430.0,
+        youngs_modulus: 1.0e7,
+        poisson_ratio: 0.34,
+        restitution: 0.5,
+        friction: 0.5,
+        rolling_friction: 0.0,
+        surface_energy: 1.0e-4,
+    };
+    // Steel with the particles' elastic constants, as LAMMPS mixes a wall (bench_bed.in).
+    let steel = Material {
+        density: 7900.0,
+        surface_energy: 0.0,
+        ..ti.clone()
+    };
+    vec![ti, steel]
+}
+
+/// The box for N particles.
+pub fn domain(n: usize) -> Domain {
+    let lx = (n as f64 * LENGTH_PER_PARTICLE).max(4.0e-4);
+    Domain {
+        min: V3::zeros(),
+        max: V3::new(lx, WIDTH, 3.0e-3),
+        periodic: [false, true, false],
+    }
+}
+
+fn base_spec(n: usize, particles: Vec<ParticleInit>, walls: Vec<Wall>) -> SimulationSpec {
+    SimulationSpec {
+        materials: materials(),
+        // Non-cohesive walls in both engines (LAMMPS JKR walls are broken).
+        overrides: vec![(
+            (0, 1),
+            PairOverride {
+                surface_energy: Some(0.0),
+                ..Default::default()
+            },
+        )],
+        contact: ContactModel::default(),
+        gravity: V3::new(0.0, 0.0, -9.81),
+        domain: domain(n),
+        particles,
+        walls,
+        remove_below: None,
+        time_step: TimeStep::Auto {
+            fraction: dem::simulation::AUTO_RAYLEIGH_FRACTION,
+        },
+        skin: None,
+        max_overlap_fraction: 0.2,
+        allow_initial_overlap: true,
+    }
+}
+
+fn box_walls(n: usize) -> Vec<Wall> {
+    let lx = domain(n).max.x;
+    vec![
+        Wall::fixed(
+            WallShape::Plane {
+                point: V3::zeros(),
+                normal: V3::z(),
+            },
+            1,
+        ),
+        Wall::fixed(
+            WallShape::Plane {
+                point: V3::zeros(),
+                normal: V3::x(),
+            },
+            1,
+        ),
+        Wall::fixed(
+            WallShape::Plane {
+                point: V3::new(lx, 0.0, 0.0),
+                normal: -V3::x(),
+            },
+            1,
+        ),
+    ]
+}
+
+/// Fills the box on a lattice and settles the bed; returns the settled particles.
+pub fn settle_bed(n: usize, seed: u64) -> Result<Vec<ParticleInit>> {
+    let d = domain(n);
+    let dist = DiameterDistribution::UniformNumber {
+        min: 45e-6,
+        max: 75e-6,
+    };
+    let block = dem::generate_block(
+        n,
+        &dist,
+        V3::zeros(),
+        V3::new(d.max.x, WIDTH, d.max.z),
+        Placement::Lattice,
+        seed,
+    )
+    .map_err(anyhow::Error::msg)?;
+    let particles = block
+        .into_iter()
+        .map(|(p, r)| ParticleInit {
+            material: 0,
+            radius: r,
+            position: p,
+            velocity: V3::new(0.0, 0.0, -0.3),
+            angular_velocity: V3::zeros(),
+        })
+        .collect();
+    let mut spec = base_spec(n, particles, box_walls(n));
+    spec.allow_initial_overlap = false;
+    let mut sim = Simulation::new(spec)?;
+    // Pour, then wait until the bed is nearly at rest (kinetic energy per particle below
+    // 1e-15 J, i.e. speeds of ~1 mm/s) or 60 ms have passed.
+    sim.run_until(0.02)?;
+    while sim.energies().kinetic_translational > 1e-15 * n as f64 && sim.time() < 0.06 {
+        let t = sim.time();
+        sim.run_until(t + 0.005)?;
+    }
+    Ok((0..n)
+        .map(|i| ParticleInit {
+            material: 0,
+            radius: sim.radii()[i],
+            position: sim.positions()[i],
+            velocity: sim.velocities()[i],
+            angular_velocity: sim.angular_velocities()[i],
+        })
+        .collect())
+}
+
+/// The measured scene: the settled bed, the box walls and a blade just left of the bed.
+pub fn pushed_bed_spec(n: usize, bed: Vec<ParticleInit>) -> SimulationSpec {
+    let mut walls = box_walls(n);
+    let front = blade_front(&bed);
+    let mut blade = Wall::fixed(
+        WallShape::Blade {
+            front,
+            base: 0.0,
+            gap: BLADE_GAP,
+            thickness: BLADE_THICKNESS,
+            height: 2.0e-3,
+            edge_radius: 0.0,
+        },
+        1,
+    );
+    blade.velocity = V3::new(BLADE_SPEED, 0.0, 0.0);
+    walls.push(blade);
+    base_spec(n, bed, walls)
+}
+
+/// The blade's front face at t = 0: 10 µm left of the leftmost particle [m].
+fn blade_front(bed: &[ParticleInit]) -> f64 {
+    bed.iter()
+        .map(|p| p.position.x - p.radius)
+        .fold(f64::INFINITY, f64::min)
+        - 1.0e-5
+}
+
+fn bed_path(dir: &Path, n: usize) -> PathBuf {
+    dir.join(format!("bed-{n}.csv"))
+}
+
+/// Writes the bed as a snapshot CSV.
+fn write_bed(bed: &[ParticleInit], path: &Path) -> Result<()> {
+    output::write_atomic(path, |w| {
+        use std::io::Write;
+        writeln!(w, "{}", output::SNAPSHOT_HEADER)?;
+        for (i, p) in bed.iter().enumerate() {
+            let (x, v, o) = (p.position, p.velocity, p.angular_velocity);
+            writeln!(
+                w,
+                "0e0,{i},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e}",
+                x.x, x.y, x.z, v.x, v.y, v.z, o.x, o.y, o.z, p.radius
+            )?;
+        }
+        Ok(())
+    })
+}
+
+fn read_bed(path: &Path) -> Result<Vec<ParticleInit>> {
+    Ok(output::read_snapshot(path)?
+        .into_iter()
+        .map(|r| ParticleInit {
+            material: 0,
+            radius: r.radius,
+            position: dem::v3(r.position),
+            velocity: dem::v3(r.velocity),
+            angular_velocity: dem::v3(r.angular_velocity),
+        })
+        .collect())
+}
+
+/// Writes the bed as a LAMMPS data file (atom_style sphere) with velocities.
+pub fn write_lammps_data(n: usize, bed: &[ParticleInit], path: &Path) -> Result<()> {
+    let d = domain(n);
+    let m = &materials()[0];
+    output::write_atomic(path, |w| {
+        use std::io::Write;
+        writeln!(
+            w,
+            "rakedem benchmark bed, {} particles\n\n{} atoms\n1 atom types\n",
+            bed.len(),
+            bed.len()
+        )?;
+        writeln!(
+            w,
+            "{:e} {:e} xlo xhi\n{:e} {:e} ylo yhi\n{:e} {:e} zlo zhi\n",
+            d.min.x, d.max.x, d.min.y, d.max.y, d.min.z, d.max.z
+        )?;
+        writeln!(w, "Atoms # sphere\n")?;
+        for (i, p) in bed.iter().enumerate() {
+            writeln!(
+                w,
+                "{} 1 {:e} {:e} {:e} {:e} {:e}",
+                i + 1,
+                2.0 * p.radius,
+                m.density,
+                p.position.x,
+                p.position.y,
+                p.position.z
+            )?;
+        }
+        writeln!(w, "\nVelocities\n")?;
+        for (i, p) in bed.iter().enumerate() {
+            let (v, o) = (p.velocity, p.angular_velocity);
+            writeln!(
+                w,
+                "{} {:e} {:e} {:e} {:e} {:e} {:e}",
+                i + 1,
+                v.x,
+                v.y,
+                v.z,
+                o.x,
+                o.y,
+                o.z
+            )?;
+        }
+        Ok(())
+    })
+}
+
+/// One measurement, as the child process reports it.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct Measurement {
+    pub engine: String,
+    pub particles: usize,
+    pub threads: usize,
+    pub steps: u64,
+    pub time_step: f64,
+    /// Verlet skin [m].
+    pub skin: f64,
+    pub seconds: f64,
+    pub particle_steps_per_second: f64,
+    /// Peak resident memory of the process [bytes] (rakedem only).
+    pub peak_rss_bytes: Option<u64>,
+    /// Heap bytes held by the engine's arrays at the end, per particle.
+    pub engine_bytes_per_particle: Option<f64>,
+    /// Established pair contacts per particle at the start of the measurement.
+    pub contacts_per_particle: f64,
+}
+
+/// Peak resident set size of this process (VmHWM) [bytes], where /proc provides it.
+pub fn peak_rss() -> Option<u64> {
+    let s = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = s.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kb: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kb * 1024)
+}
+
+/// Runs `steps` steps of the pushed bed in this process (called in the child).
+pub fn measure_rakedem(n: usize, bed_file: &Path, steps: u64) -> Result<Measurement> {
+    let bed = read_bed(bed_file)?;
+    if bed.len() != n {
+        bail!(
+            "{}: {} particles, expected {n}",
+            bed_file.display(),
+            bed.len()
+        );
+    }
+    let mut sim = Simulation::new(pushed_bed_spec(n, bed))?;
+    // A short warm-up establishes the contact history the snapshot does not carry.
+    sim.run_while(|s| s.steps() < 50)?;
+    let contacts = sim.contact_counts().0 as f64 / n as f64;
+    let t0 = Instant::now();
+    let s0 = sim.steps();
+    sim.run_while(|s| s.steps() < s0 + steps)?;
+    let secs = t0.elapsed().as_secs_f64();
+    Ok(Measurement {
+        engine: "rakedem".into(),
+        particles: n,
+        threads: rayon::current_num_threads(),
+        steps,
+        time_step: sim.dt(),
+        skin: sim.skin(),
+        seconds: secs,
+        particle_steps_per_second: n as f64 * steps as f64 / secs,
+        peak_rss_bytes: peak_rss(),
+        engine_bytes_per_particle: Some(sim.memory_bytes() as f64 / n as f64),
+        contacts_per_particle: contacts,
+    })
+}
+
+/// Runs the same bed in LAMMPS with `ranks` MPI ranks; parses `Loop time of T ... N steps`.
+pub fn measure_lammps(
+    n: usize,
+    data: &Path,
+    deck: &Path,
+    steps: u64,
+    dt: f64,
+    skin: f64,
+    ranks: usize,
+) -> Result<Measurement> {
+    let alpha = crate::dem::restitution::alpha_for_restitution(0.5);
+    let e_in = crate::dem::restitution::tsuji_input_for_alpha(alpha);
+    let mut cmd = if ranks > 1 {
+        let mut c = Command::new("mpirun");
+        c.args(["--allow-run-as-root", "-np", &ranks.to_string(), "lmp"]);
+        c
+    } else {
+        Command::new("lmp")
+    };
+    cmd.arg("-in").arg(deck).args(["-log", "none"]);
+    let vars: Vec<(String, String)> = vec![
+        ("datafile".into(), data.display().to_string()),
+        ("nsteps".into(), steps.to_string()),
+        ("dt".into(), format!("{dt:e}")),
+        ("tsuji_fix".into(), "0".into()),
+        ("e".into(), format!("{e_in:e}")),
+        ("vblade".into(), format!("{BLADE_SPEED:e}")),
+        ("blade_t".into(), format!("{BLADE_THICKNESS:e}")),
+        ("blade_gap".into(), format!("{BLADE_GAP:e}")),
+        ("thermo_n".into(), steps.to_string()),
+        (
+            "blade_front".into(),
+            format!("{:e}", blade_front(&read_bed(&data.with_extension("csv"))?)),
+        ),
+        ("skin".into(), format!("{skin:e}")),
+    ];
+    for (k, v) in &vars {
+        cmd.arg("-var").arg(k).arg(v);
+    }
+    let out = cmd
+        .output()
+        .context("running lmp (install Debian's `lammps` package)")?;
+    if !out.status.success() {
+        bail!("lmp failed: {}", String::from_utf8_lossy(&out.stderr));
+    }
+    let result = String::from_utf8_lossy(&out.stdout);
+    let field = |key: &str, skip: usize| -> Result<f64> {
+        result
+            .lines()
+            .filter(|l| l.starts_with(key))
+            .next_back()
+            .and_then(|l| l[key.len()..].split_whitespace().nth(skip))
+            .and_then(|v| v.parse().ok())
+            .ok_or_else(|| anyhow::anyhow!("no `{key}` line in the LAMMPS output"))
+    };
+    let secs = field("Loop time of", 0)?;
+    Ok(Measurement {
+        engine: "lammps".into(),
+        particles: n,
+        threads: ranks,
+        steps,
+        time_step: dt,
+        skin,
+        seconds: secs,
+        particle_steps_per_second: n as f64 * steps as f64 / secs,
+        peak_rss_bytes: None,
+        engine_bytes_per_particle: None,
+        contacts_per_particle: field("RESULT contacts_start", 0)? / n as f64,
+    })
+}
+
+/// Options of `replicate bench`.
+#[derive(Debug, Clone)]
+pub struct BenchOptions {
+    pub sizes: Vec<usize>,
+    pub threads: Vec<usize>,
+    pub steps: u64,
+    pub dir: PathBuf,
+    pub lammps: bool,
+    pub seed: u64,
+}
+
+/// Prepares the beds, measures every (N, threads) in a child process, optionally LAMMPS too, and
+/// returns all measurements (also written to `DIR/results.json`).
+pub fn run(opts: &BenchOptions) -> Result<Vec<Measurement>> {
+    std::fs::create_dir_all(&opts.dir)?;
+    let exe = std::env::current_exe()?;
+    let mut all = Vec::new();
+    for &n in &opts.sizes {
+        let bed = bed_path(&opts.dir, n);
+        if !bed.exists() {
+            eprintln!(
+                "settling a bed of {n} particles (cached in {})",
+                bed.display()
+            );
+            let settled = settle_bed(n, opts.seed)?;
+            write_bed(&settled, &bed)?;
+            write_lammps_data(n, &settled, &bed.with_extension("data"))?;
+        }
+        let (mut dt, mut skin) = (0.0, 0.0);
+        for &t in &opts.threads {
+            let out = Command::new(&exe)
+                .args([
+                    "bench-one",
+                    "--particles",
+                    &n.to_string(),
+                    "--steps",
+                    &opts.steps.to_string(),
+                    "--bed",
+                ])
+                .arg(&bed)
+                .env("RAYON_NUM_THREADS", t.to_string())
+                .output()?;
+            if !out.status.success() {
+                bail!("bench-one failed: {}", String::from_utf8_lossy(&out.stderr));
+            }
+            let m: Measurement = serde_json::from_slice(&out.stdout)?;
+            eprintln!(
+                "rakedem N={n} threads={t}: {:.3e} particle-steps/s",
+                m.particle_steps_per_second
+            );
+            dt = m.time_step;
+            skin = m.skin;
+            all.push(m);
+        }
+        if opts.lammps {
+            let deck = opts.dir.join("bench_bed.in");
+            std::fs::write(&deck, LAMMPS_DECK)?;
+            for &t in &opts.threads {
+                let m = measure_lammps(
+                    n,
+                    &bed.with_extension("data"),
+                    &deck,
+                    opts.steps,
+                    dt,
+                    skin,
+                    t,
+                )?;
+                eprintln!(
+                    "LAMMPS  N={n} ranks={t}: {:.3e} particle-steps/s",
+                    m.particle_steps_per_second
+                );
+                all.push(m);
+            }
+        }
+    }
+    output::write_json(&opts.dir.join("results.json"), &all)?;
+    Ok(all)
+}
+
+/// A markdown table of the measurements.
+pub fn table(ms: &[Measurement]) -> String {
+    let mut s = String::from(
+        "| engine | N | threads/ranks | steps | dt [s] | contacts/particle | particle-steps/s | peak RSS/particle [B] | engine heap/particle [B] |\n|---|---|---|---|---|---|---|---|---|\n",
+    );
+    for m in ms {
+        s += &format!(
+            "| {} | {} | {} | {} | {:.3e} | {:.2} | {:.3e} | {} | {} |\n",
+            m.engine,
+            m.particles,
+            m.threads,
+            m.steps,
+            m.time_step,
+            m.contacts_per_particle,
+            m.particle_steps_per_second,
+            m.peak_rss_bytes
+                .map(|b| format!("{:.0}", b as f64 / m.particles as f64))
+                .unwrap_or("–".into()),
+            m.engine_bytes_per_particle
+                .map(|b| format!("{b:.0}"))
+                .unwrap_or("–".into()),
+        );
+    }
+    s
+}
+
+/// The LAMMPS deck of the benchmark (the same scene as [`pushed_bed_spec`]); see docs/lammps.md.
+pub const LAMMPS_DECK: &str = include_str!("../tests/lammps/bench_pushed_bed.in");
