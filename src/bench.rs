@@ -289,6 +289,10 @@ pub struct Measurement {
     pub engine_bytes_per_particle: Option<f64>,
     /// Established pair contacts per particle at the start of the measurement.
     pub contacts_per_particle: f64,
+    /// Listed neighbour pairs per particle at the end (rakedem only).
+    pub neighbor_pairs_per_particle: Option<f64>,
+    /// Neighbour-list builds during the measurement (rakedem only).
+    pub rebuilds: Option<u64>,
 }
 
 /// Peak resident set size of this process (VmHWM) [bytes], where /proc provides it.
@@ -300,7 +304,13 @@ pub fn peak_rss() -> Option<u64> {
 }
 
 /// Runs `steps` steps of the pushed bed in this process (called in the child).
-pub fn measure_rakedem(n: usize, bed_file: &Path, steps: u64) -> Result<Measurement> {
+/// `skin` overrides the engine's default Verlet skin [m] (for tuning).
+pub fn measure_rakedem(
+    n: usize,
+    bed_file: &Path,
+    steps: u64,
+    skin: Option<f64>,
+) -> Result<Measurement> {
     let bed = read_bed(bed_file)?;
     if bed.len() != n {
         bail!(
@@ -309,12 +319,15 @@ pub fn measure_rakedem(n: usize, bed_file: &Path, steps: u64) -> Result<Measurem
             bed.len()
         );
     }
-    let mut sim = Simulation::new(pushed_bed_spec(n, bed))?;
+    let mut spec = pushed_bed_spec(n, bed);
+    spec.skin = skin.or(spec.skin);
+    let mut sim = Simulation::new(spec)?;
     // A short warm-up establishes the contact history the snapshot does not carry.
     sim.run_while(|s| s.steps() < 50)?;
     let contacts = sim.contact_counts().0 as f64 / n as f64;
     let t0 = Instant::now();
     let s0 = sim.steps();
+    let r0 = sim.rebuilds();
     sim.run_while(|s| s.steps() < s0 + steps)?;
     let secs = t0.elapsed().as_secs_f64();
     Ok(Measurement {
@@ -329,6 +342,8 @@ pub fn measure_rakedem(n: usize, bed_file: &Path, steps: u64) -> Result<Measurem
         peak_rss_bytes: peak_rss(),
         engine_bytes_per_particle: Some(sim.memory_bytes() as f64 / n as f64),
         contacts_per_particle: contacts,
+        neighbor_pairs_per_particle: Some(sim.neighbor_pairs() as f64 / n as f64),
+        rebuilds: Some(sim.rebuilds() - r0),
     })
 }
 
@@ -400,6 +415,8 @@ pub fn measure_lammps(
         peak_rss_bytes: None,
         engine_bytes_per_particle: None,
         contacts_per_particle: field("RESULT contacts_start", 0)? / n as f64,
+        neighbor_pairs_per_particle: None,
+        rebuilds: None,
     })
 }
 

@@ -66,6 +66,9 @@ enum Command {
         steps: u64,
         #[arg(long)]
         bed: PathBuf,
+        /// Verlet skin [m] (default: the engine's).
+        #[arg(long)]
+        skin: Option<f64>,
     },
 }
 
@@ -131,8 +134,9 @@ fn run() -> Result<ExitCode> {
             particles,
             steps,
             bed,
+            skin,
         } => {
-            let m = rakedem::bench::measure_rakedem(particles, &bed, steps)?;
+            let m = rakedem::bench::measure_rakedem(particles, &bed, steps, skin)?;
             println!("{}", serde_json::to_string(&m)?);
             Ok(ExitCode::SUCCESS)
         }

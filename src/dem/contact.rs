@@ -142,10 +142,10 @@ pub struct ContactKinematics {
 /// Per-contact history. SI units.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct History {
-    /// Contact radius a at the last step [m]; 0 when there is no contact. A positive value means
-    /// the contact is established (JKR contacts then survive in tension), and it is the warm start
-    /// of the next step's JKR solve.
-    pub a: f64,
+    /// Square root of the contact radius at the last step, sqrt(a) [m^{1/2}]; 0 when there is no
+    /// contact. A positive value means the contact is established (JKR contacts then survive in
+    /// tension), and it is the warm start of the next step's JKR solve (which works in sqrt(a)).
+    pub sqrt_a: f64,
     /// Tangential displacement ξ_t [m].
     pub xi_t: [f64; 3],
 }
@@ -154,7 +154,7 @@ impl History {
     /// Whether the contact is established.
     #[inline]
     pub fn touching(&self) -> bool {
-        self.a > 0.0
+        self.sqrt_a > 0.0
     }
 }
 
@@ -197,13 +197,13 @@ pub fn pulloff_overlap(p: &PairParams, r_eff: f64) -> f64 {
 /// Valid for δ above the pull-off overlap, where that root is the stable branch.
 #[inline]
 pub fn jkr_contact_radius(delta: f64, r_eff: f64, gamma: f64, e_eff: f64) -> f64 {
-    jkr_radius_from(delta, r_eff, 2.0 * (PI * gamma / e_eff).sqrt(), 0.0)
+    jkr_sqrt_radius_from(delta, r_eff, 2.0 * (PI * gamma / e_eff).sqrt(), 0.0).powi(2)
 }
 
-/// [`jkr_contact_radius`] with `jkr_c = 2·sqrt(πγ/E*)` given and a warm start `guess` [m]
-/// (0 for none).
+/// sqrt(a) [m^{1/2}] of [`jkr_contact_radius`], with `jkr_c = 2·sqrt(πγ/E*)` given and a warm
+/// start `guess` = sqrt(a) of a nearby state (0 for none).
 #[inline]
-pub fn jkr_radius_from(delta: f64, r_eff: f64, jkr_c: f64, guess: f64) -> f64 {
+pub fn jkr_sqrt_radius_from(delta: f64, r_eff: f64, jkr_c: f64, guess: f64) -> f64 {
     let c = r_eff * jkr_c;
     let rd = r_eff * delta;
     let newton = |s: f64| {
@@ -212,8 +212,8 @@ pub fn jkr_radius_from(delta: f64, r_eff: f64, jkr_c: f64, guess: f64) -> f64 {
     };
     let mut s;
     // A guess must lie on the stable branch (4s³ > c) to be used.
-    let g = guess.sqrt();
-    if guess > 0.0 && 4.0 * g * g * g > 1.0001 * c {
+    let g = guess;
+    if g > 0.0 && 4.0 * g * g * g > 1.0001 * c {
         s = newton(g);
         // The first step from below overshoots above the root; from above it descends.
     } else {
@@ -230,26 +230,29 @@ pub fn jkr_radius_from(delta: f64, r_eff: f64, jkr_c: f64, guess: f64) -> f64 {
             break;
         }
     }
-    s * s
+    s
 }
 
 /// Normal elastic force F_ne [N] (positive = repulsive) and contact radius a [m] at overlap δ.
 #[inline]
 pub fn normal_elastic(delta: f64, r_eff: f64, p: &PairParams) -> (f64, f64) {
-    normal_elastic_from(delta, r_eff, p, 0.0)
+    let (f, a, _) = normal_elastic_from(delta, r_eff, p, 0.0);
+    (f, a)
 }
 
-/// [`normal_elastic`] with a warm start for the JKR contact radius [m] (0 for none).
+/// [`normal_elastic`] with a warm start sqrt(a) [m^{1/2}] for the JKR solve (0 for none);
+/// returns (F_ne, a, sqrt(a)).
 #[inline]
-pub fn normal_elastic_from(delta: f64, r_eff: f64, p: &PairParams, guess: f64) -> (f64, f64) {
+pub fn normal_elastic_from(delta: f64, r_eff: f64, p: &PairParams, guess: f64) -> (f64, f64, f64) {
     if p.gamma > 0.0 {
-        let a = jkr_radius_from(delta, r_eff, p.jkr_c, guess);
-        let a32 = a * a.sqrt();
+        let s = jkr_sqrt_radius_from(delta, r_eff, p.jkr_c, guess);
+        let a = s * s;
+        let a32 = a * s;
         let f = p.k43 * a32 * a32 / r_eff - p.jkr_cohesion * a32;
-        (f, a)
+        (f, a, s)
     } else {
         let a = (r_eff * delta).sqrt();
-        (p.k43 * a * delta, a)
+        (p.k43 * a * delta, a, a.sqrt())
     }
 }
 
@@ -270,10 +273,12 @@ fn rotate_into_plane(xi: &mut V3, n: &V3) {
 }
 
 /// Evaluates the contact law for one established contact (see the module doc for each step).
+/// Always inlined: it runs once per contact per step, and its two callers (pairs, walls) profit
+/// from keeping their geometry in registers.
 ///
 /// `hist` must hold the contact's state from the previous step; it is brought up to date on
 /// return (its contact radius is updated). `roll` is the rolling history, `None` when rolling history is not stored.
-#[inline]
+#[inline(always)]
 pub fn evaluate(
     model: &ContactModel,
     p: &PairParams,
@@ -287,9 +292,9 @@ pub fn evaluate(
     let was_touching = hist.touching();
 
     // 1. normal elastic
-    let (f_ne, a) = normal_elastic_from(g.delta, g.r_eff, p, hist.a);
+    let (f_ne, a, sqrt_a) = normal_elastic_from(g.delta, g.r_eff, p, hist.sqrt_a);
     // A contact that exists has a > 0 (JKR: a ≥ a at pull-off; Hertz: δ > 0 here).
-    hist.a = a.max(f64::MIN_POSITIVE);
+    hist.sqrt_a = sqrt_a.max(f64::MIN_POSITIVE);
     // 2. damping
     let k_n = p.k43 * a;
     let eta_n = p.alpha * (g.m_eff * k_n).sqrt();
@@ -407,9 +412,9 @@ mod tests {
             (1e-9, 0.9 * dc),
             (0.5 * dc, 2e-7),
         ] {
-            let guess = jkr_contact_radius(d0, r, p.gamma, p.e_eff);
+            let guess = jkr_contact_radius(d0, r, p.gamma, p.e_eff).sqrt();
             let cold = jkr_contact_radius(d1, r, p.gamma, p.e_eff);
-            let warm = jkr_radius_from(d1, r, p.jkr_c, guess);
+            let warm = jkr_sqrt_radius_from(d1, r, p.jkr_c, guess).powi(2);
             assert!(
                 (warm - cold).abs() < 1e-12 * cold,
                 "{d0} -> {d1}: {warm} vs {cold}"

@@ -628,48 +628,45 @@ impl Simulation {
         let shifts: Vec<V3> = self.walls.iter().map(|w| w.shift(self.time)).collect();
         let walls = &self.walls;
 
+        /// One block's share of the new lists: flat partners and per-row lengths.
+        #[derive(Default)]
         struct Block {
-            rows: Vec<Vec<u32>>,
+            partner: Vec<u32>,
+            len: Vec<u32>,
             hist: Vec<History>,
             roll: Vec<[f64; 3]>,
-            wrows: Vec<Vec<u32>>,
+            wpartner: Vec<u32>,
+            wlen: Vec<u32>,
             whist: Vec<History>,
             wroll: Vec<[f64; 3]>,
         }
+        let have_old = old.pairs.start.len() == n + 1;
         let blocks: Vec<Block> = (0..n.div_ceil(BLOCK))
             .into_par_iter()
             .map(|b| {
-                let mut blk = Block {
-                    rows: Vec::new(),
-                    hist: Vec::new(),
-                    roll: Vec::new(),
-                    wrows: Vec::new(),
-                    whist: Vec::new(),
-                    wroll: Vec::new(),
-                };
+                let mut blk = Block::default();
                 for i in b * BLOCK..((b + 1) * BLOCK).min(n) {
-                    let mut row = Vec::new();
-                    let mut wrow = Vec::new();
+                    let (p0, w0) = (blk.partner.len(), blk.wpartner.len());
                     if alive[i] {
                         grid.for_each_near(&pos[i], |j| {
                             if j > i {
                                 let cut = radius[i] + radius[j] + skin;
                                 if per.delta(&pos[i], &pos[j]).norm_squared() < cut * cut {
-                                    row.push(j as u32);
+                                    blk.partner.push(j as u32);
                                 }
                             }
                         });
-                        row.sort_unstable();
+                        blk.partner[p0..].sort_unstable();
                         for (w, wall) in walls.iter().enumerate() {
                             let (dist, _) = wall.shape.distance(&pos[i], &shifts[w]);
                             if dist < radius[i] + skin {
-                                wrow.push(w as u32);
+                                blk.wpartner.push(w as u32);
                             }
                         }
                     }
-                    for &j in &row {
-                        let e = if old.pairs.start.len() > i + 1 {
-                            old.pairs.find(i, j)
+                    for k in p0..blk.partner.len() {
+                        let e = if have_old {
+                            old.pairs.find(i, blk.partner[k])
                         } else {
                             None
                         };
@@ -680,9 +677,9 @@ impl Simulation {
                                 .push(e.map(|e| old.pair_roll[e]).unwrap_or_default());
                         }
                     }
-                    for &w in &wrow {
-                        let e = if old.walls.start.len() > i + 1 {
-                            old.walls.find(i, w)
+                    for k in w0..blk.wpartner.len() {
+                        let e = if have_old {
+                            old.walls.find(i, blk.wpartner[k])
                         } else {
                             None
                         };
@@ -693,30 +690,44 @@ impl Simulation {
                                 .push(e.map(|e| old.wall_roll[e]).unwrap_or_default());
                         }
                     }
-                    blk.rows.push(row);
-                    blk.wrows.push(wrow);
+                    blk.len.push((blk.partner.len() - p0) as u32);
+                    blk.wlen.push((blk.wpartner.len() - w0) as u32);
                 }
                 blk
             })
             .collect();
         drop(old);
         let mut c = Contacts::default();
-        let mut rows = Vec::with_capacity(n);
-        let mut wrows = Vec::with_capacity(n);
+        let total: usize = blocks.iter().map(|b| b.partner.len()).sum();
+        let wtotal: usize = blocks.iter().map(|b| b.wpartner.len()).sum();
+        c.pairs.start.reserve(n + 1);
+        c.walls.start.reserve(n + 1);
+        c.pairs.start.push(0);
+        c.walls.start.push(0);
+        c.pairs.partner.reserve(total);
+        c.pair_hist.reserve(total);
+        c.walls.partner.reserve(wtotal);
+        c.wall_hist.reserve(wtotal);
         for b in blocks {
-            rows.extend(b.rows);
-            wrows.extend(b.wrows);
+            for l in b.len {
+                let last = *c.pairs.start.last().unwrap();
+                c.pairs.start.push(last + l);
+            }
+            for l in b.wlen {
+                let last = *c.walls.start.last().unwrap();
+                c.walls.start.push(last + l);
+            }
+            c.pairs.partner.extend(b.partner);
+            c.walls.partner.extend(b.wpartner);
             c.pair_hist.extend(b.hist);
             c.pair_roll.extend(b.roll);
             c.wall_hist.extend(b.whist);
             c.wall_roll.extend(b.wroll);
         }
-        c.pairs = Csr::from_rows(n, rows.into_iter());
-        c.walls = Csr::from_rows(n, wrows.into_iter());
         c.reverse = c.pairs.transpose(n);
         c.reaction = vec![Reaction::default(); c.pairs.partner.len()];
         self.contacts = c;
-        self.ref_pos = self.pos.clone();
+        self.ref_pos.clone_from(&self.pos);
         self.ref_wall_shift = shifts;
         self.rebuilds += 1;
     }
@@ -810,12 +821,12 @@ impl Simulation {
                                 react[le] = Reaction::default();
                                 continue;
                             }
-                            let ratio = delta / ri.min(radius[j]);
-                            if ratio > st.max_overlap_ratio {
-                                st.max_overlap_ratio = ratio;
+                            let rmin = ri.min(radius[j]);
+                            if delta > st.max_overlap_ratio * rmin {
+                                st.max_overlap_ratio = delta / rmin;
                                 st.worst = i;
                             }
-                            let nrm = dvec / r;
+                            let nrm = dvec * (1.0 / r);
                             let g = ContactGeometry {
                                 normal: nrm,
                                 delta,
