@@ -214,8 +214,8 @@ pub fn jkr_sqrt_radius_from(delta: f64, r_eff: f64, jkr_c: f64, guess: f64) -> f
     // A guess must lie on the stable branch (4s³ > c) to be used.
     let g = guess;
     if g > 0.0 && 4.0 * g * g * g > 1.0001 * c {
-        s = newton(g);
-        // The first step from below overshoots above the root; from above it descends.
+        // From below the root the first step overshoots above it; from above it descends.
+        s = g;
     } else {
         // Upper bound: if s³ ≥ 2c and s⁴ ≥ 2R*δ then s⁴ ≥ c·s + R*δ.
         s = (2.0 * c).cbrt().max((2.0 * rd.max(0.0)).sqrt().sqrt());

@@ -463,7 +463,7 @@ impl Simulation {
             walls: spec.walls,
         };
         sim.rebuild();
-        sim.compute_forces()?;
+        sim.compute_forces(false)?;
         Ok(sim)
     }
 
@@ -476,8 +476,7 @@ impl Simulation {
         if needs_rebuild || self.walls_moved_past_skin() {
             self.rebuild();
         }
-        self.compute_forces()?;
-        self.kick();
+        self.compute_forces(true)?;
         Ok(())
     }
 
@@ -567,27 +566,6 @@ impl Simulation {
             self.lost += lost;
         }
         Ok(rebuild)
-    }
-
-    fn kick(&mut self) {
-        let half = 0.5 * self.dt;
-        let (force, torque, inv_m, inv_i, alive) = (
-            &self.force,
-            &self.torque,
-            &self.inv_mass,
-            &self.inv_inertia,
-            &self.alive,
-        );
-        self.vel
-            .par_iter_mut()
-            .zip(self.omega.par_iter_mut())
-            .enumerate()
-            .for_each(|(i, (v, w))| {
-                if alive[i] {
-                    *v += force[i] * (half * inv_m[i]);
-                    *w += torque[i] * (half * inv_i[i]);
-                }
-            });
     }
 
     fn walls_moved_past_skin(&self) -> bool {
@@ -732,8 +710,10 @@ impl Simulation {
         self.rebuilds += 1;
     }
 
-    /// Computes all contact forces and torques plus gravity at the current state.
-    fn compute_forces(&mut self) -> Result<(), EngineError> {
+    /// Computes all contact forces and torques plus gravity at the current state; with
+    /// `kick`, also applies the closing half kick of velocity Verlet (fused with the gather so the
+    /// particle arrays are traversed once).
+    fn compute_forces(&mut self, kick: bool) -> Result<(), EngineError> {
         let n = self.pos.len();
         let nb = n.div_ceil(BLOCK);
         let pb: Vec<usize> = (0..=nb)
@@ -896,17 +876,21 @@ impl Simulation {
             )
             .reduce(StepStats::default, StepStats::merge);
 
-        // Gather the reactions in a fixed order, then add gravity.
+        // Gather the reactions in a fixed order, add gravity, and kick.
         let (reverse, reaction, gravity) = (
             &self.contacts.reverse,
             &self.contacts.reaction,
             self.gravity,
         );
+        let half = if kick { 0.5 * dt } else { 0.0 };
+        let (inv_m, inv_i) = (&self.inv_mass, &self.inv_inertia);
         self.force
             .par_chunks_mut(BLOCK)
             .zip(self.torque.par_chunks_mut(BLOCK))
+            .zip(self.vel.par_chunks_mut(BLOCK))
+            .zip(self.omega.par_chunks_mut(BLOCK))
             .enumerate()
-            .for_each(|(b, (force, torque))| {
+            .for_each(|(b, (((force, torque), vel), omega))| {
                 for k in 0..force.len() {
                     let i = b * BLOCK + k;
                     if !alive[i] {
@@ -919,8 +903,13 @@ impl Simulation {
                         f += r.force;
                         tq += r.torque;
                     }
-                    force[k] = f + gravity * mass[i];
+                    f += gravity * mass[i];
+                    force[k] = f;
                     torque[k] = tq;
+                    if kick {
+                        vel[k] += f * (half * inv_m[i]);
+                        omega[k] += tq * (half * inv_i[i]);
+                    }
                 }
             });
         self.last_stats = stats;
