@@ -396,8 +396,7 @@ pub fn measure_lammps(
     let field = |key: &str, skip: usize| -> Result<f64> {
         result
             .lines()
-            .filter(|l| l.starts_with(key))
-            .next_back()
+            .rfind(|l| l.starts_with(key))
             .and_then(|l| l[key.len()..].split_whitespace().nth(skip))
             .and_then(|v| v.parse().ok())
             .ok_or_else(|| anyhow::anyhow!("no `{key}` line in the LAMMPS output"))

@@ -4,6 +4,9 @@
 //!
 //! - [`dem`]: the engine (spheres, Hertz–Mindlin + JKR contacts, walls, blade, funnel).
 
+// `!(x > 0.0)` is deliberate throughout: unlike `x <= 0.0` it also rejects NaN.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
+
 pub mod analysis;
 pub mod bench;
 pub mod dem;

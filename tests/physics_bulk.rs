@@ -66,6 +66,7 @@ fn isolated_cohesive_cluster_conserves_momentum_and_angular_momentum() {
 }
 
 /// Particles poured into a box periodic in x and y onto a steel floor.
+#[allow(clippy::too_many_arguments)]
 fn pour(
     n: usize,
     diameter: DiameterDistribution,

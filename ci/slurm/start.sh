@@ -39,7 +39,8 @@ pid_alive() {
     local pid
     [ -s "$1" ] || return 1
     pid=$(tr -dc '0-9' < "$1")
-    [ -n "$pid" ] && [ -r "/proc/$pid/comm" ] && [ "$(cat "/proc/$pid/comm" 2>/dev/null)" = "$2" ]
+    [ -n "$pid" ] && [ "$(cat "/proc/$pid/comm" 2>/dev/null)" = "$2" ] \
+        && [ "$(awk '{print $3}' "/proc/$pid/stat" 2>/dev/null)" != Z ]   # not a zombie
 }
 
 # ---------------------------------------------------------------- packages

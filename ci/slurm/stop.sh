@@ -24,7 +24,14 @@ live_pid() {
     local pid
     [ -s "$1" ] || return 1
     pid=$(tr -dc '0-9' < "$1")
-    [ -n "$pid" ] && [ "$(cat "/proc/$pid/comm" 2>/dev/null)" = "$2" ] && echo "$pid"
+    [ -n "$pid" ] && running "$pid" "$2" && echo "$pid"
+}
+
+# running PID NAME: PID is a live (non-zombie) process named NAME
+running() {
+    [ "$(cat "/proc/$1/comm" 2>/dev/null)" = "$2" ] || return 1
+    # An exited daemon can linger as a zombie until init reaps it.
+    [ "$(awk '{print $3}' "/proc/$1/stat" 2>/dev/null)" != Z ]
 }
 
 # stop_pid PID NAME: SIGTERM, wait up to 15 s, then SIGKILL
@@ -33,7 +40,7 @@ stop_pid() {
     log "stopping $name (pid $pid)"
     kill -TERM "$pid" 2>/dev/null || return 0
     for i in $(seq 150); do
-        [ "$(cat "/proc/$pid/comm" 2>/dev/null)" = "$name" ] || return 0
+        running "$pid" "$name" || return 0
         sleep 0.1
     done
     log "$name (pid $pid) still alive after 15s: SIGKILL"
@@ -83,7 +90,7 @@ if [ -n "$munged" ]; then
 elif [ -f "$STATE_DIR/munged.started" ]; then
     log "munged started by start.sh is no longer running"
 else
-    log "munged was not started by start.sh: left alone"
+    log "no munged started by start.sh (any running munged is left alone)"
 fi
 rm -f "$STATE_DIR/munged.started"
 log "stopped (state kept in $STATE_DIR)"

@@ -43,9 +43,9 @@ pub enum DampingModel {
     TsujiPolynomial,
 }
 
-/// Tangential (sliding) sub-model.
+/// Tangential (sliding) sub-model; in YAML `{model: mindlin, damping_ratio: 1.0}`.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case", deny_unknown_fields)]
+#[serde(tag = "model", rename_all = "snake_case", deny_unknown_fields)]
 pub enum TangentialModel {
     /// No tangential force (frictionless spheres).
     None,
@@ -67,9 +67,9 @@ fn one() -> f64 {
     1.0
 }
 
-/// Rolling-resistance sub-model.
+/// Rolling-resistance sub-model; in YAML `{model: sds, stiffness_ratio: 1.0, damping_ratio: 1.0}`.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case", deny_unknown_fields)]
+#[serde(tag = "model", rename_all = "snake_case", deny_unknown_fields)]
 pub enum RollingModel {
     /// No rolling resistance.
     None,

@@ -366,12 +366,12 @@ impl Simulation {
             return Err(inv(format!("neighbour skin {skin} m must be positive")));
         }
         let length = [0, 1, 2].map(|k| d.max[k] - d.min[k]);
-        for k in 0..3 {
-            if d.periodic[k] && length[k] < 2.0 * (2.0 * max_radius + skin) {
+        for (k, &len) in length.iter().enumerate() {
+            if d.periodic[k] && len < 2.0 * (2.0 * max_radius + skin) {
                 return Err(inv(format!(
                     "domain: periodic axis {k} is {:.3e} m wide, less than twice the interaction \
                      range {:.3e} m (largest diameter + skin): widen the box",
-                    length[k],
+                    len,
                     2.0 * max_radius + skin
                 )));
             }

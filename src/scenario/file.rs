@@ -237,14 +237,18 @@ pub fn parse(text: &str) -> Result<SimFile, KeyError> {
     let de = serde_yaml::Deserializer::from_str(text);
     serde_path_to_error::deserialize(de).map_err(|e| {
         let path = e.path().to_string();
-        err(
-            if path == "." {
-                "(top level)".into()
-            } else {
-                path
-            },
-            e.into_inner().to_string(),
-        )
+        let key = if path == "." {
+            "(top level)".to_string()
+        } else {
+            path
+        };
+        let msg = e.into_inner().to_string();
+        // The YAML error may already start with the path; do not say it twice.
+        let msg = msg
+            .strip_prefix(&format!("{key}: "))
+            .map(str::to_string)
+            .unwrap_or(msg);
+        err(key, msg)
     })
 }
 
