@@ -83,7 +83,27 @@ fn run() -> Result<ExitCode> {
         } => {
             let text = std::fs::read_to_string(&path)
                 .with_context(|| format!("reading {}", path.display()))?;
-            let file = scenario::parse(&text).with_context(|| format!("in {}", path.display()))?;
+            let parsed =
+                scenario::parse_any(&text).with_context(|| format!("in {}", path.display()))?;
+            let file = match parsed {
+                scenario::AnyScenario::Explicit(f) => f,
+                scenario::AnyScenario::Rake(spec) => {
+                    let (result, sim) = spec
+                        .run(|_| {})
+                        .with_context(|| format!("running {}", path.display()))?;
+                    output::write_experiment(&out, &sim, &result)?;
+                    println!("{}", serde_json::to_string_pretty(&result)?);
+                    return Ok(ExitCode::SUCCESS);
+                }
+                scenario::AnyScenario::Drop(spec) => {
+                    let (result, sim) = spec
+                        .run(|_| {})
+                        .with_context(|| format!("running {}", path.display()))?;
+                    output::write_experiment(&out, &sim, &result)?;
+                    println!("{}", serde_json::to_string_pretty(&result)?);
+                    return Ok(ExitCode::SUCCESS);
+                }
+            };
             let sc = file
                 .to_spec()
                 .with_context(|| format!("in {}", path.display()))?;

@@ -208,3 +208,95 @@ fn poured_frictional_spheres_settle_at_random_loose_packing() {
         "cohesive packing {phi_cohesive} not below {phi}"
     );
 }
+
+/// A cohesive, sheared, spinning pair drifting along y: returns the relative state after `t`.
+fn drifting_pair(y0: f64, periodic: bool) -> (V3, V3, V3, u64) {
+    let r = 3.0e-5;
+    let m = ti64(0.5, 0.5, 1.0e-3);
+    let mut a = particle(0, r, V3::new(0.0, y0, 0.0), V3::new(0.0, 0.3, 0.0));
+    let mut b = particle(
+        0,
+        r,
+        V3::new(2.0 * r + 1e-9, y0, 0.0),
+        V3::new(-0.01, 0.3 + 0.02, 0.0),
+    );
+    a.angular_velocity = V3::new(0.0, 0.0, 300.0);
+    b.angular_velocity = V3::new(100.0, 0.0, -200.0);
+    let mut sp = spec(vec![m], vec![a, b], vec![], 1.0e-8);
+    sp.domain = Domain {
+        min: V3::new(-1e-3, 0.0, -1e-3),
+        max: V3::new(1e-3, if periodic { 1e-3 } else { 3e-3 }, 1e-3),
+        periodic: [false, periodic, false],
+    };
+    let mut s = sim(sp);
+    s.run_until(4.0e-3).unwrap();
+    let d = s.separation(&s.positions()[1], &s.positions()[0]);
+    (
+        d,
+        s.velocities()[1] - s.velocities()[0],
+        s.angular_velocities()[1],
+        s.rebuilds(),
+    )
+}
+
+#[test]
+fn contact_history_survives_rebuilds_and_periodic_wrap() {
+    // The same cohesive, sliding, spinning contact, once drifting across the periodic y boundary
+    // (1.2 mm of travel in a 1 mm box, with many neighbour rebuilds) and once far from any
+    // boundary: translation invariance demands the same relative motion. A contact lost or reset
+    // at a rebuild or at the wrap would break it apart (JKR) or jump its tangential force.
+    let (d1, v1, w1, rebuilds) = drifting_pair(0.8e-3, true);
+    let (d2, v2, w2, _) = drifting_pair(0.3e-3, false);
+    assert!(rebuilds > 20, "only {rebuilds} rebuilds");
+    assert!(
+        (d1.norm() - 6.0e-5).abs() < 1e-6,
+        "the pair separated: {d1:?}"
+    );
+    assert!((d1 - d2).norm() < 1e-12, "{d1:?} vs {d2:?}");
+    assert!(
+        (v1 - v2).norm() < 1e-9 * v2.norm().max(1e-6),
+        "{v1:?} vs {v2:?}"
+    );
+    assert!((w1 - w2).norm() < 1e-9 * w2.norm(), "{w1:?} vs {w2:?}");
+}
+
+#[test]
+fn a_blow_up_stops_with_step_time_particle_and_advice() {
+    // Two spheres closing at 20 m/s with a step near the stable limit: in one step they move a
+    // radius towards each other, far past the 20 % overlap threshold.
+    let r = 3.0e-5;
+    let m = ti64(0.5, 0.5, 0.0);
+    let sp = spec(
+        vec![m],
+        vec![
+            particle(0, r, V3::new(-r - 1e-7, 0.0, 0.0), V3::new(10.0, 0.0, 0.0)),
+            particle(0, r, V3::new(r + 1e-7, 0.0, 0.0), V3::new(-10.0, 0.0, 0.0)),
+        ],
+        vec![],
+        1.5e-6,
+    );
+    let mut s = sim(sp);
+    let e = s.run_until(1.0e-4).unwrap_err().to_string();
+    assert!(
+        e.contains("blow-up at step") && e.contains("particle") && e.contains("reduce time_step"),
+        "{e}"
+    );
+}
+
+#[test]
+fn a_particle_that_would_tunnel_through_another_is_a_blow_up() {
+    // At 500 m/s a 30 µm sphere crosses its partner within one step and no overlap is ever seen;
+    // moving more than half a radius in one step is reported instead.
+    let r = 3.0e-5;
+    let sp = spec(
+        vec![ti64(0.5, 0.5, 0.0)],
+        vec![
+            particle(0, r, V3::new(-r - 1e-7, 0.0, 0.0), V3::new(250.0, 0.0, 0.0)),
+            particle(0, r, V3::new(r + 1e-7, 0.0, 0.0), V3::new(-250.0, 0.0, 0.0)),
+        ],
+        vec![],
+        1.5e-6,
+    );
+    let e = sim(sp).run_until(1.0e-4).unwrap_err().to_string();
+    assert!(e.contains("moved") && e.contains("in one step"), "{e}");
+}

@@ -521,9 +521,14 @@ impl Simulation {
                     }
                     vel[k] += self.force[i] * (half * self.inv_mass[i]);
                     omega[k] += self.torque[i] * (half * self.inv_inertia[i]);
-                    pos[k] += vel[k] * dt;
+                    let step = vel[k] * dt;
+                    pos[k] += step;
                     let p = &mut pos[k];
-                    if !(p.x.is_finite() && p.y.is_finite() && p.z.is_finite()) {
+                    // Non-finite, or a step longer than half a radius (contacts would be missed).
+                    let r_half = 0.5 * self.radius[i];
+                    if !(p.x.is_finite() && p.y.is_finite() && p.z.is_finite())
+                        || step.norm_squared() > r_half * r_half
+                    {
                         bad = bad.or(Some(i));
                         continue;
                     }
@@ -559,7 +564,15 @@ impl Simulation {
         let mut rebuild = false;
         for (r, removed, lost, bad) in out {
             if let Some(i) = bad {
-                return Err(self.blow_up(i, "position is not finite".into()));
+                let what = if self.pos[i].iter().all(|x| x.is_finite()) {
+                    format!(
+                        "moved {:.3} radii in one step (contacts would be missed)",
+                        self.vel[i].norm() * self.dt / self.radius[i]
+                    )
+                } else {
+                    "position is not finite".to_string()
+                };
+                return Err(self.blow_up(i, what));
             }
             rebuild |= r;
             self.removed += removed;

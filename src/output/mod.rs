@@ -302,6 +302,15 @@ pub fn write_json(path: &Path, value: &impl Serialize) -> Result<()> {
     })
 }
 
+/// Writes the result of a high-level experiment: `final.csv`, a one-frame `dump.lammpstrj`
+/// and `measurements.json`.
+pub fn write_experiment(dir: &Path, sim: &Simulation, result: &impl Serialize) -> Result<()> {
+    fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    write_snapshot(sim, &dir.join("final.csv"))?;
+    write_atomic(&dir.join("dump.lammpstrj"), |w| write_dump_frame(sim, w))?;
+    write_json(&dir.join("measurements.json"), result)
+}
+
 /// Whether an error chain holds an engine blow-up (for exit codes and messages).
 pub fn is_blow_up(e: &anyhow::Error) -> bool {
     e.chain().any(|c| {

@@ -1,0 +1,416 @@
+//! The angle-of-repose experiment (Table 1): powder poured onto a fixed-base dish, by a conical
+//! funnel (the paper's method) or by lifting a cylinder off the dish (the other common method).
+//!
+//! Geometry, scaled from the experiment (50 g through a funnel 50 mm above a 60 mm dish):
+//! - **dish**: radius chosen so that the powder is 1.3× the volume of a 40° cone on the dish (the
+//!   steepest pile the paper reports is 36°), so the pile reaches the rim and its slope forms
+//!   freely: `R_d = (3 V_bulk / (1.3 π tan 40°))^{1/3}`, `V_bulk` = particle volume / 0.58. For
+//!   the paper's counts this gives 43 (45–75 µm) to 32 (106–150 µm) mean diameters across, so the
+//!   pile is many particles wide and its angle is a bulk property; the angle of repose of a
+//!   fixed-base pile does not depend on the pile's size once it is tens of diameters wide.
+//!   The dish has a lip one largest diameter high at its rim (a petri dish's rim, cut down), so
+//!   that the first particles to arrive stay and the base of the pile is fixed at the rim.
+//! - **funnel**: a 60° cone (30° half-angle from the axis) whose outlet radius is 5 largest
+//!   diameters (an outlet 10 diameters wide: free-flowing powders pass, strongly cohesive ones
+//!   may arch, which is reported, not hidden), holding the whole powder; its outlet sits
+//!   `drop_ratio` × dish diameter above the dish (the experiment's 50 mm over 60 mm: 0.83).
+//! - **filling**: particles generated on a lattice above the funnel fall into it onto a plug at
+//!   the outlet; the plug is removed at `fill_time`.
+//! - **end**: when every particle has left the funnel and the rms speed is below 1 mm/s, or at
+//!   `max_time`. Particles that roll off the dish are removed at a floor one dish radius below
+//!   it and counted.
+//! - **cylinder method**: a cylinder of `cylinder_radius` standing on the dish, filled the same
+//!   way, lifted at `lift_speed` from `fill_time`.
+
+use serde::{Deserialize, Serialize};
+use std::f64::consts::PI;
+
+use crate::analysis::{self, ReposeOptions};
+use crate::dem::{
+    self, ContactModel, DiameterDistribution, Domain, Material, PairOverride, ParticleInit,
+    Placement, Simulation, SimulationSpec, TimeStep, V3, Wall, WallShape,
+};
+
+/// How the pile is made.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "method", rename_all = "snake_case", deny_unknown_fields)]
+pub enum PourMethod {
+    /// Through a conical funnel (the paper).
+    Funnel {
+        /// Outlet height over the dish diameter (experiment: 50 mm / 60 mm).
+        #[serde(default = "default_drop_ratio")]
+        drop_ratio: f64,
+    },
+    /// A cylinder standing on the dish, lifted off it.
+    Cylinder {
+        /// Cylinder radius over the dish radius.
+        #[serde(default = "default_cyl_ratio")]
+        radius_ratio: f64,
+        /// Lift speed [m/s].
+        #[serde(default = "default_lift_speed")]
+        lift_speed: f64,
+    },
+}
+
+fn default_drop_ratio() -> f64 {
+    50.0 / 60.0
+}
+fn default_cyl_ratio() -> f64 {
+    0.5
+}
+fn default_lift_speed() -> f64 {
+    0.01
+}
+
+/// An angle-of-repose run. SI units.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DropSpec {
+    /// The powder's material (its surface energy is the calibrated quantity).
+    pub powder: Material,
+    /// Funnel and dish material.
+    pub steel: Material,
+    /// Overrides for powder–steel contacts.
+    #[serde(default)]
+    pub wall_contact: PairOverride,
+    /// Particle diameters [m].
+    pub diameter: DiameterDistribution,
+    /// Number of particles.
+    pub count: usize,
+    /// Funnel or cylinder.
+    pub method: PourMethod,
+    /// Dish radius [m]; default from the powder volume (module doc).
+    #[serde(default)]
+    pub dish_radius: Option<f64>,
+    /// Time the plug is removed / the cylinder starts to rise [s].
+    #[serde(default = "default_fill_time")]
+    pub fill_time: f64,
+    /// Longest simulated time [s].
+    #[serde(default = "default_max_time")]
+    pub max_time: f64,
+    /// Seed.
+    pub seed: u64,
+    /// Time step as a fraction of the Rayleigh time.
+    #[serde(default = "default_rayleigh_fraction")]
+    pub rayleigh_fraction: f64,
+    /// The contact law.
+    #[serde(default)]
+    pub contact: ContactModel,
+}
+
+fn default_fill_time() -> f64 {
+    0.05
+}
+fn default_max_time() -> f64 {
+    1.0
+}
+fn default_rayleigh_fraction() -> f64 {
+    dem::simulation::AUTO_RAYLEIGH_FRACTION
+}
+
+/// What an angle-of-repose run measures.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DropResult {
+    /// Angle of repose [°] (mean over sectors) and its spread (std over sectors), `None` if no
+    /// pile formed (see `failure`).
+    pub angle_deg: Option<f64>,
+    pub spread_deg: Option<f64>,
+    /// Why no angle was measured (the funnel jammed, too little powder on the dish).
+    pub failure: Option<String>,
+    /// Particles generated, resting on the dish, removed off the dish, left in the funnel.
+    pub particles: usize,
+    pub on_dish: usize,
+    pub removed: usize,
+    pub in_funnel: usize,
+    /// Dish radius [m], simulated time [s], steps, time step [s].
+    pub dish_radius: f64,
+    pub simulated_time: f64,
+    pub steps: u64,
+    pub time_step: f64,
+}
+
+/// Derived geometry of a drop run [m].
+#[derive(Debug, Clone, Copy)]
+struct Geometry {
+    dish_r: f64,
+    outlet_z: f64,
+    outlet_r: f64,
+    top_z: f64,
+    top_r: f64,
+    fill_lo: V3,
+    fill_hi: V3,
+}
+
+impl DropSpec {
+    fn mean_particle_volume(&self) -> f64 {
+        // Mean of (π/6)d³ over the distribution, by sampling a fixed stream (exact enough for
+        // sizing the geometry, and deterministic).
+        use rand_core::SeedableRng;
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
+        let n = 4096;
+        (0..n)
+            .map(|_| PI / 6.0 * self.diameter.sample(&mut rng).powi(3))
+            .sum::<f64>()
+            / n as f64
+    }
+
+    fn geometry(&self) -> Geometry {
+        let dmax = self.diameter.max_diameter();
+        let v_bulk = self.count as f64 * self.mean_particle_volume() / 0.58;
+        let dish_r = self
+            .dish_radius
+            .unwrap_or_else(|| (3.0 * v_bulk / (1.3 * PI * 40f64.to_radians().tan())).cbrt());
+        let (outlet_z, outlet_r, top_r, top_z) = match self.method {
+            PourMethod::Funnel { drop_ratio } => {
+                let outlet_r = 3.0 * dmax;
+                let oz = drop_ratio * 2.0 * dish_r;
+                // Frustum with a 30° half-angle holding 1.5 × the bulk volume.
+                let t = 30f64.to_radians().tan();
+                let mut top_r = outlet_r * 1.5;
+                while PI * (top_r - outlet_r) / t / 3.0
+                    * (top_r * top_r + top_r * outlet_r + outlet_r * outlet_r)
+                    < 1.5 * v_bulk
+                {
+                    top_r *= 1.02;
+                }
+                (oz, outlet_r, top_r, oz + (top_r - outlet_r) / t)
+            }
+            PourMethod::Cylinder { radius_ratio, .. } => {
+                let r = radius_ratio * dish_r;
+                let h = 1.5 * v_bulk / (PI * r * r);
+                (0.0, r, r, h)
+            }
+        };
+        // The lattice block above the funnel (or inside the cylinder), inscribed in its top.
+        let half = top_r / 2f64.sqrt() * 0.95;
+        let a = 1.02 * dmax;
+        let per_layer = ((2.0 * half / a).floor()).powi(2);
+        let layers = (self.count as f64 / per_layer).ceil();
+        let z0 = match self.method {
+            PourMethod::Funnel { .. } => top_z + dmax,
+            PourMethod::Cylinder { .. } => dmax * 0.6,
+        };
+        let fill_lo = V3::new(-half, -half, z0);
+        let fill_hi = V3::new(half, half, z0 + layers * a + 1e-9);
+        Geometry {
+            dish_r,
+            outlet_z,
+            outlet_r,
+            top_z,
+            top_r,
+            fill_lo,
+            fill_hi,
+        }
+    }
+
+    /// The engine specification (materials 0 = powder, 1 = steel).
+    pub fn simulation_spec(&self) -> Result<SimulationSpec, String> {
+        self.powder.validate().map_err(|e| format!("powder.{e}"))?;
+        self.steel.validate().map_err(|e| format!("steel.{e}"))?;
+        self.diameter
+            .validate()
+            .map_err(|e| format!("diameter: {e}"))?;
+        if self.count == 0 {
+            return Err("count must be positive".into());
+        }
+        let g = self.geometry();
+        let dmax = self.diameter.max_diameter();
+        if g.dish_r < 5.0 * dmax {
+            return Err(format!(
+                "dish radius {:.3e} m is less than 5 largest diameters: more particles needed",
+                g.dish_r
+            ));
+        }
+        let block = dem::generate_block(
+            self.count,
+            &self.diameter,
+            g.fill_lo,
+            g.fill_hi,
+            Placement::Lattice,
+            self.seed,
+        )?;
+        let particles = block
+            .into_iter()
+            .map(|(p, r)| ParticleInit {
+                material: 0,
+                radius: r,
+                position: p,
+                velocity: V3::zeros(),
+                angular_velocity: V3::zeros(),
+            })
+            .collect();
+        let dish = Wall::fixed(
+            WallShape::Revolved {
+                axis_x: 0.0,
+                axis_y: 0.0,
+                rho0: 0.0,
+                z0: 0.0,
+                rho1: g.dish_r,
+                z1: 0.0,
+            },
+            1,
+        );
+        let lip = Wall::fixed(
+            WallShape::Revolved {
+                axis_x: 0.0,
+                axis_y: 0.0,
+                rho0: g.dish_r,
+                z0: 0.0,
+                rho1: g.dish_r,
+                z1: dmax,
+            },
+            1,
+        );
+        let mut walls = vec![dish, lip];
+        match self.method {
+            PourMethod::Funnel { .. } => {
+                walls.push(Wall::fixed(
+                    WallShape::Revolved {
+                        axis_x: 0.0,
+                        axis_y: 0.0,
+                        rho0: g.outlet_r,
+                        z0: g.outlet_z,
+                        rho1: g.top_r,
+                        z1: g.top_z,
+                    },
+                    1,
+                ));
+                let mut plug = Wall::fixed(
+                    WallShape::Revolved {
+                        axis_x: 0.0,
+                        axis_y: 0.0,
+                        rho0: 0.0,
+                        z0: g.outlet_z,
+                        rho1: g.outlet_r * 1.05,
+                        z1: g.outlet_z,
+                    },
+                    1,
+                );
+                plug.active_until = self.fill_time;
+                walls.push(plug);
+            }
+            PourMethod::Cylinder { lift_speed, .. } => {
+                let mut cyl = Wall::fixed(
+                    WallShape::Revolved {
+                        axis_x: 0.0,
+                        axis_y: 0.0,
+                        rho0: g.outlet_r,
+                        z0: 0.0,
+                        rho1: g.outlet_r,
+                        z1: g.top_z.max(g.fill_hi.z),
+                    },
+                    1,
+                );
+                cyl.velocity = V3::new(0.0, 0.0, lift_speed);
+                cyl.move_from = self.fill_time;
+                walls.push(cyl);
+            }
+        }
+        let reach = g.dish_r.max(g.top_r) + 4.0 * dmax;
+        Ok(SimulationSpec {
+            materials: vec![self.powder.clone(), self.steel.clone()],
+            overrides: vec![((0, 1), self.wall_contact.clone())],
+            contact: self.contact,
+            gravity: V3::new(0.0, 0.0, -9.81),
+            domain: Domain {
+                min: V3::new(-reach, -reach, -2.0 * g.dish_r),
+                max: V3::new(reach, reach, g.fill_hi.z + 4.0 * dmax + g.top_z),
+                periodic: [false; 3],
+            },
+            particles,
+            walls,
+            remove_below: Some(-g.dish_r),
+            time_step: TimeStep::Auto {
+                fraction: self.rayleigh_fraction,
+            },
+            skin: None,
+            max_overlap_fraction: 0.2,
+            allow_initial_overlap: false,
+        })
+    }
+
+    /// Runs the experiment and measures the pile.
+    pub fn run(
+        &self,
+        mut on_progress: impl FnMut(&Simulation),
+    ) -> Result<(DropResult, Simulation), anyhow::Error> {
+        let spec = self.simulation_spec().map_err(anyhow::Error::msg)?;
+        let g = self.geometry();
+        let mut sim = Simulation::new(spec)?;
+        let n = sim.len() as f64;
+        let mean_mass: f64 = sim.masses().iter().sum::<f64>() / n;
+        // At rest: rms speed below 1 mm/s.
+        let rest = 0.5 * mean_mass * 1e-6 * n;
+        let out_of_funnel = |s: &Simulation| match self.method {
+            PourMethod::Funnel { .. } => (0..s.len())
+                .filter(|&i| s.alive()[i] && s.positions()[i].z > g.outlet_z - s.radii()[i])
+                .count(),
+            PourMethod::Cylinder { lift_speed, .. } => {
+                // The cylinder has left the pile once its bottom is above the highest particle.
+                let bottom = lift_speed * (s.time() - self.fill_time).max(0.0);
+                let top = (0..s.len())
+                    .filter(|&i| s.alive()[i])
+                    .map(|i| s.positions()[i].z + s.radii()[i])
+                    .fold(0.0, f64::max);
+                usize::from(bottom < top)
+            }
+        };
+        sim.run_until(self.fill_time)?;
+        loop {
+            let t = sim.time();
+            sim.run_until((t + 5e-3).min(self.max_time))?;
+            on_progress(&sim);
+            if sim.time() + 0.5 * sim.dt() >= self.max_time {
+                break;
+            }
+            if out_of_funnel(&sim) == 0 && sim.energies().kinetic_translational < rest {
+                break;
+            }
+        }
+        let in_funnel = match self.method {
+            PourMethod::Funnel { .. } => out_of_funnel(&sim),
+            PourMethod::Cylinder { .. } => 0,
+        };
+        let on_dish: Vec<analysis::Sphere> = analysis::spheres_of(&sim)
+            .into_iter()
+            .filter(|s| s.c[2] < g.outlet_z.max(g.top_z) && s.c[2] > -s.r)
+            .collect();
+        let (angle, spread, failure) = if in_funnel > sim.len() / 20 {
+            (
+                None,
+                None,
+                Some(format!(
+                    "the funnel jammed: {in_funnel} particles still in it at t = {:.3} s",
+                    sim.time()
+                )),
+            )
+        } else {
+            let o = ReposeOptions {
+                center: [0.0, 0.0],
+                base_z: 0.0,
+                base_radius: Some(g.dish_r),
+                ..Default::default()
+            };
+            match analysis::angle_of_repose(&on_dish, &o) {
+                Ok(r) => (Some(r.angle_deg), Some(r.spread_deg), None),
+                Err(e) => (None, None, Some(e)),
+            }
+        };
+        Ok((
+            DropResult {
+                angle_deg: angle,
+                spread_deg: spread,
+                failure,
+                particles: sim.len(),
+                on_dish: on_dish.len(),
+                removed: sim.removed() + sim.lost(),
+                in_funnel,
+                dish_radius: g.dish_r,
+                simulated_time: sim.time(),
+                steps: sim.steps(),
+                time_step: sim.dt(),
+            },
+            sim,
+        ))
+    }
+}

@@ -1,0 +1,329 @@
+//! The raking experiment (the paper's Fig. 3, Figs. 9–12): a box periodic in y over a stainless
+//! platform, a heap of powder settled at the start edge, a stainless blade moving along x at
+//! speed v with its lower edge at gap δ above the platform.
+//!
+//! Geometry (x along the raking direction, platform at z = 0):
+//! - the blade's front face starts at x = 0 (the blade occupies x ∈ [−thickness, 0]);
+//! - the powder is generated on a lattice in front of it, x ∈ [0, heap length], over the full
+//!   width, and settles for `settle_time` into a heap leaning on the blade;
+//! - the blade then moves at `speed` until its rear face has passed x = `length` by two largest
+//!   diameters, so the whole platform x ∈ [0, length] has been swept; powder pushed past
+//!   x = length + 2 d_max + thickness leaves the box and is counted as removed;
+//! - the bed is measured on x ∈ [0, length] × [0, width] in 400 µm × 500 µm cells.
+
+use serde::{Deserialize, Serialize};
+
+use super::measure_bed;
+use crate::analysis::{self, ContactAngles, Region};
+use crate::dem::{
+    self, ContactModel, DiameterDistribution, Domain, EngineError, Material, PairOverride,
+    ParticleInit, Placement, Simulation, SimulationSpec, TimeStep, V3, Wall, WallShape,
+};
+
+/// A raking run. SI units.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RakeSpec {
+    /// The powder's material.
+    pub powder: Material,
+    /// Platform and blade material.
+    pub steel: Material,
+    /// Overrides for powder–steel contacts (e.g. rough walls).
+    #[serde(default)]
+    pub wall_contact: PairOverride,
+    /// Particle diameters [m].
+    pub diameter: DiameterDistribution,
+    /// Number of particles.
+    pub count: usize,
+    /// Platform length along x [m] (a whole number of 400 µm cells).
+    pub length: f64,
+    /// Periodic width along y [m] (a whole number of 500 µm cells).
+    pub width: f64,
+    /// Box height [m].
+    pub height: f64,
+    /// Blade speed [m/s].
+    pub speed: f64,
+    /// Gap between the blade's lower edge and the platform [m].
+    pub gap: f64,
+    /// Blade thickness along x [m].
+    #[serde(default = "default_blade_thickness")]
+    pub blade_thickness: f64,
+    /// Radius of the blade's rounded lower edge [m] (default thickness/2).
+    #[serde(default)]
+    pub blade_edge_radius: Option<f64>,
+    /// Height of the initial lattice block of powder [m].
+    #[serde(default = "default_heap_height")]
+    pub heap_height: f64,
+    /// Time the heap settles before the blade moves [s].
+    #[serde(default = "default_settle_time")]
+    pub settle_time: f64,
+    /// Seed of the particle sizes and lattice jitter.
+    pub seed: u64,
+    /// Time step as a fraction of the Rayleigh time.
+    #[serde(default = "default_rayleigh_fraction")]
+    pub rayleigh_fraction: f64,
+    /// The contact law.
+    #[serde(default)]
+    pub contact: ContactModel,
+    /// Interval between contact-angle samples during raking [s].
+    #[serde(default = "default_sample_interval")]
+    pub sample_interval: f64,
+    /// Width of the contact-angle window in front of the blade, in largest diameters.
+    #[serde(default = "default_window")]
+    pub angle_window_diameters: f64,
+}
+
+fn default_blade_thickness() -> f64 {
+    2.0e-4
+}
+fn default_heap_height() -> f64 {
+    1.5e-3
+}
+fn default_settle_time() -> f64 {
+    0.04
+}
+fn default_rayleigh_fraction() -> f64 {
+    dem::simulation::AUTO_RAYLEIGH_FRACTION
+}
+fn default_sample_interval() -> f64 {
+    2.0e-3
+}
+fn default_window() -> f64 {
+    5.0
+}
+
+/// What a raking run measures.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RakeResult {
+    /// Area ratio over the cells: mean and standard deviation [-].
+    pub area_ratio_mean: f64,
+    pub area_ratio_std: f64,
+    /// Volume fraction in cells × [0, gap]: mean and standard deviation [-].
+    pub volume_fraction_mean: f64,
+    pub volume_fraction_std: f64,
+    /// Mean height over diameter of the bed particles [-] (1 = a single layer).
+    pub mean_z_over_d: Option<f64>,
+    /// Number of cells (x, y).
+    pub cells: [usize; 2],
+    /// Particles generated, left on the platform in the measured region, pushed off the end.
+    pub particles: usize,
+    pub in_bed: usize,
+    pub removed: usize,
+    /// Lowest particle bottom relative to the platform over diameter at the end [-].
+    pub lowest_bottom_over_d: f64,
+    /// Final x of the blade's rear face [m].
+    pub blade_rear_final: f64,
+    /// Contact-angle histogram near the blade (1° bins) and its peak [°].
+    pub contact_angle_histogram: Vec<u64>,
+    pub contact_angle_peak_deg: Option<f64>,
+    pub contact_angle_samples: u64,
+    /// Mean diameter of the powder [m].
+    pub mean_diameter: f64,
+    /// Steps and time step [s].
+    pub steps: u64,
+    pub time_step: f64,
+}
+
+impl RakeSpec {
+    fn check(&self) -> Result<(), String> {
+        self.powder.validate().map_err(|e| format!("powder.{e}"))?;
+        self.steel.validate().map_err(|e| format!("steel.{e}"))?;
+        self.diameter
+            .validate()
+            .map_err(|e| format!("diameter: {e}"))?;
+        for (k, v) in [
+            ("length", self.length),
+            ("width", self.width),
+            ("height", self.height),
+            ("speed", self.speed),
+            ("blade_thickness", self.blade_thickness),
+            ("heap_height", self.heap_height),
+            ("settle_time", self.settle_time),
+            ("sample_interval", self.sample_interval),
+        ] {
+            if !(v > 0.0 && v.is_finite()) {
+                return Err(format!("{k} = {v} must be positive"));
+            }
+        }
+        if !(self.gap >= 0.0) {
+            return Err(format!(
+                "gap = {} puts the blade below the platform; it must be >= 0",
+                self.gap
+            ));
+        }
+        let dmax = self.diameter.max_diameter();
+        if dmax > self.width / 2.0 || dmax > self.height / 2.0 {
+            return Err(format!(
+                "largest diameter {dmax:.3e} m is too large for the box (width {:.3e} m, height {:.3e} m)",
+                self.width, self.height
+            ));
+        }
+        if self.count == 0 {
+            return Err("count must be positive".into());
+        }
+        Ok(())
+    }
+
+    /// The x extent of the lattice block that holds `count` particles [m].
+    pub fn heap_length(&self) -> f64 {
+        let a = self.diameter.max_diameter() * 1.02;
+        let per_row = (self.width / a).floor() * (self.heap_height / a).floor();
+        (self.count as f64 / per_row).ceil() * a + 1e-9
+    }
+
+    /// The engine specification (materials 0 = powder, 1 = steel).
+    pub fn simulation_spec(&self) -> Result<SimulationSpec, String> {
+        self.check()?;
+        let dmax = self.diameter.max_diameter();
+        let t = self.blade_thickness;
+        let heap = self.heap_length();
+        let block = dem::generate_block(
+            self.count,
+            &self.diameter,
+            V3::new(0.0, 0.0, 0.0),
+            V3::new(heap, self.width, self.heap_height),
+            Placement::Lattice,
+            self.seed,
+        )?;
+        let particles = block
+            .into_iter()
+            .map(|(p, r)| ParticleInit {
+                material: 0,
+                radius: r,
+                position: p,
+                velocity: V3::zeros(),
+                angular_velocity: V3::zeros(),
+            })
+            .collect();
+        let x_end = self.length + t + 2.0 * dmax;
+        let mut blade = Wall::fixed(
+            WallShape::Blade {
+                front: 0.0,
+                base: 0.0,
+                gap: self.gap,
+                thickness: t,
+                height: self.height,
+                edge_radius: self.blade_edge_radius.unwrap_or(0.5 * t),
+            },
+            1,
+        );
+        blade.velocity = V3::new(self.speed, 0.0, 0.0);
+        blade.move_from = self.settle_time;
+        let walls = vec![
+            Wall::fixed(
+                WallShape::Plane {
+                    point: V3::zeros(),
+                    normal: V3::z(),
+                },
+                1,
+            ),
+            blade,
+        ];
+        Ok(SimulationSpec {
+            materials: vec![self.powder.clone(), self.steel.clone()],
+            overrides: vec![((0, 1), self.wall_contact.clone())],
+            contact: self.contact,
+            gravity: V3::new(0.0, 0.0, -9.81),
+            domain: Domain {
+                min: V3::new(-t - 2.0 * dmax, 0.0, -dmax),
+                max: V3::new(x_end + dmax.max(heap), self.width, self.height + heap),
+                periodic: [false, true, false],
+            },
+            particles,
+            walls,
+            remove_below: None,
+            time_step: TimeStep::Auto {
+                fraction: self.rayleigh_fraction,
+            },
+            skin: None,
+            max_overlap_fraction: 0.2,
+            allow_initial_overlap: false,
+        })
+    }
+
+    /// Total simulated time [s]: settling plus the blade's travel.
+    pub fn duration(&self) -> f64 {
+        self.settle_time
+            + (self.length + 2.0 * self.blade_thickness + 2.0 * self.diameter.max_diameter())
+                / self.speed
+    }
+
+    /// Runs the experiment and measures the bed. `on_sample` sees the simulation at every
+    /// contact-angle sample (for progress reporting).
+    pub fn run(
+        &self,
+        mut on_sample: impl FnMut(&Simulation),
+    ) -> Result<(RakeResult, Simulation), anyhow::Error> {
+        let spec = self.simulation_spec().map_err(anyhow::Error::msg)?;
+        let mut sim = Simulation::new(spec)?;
+        let dmax = self.diameter.max_diameter();
+        let mut angles = ContactAngles::default();
+        let mut samples = 0;
+        sim.run_until(self.settle_time)?;
+        let end = self.duration();
+        let mut next = self.settle_time + self.sample_interval;
+        while sim.time() + 0.5 * sim.dt() < end {
+            let t = next.min(end);
+            sim.run_until(t)
+                .map_err(|e: EngineError| anyhow::Error::new(e))?;
+            // Contact angles among the particles just in front of the blade.
+            let front = self.speed * (sim.time() - self.settle_time).max(0.0);
+            let window = Some((front, front + self.angle_window_diameters * dmax));
+            let sph = analysis::spheres_of(&sim);
+            let sph = analysis::bed::with_periodic_images(&sph, Some((0.0, self.width)));
+            angles.merge(&analysis::contact_angles(
+                &sph,
+                window,
+                analysis::angles::CONTACT_TOLERANCE,
+            ));
+            samples += 1;
+            on_sample(&sim);
+            next += self.sample_interval;
+        }
+        let region = Region {
+            x0: 0.0,
+            x1: self.length,
+            y0: 0.0,
+            y1: self.width,
+        };
+        let all = analysis::spheres_of(&sim);
+        let bed = measure_bed(&all, &region, self.gap).map_err(anyhow::Error::msg)?;
+        let mean_d = 2.0 * all.iter().map(|s| s.r).sum::<f64>() / all.len().max(1) as f64;
+        let lowest = all
+            .iter()
+            .map(|s| (s.c[2] - s.r) / (2.0 * s.r))
+            .fold(f64::INFINITY, f64::min);
+        let blade_rear = sim
+            .walls()
+            .iter()
+            .find_map(|w| match w.shape {
+                WallShape::Blade {
+                    front, thickness, ..
+                } => Some(front - thickness + w.shift(sim.time()).x),
+                _ => None,
+            })
+            .unwrap_or(f64::NAN);
+        Ok((
+            RakeResult {
+                area_ratio_mean: bed.area.mean,
+                area_ratio_std: bed.area.std,
+                volume_fraction_mean: bed.volume.mean,
+                volume_fraction_std: bed.volume.std,
+                mean_z_over_d: bed.mean_z_over_d,
+                cells: [bed.area.nx, bed.area.ny],
+                particles: sim.len(),
+                in_bed: bed.particles,
+                removed: sim.removed() + sim.lost(),
+                lowest_bottom_over_d: lowest,
+                blade_rear_final: blade_rear,
+                contact_angle_peak_deg: angles.peak_deg(),
+                contact_angle_histogram: angles.histogram.clone(),
+                contact_angle_samples: samples,
+                mean_diameter: mean_d,
+                steps: sim.steps(),
+                time_step: sim.dt(),
+            },
+            sim,
+        ))
+    }
+}

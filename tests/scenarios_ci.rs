@@ -1,0 +1,129 @@
+//! The paper's experiments at `ci` scale: what must hold physically (mass accounted for, the
+//! blade sweeps the whole platform, no particle below the platform, the pile forms on the dish).
+
+use rakedem::dem::{DiameterDistribution, Material};
+use rakedem::scenario::{DropSpec, PourMethod, RakeSpec};
+
+fn ti64(gamma: f64) -> Material {
+    Material {
+        density: 4430.0,
+        youngs_modulus: 1.0e7,
+        poisson_ratio: 0.34,
+        restitution: 0.5,
+        friction: 0.5,
+        rolling_friction: 0.0,
+        surface_energy: gamma,
+    }
+}
+
+fn steel() -> Material {
+    Material {
+        density: 7900.0,
+        poisson_ratio: 0.3,
+        ..ti64(1.0e-4)
+    }
+}
+
+fn rake(diameter: DiameterDistribution, count: usize, speed: f64, gap: f64) -> RakeSpec {
+    RakeSpec {
+        powder: ti64(1.0e-4),
+        steel: steel(),
+        wall_contact: Default::default(),
+        diameter,
+        count,
+        length: 4.0e-3,
+        width: 1.0e-3,
+        height: 2.0e-3,
+        speed,
+        gap,
+        blade_thickness: 2.0e-4,
+        blade_edge_radius: None,
+        heap_height: 1.5e-3,
+        settle_time: 0.04,
+        seed: 3,
+        rayleigh_fraction: 0.2,
+        contact: Default::default(),
+        sample_interval: 2.0e-3,
+        angle_window_diameters: 5.0,
+    }
+}
+
+#[test]
+fn raking_sweeps_the_platform_and_accounts_for_every_particle() {
+    let spec = rake(
+        DiameterDistribution::UniformNumber {
+            min: 45e-6,
+            max: 75e-6,
+        },
+        333,
+        0.15,
+        1.5e-4,
+    );
+    let (r, sim) = spec.run(|_| {}).unwrap();
+    // The blade's rear face passed the platform's end.
+    assert!(
+        r.blade_rear_final >= spec.length,
+        "blade stopped at {}",
+        r.blade_rear_final
+    );
+    // Every particle is in the bed, in front of the blade, or removed past the end.
+    let alive = sim.alive().iter().filter(|a| **a).count();
+    assert_eq!(alive + r.removed, r.particles);
+    assert!(r.in_bed <= alive);
+    // Nothing sank through the platform: bottoms above −1 % of a diameter (the contact overlap).
+    assert!(
+        r.lowest_bottom_over_d > -0.01,
+        "lowest bottom {}",
+        r.lowest_bottom_over_d
+    );
+    // A bed was left on the platform, behind the blade, no thicker than the gap allows.
+    assert!(r.in_bed > 0 && r.area_ratio_mean > 0.0);
+    let dmax = 75e-6;
+    for (i, p) in sim.positions().iter().enumerate() {
+        if sim.alive()[i] && p.x < spec.length - 2.0 * dmax {
+            assert!(
+                p.z + sim.radii()[i] < spec.gap + 0.5 * dmax,
+                "particle {i} above the gap at x = {}",
+                p.x
+            );
+        }
+    }
+    assert_eq!(r.cells, [10, 2]);
+    assert!(r.mean_z_over_d.unwrap() >= 0.99);
+}
+
+#[test]
+fn funnel_pile_forms_on_the_dish() {
+    let spec = DropSpec {
+        powder: ti64(1.0e-4),
+        steel: steel(),
+        wall_contact: Default::default(),
+        diameter: DiameterDistribution::UniformNumber {
+            min: 106e-6,
+            max: 150e-6,
+        },
+        count: 600,
+        method: PourMethod::Funnel {
+            drop_ratio: 50.0 / 60.0,
+        },
+        dish_radius: None,
+        fill_time: 0.05,
+        max_time: 0.6,
+        seed: 2,
+        rayleigh_fraction: 0.2,
+        contact: Default::default(),
+    };
+    let (r, sim) = spec.run(|_| {}).unwrap();
+    // Mass accounted for: on the dish, removed below it, or still in the funnel.
+    let alive = sim.alive().iter().filter(|a| **a).count();
+    assert_eq!(alive + r.removed, r.particles);
+    assert_eq!(r.in_funnel, 0, "the funnel should have emptied");
+    assert!(
+        r.on_dish > r.particles / 2,
+        "only {} of {} on the dish",
+        r.on_dish,
+        r.particles
+    );
+    let angle = r.angle_deg.expect("a pile");
+    assert!(angle > 0.0 && angle < 60.0, "{angle}");
+}
