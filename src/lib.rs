@@ -10,5 +10,7 @@
 pub mod analysis;
 pub mod bench;
 pub mod dem;
+pub mod figures;
 pub mod output;
+pub mod pipeline;
 pub mod scenario;

@@ -7,6 +7,7 @@ use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
 
 use rakedem::output::{self, OutputOptions};
+use rakedem::pipeline;
 use rakedem::scenario;
 
 #[derive(Parser)]
@@ -18,6 +19,110 @@ use rakedem::scenario;
 struct Cli {
     #[command(subcommand)]
     command: Command,
+}
+
+/// Options shared by the pipeline commands.
+#[derive(clap::Args, Clone)]
+struct PipelineArgs {
+    /// Work scaling: ci, default or paper.
+    #[arg(long, default_value = "default")]
+    profile: String,
+    /// The stage definitions.
+    #[arg(long, default_value = "pipeline.yaml")]
+    pipeline: PathBuf,
+    /// The results directory.
+    #[arg(long, default_value = "results")]
+    results: PathBuf,
+    /// Where figures go (default figures/<profile>).
+    #[arg(long)]
+    figures: Option<PathBuf>,
+}
+
+impl PipelineArgs {
+    fn figures_dir(&self) -> PathBuf {
+        self.figures
+            .clone()
+            .unwrap_or_else(|| PathBuf::from("figures").join(&self.profile))
+    }
+}
+
+fn pair(s: &str) -> Result<[f64; 2], String> {
+    let v: Vec<f64> = s.split(',').map(|x| x.trim().parse::<f64>().map_err(|e| format!("`{x}`: {e}"))).collect::<Result<_, _>>()?;
+    v.try_into().map_err(|_| format!("`{s}`: expected two comma-separated numbers"))
+}
+
+fn quad(s: &str) -> Result<[f64; 4], String> {
+    let v: Vec<f64> = s.split(',').map(|x| x.trim().parse::<f64>().map_err(|e| format!("`{x}`: {e}"))).collect::<Result<_, _>>()?;
+    v.try_into().map_err(|_| format!("`{s}`: expected XMIN,XMAX,YMIN,YMAX"))
+}
+
+/// The measurements of `replicate measure`.
+#[derive(Subcommand)]
+enum MeasureKind {
+    /// Area ratio in cells: mean, std, cells.
+    AreaRatio {
+        #[arg(long)]
+        input: PathBuf,
+        /// XMIN,XMAX,YMIN,YMAX [m].
+        #[arg(long, value_parser = quad)]
+        region: [f64; 4],
+        /// Cell size DX,DY [m].
+        #[arg(long, value_parser = pair, default_value = "4e-4,5e-4")]
+        cell: [f64; 2],
+        /// Treat the region's y extent as periodic (particles crossing it wrap).
+        #[arg(long)]
+        periodic_y: bool,
+        /// Scan-line spacing [m].
+        #[arg(long, default_value_t = rakedem::analysis::bed::AREA_RESOLUTION)]
+        resolution: f64,
+    },
+    /// Volume fraction in cells over [platform, platform + height]: mean, std.
+    VolumeFraction {
+        #[arg(long)]
+        input: PathBuf,
+        #[arg(long, value_parser = quad)]
+        region: [f64; 4],
+        /// Layer height [m].
+        #[arg(long)]
+        height: f64,
+        #[arg(long, value_parser = pair, default_value = "5e-4,4e-4")]
+        cell: [f64; 2],
+        #[arg(long, default_value_t = 0.0)]
+        platform_z: f64,
+        #[arg(long)]
+        periodic_y: bool,
+    },
+    /// Mean height over diameter (1 = a single layer on the platform).
+    MeanHeight {
+        #[arg(long)]
+        input: PathBuf,
+        #[arg(long, default_value_t = 0.0)]
+        platform_z: f64,
+    },
+    /// Three-particle contact angles: histogram (1° bins) and peak.
+    ContactAngles {
+        #[arg(long)]
+        input: PathBuf,
+        /// Only vertices with XMIN <= x <= XMAX [m].
+        #[arg(long, value_parser = pair)]
+        window: Option<[f64; 2]>,
+        /// Contact when centres are closer than (Ri + Rj)(1 + tolerance).
+        #[arg(long, default_value_t = rakedem::analysis::angles::CONTACT_TOLERANCE)]
+        tolerance: f64,
+    },
+    /// Angle of repose of a pile: angle_deg and its spread over sectors.
+    Repose {
+        #[arg(long)]
+        input: PathBuf,
+        /// Pile axis X,Y [m].
+        #[arg(long, value_parser = pair, default_value = "0,0")]
+        center: [f64; 2],
+        #[arg(long, default_value_t = 0.0)]
+        base_z: f64,
+        /// Base (dish) radius [m]; default: found from the particles resting on the base.
+        #[arg(long)]
+        base_radius: Option<f64>,
+    },
 }
 
 #[derive(Subcommand)]
@@ -57,6 +162,65 @@ enum Command {
         #[arg(long, default_value_t = 1)]
         seed: u64,
     },
+    /// Run the whole pipeline (every stage), then draw the figures and check the bands.
+    All {
+        #[command(flatten)]
+        common: PipelineArgs,
+        /// Simulations at once (default: the number of cores).
+        #[arg(long)]
+        jobs: Option<usize>,
+        /// Rerun jobs even when their outputs are stored.
+        #[arg(long)]
+        force: bool,
+        /// Only list what would run.
+        #[arg(long)]
+        dry_run: bool,
+        /// Fail if any job would have to run (every result must come from the store).
+        #[arg(long)]
+        require_cached: bool,
+    },
+    /// Bring the named stages up to date (with what they need).
+    Run {
+        /// Stage names (see `replicate dag`).
+        #[arg(required = true)]
+        stages: Vec<String>,
+        #[command(flatten)]
+        common: PipelineArgs,
+        #[arg(long)]
+        jobs: Option<usize>,
+        #[arg(long)]
+        force: bool,
+        #[arg(long)]
+        dry_run: bool,
+    },
+    /// Each stage and job: fresh, stale (and which part of its key changed) or missing.
+    Status {
+        #[command(flatten)]
+        common: PipelineArgs,
+    },
+    /// The stage graph.
+    Dag {
+        #[command(flatten)]
+        common: PipelineArgs,
+    },
+    /// Draw the figures (SVG + CSV) from the stored stage summaries.
+    Figures {
+        #[command(flatten)]
+        common: PipelineArgs,
+    },
+    /// Check the figure data against the tolerance bands; non-zero exit when a band fails.
+    Check {
+        #[command(flatten)]
+        common: PipelineArgs,
+        /// The bands file.
+        #[arg(long, default_value = "bands.yaml")]
+        bands: PathBuf,
+    },
+    /// Measure a snapshot (the columns of final.csv) and print JSON. SI units in and out.
+    Measure {
+        #[command(subcommand)]
+        kind: MeasureKind,
+    },
     /// One benchmark measurement in this process (used by `bench`; prints JSON).
     #[command(hide = true)]
     BenchOne {
@@ -86,7 +250,7 @@ fn run() -> Result<ExitCode> {
             let parsed =
                 scenario::parse_any(&text).with_context(|| format!("in {}", path.display()))?;
             let file = match parsed {
-                scenario::AnyScenario::Explicit(f) => f,
+                scenario::AnyScenario::Explicit(f) => *f,
                 scenario::AnyScenario::Rake(spec) => {
                     let (result, sim) = spec
                         .run(|_| {})
@@ -130,6 +294,96 @@ fn run() -> Result<ExitCode> {
             );
             Ok(ExitCode::SUCCESS)
         }
+        Command::All {
+            common,
+            jobs,
+            force,
+            dry_run,
+            require_cached,
+        } => {
+            let ran = run_pipeline(&common, vec![], jobs, force, dry_run, require_cached)?;
+            if dry_run {
+                return Ok(ExitCode::SUCCESS);
+            }
+            draw_figures(&common)?;
+            let bands_ok = check(&common, std::path::Path::new("bands.yaml"))?;
+            Ok(if ran && bands_ok {
+                ExitCode::SUCCESS
+            } else {
+                ExitCode::FAILURE
+            })
+        }
+        Command::Run {
+            stages,
+            common,
+            jobs,
+            force,
+            dry_run,
+        } => {
+            let ok = run_pipeline(&common, stages, jobs, force, dry_run, false)?;
+            Ok(if ok {
+                ExitCode::SUCCESS
+            } else {
+                ExitCode::FAILURE
+            })
+        }
+        Command::Status { common } => {
+            let pipe = load_pipeline(&common)?;
+            for l in pipeline::status(&pipe, &common.profile, &common.results)? {
+                println!("{l}");
+            }
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Dag { common } => {
+            let pipe = load_pipeline(&common)?;
+            for l in pipeline::dag(&pipe) {
+                println!("{l}");
+            }
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Figures { common } => {
+            draw_figures(&common)?;
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Check { common, bands } => Ok(if check(&common, &bands)? {
+            ExitCode::SUCCESS
+        } else {
+            ExitCode::FAILURE
+        }),
+        Command::Measure { kind } => {
+            use rakedem::analysis::{self, Region, Sphere};
+            let load = |p: &PathBuf| -> Result<Vec<Sphere>> {
+                Ok(output::read_snapshot(p)?.iter().map(Sphere::from).collect())
+            };
+            let json = match kind {
+                MeasureKind::AreaRatio { input, region, cell, periodic_y, resolution } => {
+                    let reg = Region { x0: region[0], x1: region[1], y0: region[2], y1: region[3] };
+                    let s = analysis::bed::with_periodic_images(&load(&input)?, periodic_y.then_some((reg.y0, reg.y1)));
+                    let a = analysis::area_ratio(&s, &reg, cell, resolution).map_err(anyhow::Error::msg)?;
+                    serde_json::json!({"mean": a.mean, "std": a.std, "cells": a.cells, "nx": a.nx, "ny": a.ny, "cell": cell, "resolution": resolution})
+                }
+                MeasureKind::VolumeFraction { input, region, height, cell, platform_z, periodic_y } => {
+                    let reg = Region { x0: region[0], x1: region[1], y0: region[2], y1: region[3] };
+                    let s = analysis::bed::with_periodic_images(&load(&input)?, periodic_y.then_some((reg.y0, reg.y1)));
+                    let v = analysis::volume_fraction(&s, &reg, cell, platform_z, height).map_err(anyhow::Error::msg)?;
+                    serde_json::json!({"mean": v.mean, "std": v.std, "cells": v.cells, "nx": v.nx, "ny": v.ny, "cell": cell, "height": height})
+                }
+                MeasureKind::MeanHeight { input, platform_z } => {
+                    serde_json::json!({"mean_z_over_d": analysis::mean_height_over_diameter(&load(&input)?, platform_z)})
+                }
+                MeasureKind::ContactAngles { input, window, tolerance } => {
+                    let a = analysis::contact_angles(&load(&input)?, window.map(|w| (w[0], w[1])), tolerance);
+                    serde_json::json!({"histogram": a.histogram, "peak_deg": a.peak_deg(), "angles": a.angles, "vertices": a.vertices})
+                }
+                MeasureKind::Repose { input, center, base_z, base_radius } => {
+                    let o = analysis::ReposeOptions { center, base_z, base_radius, ..Default::default() };
+                    let r = analysis::angle_of_repose(&load(&input)?, &o).map_err(anyhow::Error::msg)?;
+                    serde_json::to_value(&r)?
+                }
+            };
+            println!("{}", serde_json::to_string_pretty(&json)?);
+            Ok(ExitCode::SUCCESS)
+        }
         Command::Bench {
             sizes,
             threads,
@@ -161,6 +415,96 @@ fn run() -> Result<ExitCode> {
             Ok(ExitCode::SUCCESS)
         }
     }
+}
+
+fn load_pipeline(a: &PipelineArgs) -> Result<pipeline::config::Pipeline> {
+    Ok(pipeline::config::Pipeline::load(&a.pipeline)?)
+}
+
+/// Stored summaries of a profile, by stage.
+fn summaries(
+    pipe: &pipeline::config::Pipeline,
+    a: &PipelineArgs,
+) -> std::collections::BTreeMap<String, pipeline::stages::Summary> {
+    let store = pipeline::store::Store::open_read(&a.results);
+    pipe.topological_order()
+        .into_iter()
+        .filter_map(|s| pipeline::load_summary(&store, &a.profile, &s).map(|x| (s, x)))
+        .collect()
+}
+
+fn run_pipeline(
+    a: &PipelineArgs,
+    stages: Vec<String>,
+    jobs: Option<usize>,
+    force: bool,
+    dry_run: bool,
+    require_cached: bool,
+) -> Result<bool> {
+    let pipe = load_pipeline(a)?;
+    let cores = std::thread::available_parallelism()
+        .map(|n| n.get())
+        .unwrap_or(1);
+    let opts = pipeline::RunOptions {
+        profile: a.profile.clone(),
+        jobs: jobs.unwrap_or(cores),
+        force,
+        dry_run,
+        stages,
+        results: a.results.clone(),
+        require_cached,
+    };
+    let started = std::time::Instant::now();
+    let reports = pipeline::run(&pipe, &opts)?;
+    println!("| stage | ran | reused | failed | job seconds | note |\n|---|---|---|---|---|---|");
+    let mut ok = true;
+    for r in &reports {
+        ok &= r.failed == 0 && r.note.is_empty();
+        println!(
+            "| {} | {} | {} | {} | {:.0} | {} |",
+            r.stage, r.ran, r.reused, r.failed, r.seconds, r.note
+        );
+    }
+    eprintln!(
+        "profile {}: {:.0} s wall time",
+        a.profile,
+        started.elapsed().as_secs_f64()
+    );
+    Ok(ok)
+}
+
+fn draw_figures(a: &PipelineArgs) -> Result<()> {
+    let pipe = load_pipeline(a)?;
+    let sums = summaries(&pipe, a);
+    let files = rakedem::figures::write_all(&sums, &a.figures_dir())?;
+    eprintln!(
+        "wrote {} figure files into {}",
+        files.len(),
+        a.figures_dir().display()
+    );
+    Ok(())
+}
+
+fn check(a: &PipelineArgs, bands: &std::path::Path) -> Result<bool> {
+    let pipe = load_pipeline(a)?;
+    let sums = summaries(&pipe, a);
+    let b = pipeline::check::load(bands)?;
+    let out = pipeline::check::evaluate(&b, &a.profile, &sums);
+    println!(
+        "check of profile {} ({} stage summaries):\n{}",
+        a.profile,
+        sums.len(),
+        pipeline::check::table(&out)
+    );
+    let failed: Vec<&str> = out
+        .iter()
+        .filter(|o| o.pass == Some(false))
+        .map(|o| o.id.as_str())
+        .collect();
+    if !failed.is_empty() {
+        eprintln!("bands failed: {}", failed.join(", "));
+    }
+    Ok(failed.is_empty())
 }
 
 fn main() -> ExitCode {

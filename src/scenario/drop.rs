@@ -10,15 +10,17 @@
 //!   fixed-base pile does not depend on the pile's size once it is tens of diameters wide.
 //!   The dish has a lip one largest diameter high at its rim (a petri dish's rim, cut down), so
 //!   that the first particles to arrive stay and the base of the pile is fixed at the rim.
-//! - **funnel**: a 60° cone (30° half-angle from the axis) whose outlet radius is 5 largest
-//!   diameters (an outlet 10 diameters wide: free-flowing powders pass, strongly cohesive ones
-//!   may arch, which is reported, not hidden), holding the whole powder; its outlet sits
+//! - **funnel**: a 60° cone (30° half-angle from the axis) whose outlet radius is 4 largest
+//!   diameters (an outlet 8 diameters wide: free-flowing powders pass, strongly cohesive ones
+//!   arch, which is reported, not hidden), holding the whole powder; its outlet sits
 //!   `drop_ratio` × dish diameter above the dish (the experiment's 50 mm over 60 mm: 0.83).
 //! - **filling**: particles generated on a lattice above the funnel fall into it onto a plug at
 //!   the outlet; the plug is removed at `fill_time`.
-//! - **end**: when every particle has left the funnel and the rms speed is below 1 mm/s, or at
-//!   `max_time`. Particles that roll off the dish are removed at a floor one dish radius below
-//!   it and counted.
+//! - **end**: when every particle has left the funnel and the rms speed has fallen below 5 mm/s
+//!   (the pile no longer changes; free-rolling spheres keep creeping on the dish), when no
+//!   particle has left the funnel for 50 ms (it has arched), or at `max_time`. Particles that roll
+//!   off the dish are removed at a floor one dish radius below it and counted. With more than
+//!   1 % of the powder left in the funnel the pile is incomplete and no angle is reported.
 //! - **cylinder method**: a cylinder of `cylinder_radius` standing on the dish, filled the same
 //!   way, lifted at `lift_speed` from `fill_time`.
 
@@ -162,7 +164,7 @@ impl DropSpec {
             .unwrap_or_else(|| (3.0 * v_bulk / (1.3 * PI * 40f64.to_radians().tan())).cbrt());
         let (outlet_z, outlet_r, top_r, top_z) = match self.method {
             PourMethod::Funnel { drop_ratio } => {
-                let outlet_r = 3.0 * dmax;
+                let outlet_r = 4.0 * dmax;
                 let oz = drop_ratio * 2.0 * dish_r;
                 // Frustum with a 30° half-angle holding 1.5 × the bulk volume.
                 let t = 30f64.to_radians().tan();
@@ -339,9 +341,10 @@ impl DropSpec {
         let mut sim = Simulation::new(spec)?;
         let n = sim.len() as f64;
         let mean_mass: f64 = sim.masses().iter().sum::<f64>() / n;
-        // At rest: rms speed below 1 mm/s.
-        let rest = 0.5 * mean_mass * 1e-6 * n;
-        let out_of_funnel = |s: &Simulation| match self.method {
+        // Settled: rms speed below 5 mm/s (spheres without rolling resistance keep rolling slowly
+        // on the dish long after the pile has formed, so "at rest" cannot mean exactly zero).
+        let rest = 0.5 * mean_mass * 25e-6 * n;
+        let in_funnel_count = |s: &Simulation| match self.method {
             PourMethod::Funnel { .. } => (0..s.len())
                 .filter(|&i| s.alive()[i] && s.positions()[i].z > g.outlet_z - s.radii()[i])
                 .count(),
@@ -356,6 +359,8 @@ impl DropSpec {
             }
         };
         sim.run_until(self.fill_time)?;
+        // A funnel that lets no particle out for 50 ms has arched: stop early, report the jam.
+        let (mut last_count, mut last_change) = (usize::MAX, sim.time());
         loop {
             let t = sim.time();
             sim.run_until((t + 5e-3).min(self.max_time))?;
@@ -363,19 +368,33 @@ impl DropSpec {
             if sim.time() + 0.5 * sim.dt() >= self.max_time {
                 break;
             }
-            if out_of_funnel(&sim) == 0 && sim.energies().kinetic_translational < rest {
+            let inside = in_funnel_count(&sim);
+            if inside < last_count {
+                last_count = inside;
+                last_change = sim.time();
+            } else if matches!(self.method, PourMethod::Funnel { .. })
+                && inside > 0
+                && sim.time() - last_change > 0.05
+            {
+                break;
+            }
+            if inside == 0 && sim.energies().kinetic_translational < rest {
                 break;
             }
         }
         let in_funnel = match self.method {
-            PourMethod::Funnel { .. } => out_of_funnel(&sim),
+            PourMethod::Funnel { .. } => in_funnel_count(&sim),
             PourMethod::Cylinder { .. } => 0,
         };
         let on_dish: Vec<analysis::Sphere> = analysis::spheres_of(&sim)
             .into_iter()
-            .filter(|s| s.c[2] < g.outlet_z.max(g.top_z) && s.c[2] > -s.r)
+            // Below the funnel's outlet (or anywhere, for the cylinder) and not fallen off.
+            .filter(|s| match self.method {
+                PourMethod::Funnel { .. } => s.c[2] < g.outlet_z - s.r,
+                PourMethod::Cylinder { .. } => true,
+            } && s.c[2] > -s.r)
             .collect();
-        let (angle, spread, failure) = if in_funnel > sim.len() / 20 {
+        let (angle, spread, failure) = if in_funnel * 100 > sim.len() {
             (
                 None,
                 None,

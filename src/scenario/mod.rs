@@ -55,7 +55,7 @@ pub fn measure_bed(
 
 /// A scenario file of any kind.
 pub enum AnyScenario {
-    Explicit(SimFile),
+    Explicit(Box<SimFile>),
     Rake(Box<RakeSpec>),
     Drop(Box<DropSpec>),
 }
@@ -88,7 +88,7 @@ pub fn parse_any(text: &str) -> Result<AnyScenario, KeyError> {
         serde_yaml::to_string(&v).expect("re-serialising parsed YAML")
     };
     match kind.as_deref() {
-        None => Ok(AnyScenario::Explicit(parse(text)?)),
+        None => Ok(AnyScenario::Explicit(Box::new(parse(text)?))),
         Some("rake") => Ok(AnyScenario::Rake(Box::new(typed(&strip(value))?))),
         Some("drop") => Ok(AnyScenario::Drop(Box::new(typed(&strip(value))?))),
         Some(other) => Err(KeyError {

@@ -1,0 +1,126 @@
+# rakedem replication pipeline. SI units throughout; every parameter says its unit and where it
+# comes from. Stages run in the order their `needs` imply; each is a set of jobs (one simulation
+# each), cached by content hash under results/<profile>/. `replicate dag` shows the graph.
+version: 1
+
+materials:
+  # Ti-6Al-4V powder. The paper states none of these except that it used Hertz-Mindlin + JKR.
+  powder:
+    density: 4430.0          # kg/m^3, handbook value for Ti-6Al-4V (paper-facts: not stated)
+    youngs_modulus: 1.0e7    # Pa. Reduced from ~110 GPa for a usable time step (DEM practice; the
+                             # paper's 3.75 M steps per 1.5 s raking run imply dt ~ 4e-7 s, the
+                             # Rayleigh step of ~10 MPa spheres). JKR pull-off (3 pi gamma R) does
+                             # not depend on E; the contact radius and overlap do.
+    poisson_ratio: 0.34      # -, Ti-6Al-4V handbook value
+    restitution: 0.5         # -, a common DEM value for metal powders (paper: not stated)
+    friction: 0.5            # -, particle-particle sliding friction, common for Ti-6Al-4V DEM
+    rolling_friction: 0.0    # -, the paper names no rolling resistance: off
+    surface_energy: 1.0e-4   # J/m^2, replaced per job by the calibration or a stage's value
+  # Stainless steel platform, blade, funnel and dish.
+  steel:
+    density: 7900.0          # kg/m^3, stainless steel handbook value
+    youngs_modulus: 1.0e7    # Pa, reduced like the powder's (the paper: "the same Young's modulus
+                             # of stainless steel as in the experiments" - a softer wall keeps the
+                             # particle-wall contact resolved at the same step)
+    poisson_ratio: 0.30      # -, stainless steel handbook value
+    restitution: 0.5         # -, as the powder
+    friction: 0.5            # -, as the powder (smooth walls; rough walls are a discovery candidate)
+    rolling_friction: 0.0    # -
+    surface_energy: 1.0e-4   # J/m^2, powder-steel contacts use the job's powder value
+
+contact:
+  damping: restitution                       # exact alpha(e) for Hertz (src/dem/restitution.rs)
+  tangential: {model: mindlin, damping_ratio: 1.0}
+  rolling: {model: sds, stiffness_ratio: 1.0, damping_ratio: 1.0}   # inactive: rolling_friction = 0
+
+rayleigh_fraction: 0.2       # time step = 0.2 x the Rayleigh time of the smallest particle
+
+size_ranges:                 # m, the paper's sieve ranges; diameters uniform by number inside
+  "45-75":   {min: 45.0e-6,  max: 75.0e-6}
+  "75-106":  {min: 75.0e-6,  max: 106.0e-6}
+  "106-150": {min: 106.0e-6, max: 150.0e-6}
+
+profiles:
+  ci:
+    description: >-
+      Minutes on 2 cores, for tests: raking on a 4 mm x 1 mm platform (1/30 of the paper's area,
+      counts in proportion: 333 / 133 / 100 particles), drops with 1/10 of the paper's counts.
+      Keeps every size, surface energy, speed and gap; loses statistics (10 x 2 cells), so the
+      paper's claims are checked on the default data, the invariants here.
+    rake: {length: 4.0e-3, width: 1.0e-3, height: 2.0e-3}   # m
+    drop: {count_scale: 0.1, max_time: 0.4}                  # -, s
+    seeds: [1]
+  default:
+    description: >-
+      The main job, under an hour on 2 cores: raking on a 16 mm x 1 mm platform (2/15 of the
+      paper's area; 1,333 / 533 / 400 particles; 40 x 2 cells), drops with 1/4 of the paper's
+      counts (2,500 / 1,500 / 1,000). Keeps sizes, surface energies, speeds, gaps and the powder
+      per platform area; loses the length over which a bed forms (so the edge effects of the
+      heap and the end weigh more) and width (2 cells across instead of 4).
+    rake: {length: 16.0e-3, width: 1.0e-3, height: 3.0e-3}
+    drop: {count_scale: 0.25, max_time: 0.6}
+    seeds: [1]
+  paper:
+    description: >-
+      The paper's own sizes and counts: 60 x 2 x 4 mm raking box (150 x 4 cells), 10,000 / 4,000 /
+      3,000 raking particles and 10,000 / 6,000 / 4,000 in the drops. Days on 2 cores.
+    rake: {length: 60.0e-3, width: 2.0e-3, height: 4.0e-3}
+    drop: {count_scale: 1.0, max_time: 2.0}
+    seeds: [1]
+
+stages:
+  calibrate_gamma:
+    kind: calibrate_gamma
+    surface_energies: [0.0, 1.0e-4, 1.0e-3, 1.0e-2]          # J/m^2, the paper's grid (Table 1)
+    ranges: ["45-75", "75-106", "106-150"]
+    counts: {"45-75": 10000, "75-106": 6000, "106-150": 4000}  # the paper's drop simulations
+    experiment_deg:                                          # deg, mean and std of 3 repeats (paper)
+      "45-75": [25.6, 0.7]
+      "75-106": [26.2, 0.2]
+      "106-150": [25.7, 0.3]
+    # The pile is made by lifting a cylinder (radius 0.5 x the dish's, 10 mm/s) off the dish, not
+    # through the paper's funnel: at the profiles' scale (1,000-2,500 particles) the funnel's
+    # stream covers much of the dish and flattens the pile (4-10 deg for 106-150 um at 0.1 mJ/m^2),
+    # and its outlet arches at >= 1 mJ/m^2; the lifted cylinder leaves a fixed-base cone without an
+    # outlet (measured: 15.6, 16.9, 21.3 deg at 0, 0.1, 1 mJ/m^2 for 1,000 particles of 106-150 um).
+    # The paper's funnel remains available: {method: funnel, drop_ratio: 0.8333} (50 mm over 60 mm).
+    method: {method: cylinder, radius_ratio: 0.5, lift_speed: 0.01}
+    fallback_gamma: 1.0e-4   # J/m^2, the paper's pick: used downstream (and reported) if no range brackets its experiment
+
+  rake_size_ranges:
+    kind: rake_size_ranges
+    needs: [calibrate_gamma]
+    surface_energy: calibrated                               # or a number to pin it [J/m^2]
+    ranges: ["45-75", "75-106", "106-150"]
+    counts: {"45-75": 10000, "75-106": 4000, "106-150": 3000}  # paper, for its 60 x 2 mm box
+    speed: 0.04                                              # m/s (paper)
+    gap: 1.5e-4                                              # m (paper)
+
+  rake_speed_gap:
+    kind: rake_speed_gap
+    needs: [calibrate_gamma]
+    surface_energy: calibrated
+    range: "45-75"
+    count: 10000                                             # paper, for its 60 x 2 mm box
+    speeds: [0.04, 0.15]                                     # m/s (paper)
+    gaps: [8.0e-5, 1.5e-4]                                   # m (paper)
+
+  monodisperse_sweep:
+    kind: monodisperse_sweep
+    needs: [calibrate_gamma]
+    surface_energy: calibrated
+    diameters: [50.0e-6, 60.0e-6, 70.0e-6, 80.0e-6, 90.0e-6, 100.0e-6, 110.0e-6, 120.0e-6, 130.0e-6, 140.0e-6, 150.0e-6]  # m (paper)
+    speed: 0.04                                              # m/s (paper)
+    gap: 1.5e-4                                              # m (paper)
+    volume_of: {range: "45-75", count: 10000}                # the same powder volume as the 45-75 raking run (paper: "the same")
+
+  contact_angles:
+    kind: contact_angles
+    needs: [monodisperse_sweep]
+    diameter: 80.0e-6                                        # m, the paper's Fig. 12 case
+
+  gap_analysis:
+    kind: gap_analysis
+    needs: [monodisperse_sweep]
+    gaps: [5.0e-5, 8.0e-5, 1.0e-4, 1.5e-4, 2.0e-4, 2.5e-4, 3.0e-4]   # m, for the figure's curve
+    tolerance: 0.02          # -, mean z/d above 1.02 counts as particles on others (overlaps < 1 %)

@@ -1,0 +1,687 @@
+//! Figures: Table 1 and Figs. 9, 10, 11(a–c), 12 and the gap analysis, as SVG (plotters) with
+//! the CSV of their data beside each (polars). Every figure carries a caption line with the
+//! profile, the particle counts, the seeds and the engine fingerprint of the runs behind it, and
+//! the paper's numbers where it gives them.
+
+use anyhow::{Context, Result, anyhow};
+use plotters::prelude::*;
+use polars::prelude::{Column, CsvWriter, DataFrame, SerWriter};
+use serde_json::Value;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use crate::pipeline::key::ENGINE_FINGERPRINT;
+use crate::pipeline::stages::Summary;
+
+/// A column of a figure's data table.
+pub enum Col {
+    Num(&'static str, Vec<Option<f64>>),
+    Text(&'static str, Vec<String>),
+}
+
+/// Writes a CSV through polars.
+pub fn write_csv(path: &Path, cols: Vec<Col>) -> Result<()> {
+    let columns: Vec<Column> = cols
+        .into_iter()
+        .map(|c| match c {
+            Col::Num(n, v) => Column::new(n.into(), v),
+            Col::Text(n, v) => Column::new(n.into(), v),
+        })
+        .collect();
+    let mut df = DataFrame::new_infer_height(columns).map_err(|e| anyhow!("{e}"))?;
+    let tmp = path.with_extension("csv.partial");
+    let mut f =
+        std::fs::File::create(&tmp).with_context(|| format!("creating {}", tmp.display()))?;
+    CsvWriter::new(&mut f)
+        .finish(&mut df)
+        .map_err(|e| anyhow!("{e}"))?;
+    std::fs::rename(&tmp, path)?;
+    Ok(())
+}
+
+fn caption(s: &Summary) -> String {
+    format!(
+        "profile {}, particles {:?}, seeds {:?}, engine {}",
+        s.profile,
+        s.particles,
+        s.seeds,
+        &ENGINE_FINGERPRINT[..12]
+    )
+}
+
+fn col(rows: &[BTreeMap<String, Value>], k: &str) -> Vec<Option<f64>> {
+    rows.iter()
+        .map(|r| r.get(k).and_then(|v| v.as_f64()))
+        .collect()
+}
+
+type DrawResult = Result<(), Box<dyn std::error::Error>>;
+
+/// A scatter/line plot of y against x with optional error bars and reference points.
+struct XY<'a> {
+    path: PathBuf,
+    title: &'a str,
+    xlabel: &'a str,
+    ylabel: &'a str,
+    caption: String,
+    series: Vec<(&'a str, RGBColor, Vec<(f64, f64, f64)>)>,
+    reference: Vec<(String, f64, f64)>,
+    vlines: Vec<(String, f64)>,
+    y_range: Option<(f64, f64)>,
+}
+
+impl XY<'_> {
+    fn draw(&self) -> DrawResult {
+        let root = SVGBackend::new(&self.path, (760, 520)).into_drawing_area();
+        root.fill(&WHITE)?;
+        let (upper, lower) = root.split_vertically(490);
+        lower.draw_text(
+            &self.caption,
+            &("sans-serif", 13).into_font().color(&BLACK.mix(0.7)),
+            (10, 8),
+        )?;
+        let pts: Vec<(f64, f64)> = self
+            .series
+            .iter()
+            .flat_map(|s| s.2.iter().map(|p| (p.0, p.1)))
+            .chain(self.reference.iter().map(|r| (r.1, r.2)))
+            .collect();
+        let (mut x0, mut x1) = pts.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |a, p| {
+            (a.0.min(p.0), a.1.max(p.0))
+        });
+        for v in &self.vlines {
+            x0 = x0.min(v.1);
+            x1 = x1.max(v.1);
+        }
+        let (y0, y1) = self.y_range.unwrap_or_else(|| {
+            let err: Vec<(f64, f64)> = self
+                .series
+                .iter()
+                .flat_map(|s| s.2.iter().map(|p| (p.1 - p.2, p.1 + p.2)))
+                .collect();
+            let lo = err
+                .iter()
+                .map(|e| e.0)
+                .chain(pts.iter().map(|p| p.1))
+                .fold(f64::INFINITY, f64::min);
+            let hi = err
+                .iter()
+                .map(|e| e.1)
+                .chain(pts.iter().map(|p| p.1))
+                .fold(f64::NEG_INFINITY, f64::max);
+            let pad = 0.1 * (hi - lo).max(1e-6);
+            (lo - pad, hi + pad)
+        });
+        let xpad = 0.08 * (x1 - x0).max(1e-9);
+        let mut chart = ChartBuilder::on(&upper)
+            .caption(self.title, ("sans-serif", 20))
+            .margin(12)
+            .x_label_area_size(45)
+            .y_label_area_size(65)
+            .build_cartesian_2d((x0 - xpad)..(x1 + xpad), y0..y1)?;
+        chart
+            .configure_mesh()
+            .x_desc(self.xlabel)
+            .y_desc(self.ylabel)
+            .draw()?;
+        for (name, c, pts) in &self.series {
+            let c = *c;
+            chart
+                .draw_series(LineSeries::new(
+                    pts.iter().map(|p| (p.0, p.1)),
+                    c.stroke_width(2),
+                ))?
+                .label(*name)
+                .legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 18, y)], c.stroke_width(2))
+                });
+            chart.draw_series(pts.iter().map(|p| Circle::new((p.0, p.1), 4, c.filled())))?;
+            chart.draw_series(
+                pts.iter()
+                    .filter(|p| p.2 > 0.0)
+                    .map(|p| ErrorBar::new_vertical(p.0, p.1 - p.2, p.1, p.1 + p.2, c, 8)),
+            )?;
+        }
+        if !self.reference.is_empty() {
+            chart
+                .draw_series(
+                    self.reference
+                        .iter()
+                        .map(|r| TriangleMarker::new((r.1, r.2), 7, RED.filled())),
+                )?
+                .label("paper")
+                .legend(|(x, y)| TriangleMarker::new((x + 9, y), 6, RED.filled()));
+            for r in &self.reference {
+                chart.draw_series(std::iter::once(Text::new(
+                    r.0.clone(),
+                    (r.1, r.2),
+                    ("sans-serif", 12).into_font().color(&RED),
+                )))?;
+            }
+        }
+        for (i, (name, x)) in self.vlines.iter().enumerate() {
+            let c = Palette99::pick(i + 3).to_rgba();
+            chart
+                .draw_series(std::iter::once(PathElement::new(
+                    vec![(*x, y0), (*x, y1)],
+                    c.stroke_width(1),
+                )))?
+                .label(name.clone())
+                .legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 18, y)], c.stroke_width(1))
+                });
+        }
+        chart
+            .configure_series_labels()
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .draw()?;
+        root.present()?;
+        Ok(())
+    }
+}
+
+fn draw(xy: XY) -> Result<()> {
+    xy.draw()
+        .map_err(|e| anyhow!("drawing {}: {e}", xy.path.display()))
+}
+
+/// Draws every figure whose stage summary exists into `dir`; returns the files written.
+pub fn write_all(summaries: &BTreeMap<String, Summary>, dir: &Path) -> Result<Vec<PathBuf>> {
+    std::fs::create_dir_all(dir)?;
+    let mut written = Vec::new();
+    let paper_t1: BTreeMap<(&str, &str), Option<f64>> = [
+        (("0", "45-75"), Some(20.5)),
+        (("0", "75-106"), Some(21.1)),
+        (("0", "106-150"), Some(19.7)),
+        (("0.0001", "45-75"), Some(25.4)),
+        (("0.0001", "75-106"), Some(25.3)),
+        (("0.0001", "106-150"), Some(24.5)),
+        (("0.001", "45-75"), Some(28.5)),
+        (("0.001", "75-106"), Some(28.4)),
+        (("0.001", "106-150"), Some(29.5)),
+        (("0.01", "45-75"), None),
+        (("0.01", "75-106"), Some(35.1)),
+        (("0.01", "106-150"), Some(36.1)),
+    ]
+    .into_iter()
+    .collect();
+
+    if let Some(s) = summaries.get("calibrate_gamma") {
+        // Table 1 as CSV and as an SVG table, the paper's values beside ours.
+        let rows = &s.rows;
+        let gammas: Vec<f64> = col(rows, "gamma").into_iter().flatten().collect();
+        let ranges: Vec<String> = rows
+            .iter()
+            .map(|r| r["range"].as_str().unwrap_or("").to_string())
+            .collect();
+        let paper: Vec<Option<f64>> = gammas
+            .iter()
+            .zip(&ranges)
+            .map(|(g, r)| {
+                paper_t1
+                    .get(&(format!("{g}").as_str(), r.as_str()))
+                    .copied()
+                    .flatten()
+            })
+            .collect();
+        let csv = dir.join("table1_angle_of_repose.csv");
+        write_csv(
+            &csv,
+            vec![
+                Col::Text("range", ranges.clone()),
+                Col::Num(
+                    "surface_energy_J_m2",
+                    gammas.iter().map(|g| Some(*g)).collect(),
+                ),
+                Col::Num("angle_deg", col(rows, "angle_deg")),
+                Col::Num("angle_seed_std_deg", col(rows, "angle_seed_std")),
+                Col::Num("sector_spread_deg", col(rows, "sector_spread_deg")),
+                Col::Num("paper_deg", paper.clone()),
+            ],
+        )?;
+        written.push(csv);
+        let svg = dir.join("table1_angle_of_repose.svg");
+        draw_table1(s, &svg, &paper_t1).map_err(|e| anyhow!("drawing {}: {e}", svg.display()))?;
+        written.push(svg);
+    }
+    if let Some(s) = summaries.get("rake_size_ranges") {
+        let rows = &s.rows;
+        let d: Vec<Option<f64>> = col(rows, "mean_diameter")
+            .into_iter()
+            .map(|x| x.map(|v| v * 1e6))
+            .collect();
+        let csv = dir.join("fig09_area_ratio_vs_size.csv");
+        write_csv(
+            &csv,
+            vec![
+                Col::Text(
+                    "range",
+                    rows.iter()
+                        .map(|r| r["range"].as_str().unwrap_or("").into())
+                        .collect(),
+                ),
+                Col::Num("mean_diameter_um", d.clone()),
+                Col::Num("area_ratio", col(rows, "area_ratio")),
+                Col::Num("area_ratio_cell_std", col(rows, "area_ratio_cell_std")),
+                Col::Num("area_ratio_seed_std", col(rows, "area_ratio_seed_std")),
+            ],
+        )?;
+        written.push(csv);
+        let mut pts: Vec<(f64, f64, f64)> = rows
+            .iter()
+            .filter_map(|r| {
+                Some((
+                    r.get("mean_diameter")?.as_f64()? * 1e6,
+                    r.get("area_ratio")?.as_f64()?,
+                    r.get("area_ratio_cell_std")?.as_f64()?,
+                ))
+            })
+            .collect();
+        pts.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let svg = dir.join("fig09_area_ratio_vs_size.svg");
+        draw(XY {
+            path: svg.clone(),
+            title: "Fig. 9: area ratio vs mean particle size (v = 40 mm/s, gap 150 µm)",
+            xlabel: "mean particle diameter [µm]",
+            ylabel: "area ratio [-] (bars: std over 400×500 µm cells)",
+            caption: caption(s),
+            series: vec![("rakedem", BLUE, pts)],
+            reference: vec![],
+            vlines: vec![],
+            y_range: None,
+        })?;
+        written.push(svg);
+    }
+    if let Some(s) = summaries.get("rake_speed_gap") {
+        let rows = &s.rows;
+        let csv = dir.join("fig10_speed_gap.csv");
+        write_csv(
+            &csv,
+            vec![
+                Col::Num(
+                    "speed_mm_s",
+                    col(rows, "speed")
+                        .into_iter()
+                        .map(|x| x.map(|v| v * 1e3))
+                        .collect(),
+                ),
+                Col::Num(
+                    "gap_um",
+                    col(rows, "gap")
+                        .into_iter()
+                        .map(|x| x.map(|v| v * 1e6))
+                        .collect(),
+                ),
+                Col::Num("area_ratio", col(rows, "area_ratio")),
+                Col::Num("area_ratio_cell_std", col(rows, "area_ratio_cell_std")),
+            ],
+        )?;
+        written.push(csv);
+        let svg = dir.join("fig10_speed_gap.svg");
+        draw_fig10(s, &svg).map_err(|e| anyhow!("drawing {}: {e}", svg.display()))?;
+        written.push(svg);
+    }
+    if let Some(s) = summaries.get("monodisperse_sweep") {
+        let rows = &s.rows;
+        let csv = dir.join("fig11_monodisperse_sweep.csv");
+        write_csv(
+            &csv,
+            vec![
+                Col::Num(
+                    "diameter_um",
+                    col(rows, "diameter")
+                        .into_iter()
+                        .map(|x| x.map(|v| v * 1e6))
+                        .collect(),
+                ),
+                Col::Num("volume_fraction", col(rows, "volume_fraction")),
+                Col::Num(
+                    "volume_fraction_cell_std",
+                    col(rows, "volume_fraction_cell_std"),
+                ),
+                Col::Num("mean_z_over_d", col(rows, "mean_z_over_d")),
+            ],
+        )?;
+        written.push(csv);
+        let series = |k: &str| -> Vec<(f64, f64, f64)> {
+            let mut v: Vec<(f64, f64, f64)> = rows
+                .iter()
+                .filter_map(|r| {
+                    Some((r.get("diameter")?.as_f64()? * 1e6, r.get(k)?.as_f64()?, 0.0))
+                })
+                .collect();
+            v.sort_by(|a, b| a.0.total_cmp(&b.0));
+            v
+        };
+        let crit = vec![
+            ("tetrahedron passes below 82.6 µm".to_string(), 82.58),
+            ("triangle passes below 80.4 µm".to_string(), 80.38),
+        ];
+        for (file, title, ylabel, k, yr) in [
+            (
+                "fig11a_volume_fraction.svg",
+                "Fig. 11(a): volume fraction of the bed (layer = gap)",
+                "volume fraction [-]",
+                "volume_fraction",
+                None,
+            ),
+            (
+                "fig11b_volume_fraction_std.svg",
+                "Fig. 11(b): std of the volume fraction over cells",
+                "std over 400×500 µm cells [-]",
+                "volume_fraction_cell_std",
+                None,
+            ),
+            (
+                "fig11c_mean_height.svg",
+                "Fig. 11(c): mean height over diameter (1 = one layer)",
+                "mean z / d [-]",
+                "mean_z_over_d",
+                None,
+            ),
+        ] {
+            let svg = dir.join(file);
+            draw(XY {
+                path: svg.clone(),
+                title,
+                xlabel: "particle diameter [µm] (v = 40 mm/s, gap 150 µm)",
+                ylabel,
+                caption: caption(s),
+                series: vec![("rakedem", BLUE, series(k))],
+                reference: vec![],
+                vlines: crit.clone(),
+                y_range: yr,
+            })?;
+            written.push(svg);
+        }
+    }
+    if let Some(s) = summaries.get("contact_angles") {
+        let h: Vec<u64> = serde_json::from_value(s.extra["histogram"].clone()).unwrap_or_default();
+        let csv = dir.join("fig12_contact_angles.csv");
+        write_csv(
+            &csv,
+            vec![
+                Col::Num(
+                    "angle_deg_from",
+                    (0..h.len()).map(|k| Some(k as f64)).collect(),
+                ),
+                Col::Num("count", h.iter().map(|c| Some(*c as f64)).collect()),
+            ],
+        )?;
+        written.push(csv);
+        let svg = dir.join("fig12_contact_angles.svg");
+        draw_fig12(s, &h, &svg).map_err(|e| anyhow!("drawing {}: {e}", svg.display()))?;
+        written.push(svg);
+    }
+    if let Some(s) = summaries.get("gap_analysis") {
+        let crit = s.extra["critical"].as_array().cloned().unwrap_or_default();
+        let g: Vec<Option<f64>> = crit
+            .iter()
+            .map(|c| c["gap"].as_f64().map(|v| v * 1e6))
+            .collect();
+        let csv = dir.join("gap_analysis.csv");
+        write_csv(
+            &csv,
+            vec![
+                Col::Num("gap_um", g.clone()),
+                Col::Num(
+                    "tetrahedron_critical_um",
+                    crit.iter()
+                        .map(|c| c["tetrahedron"].as_f64().map(|v| v * 1e6))
+                        .collect(),
+                ),
+                Col::Num(
+                    "triangle_critical_um",
+                    crit.iter()
+                        .map(|c| c["triangle"].as_f64().map(|v| v * 1e6))
+                        .collect(),
+                ),
+            ],
+        )?;
+        written.push(csv);
+        let tet: Vec<(f64, f64, f64)> = crit
+            .iter()
+            .filter_map(|c| {
+                Some((
+                    c["gap"].as_f64()? * 1e6,
+                    c["tetrahedron"].as_f64()? * 1e6,
+                    0.0,
+                ))
+            })
+            .collect();
+        let tri: Vec<(f64, f64, f64)> = crit
+            .iter()
+            .filter_map(|c| Some((c["gap"].as_f64()? * 1e6, c["triangle"].as_f64()? * 1e6, 0.0)))
+            .collect();
+        let mut series = vec![
+            (
+                "tetrahedron H = (1 + √6/3)d (paper's Eq. 4 corrected)",
+                BLUE,
+                tet,
+            ),
+            ("triangle H = (1 + √3/2)d (Eq. 5)", GREEN, tri),
+        ];
+        let threshold = s.extra["threshold"]
+            .as_array()
+            .and_then(|a| Some((a.first()?.as_f64()?, a.get(1)?.as_f64()?)));
+        let sweep_gap = s.extra["sweep_gap"].as_f64().unwrap_or(150e-6) * 1e6;
+        if let Some((lo, hi)) = threshold {
+            series.push((
+                "sweep threshold (bar: the two diameters around it)",
+                BLACK,
+                vec![(sweep_gap, 0.5 * (lo + hi) * 1e6, 0.5 * (hi - lo) * 1e6)],
+            ));
+        }
+        let svg = dir.join("gap_analysis.svg");
+        draw(XY {
+            path: svg.clone(),
+            title: "Critical diameter for a cluster to pass under the blade",
+            xlabel: "gap [µm]",
+            ylabel: "critical diameter [µm]",
+            caption: caption(s),
+            series,
+            reference: vec![("82.6".into(), 150.0, 82.6), ("80.4".into(), 150.0, 80.4)],
+            vlines: vec![],
+            y_range: None,
+        })?;
+        written.push(svg);
+    }
+    Ok(written)
+}
+
+fn draw_table1(
+    s: &Summary,
+    path: &Path,
+    paper: &BTreeMap<(&str, &str), Option<f64>>,
+) -> DrawResult {
+    let root = SVGBackend::new(path, (860, 380)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let font: TextStyle = ("sans-serif", 16).into_font().into();
+    let bold: TextStyle = ("sans-serif", 16).into_font().style(FontStyle::Bold).into();
+    let title: TextStyle = ("sans-serif", 19).into_font().into();
+    root.draw_text(
+        "Table 1: angle of repose [°], rakedem (paper's LAMMPS value in brackets)",
+        &title,
+        (20, 15),
+    )?;
+    let ranges = ["45-75", "75-106", "106-150"];
+    let mut gammas: Vec<f64> = s
+        .rows
+        .iter()
+        .filter_map(|r| r.get("gamma")?.as_f64())
+        .collect();
+    gammas.sort_by(f64::total_cmp);
+    gammas.dedup();
+    let x = [20, 260, 460, 660];
+    root.draw_text("surface energy γ [J/m²]", &bold, (x[0], 60))?;
+    for (k, r) in ranges.iter().enumerate() {
+        root.draw_text(&format!("{r} µm"), &bold, (x[k + 1], 60))?;
+    }
+    for (i, g) in gammas.iter().enumerate() {
+        let y = 95 + 35 * i as i32;
+        root.draw_text(&format!("{g:.1e}"), &font, (x[0], y))?;
+        for (k, r) in ranges.iter().enumerate() {
+            let ours = s.rows.iter().find(|row| {
+                row.get("range").and_then(|v| v.as_str()) == Some(r)
+                    && row.get("gamma").and_then(|v| v.as_f64()) == Some(*g)
+            });
+            let a = ours.and_then(|row| row.get("angle_deg")?.as_f64());
+            let p = paper.get(&(format!("{g}").as_str(), *r)).copied().flatten();
+            let txt = format!(
+                "{} ({})",
+                a.map(|v| format!("{v:.1}"))
+                    .unwrap_or_else(|| "no pile".into()),
+                p.map(|v| format!("{v:.1}")).unwrap_or_else(|| "–".into())
+            );
+            root.draw_text(&txt, &font, (x[k + 1], y))?;
+        }
+    }
+    let y = 95 + 35 * gammas.len() as i32 + 10;
+    root.draw_text("experiment (paper, 3 repeats)", &bold, (x[0], y))?;
+    for (k, t) in ["25.6 ± 0.7", "26.2 ± 0.2", "25.7 ± 0.3"]
+        .iter()
+        .enumerate()
+    {
+        root.draw_text(t, &font, (x[k + 1], y))?;
+    }
+    let cal = match s.extra["calibrated_gamma"].as_f64() {
+        Some(g) => format!("{g:.3e} J/m²"),
+        None => format!(
+            "not bracketed by the grid (raking uses the fallback {:.1e})",
+            s.calibrated_gamma.unwrap_or(f64::NAN)
+        ),
+    };
+    root.draw_text(
+        &format!("calibrated γ: {cal} (paper: 1.0e-4; Meier et al.: 2.5e-5 – 4e-4)"),
+        &font,
+        (x[0], y + 40),
+    )?;
+    root.draw_text(
+        &caption(s),
+        &("sans-serif", 13).into_font().color(&BLACK.mix(0.7)),
+        (x[0], y + 75),
+    )?;
+    root.present()?;
+    Ok(())
+}
+
+fn draw_fig10(s: &Summary, path: &Path) -> DrawResult {
+    let root = SVGBackend::new(path, (760, 520)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let (upper, lower) = root.split_vertically(490);
+    lower.draw_text(
+        &caption(s),
+        &("sans-serif", 13).into_font().color(&BLACK.mix(0.7)),
+        (10, 8),
+    )?;
+    let bars: Vec<(String, f64, f64)> = s
+        .rows
+        .iter()
+        .filter_map(|r| {
+            Some((
+                format!(
+                    "{:.0} mm/s, {:.0} µm",
+                    r.get("speed")?.as_f64()? * 1e3,
+                    r.get("gap")?.as_f64()? * 1e6
+                ),
+                r.get("area_ratio")?.as_f64()?,
+                r.get("area_ratio_cell_std")?.as_f64()?,
+            ))
+        })
+        .collect();
+    let ymax = bars.iter().map(|b| b.1 + b.2).fold(0.0, f64::max) * 1.15 + 1e-6;
+    let mut chart = ChartBuilder::on(&upper)
+        .caption(
+            "Fig. 10: area ratio by blade speed and gap (45–75 µm)",
+            ("sans-serif", 20),
+        )
+        .margin(12)
+        .x_label_area_size(45)
+        .y_label_area_size(65)
+        .build_cartesian_2d(0f64..bars.len() as f64, 0f64..ymax)?;
+    let labels: Vec<String> = bars.iter().map(|b| b.0.clone()).collect();
+    chart
+        .configure_mesh()
+        .x_labels(bars.len() * 2 + 1)
+        .x_label_formatter(&|x| {
+            let i = (*x - 0.5).round();
+            if (x - 0.5 - i).abs() < 1e-6 && i >= 0.0 {
+                labels.get(i as usize).cloned().unwrap_or_default()
+            } else {
+                String::new()
+            }
+        })
+        .x_desc("condition (speed, gap)")
+        .y_desc("area ratio [-] (bars: std over cells)")
+        .disable_x_mesh()
+        .draw()?;
+    chart.draw_series(bars.iter().enumerate().map(|(i, b)| {
+        Rectangle::new(
+            [(i as f64 + 0.15, 0.0), (i as f64 + 0.85, b.1)],
+            BLUE.mix(0.6).filled(),
+        )
+    }))?;
+    chart.draw_series(bars.iter().enumerate().map(|(i, b)| {
+        ErrorBar::new_vertical(
+            i as f64 + 0.5,
+            (b.1 - b.2).max(0.0),
+            b.1,
+            b.1 + b.2,
+            BLACK,
+            10,
+        )
+    }))?;
+    root.present()?;
+    Ok(())
+}
+
+fn draw_fig12(s: &Summary, h: &[u64], path: &Path) -> DrawResult {
+    let root = SVGBackend::new(path, (760, 520)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let (upper, lower) = root.split_vertically(490);
+    lower.draw_text(
+        &caption(s),
+        &("sans-serif", 13).into_font().color(&BLACK.mix(0.7)),
+        (10, 8),
+    )?;
+    let ymax = h.iter().copied().max().unwrap_or(1) as f64 * 1.15 + 1.0;
+    let peak = s.extra["peak_deg"].as_f64();
+    let title = format!(
+        "Fig. 12: contact angles near the blade, d = {:.0} µm (peak {})",
+        s.extra["diameter"].as_f64().unwrap_or(0.0) * 1e6,
+        peak.map(|p| format!("{p:.1}°"))
+            .unwrap_or_else(|| "–".into())
+    );
+    let mut chart = ChartBuilder::on(&upper)
+        .caption(title, ("sans-serif", 20))
+        .margin(12)
+        .x_label_area_size(45)
+        .y_label_area_size(65)
+        .build_cartesian_2d(0f64..180f64, 0f64..ymax)?;
+    chart
+        .configure_mesh()
+        .x_desc("angle between two contacts of a particle [°]")
+        .y_desc("count (1° bins, over the raking time)")
+        .draw()?;
+    chart.draw_series(h.iter().enumerate().map(|(k, c)| {
+        Rectangle::new(
+            [(k as f64, 0.0), (k as f64 + 1.0, *c as f64)],
+            BLUE.mix(0.7).filled(),
+        )
+    }))?;
+    chart
+        .draw_series(std::iter::once(PathElement::new(
+            vec![(60.0, 0.0), (60.0, ymax)],
+            RED.stroke_width(1),
+        )))?
+        .label("60°: equilateral triangle (paper's peak)")
+        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], RED));
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .draw()?;
+    root.present()?;
+    Ok(())
+}

@@ -1,0 +1,423 @@
+//! Tolerance bands (`bands.yaml`): checks of the figure data. A *band* must pass (CI fails
+//! otherwise); a *comparison* is reported with its gap and never fails. Every entry names its
+//! source: a claim or number of the paper (`paper-facts.yaml`) or a physical argument.
+
+use anyhow::{Context, Result};
+use serde::Deserialize;
+use serde_json::Value;
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use super::stages::Summary;
+
+/// The bands file.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BandsFile {
+    pub entries: Vec<Entry>,
+}
+
+/// `band` (must pass) or `comparison` (reported).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Kind {
+    Band,
+    Comparison,
+}
+
+/// One check.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Entry {
+    pub id: String,
+    pub kind: Kind,
+    /// What is checked (see [`evaluate`]).
+    pub check: String,
+    /// Where the band comes from.
+    pub source: String,
+    /// Profiles it applies to (all when empty).
+    #[serde(default)]
+    pub profiles: Vec<String>,
+    #[serde(default)]
+    pub min: Option<f64>,
+    #[serde(default)]
+    pub max: Option<f64>,
+    /// Reference value (comparisons).
+    #[serde(default)]
+    pub expected: Option<f64>,
+    /// Condition selectors.
+    #[serde(default)]
+    pub range: Option<String>,
+    #[serde(default)]
+    pub gamma: Option<f64>,
+    #[serde(default)]
+    pub diameters_from: Option<f64>,
+    #[serde(default)]
+    pub diameters_to: Option<f64>,
+}
+
+/// The outcome of one entry.
+#[derive(Debug, Clone)]
+pub struct Outcome {
+    pub id: String,
+    pub kind: Kind,
+    pub value: String,
+    pub band: String,
+    pub source: String,
+    /// `Some(true/false)` for bands; `None` for comparisons.
+    pub pass: Option<bool>,
+    /// The gap of a comparison, in words (degrees, factor, σ).
+    pub gap: String,
+}
+
+/// Loads `bands.yaml`.
+pub fn load(path: &Path) -> Result<BandsFile> {
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    let de = serde_yaml::Deserializer::from_str(&text);
+    serde_path_to_error::deserialize(de).map_err(|e| {
+        let key = e.path().to_string();
+        anyhow::anyhow!("{}: {key}: {}", path.display(), e.into_inner())
+    })
+}
+
+fn rows<'a>(s: &'a BTreeMap<String, Summary>, stage: &str) -> &'a [BTreeMap<String, Value>] {
+    s.get(stage).map(|x| x.rows.as_slice()).unwrap_or(&[])
+}
+
+fn f(r: &BTreeMap<String, Value>, k: &str) -> Option<f64> {
+    r.get(k).and_then(|v| v.as_f64())
+}
+
+fn fmt_band(e: &Entry) -> String {
+    match (e.min, e.max) {
+        (Some(a), Some(b)) => format!("[{a}, {b}]"),
+        (Some(a), None) => format!(">= {a}"),
+        (None, Some(b)) => format!("<= {b}"),
+        _ => "as stated".into(),
+    }
+}
+
+/// Evaluates every entry that applies to `profile` against the stage summaries.
+pub fn evaluate(bands: &BandsFile, profile: &str, s: &BTreeMap<String, Summary>) -> Vec<Outcome> {
+    let mut out = Vec::new();
+    for e in &bands.entries {
+        if !e.profiles.is_empty() && !e.profiles.iter().any(|p| p == profile) {
+            continue;
+        }
+        let within = |x: f64| e.min.is_none_or(|a| x >= a) && e.max.is_none_or(|b| x <= b);
+        let (value, pass, gap): (String, Option<bool>, String) = match e.check.as_str() {
+            // Physical invariants over every raking stage.
+            "mass_accounted" => {
+                let all: Vec<bool> = ["rake_size_ranges", "rake_speed_gap", "monodisperse_sweep"]
+                    .iter()
+                    .flat_map(|st| {
+                        rows(s, st)
+                            .iter()
+                            .filter_map(|r| r.get("mass_accounted")?.as_bool())
+                    })
+                    .collect();
+                let ok = !all.is_empty() && all.iter().all(|b| *b);
+                (
+                    format!(
+                        "{} of {} runs",
+                        all.iter().filter(|b| **b).count(),
+                        all.len()
+                    ),
+                    Some(ok),
+                    String::new(),
+                )
+            }
+            "lowest_bottom_over_d" => {
+                let v = ["rake_size_ranges", "rake_speed_gap", "monodisperse_sweep"]
+                    .iter()
+                    .flat_map(|st| {
+                        rows(s, st)
+                            .iter()
+                            .filter_map(|r| f(r, "lowest_bottom_over_d"))
+                    })
+                    .fold(f64::INFINITY, f64::min);
+                (
+                    format!("{v:.4}"),
+                    Some(v.is_finite() && within(v)),
+                    String::new(),
+                )
+            }
+            "min_mean_z_over_d" => {
+                let v = ["rake_size_ranges", "rake_speed_gap", "monodisperse_sweep"]
+                    .iter()
+                    .flat_map(|st| rows(s, st).iter().filter_map(|r| f(r, "mean_z_over_d")))
+                    .fold(f64::INFINITY, f64::min);
+                (
+                    format!("{v:.4}"),
+                    Some(v.is_finite() && within(v)),
+                    String::new(),
+                )
+            }
+            // Fig. 9: area ratio falls as the mean particle size rises.
+            "area_ratio_decreasing_with_size" => {
+                let mut pts: Vec<(f64, f64)> = rows(s, "rake_size_ranges")
+                    .iter()
+                    .filter_map(|r| Some((f(r, "mean_diameter")?, f(r, "area_ratio")?)))
+                    .collect();
+                pts.sort_by(|a, b| a.0.total_cmp(&b.0));
+                let ok = pts.len() >= 2 && pts.windows(2).all(|w| w[1].1 < w[0].1);
+                (
+                    pts.iter()
+                        .map(|p| format!("{:.3}", p.1))
+                        .collect::<Vec<_>>()
+                        .join(" > "),
+                    Some(ok),
+                    String::new(),
+                )
+            }
+            // Fig. 10 ordering.
+            "fig10_extremes" | "fig10_middle" => {
+                let get = |v: f64, g: f64| {
+                    rows(s, "rake_speed_gap")
+                        .iter()
+                        .find(|r| {
+                            f(r, "speed").is_some_and(|x| (x - v).abs() < 1e-9)
+                                && f(r, "gap").is_some_and(|x| (x - g).abs() < 1e-12)
+                        })
+                        .and_then(|r| f(r, "area_ratio"))
+                };
+                match (
+                    get(0.04, 150e-6),
+                    get(0.04, 80e-6),
+                    get(0.15, 150e-6),
+                    get(0.15, 80e-6),
+                ) {
+                    (Some(a), Some(b), Some(c), Some(d)) => {
+                        let v = format!(
+                            "(40,150) {a:.3}, (40,80) {b:.3}, (150,150) {c:.3}, (150,80) {d:.3}"
+                        );
+                        if e.check == "fig10_extremes" {
+                            (
+                                v,
+                                Some(a > b && a > c && a > d && d < b && d < c),
+                                String::new(),
+                            )
+                        } else {
+                            let gap = if b > c {
+                                "same order as the paper".into()
+                            } else {
+                                format!("reversed: (40,80) − (150,150) = {:.3}", b - c)
+                            };
+                            (v, None, gap)
+                        }
+                    }
+                    _ => ("missing".into(), Some(false), String::new()),
+                }
+            }
+            // Fig. 11(c): mean z/d over a range of diameters.
+            "mean_z_over_d_in" => {
+                let sel: Vec<(f64, f64)> = rows(s, "monodisperse_sweep")
+                    .iter()
+                    .filter_map(|r| Some((f(r, "diameter")?, f(r, "mean_z_over_d")?)))
+                    .filter(|(d, _)| {
+                        e.diameters_from.is_none_or(|a| *d >= a - 1e-12)
+                            && e.diameters_to.is_none_or(|b| *d <= b + 1e-12)
+                    })
+                    .collect();
+                let ok = !sel.is_empty() && sel.iter().all(|(_, z)| within(*z));
+                (
+                    sel.iter()
+                        .map(|(d, z)| format!("{:.0} µm: {z:.3}", d * 1e6))
+                        .collect::<Vec<_>>()
+                        .join(", "),
+                    Some(ok),
+                    String::new(),
+                )
+            }
+            "sweep_threshold" => {
+                let t = s
+                    .get("gap_analysis")
+                    .and_then(|g| g.extra["threshold"].as_array().cloned());
+                match t.and_then(|a| Some((a.first()?.as_f64()?, a.get(1)?.as_f64()?))) {
+                    Some((lo, hi)) => (
+                        format!("between {:.0} and {:.0} µm", lo * 1e6, hi * 1e6),
+                        Some(within(lo) && within(hi)),
+                        String::new(),
+                    ),
+                    None => (
+                        "no threshold (the sweep has no single step from piled to single layer)"
+                            .into(),
+                        Some(false),
+                        String::new(),
+                    ),
+                }
+            }
+            "contact_angle_peak" => {
+                let p = s
+                    .get("contact_angles")
+                    .and_then(|c| c.extra["peak_deg"].as_f64());
+                match p {
+                    Some(p) => (format!("{p:.1}°"), Some(within(p)), String::new()),
+                    None => ("no angles".into(), Some(false), String::new()),
+                }
+            }
+            // Table 1: the angle rises with γ in every size range.
+            "repose_rises_with_gamma" => {
+                let mut by: BTreeMap<String, Vec<(f64, f64)>> = BTreeMap::new();
+                for r in rows(s, "calibrate_gamma") {
+                    if let (Some(rg), Some(g), Some(a)) = (
+                        r.get("range").and_then(|v| v.as_str()),
+                        f(r, "gamma"),
+                        f(r, "angle_deg"),
+                    ) {
+                        by.entry(rg.into()).or_default().push((g, a));
+                    }
+                }
+                // Over the surface energies that formed a pile; at least two per range.
+                let mut ok = !by.is_empty();
+                let mut txt = Vec::new();
+                for (rg, mut v) in by {
+                    v.sort_by(|a, b| a.0.total_cmp(&b.0));
+                    ok &= v.len() >= 2 && v.windows(2).all(|w| w[1].1 > w[0].1);
+                    txt.push(format!(
+                        "{rg}: {}",
+                        v.iter()
+                            .map(|p| format!("{:.1}", p.1))
+                            .collect::<Vec<_>>()
+                            .join("<")
+                    ));
+                }
+                (txt.join("; "), Some(ok), String::new())
+            }
+            // Comparisons with the paper's numbers.
+            "table1_angle" => {
+                let v = rows(s, "calibrate_gamma").iter().find(|r| {
+                    r.get("range").and_then(|x| x.as_str()) == e.range.as_deref()
+                        && f(r, "gamma")
+                            .zip(e.gamma)
+                            .is_some_and(|(a, b)| (a - b).abs() <= 1e-12 * b.abs().max(1e-30))
+                });
+                match (v.and_then(|r| f(r, "angle_deg")), e.expected) {
+                    (Some(a), Some(x)) => (
+                        format!("{a:.1}°"),
+                        None,
+                        format!("{:+.1}° vs paper {x}°", a - x),
+                    ),
+                    (None, _) => ("no pile".into(), None, "not measured".into()),
+                    _ => ("?".into(), None, String::new()),
+                }
+            }
+            "table1_size_independence" => {
+                let mut by: BTreeMap<String, Vec<f64>> = BTreeMap::new();
+                for r in rows(s, "calibrate_gamma") {
+                    if let (Some(g), Some(a)) = (f(r, "gamma"), f(r, "angle_deg")) {
+                        by.entry(format!("{g:e}")).or_default().push(a);
+                    }
+                }
+                let spread: Vec<String> = by
+                    .iter()
+                    .map(|(g, v)| {
+                        format!(
+                            "γ={g}: {:.1}°",
+                            v.iter().cloned().fold(f64::NEG_INFINITY, f64::max)
+                                - v.iter().cloned().fold(f64::INFINITY, f64::min)
+                        )
+                    })
+                    .collect();
+                ("max − min over ranges".into(), None, spread.join(", "))
+            }
+            "calibrated_gamma" => {
+                let c = s
+                    .get("calibrate_gamma")
+                    .and_then(|c| c.extra["calibrated_gamma"].as_f64());
+                match c {
+                    Some(g) => {
+                        let meier = g >= 2.5e-5 && g <= 4.0e-4;
+                        (
+                            format!("{g:.3e} J/m²"),
+                            None,
+                            format!(
+                                "{:.2}× the paper's 1e-4; {} Meier's 2.5e-5–4e-4",
+                                g / 1e-4,
+                                if meier { "inside" } else { "outside" }
+                            ),
+                        )
+                    }
+                    None => (
+                        "not bracketed by the grid".into(),
+                        None,
+                        "the simulated angles do not reach the experimental ones".into(),
+                    ),
+                }
+            }
+            "experimental_angle" => {
+                // The angle at the calibrated γ, per range, against the experiment.
+                let cal = s.get("calibrate_gamma");
+                let per = cal
+                    .and_then(|c| c.extra["per_range"].get(e.range.as_deref().unwrap_or("")))
+                    .cloned();
+                match per.and_then(|p| p["gamma"].as_f64()) {
+                    Some(g) => (
+                        format!("γ = {g:.3e} J/m² reproduces it"),
+                        None,
+                        format!("{:.2}× the paper's 1e-4", g / 1e-4),
+                    ),
+                    None => (
+                        "not reached on the grid".into(),
+                        None,
+                        "the model's angles stay off the experiment's".into(),
+                    ),
+                }
+            }
+            other => (
+                format!("unknown check `{other}`"),
+                Some(false),
+                String::new(),
+            ),
+        };
+        out.push(Outcome {
+            id: e.id.clone(),
+            kind: e.kind,
+            value,
+            band: if e.kind == Kind::Band {
+                fmt_band(e)
+            } else {
+                e.expected
+                    .map(|x| format!("paper {x}"))
+                    .unwrap_or_else(|| "—".into())
+            },
+            source: e.source.clone(),
+            pass: if e.kind == Kind::Band {
+                pass.or(Some(false))
+            } else {
+                None
+            },
+            gap,
+        });
+    }
+    out
+}
+
+/// The table `replicate check` prints.
+pub fn table(outcomes: &[Outcome]) -> String {
+    let mut t = String::from(
+        "| entry | kind | value | band | source | result |\n|---|---|---|---|---|---|\n",
+    );
+    for o in outcomes {
+        let result = match o.pass {
+            Some(true) => "pass".to_string(),
+            Some(false) => "FAIL".to_string(),
+            None => format!("gap: {}", o.gap),
+        };
+        t += &format!(
+            "| {} | {} | {} | {} | {} | {} |\n",
+            o.id,
+            if o.kind == Kind::Band {
+                "band"
+            } else {
+                "comparison"
+            },
+            o.value,
+            o.band,
+            o.source,
+            result
+        );
+    }
+    t
+}

@@ -1,0 +1,607 @@
+//! `pipeline.yaml`: the stage definitions, the profiles and every parameter, with validation that
+//! names the file, the line and the key.
+
+use serde::Deserialize;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use crate::dem::{ContactModel, Material};
+use crate::scenario::PourMethod;
+
+/// The whole file.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PipelineFile {
+    /// Format version (1).
+    pub version: u32,
+    /// Materials of the powder and of the platform, blade, funnel and dish.
+    pub materials: Materials,
+    /// The contact law.
+    #[serde(default)]
+    pub contact: ContactModel,
+    /// Time step as a fraction of the smallest Rayleigh time.
+    pub rayleigh_fraction: f64,
+    /// Sieved size ranges by name [m].
+    pub size_ranges: BTreeMap<String, SizeRange>,
+    /// Work scaling: `ci`, `default`, `paper`.
+    pub profiles: BTreeMap<String, Profile>,
+    /// The stages by name.
+    pub stages: BTreeMap<String, StageDef>,
+}
+
+/// The two materials.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Materials {
+    pub powder: Material,
+    pub steel: Material,
+}
+
+/// A sieve range [m], diameters uniform by number inside it.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SizeRange {
+    pub min: f64,
+    pub max: f64,
+}
+
+/// How a profile scales the work. Particle sizes, surface energies, speeds and gaps are never
+/// scaled; box length and width are, with particle counts in proportion to the platform area.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Profile {
+    /// What the profile keeps and loses.
+    pub description: String,
+    /// Raking box [m]; counts scale by (length × width)/(60 mm × 2 mm).
+    pub rake: RakeScale,
+    /// Angle-of-repose runs.
+    pub drop: DropScale,
+    /// Replicate seeds of every job.
+    pub seeds: Vec<u64>,
+}
+
+/// Raking box of a profile [m].
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RakeScale {
+    pub length: f64,
+    pub width: f64,
+    pub height: f64,
+}
+
+/// Angle-of-repose scaling of a profile.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DropScale {
+    /// Particle counts relative to the paper's (10,000 / 6,000 / 4,000).
+    pub count_scale: f64,
+    /// Longest simulated time of a drop [s].
+    pub max_time: f64,
+}
+
+/// The paper's raking box [m].
+pub const PAPER_BOX: [f64; 2] = [60.0e-3, 2.0e-3];
+
+/// One stage.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum StageDef {
+    /// Funnel drops over a grid of surface energies and size ranges; the calibrated γ.
+    CalibrateGamma {
+        surface_energies: Vec<f64>,
+        ranges: Vec<String>,
+        /// Particles per range at the paper's scale.
+        counts: BTreeMap<String, usize>,
+        /// Experimental angles of repose per range [°]: mean and standard deviation.
+        experiment_deg: BTreeMap<String, [f64; 2]>,
+        method: PourMethod,
+        /// Used downstream when no size range brackets its experimental angle [J/m²]
+        /// (reported as such; the paper's pick).
+        fallback_gamma: f64,
+    },
+    /// Raking by size range (Fig. 9).
+    RakeSizeRanges {
+        #[serde(default)]
+        needs: Vec<String>,
+        /// `calibrated` or a pinned value [J/m²].
+        surface_energy: serde_yaml::Value,
+        ranges: Vec<String>,
+        counts: BTreeMap<String, usize>,
+        speed: f64,
+        gap: f64,
+    },
+    /// Raking over speed × gap (Fig. 10).
+    RakeSpeedGap {
+        #[serde(default)]
+        needs: Vec<String>,
+        surface_energy: serde_yaml::Value,
+        range: String,
+        count: usize,
+        speeds: Vec<f64>,
+        gaps: Vec<f64>,
+    },
+    /// Monodisperse raking (Fig. 11), equal powder volume for every diameter.
+    MonodisperseSweep {
+        #[serde(default)]
+        needs: Vec<String>,
+        surface_energy: serde_yaml::Value,
+        diameters: Vec<f64>,
+        speed: f64,
+        gap: f64,
+        /// The powder volume is that of `count` particles of this size range.
+        volume_of: VolumeOf,
+    },
+    /// The contact-angle histogram of one sweep run (Fig. 12).
+    ContactAngles {
+        #[serde(default)]
+        needs: Vec<String>,
+        diameter: f64,
+    },
+    /// Critical diameters vs gap, with the sweep's threshold.
+    GapAnalysis {
+        #[serde(default)]
+        needs: Vec<String>,
+        gaps: Vec<f64>,
+        /// Tolerance on mean z/d above 1 that counts as particles on others.
+        tolerance: f64,
+    },
+}
+
+/// A reference powder volume.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct VolumeOf {
+    pub range: String,
+    pub count: usize,
+}
+
+impl StageDef {
+    /// The stages this one reads.
+    pub fn needs(&self) -> &[String] {
+        match self {
+            StageDef::CalibrateGamma { .. } => &[],
+            StageDef::RakeSizeRanges { needs, .. }
+            | StageDef::RakeSpeedGap { needs, .. }
+            | StageDef::MonodisperseSweep { needs, .. }
+            | StageDef::ContactAngles { needs, .. }
+            | StageDef::GapAnalysis { needs, .. } => needs,
+        }
+    }
+
+    /// The kind name, as in the file.
+    pub fn kind(&self) -> &'static str {
+        match self {
+            StageDef::CalibrateGamma { .. } => "calibrate_gamma",
+            StageDef::RakeSizeRanges { .. } => "rake_size_ranges",
+            StageDef::RakeSpeedGap { .. } => "rake_speed_gap",
+            StageDef::MonodisperseSweep { .. } => "monodisperse_sweep",
+            StageDef::ContactAngles { .. } => "contact_angles",
+            StageDef::GapAnalysis { .. } => "gap_analysis",
+        }
+    }
+}
+
+/// A surface-energy choice of a raking stage.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Gamma {
+    /// From `calibrate_gamma`.
+    Calibrated,
+    /// Pinned [J/m²].
+    Pinned(f64),
+}
+
+/// An error in `pipeline.yaml`: file, line (when known) and key.
+#[derive(Debug, thiserror::Error)]
+#[error("{file}:{line}: {key}: {message}")]
+pub struct ConfigError {
+    pub file: String,
+    pub line: String,
+    pub key: String,
+    pub message: String,
+}
+
+/// The line of a dotted key path (`stages.rake_speed_gap.gaps[1]`) in block-style YAML text,
+/// found by walking the indentation (written here: YAML parsers keep no positions for values).
+pub fn line_of(text: &str, path: &str) -> Option<usize> {
+    let mut parts: Vec<(String, Option<usize>)> = Vec::new();
+    for seg in path.split('.') {
+        let (name, idx) = match seg.find('[') {
+            Some(i) => (seg[..i].to_string(), seg[i + 1..seg.len() - 1].parse().ok()),
+            None => (seg.to_string(), None),
+        };
+        parts.push((name, idx));
+    }
+    let lines: Vec<&str> = text.lines().collect();
+    let (mut from, mut indent_min, mut found) = (0usize, 0usize, None);
+    for (name, idx) in parts {
+        let mut hit = None;
+        for (k, l) in lines.iter().enumerate().skip(from) {
+            let t = l.trim_start();
+            if t.starts_with('#') || t.is_empty() {
+                continue;
+            }
+            let ind = l.len() - t.len();
+            if ind < indent_min && k > from {
+                break;
+            }
+            if ind >= indent_min
+                && (t.starts_with(&format!("{name}:"))
+                    || t.contains(&format!(" {name}:"))
+                    || t.contains(&format!("{{{name}:")))
+            {
+                hit = Some((k, ind));
+                break;
+            }
+        }
+        let (k, ind) = hit?;
+        found = Some(k);
+        from = k;
+        indent_min = ind + 1;
+        if let Some(i) = idx {
+            // Flow list on the same line, or the i-th `- ` item below.
+            if lines[k].contains('[') {
+                continue;
+            }
+            let mut seen = 0;
+            for (j, l) in lines.iter().enumerate().skip(k + 1) {
+                let t = l.trim_start();
+                if t.starts_with("- ") {
+                    if seen == i {
+                        found = Some(j);
+                        from = j;
+                        break;
+                    }
+                    seen += 1;
+                }
+            }
+        }
+    }
+    found.map(|k| k + 1)
+}
+
+/// The loaded file with its path and text (for error lines).
+#[derive(Debug, Clone)]
+pub struct Pipeline {
+    pub path: PathBuf,
+    pub text: String,
+    pub file: PipelineFile,
+}
+
+impl Pipeline {
+    /// Reads and validates `pipeline.yaml`.
+    pub fn load(path: &Path) -> Result<Self, ConfigError> {
+        let fname = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|e| ConfigError {
+            file: fname.clone(),
+            line: "-".into(),
+            key: "(file)".into(),
+            message: e.to_string(),
+        })?;
+        let de = serde_yaml::Deserializer::from_str(&text);
+        let file: PipelineFile = serde_path_to_error::deserialize(de).map_err(|e| {
+            let key = e.path().to_string();
+            let inner = e.into_inner();
+            let msg = inner.to_string();
+            let msg = msg.split(" at line ").next().unwrap_or(&msg).to_string();
+            // An unknown key is found by name under its parent (positions inside tagged
+            // enums are lost by the parser); otherwise the parser's own line.
+            let unknown = msg
+                .split("unknown field `")
+                .nth(1)
+                .and_then(|r| r.split('`').next())
+                .map(str::to_string);
+            let line = unknown
+                .and_then(|u| line_of(&text, &format!("{key}.{u}")))
+                .or_else(|| inner.location().map(|l| l.line()))
+                .or_else(|| line_of(&text, &key))
+                .map(|l| l.to_string())
+                .unwrap_or_else(|| "-".into());
+            let msg = match msg.split_once("unknown field") {
+                Some((_, rest)) => format!("unknown field{rest}"),
+                None => msg,
+            };
+            ConfigError {
+                file: fname.clone(),
+                line,
+                key,
+                message: msg,
+            }
+        })?;
+        let p = Pipeline {
+            path: path.to_path_buf(),
+            text,
+            file,
+        };
+        p.validate()?;
+        Ok(p)
+    }
+
+    fn error(&self, key: &str, message: impl Into<String>) -> ConfigError {
+        ConfigError {
+            file: self.path.display().to_string(),
+            line: line_of(&self.text, key)
+                .map(|l| l.to_string())
+                .unwrap_or_else(|| "-".into()),
+            key: key.to_string(),
+            message: message.into(),
+        }
+    }
+
+    /// The surface-energy choice of a stage.
+    pub fn gamma_of(&self, stage: &str, v: &serde_yaml::Value) -> Result<Gamma, ConfigError> {
+        let key = format!("stages.{stage}.surface_energy");
+        match v {
+            serde_yaml::Value::String(s) if s == "calibrated" => Ok(Gamma::Calibrated),
+            serde_yaml::Value::Number(n) => match n.as_f64() {
+                Some(g) if g >= 0.0 => Ok(Gamma::Pinned(g)),
+                _ => Err(self.error(&key, "a pinned surface energy must be >= 0 J/m²")),
+            },
+            _ => Err(self.error(&key, "must be `calibrated` or a number in J/m²")),
+        }
+    }
+
+    fn validate(&self) -> Result<(), ConfigError> {
+        let f = &self.file;
+        if f.version != 1 {
+            return Err(self.error(
+                "version",
+                format!("{} is not a known version (1)", f.version),
+            ));
+        }
+        for (name, m) in [
+            ("powder", &f.materials.powder),
+            ("steel", &f.materials.steel),
+        ] {
+            m.validate().map_err(|e| {
+                let (k, rest) = e.split_once(" = ").unwrap_or(("", &e));
+                self.error(&format!("materials.{name}.{k}"), format!("= {rest}"))
+            })?;
+        }
+        if !(f.rayleigh_fraction > 0.0
+            && f.rayleigh_fraction <= crate::dem::simulation::MAX_RAYLEIGH_FRACTION)
+        {
+            return Err(self.error("rayleigh_fraction", "must lie in (0, 0.5]"));
+        }
+        for (n, r) in &f.size_ranges {
+            if !(r.min > 0.0 && r.max >= r.min) {
+                return Err(
+                    self.error(&format!("size_ranges.{n}"), "needs 0 < min <= max (metres)")
+                );
+            }
+        }
+        let dmax_all = f.size_ranges.values().map(|r| r.max).fold(0.0, f64::max);
+        for (n, p) in &f.profiles {
+            let k = format!("profiles.{n}");
+            let cells = [
+                p.rake.length / crate::scenario::BED_CELL[0],
+                p.rake.width / crate::scenario::BED_CELL[1],
+            ];
+            for (axis, c) in ["length", "width"].iter().zip(cells) {
+                if !(c >= 1.0 && (c - c.round()).abs() < 1e-6 * c) {
+                    return Err(self.error(
+                        &format!("{k}.rake.{axis}"),
+                        "must be a whole number of 400 µm (length) / 500 µm (width) cells",
+                    ));
+                }
+            }
+            if p.rake.height <= 0.0 {
+                return Err(self.error(&format!("{k}.rake.height"), "must be positive"));
+            }
+            if !(p.drop.count_scale > 0.0 && p.drop.max_time > 0.0) {
+                return Err(self.error(
+                    &format!("{k}.drop"),
+                    "count_scale and max_time must be positive",
+                ));
+            }
+            if p.seeds.is_empty() {
+                return Err(self.error(&format!("{k}.seeds"), "needs at least one seed"));
+            }
+            if 2.0 * dmax_all > p.rake.width {
+                return Err(self.error(
+                    &format!("{k}.rake.width"),
+                    format!(
+                        "{} m is less than two of the largest particles ({} m)",
+                        p.rake.width, dmax_all
+                    ),
+                ));
+            }
+        }
+        for name in ["ci", "default", "paper"] {
+            if !f.profiles.contains_key(name) {
+                return Err(self.error("profiles", format!("profile `{name}` is missing")));
+            }
+        }
+        let range_ok = |key: String, r: &str| -> Result<(), ConfigError> {
+            if f.size_ranges.contains_key(r) {
+                Ok(())
+            } else {
+                Err(self.error(
+                    &key,
+                    format!(
+                        "unknown size range `{r}`; defined: {}",
+                        f.size_ranges.keys().cloned().collect::<Vec<_>>().join(", ")
+                    ),
+                ))
+            }
+        };
+        for (sname, st) in &f.stages {
+            let k = format!("stages.{sname}");
+            for (i, dep) in st.needs().iter().enumerate() {
+                if !f.stages.contains_key(dep) {
+                    return Err(
+                        self.error(&format!("{k}.needs[{i}]"), format!("unknown stage `{dep}`"))
+                    );
+                }
+            }
+            let check_gap = |key: String, g: f64| -> Result<(), ConfigError> {
+                if g >= 0.0 {
+                    Ok(())
+                } else {
+                    Err(self.error(
+                        &key,
+                        format!("{g} puts the blade below the platform: a gap must be >= 0 m"),
+                    ))
+                }
+            };
+            let check_speed = |key: String, v: f64| -> Result<(), ConfigError> {
+                if v > 0.0 {
+                    Ok(())
+                } else {
+                    Err(self.error(&key, "a blade speed must be > 0 m/s"))
+                }
+            };
+            match st {
+                StageDef::CalibrateGamma {
+                    surface_energies,
+                    ranges,
+                    counts,
+                    experiment_deg,
+                    ..
+                } => {
+                    for (i, g) in surface_energies.iter().enumerate() {
+                        if !(*g >= 0.0) {
+                            return Err(self.error(
+                                &format!("{k}.surface_energies[{i}]"),
+                                "must be >= 0 J/m²",
+                            ));
+                        }
+                    }
+                    for (i, r) in ranges.iter().enumerate() {
+                        range_ok(format!("{k}.ranges[{i}]"), r)?;
+                        if !counts.contains_key(r) || !experiment_deg.contains_key(r) {
+                            return Err(self.error(
+                                &format!("{k}.ranges[{i}]"),
+                                format!("`{r}` needs an entry in counts and experiment_deg"),
+                            ));
+                        }
+                    }
+                }
+                StageDef::RakeSizeRanges {
+                    surface_energy,
+                    ranges,
+                    counts,
+                    speed,
+                    gap,
+                    ..
+                } => {
+                    self.gamma_of(sname, surface_energy)?;
+                    for (i, r) in ranges.iter().enumerate() {
+                        range_ok(format!("{k}.ranges[{i}]"), r)?;
+                        if !counts.contains_key(r) {
+                            return Err(
+                                self.error(&format!("{k}.counts"), format!("no count for `{r}`"))
+                            );
+                        }
+                    }
+                    check_speed(format!("{k}.speed"), *speed)?;
+                    check_gap(format!("{k}.gap"), *gap)?;
+                }
+                StageDef::RakeSpeedGap {
+                    surface_energy,
+                    range,
+                    speeds,
+                    gaps,
+                    ..
+                } => {
+                    self.gamma_of(sname, surface_energy)?;
+                    range_ok(format!("{k}.range"), range)?;
+                    for (i, v) in speeds.iter().enumerate() {
+                        check_speed(format!("{k}.speeds[{i}]"), *v)?;
+                    }
+                    for (i, g) in gaps.iter().enumerate() {
+                        check_gap(format!("{k}.gaps[{i}]"), *g)?;
+                    }
+                }
+                StageDef::MonodisperseSweep {
+                    surface_energy,
+                    diameters,
+                    speed,
+                    gap,
+                    volume_of,
+                    ..
+                } => {
+                    self.gamma_of(sname, surface_energy)?;
+                    check_speed(format!("{k}.speed"), *speed)?;
+                    check_gap(format!("{k}.gap"), *gap)?;
+                    range_ok(format!("{k}.volume_of.range"), &volume_of.range)?;
+                    for (pn, p) in &f.profiles {
+                        for (i, d) in diameters.iter().enumerate() {
+                            if !(*d > 0.0) {
+                                return Err(
+                                    self.error(&format!("{k}.diameters[{i}]"), "must be > 0 m")
+                                );
+                            }
+                            if 2.0 * d > p.rake.width || 2.0 * d > p.rake.height {
+                                return Err(self.error(&format!("{k}.diameters[{i}]"), format!("a {d} m particle is larger than half the `{pn}` profile's box")));
+                            }
+                        }
+                    }
+                }
+                StageDef::ContactAngles { diameter, needs } => {
+                    let sweep = needs.iter().find(|n| {
+                        matches!(f.stages.get(*n), Some(StageDef::MonodisperseSweep { .. }))
+                    });
+                    match sweep.and_then(|n| f.stages.get(n)) {
+                        Some(StageDef::MonodisperseSweep { diameters, .. })
+                            if diameters.iter().any(|d| (d - diameter).abs() < 1e-12) => {}
+                        _ => return Err(self.error(
+                            &format!("{k}.diameter"),
+                            "must be one of the diameters of a monodisperse_sweep stage it needs",
+                        )),
+                    }
+                }
+                StageDef::GapAnalysis { gaps, .. } => {
+                    for (i, g) in gaps.iter().enumerate() {
+                        if !(*g > 0.0) {
+                            return Err(
+                                self.error(&format!("{k}.gaps[{i}]"), "a gap must be > 0 m")
+                            );
+                        }
+                    }
+                }
+            }
+        }
+        // Cycles.
+        let order = self.topological_order();
+        if order.len() != f.stages.len() {
+            let stuck: Vec<&String> = f.stages.keys().filter(|s| !order.contains(s)).collect();
+            return Err(self.error(
+                &format!("stages.{}", stuck[0]),
+                format!("the stages {stuck:?} form a cycle through `needs`"),
+            ));
+        }
+        Ok(())
+    }
+
+    /// The stages in an order where every stage follows those it needs (Kahn's algorithm with
+    /// ties broken by name, so the order is stable).
+    pub fn topological_order(&self) -> Vec<String> {
+        let stages = &self.file.stages;
+        let mut done: Vec<String> = Vec::new();
+        loop {
+            let next = stages
+                .iter()
+                .find(|(n, s)| !done.contains(n) && s.needs().iter().all(|d| done.contains(d)))
+                .map(|(n, _)| n.clone());
+            match next {
+                Some(n) => done.push(n),
+                None => break,
+            }
+        }
+        done
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn line_of_finds_nested_keys_and_list_items() {
+        let text = "a: 1\nstages:\n  one:\n    kind: x\n    gaps: [1, -2]\n  two:\n    needs:\n      - one\n      - three\n";
+        assert_eq!(line_of(text, "stages.one.gaps[1]"), Some(5));
+        assert_eq!(line_of(text, "stages.two.needs[1]"), Some(9));
+        assert_eq!(line_of(text, "stages.two"), Some(6));
+        assert_eq!(line_of(text, "a"), Some(1));
+    }
+}

@@ -1,0 +1,297 @@
+//! Expanding stages into jobs (one simulation each) for a profile, given the summaries of the
+//! stages they read.
+
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::f64::consts::PI;
+
+use super::config::{Gamma, PAPER_BOX, Pipeline, Profile, StageDef};
+use super::stages::Summary;
+use crate::dem::{DiameterDistribution, PairOverride};
+use crate::scenario::{DropSpec, RakeSpec};
+
+/// What one job simulates.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "type", rename_all = "snake_case")]
+pub enum JobSpec {
+    Drop(Box<DropSpec>),
+    Rake(Box<RakeSpec>),
+}
+
+impl JobSpec {
+    /// Rough cost in particle-steps, to run long jobs first.
+    pub fn cost(&self) -> f64 {
+        match self {
+            JobSpec::Drop(d) => d.count as f64 * d.max_time / 5e-7,
+            JobSpec::Rake(r) => r.count as f64 * r.duration() / (r.diameter.min_diameter() * 1e-2),
+        }
+    }
+}
+
+/// One job of a stage.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Job {
+    /// The stage it belongs to.
+    pub stage: String,
+    /// Its conditions, for tables and labels (e.g. `{"range": "45-75", "gamma": 1e-4}`).
+    pub params: BTreeMap<String, serde_json::Value>,
+    /// Replicate seed.
+    pub seed: u64,
+    /// The simulation.
+    pub spec: JobSpec,
+    /// Upstream summaries it read: stage → content hash.
+    pub reads: BTreeMap<String, String>,
+}
+
+impl Job {
+    /// A short human label: `45-75 gamma=0.0001 seed=1`.
+    pub fn label(&self) -> String {
+        let mut s: Vec<String> = self
+            .params
+            .iter()
+            .map(|(k, v)| match v {
+                serde_json::Value::String(t) => format!("{k}={t}"),
+                other => format!("{k}={other}"),
+            })
+            .collect();
+        s.push(format!("seed={}", self.seed));
+        s.join(" ")
+    }
+}
+
+/// Mean particle volume of diameters uniform by number in [a, b]: (π/6)(b⁴ − a⁴)/(4(b − a)) [m³].
+pub fn mean_volume_uniform(a: f64, b: f64) -> f64 {
+    if (b - a).abs() < 1e-15 {
+        PI / 6.0 * a.powi(3)
+    } else {
+        PI / 6.0 * (b.powi(4) - a.powi(4)) / (4.0 * (b - a))
+    }
+}
+
+/// The platform-area scale of a profile relative to the paper's 60 mm × 2 mm.
+pub fn area_scale(p: &Profile) -> f64 {
+    p.rake.length * p.rake.width / (PAPER_BOX[0] * PAPER_BOX[1])
+}
+
+/// A count scaled by a factor, at least 1.
+fn scaled(n: usize, f: f64) -> usize {
+    ((n as f64 * f).round() as usize).max(1)
+}
+
+/// Expands a stage into its jobs. `upstream` holds the summaries of the stages it needs;
+/// `Ok(None)` when one of them is not available yet.
+pub fn expand(
+    pipe: &Pipeline,
+    stage: &str,
+    profile: &Profile,
+    upstream: &BTreeMap<String, Summary>,
+) -> Result<Option<Vec<Job>>, String> {
+    let f = &pipe.file;
+    let def = &f.stages[stage];
+    let mut reads = BTreeMap::new();
+    for n in def.needs() {
+        match upstream.get(n) {
+            Some(s) => {
+                reads.insert(n.clone(), s.hash.clone());
+            }
+            None => return Ok(None),
+        }
+    }
+    let gamma = |v: &serde_yaml::Value| -> Result<f64, String> {
+        match pipe.gamma_of(stage, v).map_err(|e| e.to_string())? {
+            Gamma::Pinned(g) => Ok(g),
+            Gamma::Calibrated => {
+                let cal = def
+                    .needs()
+                    .iter()
+                    .filter_map(|n| upstream.get(n))
+                    .find_map(|s| s.calibrated_gamma)
+                    .ok_or_else(|| format!("stage `{stage}` uses the calibrated surface energy but needs no calibrate_gamma stage"))?;
+                Ok(cal)
+            }
+        }
+    };
+    let rake =
+        |range_d: DiameterDistribution, count: usize, speed: f64, gap: f64, g: f64, seed: u64| {
+            let mut powder = f.materials.powder.clone();
+            powder.surface_energy = g;
+            RakeSpec {
+                powder,
+                steel: f.materials.steel.clone(),
+                wall_contact: PairOverride {
+                    surface_energy: Some(g),
+                    ..Default::default()
+                },
+                diameter: range_d,
+                count,
+                length: profile.rake.length,
+                width: profile.rake.width,
+                height: profile.rake.height,
+                speed,
+                gap,
+                blade_thickness: 2.0e-4,
+                blade_edge_radius: None,
+                heap_height: (0.75 * profile.rake.height).min(1.5e-3),
+                settle_time: 0.04,
+                seed,
+                rayleigh_fraction: f.rayleigh_fraction,
+                contact: f.contact,
+                sample_interval: 2.0e-3,
+                angle_window_diameters: 5.0,
+            }
+        };
+    let uni = |r: &str| {
+        let s = &f.size_ranges[r];
+        DiameterDistribution::UniformNumber {
+            min: s.min,
+            max: s.max,
+        }
+    };
+    let mut jobs = Vec::new();
+    let push =
+        |jobs: &mut Vec<Job>, params: Vec<(&str, serde_json::Value)>, seed: u64, spec: JobSpec| {
+            jobs.push(Job {
+                stage: stage.to_string(),
+                params: params
+                    .into_iter()
+                    .map(|(k, v)| (k.to_string(), v))
+                    .collect(),
+                seed,
+                spec,
+                reads: reads.clone(),
+            })
+        };
+    match def {
+        StageDef::CalibrateGamma {
+            surface_energies,
+            ranges,
+            counts,
+            method,
+            ..
+        } => {
+            for r in ranges {
+                for &g in surface_energies {
+                    for &seed in &profile.seeds {
+                        let mut powder = f.materials.powder.clone();
+                        powder.surface_energy = g;
+                        let spec = DropSpec {
+                            powder,
+                            steel: f.materials.steel.clone(),
+                            wall_contact: PairOverride {
+                                surface_energy: Some(g),
+                                ..Default::default()
+                            },
+                            diameter: uni(r),
+                            count: scaled(counts[r], profile.drop.count_scale),
+                            method: *method,
+                            dish_radius: None,
+                            fill_time: 0.05,
+                            max_time: profile.drop.max_time,
+                            seed,
+                            rayleigh_fraction: f.rayleigh_fraction,
+                            contact: f.contact,
+                        };
+                        push(
+                            &mut jobs,
+                            vec![("range", r.as_str().into()), ("gamma", g.into())],
+                            seed,
+                            JobSpec::Drop(Box::new(spec)),
+                        );
+                    }
+                }
+            }
+        }
+        StageDef::RakeSizeRanges {
+            surface_energy,
+            ranges,
+            counts,
+            speed,
+            gap,
+            ..
+        } => {
+            let g = gamma(surface_energy)?;
+            for r in ranges {
+                for &seed in &profile.seeds {
+                    let spec = rake(
+                        uni(r),
+                        scaled(counts[r], area_scale(profile)),
+                        *speed,
+                        *gap,
+                        g,
+                        seed,
+                    );
+                    push(
+                        &mut jobs,
+                        vec![("range", r.as_str().into())],
+                        seed,
+                        JobSpec::Rake(Box::new(spec)),
+                    );
+                }
+            }
+        }
+        StageDef::RakeSpeedGap {
+            surface_energy,
+            range,
+            count,
+            speeds,
+            gaps,
+            ..
+        } => {
+            let g = gamma(surface_energy)?;
+            for &v in speeds {
+                for &d in gaps {
+                    for &seed in &profile.seeds {
+                        let spec = rake(
+                            uni(range),
+                            scaled(*count, area_scale(profile)),
+                            v,
+                            d,
+                            g,
+                            seed,
+                        );
+                        push(
+                            &mut jobs,
+                            vec![("speed", v.into()), ("gap", d.into())],
+                            seed,
+                            JobSpec::Rake(Box::new(spec)),
+                        );
+                    }
+                }
+            }
+        }
+        StageDef::MonodisperseSweep {
+            surface_energy,
+            diameters,
+            speed,
+            gap,
+            volume_of,
+            ..
+        } => {
+            let g = gamma(surface_energy)?;
+            let r = &f.size_ranges[&volume_of.range];
+            let volume = scaled(volume_of.count, area_scale(profile)) as f64
+                * mean_volume_uniform(r.min, r.max);
+            for &d in diameters {
+                let n = ((volume / (PI / 6.0 * d.powi(3))).round() as usize).max(1);
+                for &seed in &profile.seeds {
+                    let spec = rake(
+                        DiameterDistribution::Fixed { value: d },
+                        n,
+                        *speed,
+                        *gap,
+                        g,
+                        seed,
+                    );
+                    push(
+                        &mut jobs,
+                        vec![("diameter", d.into())],
+                        seed,
+                        JobSpec::Rake(Box::new(spec)),
+                    );
+                }
+            }
+        }
+        StageDef::ContactAngles { .. } | StageDef::GapAnalysis { .. } => {}
+    }
+    Ok(Some(jobs))
+}

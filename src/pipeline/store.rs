@@ -1,0 +1,215 @@
+//! The store: `results/<profile>/<stage>/<key>/` per job (its `result.json`, the final snapshot
+//! and a `manifest.json`), `results/<profile>/<stage>/summary.json` per stage, a lock against
+//! concurrent writers, and atomic moves so that nothing half-written is ever read.
+//!
+//! A job is written into `results/.tmp/<key>.<pid>/` and renamed into place in one step once
+//! complete (its manifest last). A killed run leaves at most a temporary directory, removed by
+//! the next run. On reuse the output's SHA-256 is checked against the manifest; a mismatch is
+//! reported and the job rerun, never used.
+
+use anyhow::{Context, Result, bail};
+use serde::{Deserialize, Serialize};
+use std::fs::{self, File};
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use super::key::sha256_hex;
+
+/// What a job's directory holds besides its output.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct Manifest {
+    /// The cache key.
+    pub key: String,
+    /// Stage and job label.
+    pub stage: String,
+    pub label: String,
+    /// The object the key hashes.
+    pub inputs: serde_json::Value,
+    /// SHA-256 of each output file, by name (`result.json`; the key part of the entry).
+    pub outputs: std::collections::BTreeMap<String, String>,
+    /// SHA-256 of auxiliary files (the final snapshot), by name; may be absent on disk.
+    pub artifacts: std::collections::BTreeMap<String, String>,
+    /// Wall time [s] and threads of the run.
+    pub seconds: f64,
+    pub threads: usize,
+    /// Versions: rakedem, rustc target, engine fingerprint.
+    pub versions: std::collections::BTreeMap<String, String>,
+}
+
+/// The store of one results directory.
+pub struct Store {
+    pub root: PathBuf,
+    _lock: Option<File>,
+}
+
+impl Store {
+    /// Opens the store for reading only (no lock): `status`, `figures`, `check`.
+    pub fn open_read(root: &Path) -> Store {
+        Store {
+            root: root.to_path_buf(),
+            _lock: None,
+        }
+    }
+
+    /// Opens the store for writing, taking `results/.lock`; a second writer gets a clear error.
+    pub fn open_write(root: &Path) -> Result<Store> {
+        fs::create_dir_all(root).with_context(|| format!("creating {}", root.display()))?;
+        let lock_path = root.join(".lock");
+        let f = fs::OpenOptions::new()
+            .create(true)
+            .truncate(false)
+            .read(true)
+            .write(true)
+            .open(&lock_path)
+            .with_context(|| format!("opening {}", lock_path.display()))?;
+        match f.try_lock() {
+            Ok(()) => {}
+            Err(fs::TryLockError::WouldBlock) => {
+                let holder = fs::read_to_string(&lock_path).unwrap_or_default();
+                bail!(
+                    "{} is in use by another replicate process ({}); wait for it to finish \
+                     (the lock is released when that process ends, even if it is killed)",
+                    root.display(),
+                    holder.trim()
+                );
+            }
+            Err(fs::TryLockError::Error(e)) => {
+                return Err(e).context("locking the results directory");
+            }
+        }
+        let mut w = &f;
+        f.set_len(0)?;
+        writeln!(w, "pid {}", std::process::id())?;
+        let store = Store {
+            root: root.to_path_buf(),
+            _lock: Some(f),
+        };
+        // Leftovers of killed runs: never read, removed.
+        let tmp = store.root.join(".tmp");
+        if tmp.exists() {
+            fs::remove_dir_all(&tmp).with_context(|| format!("removing {}", tmp.display()))?;
+        }
+        Ok(store)
+    }
+
+    /// Directory of a job.
+    pub fn job_dir(&self, profile: &str, stage: &str, key: &str) -> PathBuf {
+        self.root.join(profile).join(stage).join(&key[..16])
+    }
+
+    /// Path of a stage summary.
+    pub fn summary_path(&self, profile: &str, stage: &str) -> PathBuf {
+        self.root.join(profile).join(stage).join("summary.json")
+    }
+
+    /// A fresh temporary directory for a job.
+    pub fn temp_dir(&self, key: &str) -> Result<PathBuf> {
+        let d = self.root.join(".tmp").join(format!(
+            "{}.{}.{}",
+            &key[..16],
+            std::process::id(),
+            nonce()
+        ));
+        fs::create_dir_all(&d).with_context(|| format!("creating {}", d.display()))?;
+        Ok(d)
+    }
+
+    /// Moves a completed temporary job directory into place (replacing a stale one).
+    pub fn commit(&self, tmp: &Path, profile: &str, stage: &str, key: &str) -> Result<PathBuf> {
+        let dest = self.job_dir(profile, stage, key);
+        fs::create_dir_all(dest.parent().unwrap())?;
+        if dest.exists() {
+            let trash = self
+                .root
+                .join(".tmp")
+                .join(format!("old.{}.{}", &key[..16], nonce()));
+            fs::rename(&dest, &trash)?;
+            fs::remove_dir_all(&trash).ok();
+        }
+        fs::rename(tmp, &dest)
+            .with_context(|| format!("moving {} into {}", tmp.display(), dest.display()))?;
+        Ok(dest)
+    }
+
+    /// The manifest of a job, if its directory is complete.
+    pub fn manifest(&self, profile: &str, stage: &str, key: &str) -> Option<Manifest> {
+        let p = self.job_dir(profile, stage, key).join("manifest.json");
+        serde_json::from_slice(&fs::read(p).ok()?).ok()
+    }
+
+    /// Whether a job's stored outputs match their manifest: `Ok(true)` fresh, `Ok(false)` not
+    /// stored, `Err(reason)` stored but corrupt (to be rerun with a warning).
+    pub fn verify(&self, profile: &str, stage: &str, key: &str) -> Result<bool, String> {
+        let dir = self.job_dir(profile, stage, key);
+        if !dir.exists() {
+            return Ok(false);
+        }
+        let Some(m) = self.manifest(profile, stage, key) else {
+            return Err(format!("{} has no readable manifest", dir.display()));
+        };
+        if m.key != key {
+            return Err(format!(
+                "{}: manifest key {} is not the directory's key {key}",
+                dir.display(),
+                m.key
+            ));
+        }
+        for (name, hash) in &m.outputs {
+            match fs::read(dir.join(name)) {
+                Ok(b) if sha256_hex(&b) == *hash => {}
+                Ok(_) => {
+                    return Err(format!(
+                        "{}: {name} no longer matches its recorded hash",
+                        dir.display()
+                    ));
+                }
+                Err(_) => return Err(format!("{}: {name} is missing", dir.display())),
+            }
+        }
+        Ok(true)
+    }
+
+    /// All manifests of a stage (to explain why a job is stale).
+    pub fn manifests_of(&self, profile: &str, stage: &str) -> Vec<Manifest> {
+        let dir = self.root.join(profile).join(stage);
+        let mut out = Vec::new();
+        if let Ok(rd) = fs::read_dir(&dir) {
+            let mut paths: Vec<PathBuf> = rd.filter_map(|e| e.ok().map(|e| e.path())).collect();
+            paths.sort();
+            for p in paths {
+                if let Ok(b) = fs::read(p.join("manifest.json"))
+                    && let Ok(m) = serde_json::from_slice(&b)
+                {
+                    out.push(m);
+                }
+            }
+        }
+        out
+    }
+
+    /// Writes a stage summary atomically; returns the content hash.
+    pub fn write_summary(&self, profile: &str, stage: &str, bytes: &[u8]) -> Result<String> {
+        let p = self.summary_path(profile, stage);
+        fs::create_dir_all(p.parent().unwrap())?;
+        let tmp = p.with_extension(format!("json.{}.partial", std::process::id()));
+        fs::write(&tmp, bytes)?;
+        fs::rename(&tmp, &p)?;
+        Ok(sha256_hex(bytes))
+    }
+}
+
+fn nonce() -> u128 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_nanos())
+        .unwrap_or(0)
+}
+
+/// Writes bytes to `dir/name` and returns their SHA-256.
+pub fn write_hashed(dir: &Path, name: &str, bytes: &[u8]) -> Result<String> {
+    let p = dir.join(name);
+    let mut f = File::create(&p).with_context(|| format!("creating {}", p.display()))?;
+    f.write_all(bytes)?;
+    f.sync_all()?;
+    Ok(sha256_hex(bytes))
+}

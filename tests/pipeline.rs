@@ -1,0 +1,252 @@
+//! The pipeline's machinery: the cache key (one pinned golden key), `pipeline.yaml` validation
+//! with file, line and key, the store's lock, atomic moves and hash verification.
+
+use rakedem::pipeline::config::Pipeline;
+use rakedem::pipeline::key::{self, job_key};
+use rakedem::pipeline::plan::{self, Job, JobSpec};
+use rakedem::pipeline::store::{self, Manifest, Store};
+use std::collections::BTreeMap;
+use std::path::Path;
+
+fn root() -> &'static Path {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+}
+
+fn pipeline() -> Pipeline {
+    Pipeline::load(&root().join("pipeline.yaml")).expect("the repository's pipeline.yaml is valid")
+}
+
+fn first_job(profile: &str) -> Job {
+    let p = pipeline();
+    let prof = &p.file.profiles[profile];
+    plan::expand(&p, "calibrate_gamma", prof, &BTreeMap::new())
+        .unwrap()
+        .unwrap()
+        .remove(0)
+}
+
+/// A job written out in full, independent of the repository's pipeline.yaml.
+fn golden_job() -> Job {
+    use rakedem::dem::{ContactModel, DiameterDistribution, Material};
+    use rakedem::scenario::{DropSpec, PourMethod};
+    let ti = Material {
+        density: 4430.0,
+        youngs_modulus: 1.0e7,
+        poisson_ratio: 0.34,
+        restitution: 0.5,
+        friction: 0.5,
+        rolling_friction: 0.0,
+        surface_energy: 1.0e-4,
+    };
+    let spec = DropSpec {
+        powder: ti.clone(),
+        steel: Material { density: 7900.0, poisson_ratio: 0.3, ..ti },
+        wall_contact: Default::default(),
+        diameter: DiameterDistribution::UniformNumber { min: 45e-6, max: 75e-6 },
+        count: 1000,
+        method: PourMethod::Cylinder { radius_ratio: 0.5, lift_speed: 0.01 },
+        dish_radius: None,
+        fill_time: 0.05,
+        max_time: 0.4,
+        seed: 1,
+        rayleigh_fraction: 0.2,
+        contact: ContactModel::default(),
+    };
+    let mut params = BTreeMap::new();
+    params.insert("range".to_string(), serde_json::json!("45-75"));
+    params.insert("gamma".to_string(), serde_json::json!(1.0e-4));
+    let mut reads = BTreeMap::new();
+    reads.insert("upstream".to_string(), "00".repeat(32));
+    Job { stage: "calibrate_gamma".into(), params, seed: 1, spec: JobSpec::Drop(Box::new(spec)), reads }
+}
+
+#[test]
+fn golden_cache_key() {
+    // A fixed job and a fixed engine string: if this changes, what goes into the key changed
+    // (the scheme, or the serialised form of a job): bump KEY_SCHEME and update GOLDEN.
+    let k = job_key(&golden_job(), "calibrate_gamma", "ci", "engine-for-the-golden-test");
+    assert_eq!(key::KEY_SCHEME, 1);
+    assert_eq!(k, GOLDEN, "the cache key scheme changed: bump KEY_SCHEME and update GOLDEN");
+}
+
+const GOLDEN: &str = "4660ef282166ec4933ceb884f7eb69d2b0494d8ffb6ebd634b2987bd5d60fd40";
+
+#[test]
+fn the_key_follows_every_input() {
+    let job = first_job("ci");
+    let base = job_key(&job, "calibrate_gamma", "ci", "e");
+    assert_eq!(
+        base,
+        job_key(&job.clone(), "calibrate_gamma", "ci", "e"),
+        "deterministic"
+    );
+    assert_ne!(base, job_key(&job, "calibrate_gamma", "ci", "other engine"));
+    assert_ne!(base, job_key(&job, "calibrate_gamma", "default", "e"));
+    let mut j2 = job.clone();
+    j2.seed += 1;
+    assert_ne!(base, job_key(&j2, "calibrate_gamma", "ci", "e"));
+    let mut j3 = job.clone();
+    if let JobSpec::Drop(d) = &mut j3.spec {
+        d.powder.friction += 1e-9;
+    }
+    assert_ne!(base, job_key(&j3, "calibrate_gamma", "ci", "e"));
+    let mut j4 = job.clone();
+    j4.reads.insert("calibrate_gamma".into(), "ab".repeat(32));
+    assert_ne!(base, job_key(&j4, "calibrate_gamma", "ci", "e"));
+    // What changed is named.
+    let a = key::key_inputs(&job, "calibrate_gamma", "ci", "e");
+    let b = key::key_inputs(&j3, "calibrate_gamma", "ci", "e");
+    let d = key::diff(&a, &b);
+    assert!(
+        d.iter()
+            .any(|x| x.contains("job.") && x.contains("friction")),
+        "{d:?}"
+    );
+}
+
+/// Loads pipeline.yaml with one text substitution; the error text.
+fn broken(from: &str, to: &str) -> String {
+    let text = std::fs::read_to_string(root().join("pipeline.yaml")).unwrap();
+    assert!(text.contains(from), "fixture edit `{from}` does not apply");
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("broken-pipeline.yaml");
+    std::fs::write(&p, text.replacen(from, to, 1)).unwrap();
+    Pipeline::load(&p).map(|_| ()).unwrap_err().to_string()
+}
+
+#[test]
+fn bad_pipeline_files_name_file_line_and_key() {
+    let cases = [
+        // (edit from, edit to, expected key, the text of the line the error must point at)
+        (
+            "  rake_size_ranges:\n    kind: rake_size_ranges\n    needs: [calibrate_gamma]",
+            "  rake_size_ranges:\n    kind: rake_size_ranges\n    needs: [calibrate_gama]",
+            "stages.rake_size_ranges.needs[0]",
+            "needs: [calibrate_gama]",
+        ),
+        ("    gaps: [8.0e-5, 1.5e-4]", "    gaps: [8.0e-5, -1.5e-4]", "stages.rake_speed_gap.gaps[1]", "gaps: [8.0e-5, -1.5e-4]"),
+        ("    gap: 1.5e-4 ", "    gapp: 1.5e-4 ", "stages.rake_size_ranges", "gapp: 1.5e-4"),
+        (
+            "  contact_angles:\n    kind: contact_angles\n    needs: [monodisperse_sweep]",
+            "  contact_angles:\n    kind: contact_angles\n    needs: [gap_analysis]",
+            "stages.contact_angles.diameter",
+            "diameter: 80.0e-6",
+        ),
+        ("    diameters: [50.0e-6,", "    diameters: [1500.0e-6,", "stages.monodisperse_sweep.diameters[0]", "diameters: [1500.0e-6,"),
+    ];
+    for (from, to, key, line_text) in cases.iter() {
+        let e = broken(from, to);
+        assert!(e.contains("broken-pipeline.yaml"), "{e}");
+        assert!(e.contains(key), "expected key {key} in: {e}");
+        // The reported line is the edited line.
+        let text = std::fs::read_to_string(root().join("pipeline.yaml"))
+            .unwrap()
+            .replacen(from, to, 1);
+        let want = text.lines().position(|l| l.contains(line_text)).unwrap() + 1;
+        assert!(
+            e.contains(&format!(":{want}:")),
+            "expected line {want} in: {e}"
+        );
+    }
+}
+
+#[test]
+fn a_cycle_is_an_error() {
+    let e = broken(
+        "  monodisperse_sweep:\n    kind: monodisperse_sweep\n    needs: [calibrate_gamma]",
+        "  monodisperse_sweep:\n    kind: monodisperse_sweep\n    needs: [calibrate_gamma, gap_analysis]",
+    );
+    assert!(e.contains("cycle"), "{e}");
+}
+
+#[test]
+fn a_second_writer_is_refused_with_a_clear_message() {
+    let dir = tempfile::tempdir().unwrap();
+    let _first = Store::open_write(dir.path()).unwrap();
+    let e = Store::open_write(dir.path())
+        .err()
+        .expect("second writer refused")
+        .to_string();
+    assert!(e.contains("in use by another replicate process"), "{e}");
+}
+
+#[test]
+fn half_written_and_corrupted_entries_are_never_used() {
+    let dir = tempfile::tempdir().unwrap();
+    let key = "ab".repeat(32);
+    {
+        let s = Store::open_write(dir.path()).unwrap();
+        // A complete entry, moved into place.
+        let tmp = s.temp_dir(&key).unwrap();
+        let h = store::write_hashed(&tmp, "result.json", b"{\"x\": 1}").unwrap();
+        let m = Manifest {
+            key: key.clone(),
+            stage: "st".into(),
+            label: "l".into(),
+            inputs: serde_json::json!({}),
+            outputs: [("result.json".to_string(), h)].into_iter().collect(),
+            artifacts: BTreeMap::new(),
+            seconds: 0.0,
+            threads: 1,
+            versions: BTreeMap::new(),
+        };
+        store::write_hashed(&tmp, "manifest.json", &serde_json::to_vec(&m).unwrap()).unwrap();
+        s.commit(&tmp, "p", "st", &key).unwrap();
+        assert_eq!(s.verify("p", "st", &key), Ok(true));
+        // A killed run's leftovers: a temporary directory that was never moved in.
+        let orphan = s.temp_dir(&"cd".repeat(32)).unwrap();
+        std::fs::write(orphan.join("result.json"), b"half").unwrap();
+        assert_eq!(s.verify("p", "st", &"cd".repeat(32)), Ok(false));
+    }
+    // The next writer removes the leftovers.
+    let s = Store::open_write(dir.path()).unwrap();
+    assert!(!dir.path().join(".tmp").exists());
+    // Corrupt the stored output: it must be reported, not used.
+    let f = s.job_dir("p", "st", &key).join("result.json");
+    std::fs::write(&f, b"{\"x\": 2}").unwrap();
+    let e = s.verify("p", "st", &key).unwrap_err();
+    assert!(e.contains("no longer matches"), "{e}");
+}
+
+#[test]
+fn profiles_scale_counts_with_platform_area_and_never_sizes() {
+    let p = pipeline();
+    let jobs = |prof: &str| {
+        let mut u = BTreeMap::new();
+        let cal = rakedem::pipeline::stages::Summary {
+            stage: "calibrate_gamma".into(),
+            kind: "calibrate_gamma".into(),
+            profile: prof.into(),
+            rows: vec![],
+            extra: serde_json::Value::Null,
+            calibrated_gamma: Some(1e-4),
+            particles: vec![],
+            seeds: vec![],
+            job_keys: vec![],
+            hash: "h".into(),
+        };
+        u.insert("calibrate_gamma".to_string(), cal);
+        plan::expand(&p, "rake_size_ranges", &p.file.profiles[prof], &u)
+            .unwrap()
+            .unwrap()
+    };
+    let paper = jobs("paper");
+    let ci = jobs("ci");
+    for (a, b) in paper.iter().zip(&ci) {
+        let (JobSpec::Rake(a), JobSpec::Rake(b)) = (&a.spec, &b.spec) else {
+            panic!()
+        };
+        assert_eq!(a.diameter, b.diameter);
+        assert_eq!(
+            (a.speed, a.gap, a.powder.surface_energy),
+            (b.speed, b.gap, b.powder.surface_energy)
+        );
+        let area = (b.length * b.width) / (a.length * a.width);
+        assert!((b.count as f64 - a.count as f64 * area).abs() <= 1.0);
+    }
+    // The paper profile is the paper's box and counts.
+    let JobSpec::Rake(r) = &paper[0].spec else {
+        panic!()
+    };
+    assert_eq!((r.length, r.width, r.count), (60e-3, 2e-3, 10000));
+}
