@@ -44,21 +44,22 @@ profiles:
   ci:
     description: >-
       Minutes on 2 cores, for tests: raking on a 4 mm x 1 mm platform (1/30 of the paper's area,
-      counts in proportion: 333 / 133 / 100 particles), drops with 1/10 of the paper's counts.
+      counts in proportion: 333 / 133 / 100 particles), drops with 7 % of the paper's counts
+      (700 / 420 / 280: the smallest count whose dish is still 5 largest diameters in radius).
       Keeps every size, surface energy, speed and gap; loses statistics (10 x 2 cells), so the
       paper's claims are checked on the default data, the invariants here.
     rake: {length: 4.0e-3, width: 1.0e-3, height: 2.0e-3}   # m
-    drop: {count_scale: 0.1, max_time: 0.4}                  # -, s
+    drop: {count_scale: 0.07, max_time: 0.3}                 # -, s
     seeds: [1]
   default:
     description: >-
       The main job, under an hour on 2 cores: raking on a 16 mm x 1 mm platform (2/15 of the
       paper's area; 1,333 / 533 / 400 particles; 40 x 2 cells), drops with 1/4 of the paper's
-      counts (2,500 / 1,500 / 1,000). Keeps sizes, surface energies, speeds, gaps and the powder
+      counts (2,500 / 1,500 / 1,000), each at most 0.45 s (the cylinder clears the pile by 0.25 s). Keeps sizes, surface energies, speeds, gaps and the powder
       per platform area; loses the length over which a bed forms (so the edge effects of the
       heap and the end weigh more) and width (2 cells across instead of 4).
     rake: {length: 16.0e-3, width: 1.0e-3, height: 3.0e-3}
-    drop: {count_scale: 0.25, max_time: 0.6}
+    drop: {count_scale: 0.25, max_time: 0.45}
     seeds: [1]
   paper:
     description: >-

@@ -47,13 +47,21 @@ impl PipelineArgs {
 }
 
 fn pair(s: &str) -> Result<[f64; 2], String> {
-    let v: Vec<f64> = s.split(',').map(|x| x.trim().parse::<f64>().map_err(|e| format!("`{x}`: {e}"))).collect::<Result<_, _>>()?;
-    v.try_into().map_err(|_| format!("`{s}`: expected two comma-separated numbers"))
+    let v: Vec<f64> = s
+        .split(',')
+        .map(|x| x.trim().parse::<f64>().map_err(|e| format!("`{x}`: {e}")))
+        .collect::<Result<_, _>>()?;
+    v.try_into()
+        .map_err(|_| format!("`{s}`: expected two comma-separated numbers"))
 }
 
 fn quad(s: &str) -> Result<[f64; 4], String> {
-    let v: Vec<f64> = s.split(',').map(|x| x.trim().parse::<f64>().map_err(|e| format!("`{x}`: {e}"))).collect::<Result<_, _>>()?;
-    v.try_into().map_err(|_| format!("`{s}`: expected XMIN,XMAX,YMIN,YMAX"))
+    let v: Vec<f64> = s
+        .split(',')
+        .map(|x| x.trim().parse::<f64>().map_err(|e| format!("`{x}`: {e}")))
+        .collect::<Result<_, _>>()?;
+    v.try_into()
+        .map_err(|_| format!("`{s}`: expected XMIN,XMAX,YMIN,YMAX"))
 }
 
 /// The measurements of `replicate measure`.
@@ -356,28 +364,78 @@ fn run() -> Result<ExitCode> {
                 Ok(output::read_snapshot(p)?.iter().map(Sphere::from).collect())
             };
             let json = match kind {
-                MeasureKind::AreaRatio { input, region, cell, periodic_y, resolution } => {
-                    let reg = Region { x0: region[0], x1: region[1], y0: region[2], y1: region[3] };
-                    let s = analysis::bed::with_periodic_images(&load(&input)?, periodic_y.then_some((reg.y0, reg.y1)));
-                    let a = analysis::area_ratio(&s, &reg, cell, resolution).map_err(anyhow::Error::msg)?;
+                MeasureKind::AreaRatio {
+                    input,
+                    region,
+                    cell,
+                    periodic_y,
+                    resolution,
+                } => {
+                    let reg = Region {
+                        x0: region[0],
+                        x1: region[1],
+                        y0: region[2],
+                        y1: region[3],
+                    };
+                    let s = analysis::bed::with_periodic_images(
+                        &load(&input)?,
+                        periodic_y.then_some((reg.y0, reg.y1)),
+                    );
+                    let a = analysis::area_ratio(&s, &reg, cell, resolution)
+                        .map_err(anyhow::Error::msg)?;
                     serde_json::json!({"mean": a.mean, "std": a.std, "cells": a.cells, "nx": a.nx, "ny": a.ny, "cell": cell, "resolution": resolution})
                 }
-                MeasureKind::VolumeFraction { input, region, height, cell, platform_z, periodic_y } => {
-                    let reg = Region { x0: region[0], x1: region[1], y0: region[2], y1: region[3] };
-                    let s = analysis::bed::with_periodic_images(&load(&input)?, periodic_y.then_some((reg.y0, reg.y1)));
-                    let v = analysis::volume_fraction(&s, &reg, cell, platform_z, height).map_err(anyhow::Error::msg)?;
+                MeasureKind::VolumeFraction {
+                    input,
+                    region,
+                    height,
+                    cell,
+                    platform_z,
+                    periodic_y,
+                } => {
+                    let reg = Region {
+                        x0: region[0],
+                        x1: region[1],
+                        y0: region[2],
+                        y1: region[3],
+                    };
+                    let s = analysis::bed::with_periodic_images(
+                        &load(&input)?,
+                        periodic_y.then_some((reg.y0, reg.y1)),
+                    );
+                    let v = analysis::volume_fraction(&s, &reg, cell, platform_z, height)
+                        .map_err(anyhow::Error::msg)?;
                     serde_json::json!({"mean": v.mean, "std": v.std, "cells": v.cells, "nx": v.nx, "ny": v.ny, "cell": cell, "height": height})
                 }
                 MeasureKind::MeanHeight { input, platform_z } => {
                     serde_json::json!({"mean_z_over_d": analysis::mean_height_over_diameter(&load(&input)?, platform_z)})
                 }
-                MeasureKind::ContactAngles { input, window, tolerance } => {
-                    let a = analysis::contact_angles(&load(&input)?, window.map(|w| (w[0], w[1])), tolerance);
+                MeasureKind::ContactAngles {
+                    input,
+                    window,
+                    tolerance,
+                } => {
+                    let a = analysis::contact_angles(
+                        &load(&input)?,
+                        window.map(|w| (w[0], w[1])),
+                        tolerance,
+                    );
                     serde_json::json!({"histogram": a.histogram, "peak_deg": a.peak_deg(), "angles": a.angles, "vertices": a.vertices})
                 }
-                MeasureKind::Repose { input, center, base_z, base_radius } => {
-                    let o = analysis::ReposeOptions { center, base_z, base_radius, ..Default::default() };
-                    let r = analysis::angle_of_repose(&load(&input)?, &o).map_err(anyhow::Error::msg)?;
+                MeasureKind::Repose {
+                    input,
+                    center,
+                    base_z,
+                    base_radius,
+                } => {
+                    let o = analysis::ReposeOptions {
+                        center,
+                        base_z,
+                        base_radius,
+                        ..Default::default()
+                    };
+                    let r = analysis::angle_of_repose(&load(&input)?, &o)
+                        .map_err(anyhow::Error::msg)?;
                     serde_json::to_value(&r)?
                 }
             };

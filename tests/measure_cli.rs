@@ -7,14 +7,27 @@ fn snapshot(spheres: &[([f64; 3], f64)]) -> tempfile::NamedTempFile {
     let mut f = tempfile::NamedTempFile::new().unwrap();
     writeln!(f, "{}", rakedem::output::SNAPSHOT_HEADER).unwrap();
     for (i, (c, r)) in spheres.iter().enumerate() {
-        writeln!(f, "0,{i},{:e},{:e},{:e},0,0,0,0,0,0,{:e}", c[0], c[1], c[2], r).unwrap();
+        writeln!(
+            f,
+            "0,{i},{:e},{:e},{:e},0,0,0,0,0,0,{:e}",
+            c[0], c[1], c[2], r
+        )
+        .unwrap();
     }
     f
 }
 
 fn measure(args: &[&str]) -> serde_json::Value {
-    let out = Command::new(env!("CARGO_BIN_EXE_replicate")).arg("measure").args(args).output().unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let out = Command::new(env!("CARGO_BIN_EXE_replicate"))
+        .arg("measure")
+        .args(args)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     serde_json::from_slice(&out.stdout).unwrap()
 }
 
@@ -25,13 +38,27 @@ fn square_monolayer_area_ratio_and_height() {
     let mut s = Vec::new();
     for i in 0..20 {
         for j in 0..10 {
-            s.push(([(i as f64 + 0.5) * d, (j as f64 + 0.5) * d, 0.5 * d], 0.5 * d));
+            s.push((
+                [(i as f64 + 0.5) * d, (j as f64 + 0.5) * d, 0.5 * d],
+                0.5 * d,
+            ));
         }
     }
     let f = snapshot(&s);
     let p = f.path().to_str().unwrap();
-    let a = measure(&["area-ratio", "--input", p, "--region", "0,1e-3,0,5e-4", "--cell", "2e-4,2.5e-4"]);
-    assert!((a["mean"].as_f64().unwrap() - std::f64::consts::PI / 4.0).abs() < 2e-4, "{a}");
+    let a = measure(&[
+        "area-ratio",
+        "--input",
+        p,
+        "--region",
+        "0,1e-3,0,5e-4",
+        "--cell",
+        "2e-4,2.5e-4",
+    ]);
+    assert!(
+        (a["mean"].as_f64().unwrap() - std::f64::consts::PI / 4.0).abs() < 2e-4,
+        "{a}"
+    );
     assert_eq!(a["cells"].as_array().unwrap().len(), 10);
     let h = measure(&["mean-height", "--input", p]);
     assert!((h["mean_z_over_d"].as_f64().unwrap() - 1.0).abs() < 1e-12);
@@ -41,8 +68,21 @@ fn square_monolayer_area_ratio_and_height() {
         two.push(([c[0], c[1], c[2] + d], *r));
     }
     let f2 = snapshot(&two);
-    let v = measure(&["volume-fraction", "--input", f2.path().to_str().unwrap(), "--region", "0,1e-3,0,5e-4", "--height", "1e-4", "--cell", "2e-4,2.5e-4"]);
-    assert!((v["mean"].as_f64().unwrap() - std::f64::consts::PI / 6.0).abs() < 1e-5, "{v}");
+    let v = measure(&[
+        "volume-fraction",
+        "--input",
+        f2.path().to_str().unwrap(),
+        "--region",
+        "0,1e-3,0,5e-4",
+        "--height",
+        "1e-4",
+        "--cell",
+        "2e-4,2.5e-4",
+    ]);
+    assert!(
+        (v["mean"].as_f64().unwrap() - std::f64::consts::PI / 6.0).abs() < 1e-5,
+        "{v}"
+    );
 }
 
 #[test]

@@ -40,11 +40,21 @@ fn golden_job() -> Job {
     };
     let spec = DropSpec {
         powder: ti.clone(),
-        steel: Material { density: 7900.0, poisson_ratio: 0.3, ..ti },
+        steel: Material {
+            density: 7900.0,
+            poisson_ratio: 0.3,
+            ..ti
+        },
         wall_contact: Default::default(),
-        diameter: DiameterDistribution::UniformNumber { min: 45e-6, max: 75e-6 },
+        diameter: DiameterDistribution::UniformNumber {
+            min: 45e-6,
+            max: 75e-6,
+        },
         count: 1000,
-        method: PourMethod::Cylinder { radius_ratio: 0.5, lift_speed: 0.01 },
+        method: PourMethod::Cylinder {
+            radius_ratio: 0.5,
+            lift_speed: 0.01,
+        },
         dish_radius: None,
         fill_time: 0.05,
         max_time: 0.4,
@@ -57,16 +67,30 @@ fn golden_job() -> Job {
     params.insert("gamma".to_string(), serde_json::json!(1.0e-4));
     let mut reads = BTreeMap::new();
     reads.insert("upstream".to_string(), "00".repeat(32));
-    Job { stage: "calibrate_gamma".into(), params, seed: 1, spec: JobSpec::Drop(Box::new(spec)), reads }
+    Job {
+        stage: "calibrate_gamma".into(),
+        params,
+        seed: 1,
+        spec: JobSpec::Drop(Box::new(spec)),
+        reads,
+    }
 }
 
 #[test]
 fn golden_cache_key() {
     // A fixed job and a fixed engine string: if this changes, what goes into the key changed
     // (the scheme, or the serialised form of a job): bump KEY_SCHEME and update GOLDEN.
-    let k = job_key(&golden_job(), "calibrate_gamma", "ci", "engine-for-the-golden-test");
+    let k = job_key(
+        &golden_job(),
+        "calibrate_gamma",
+        "ci",
+        "engine-for-the-golden-test",
+    );
     assert_eq!(key::KEY_SCHEME, 1);
-    assert_eq!(k, GOLDEN, "the cache key scheme changed: bump KEY_SCHEME and update GOLDEN");
+    assert_eq!(
+        k, GOLDEN,
+        "the cache key scheme changed: bump KEY_SCHEME and update GOLDEN"
+    );
 }
 
 const GOLDEN: &str = "4660ef282166ec4933ceb884f7eb69d2b0494d8ffb6ebd634b2987bd5d60fd40";
@@ -124,15 +148,30 @@ fn bad_pipeline_files_name_file_line_and_key() {
             "stages.rake_size_ranges.needs[0]",
             "needs: [calibrate_gama]",
         ),
-        ("    gaps: [8.0e-5, 1.5e-4]", "    gaps: [8.0e-5, -1.5e-4]", "stages.rake_speed_gap.gaps[1]", "gaps: [8.0e-5, -1.5e-4]"),
-        ("    gap: 1.5e-4 ", "    gapp: 1.5e-4 ", "stages.rake_size_ranges", "gapp: 1.5e-4"),
+        (
+            "    gaps: [8.0e-5, 1.5e-4]",
+            "    gaps: [8.0e-5, -1.5e-4]",
+            "stages.rake_speed_gap.gaps[1]",
+            "gaps: [8.0e-5, -1.5e-4]",
+        ),
+        (
+            "    gap: 1.5e-4 ",
+            "    gapp: 1.5e-4 ",
+            "stages.rake_size_ranges",
+            "gapp: 1.5e-4",
+        ),
         (
             "  contact_angles:\n    kind: contact_angles\n    needs: [monodisperse_sweep]",
             "  contact_angles:\n    kind: contact_angles\n    needs: [gap_analysis]",
             "stages.contact_angles.diameter",
             "diameter: 80.0e-6",
         ),
-        ("    diameters: [50.0e-6,", "    diameters: [1500.0e-6,", "stages.monodisperse_sweep.diameters[0]", "diameters: [1500.0e-6,"),
+        (
+            "    diameters: [50.0e-6,",
+            "    diameters: [1500.0e-6,",
+            "stages.monodisperse_sweep.diameters[0]",
+            "diameters: [1500.0e-6,",
+        ),
     ];
     for (from, to, key, line_text) in cases.iter() {
         let e = broken(from, to);

@@ -371,6 +371,16 @@ pub fn evaluate(bands: &BandsFile, profile: &str, s: &BTreeMap<String, Summary>)
                 String::new(),
             ),
         };
+        // A comparison made of a yes/no claim reports whether the claim holds.
+        let gap = if e.kind == Kind::Comparison && gap.is_empty() {
+            match pass {
+                Some(true) => "holds, as the paper says".to_string(),
+                Some(false) => "does not hold".to_string(),
+                None => String::new(),
+            }
+        } else {
+            gap
+        };
         out.push(Outcome {
             id: e.id.clone(),
             kind: e.kind,

@@ -388,11 +388,18 @@ impl DropSpec {
         };
         let on_dish: Vec<analysis::Sphere> = analysis::spheres_of(&sim)
             .into_iter()
-            // Below the funnel's outlet (or anywhere, for the cylinder) and not fallen off.
-            .filter(|s| match self.method {
-                PourMethod::Funnel { .. } => s.c[2] < g.outlet_z - s.r,
-                PourMethod::Cylinder { .. } => true,
-            } && s.c[2] > -s.r)
+            // The pile: below the funnel's outlet, or below the lifted cylinder's lower edge
+            // (powder adhering to the cylinder is carried up with it and is not part of the
+            // pile), and not fallen off the dish.
+            .filter(|s| {
+                let below = match self.method {
+                    PourMethod::Funnel { .. } => s.c[2] < g.outlet_z - s.r,
+                    PourMethod::Cylinder { lift_speed, .. } => {
+                        s.c[2] + s.r < lift_speed * (sim.time() - self.fill_time).max(0.0)
+                    }
+                };
+                below && s.c[2] > -s.r
+            })
             .collect();
         let (angle, spread, failure) = if in_funnel * 100 > sim.len() {
             (
