@@ -57,6 +57,9 @@ fn col(rows: &[BTreeMap<String, Value>], k: &str) -> Vec<Option<f64>> {
 
 type DrawResult = Result<(), Box<dyn std::error::Error>>;
 
+/// Points (x, y, error bar half-height) of one series.
+type Points = Vec<(f64, f64, f64)>;
+
 /// A scatter/line plot of y against x with optional error bars and reference points.
 struct XY<'a> {
     path: PathBuf,
@@ -64,7 +67,7 @@ struct XY<'a> {
     xlabel: &'a str,
     ylabel: &'a str,
     caption: String,
-    series: Vec<(&'a str, RGBColor, Vec<(f64, f64, f64)>)>,
+    series: Vec<(&'a str, RGBColor, Points)>,
     reference: Vec<(String, f64, f64)>,
     vlines: Vec<(String, f64)>,
     y_range: Option<(f64, f64)>,

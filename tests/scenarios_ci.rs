@@ -127,3 +127,32 @@ fn funnel_pile_forms_on_the_dish() {
     let angle = r.angle_deg.expect("a pile");
     assert!(angle > 0.0 && angle < 60.0, "{angle}");
 }
+
+#[test]
+fn lifted_cylinder_pile_forms_on_the_dish() {
+    // The pipeline's method: a cylinder lifted off the dish leaves a fixed-base pile, and mass is
+    // accounted for. (That cohesion steepens the pile is a band on the default profile: with 400
+    // particles the difference between 0 and 1 mJ/m² is within the run-to-run noise.)
+    for gamma in [0.0, 1.0e-3] {
+        let spec = DropSpec {
+            powder: ti64(gamma),
+            steel: Material { density: 7900.0, poisson_ratio: 0.3, ..ti64(gamma) },
+            wall_contact: Default::default(),
+            diameter: DiameterDistribution::UniformNumber { min: 106e-6, max: 150e-6 },
+            count: 400,
+            method: PourMethod::Cylinder { radius_ratio: 0.5, lift_speed: 0.01 },
+            dish_radius: None,
+            fill_time: 0.05,
+            max_time: 0.3,
+            seed: 4,
+            rayleigh_fraction: 0.2,
+            contact: Default::default(),
+        };
+        let (r, sim) = spec.run(|_| {}).unwrap();
+        let alive = sim.alive().iter().filter(|a| **a).count();
+        assert_eq!(alive + r.removed, r.particles);
+        assert!(r.on_dish > r.particles * 3 / 4, "{} of {} on the dish", r.on_dish, r.particles);
+        let angle = r.angle_deg.expect("a pile");
+        assert!(angle > 5.0 && angle < 45.0, "γ = {gamma}: {angle}°");
+    }
+}

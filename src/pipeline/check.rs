@@ -328,7 +328,7 @@ pub fn evaluate(bands: &BandsFile, profile: &str, s: &BTreeMap<String, Summary>)
                     .and_then(|c| c.extra["calibrated_gamma"].as_f64());
                 match c {
                     Some(g) => {
-                        let meier = g >= 2.5e-5 && g <= 4.0e-4;
+                        let meier = (2.5e-5..=4.0e-4).contains(&g);
                         (
                             format!("{g:.3e} J/m²"),
                             None,
