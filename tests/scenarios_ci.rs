@@ -136,11 +136,21 @@ fn lifted_cylinder_pile_forms_on_the_dish() {
     for gamma in [0.0, 1.0e-3] {
         let spec = DropSpec {
             powder: ti64(gamma),
-            steel: Material { density: 7900.0, poisson_ratio: 0.3, ..ti64(gamma) },
+            steel: Material {
+                density: 7900.0,
+                poisson_ratio: 0.3,
+                ..ti64(gamma)
+            },
             wall_contact: Default::default(),
-            diameter: DiameterDistribution::UniformNumber { min: 106e-6, max: 150e-6 },
+            diameter: DiameterDistribution::UniformNumber {
+                min: 106e-6,
+                max: 150e-6,
+            },
             count: 400,
-            method: PourMethod::Cylinder { radius_ratio: 0.5, lift_speed: 0.01 },
+            method: PourMethod::Cylinder {
+                radius_ratio: 0.5,
+                lift_speed: 0.01,
+            },
             dish_radius: None,
             fill_time: 0.05,
             max_time: 0.3,
@@ -151,7 +161,12 @@ fn lifted_cylinder_pile_forms_on_the_dish() {
         let (r, sim) = spec.run(|_| {}).unwrap();
         let alive = sim.alive().iter().filter(|a| **a).count();
         assert_eq!(alive + r.removed, r.particles);
-        assert!(r.on_dish > r.particles * 3 / 4, "{} of {} on the dish", r.on_dish, r.particles);
+        assert!(
+            r.on_dish > r.particles * 3 / 4,
+            "{} of {} on the dish",
+            r.on_dish,
+            r.particles
+        );
         let angle = r.angle_deg.expect("a pile");
         assert!(angle > 5.0 && angle < 45.0, "γ = {gamma}: {angle}°");
     }
