@@ -289,3 +289,29 @@ fn profiles_scale_counts_with_platform_area_and_never_sizes() {
     };
     assert_eq!((r.length, r.width, r.count), (60e-3, 2e-3, 10000));
 }
+
+#[test]
+fn stored_numbers_read_back_exactly() {
+    // Summaries and results are read back from JSON and feed downstream cache keys (the
+    // calibrated γ enters every raking job). serde_json parses floats exactly only with its
+    // `float_roundtrip` feature; without it `replicate status` disagreed with `replicate run`
+    // by one ulp and reported fresh jobs as stale. Every f64 must survive the round trip.
+    use rand_chacha::rand_core::{Rng, SeedableRng};
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+    for _ in 0..100_000 {
+        let x = f64::from_bits(rng.next_u64());
+        if !x.is_finite() {
+            continue;
+        }
+        let back: f64 = serde_json::from_str(&serde_json::to_string(&x).unwrap()).unwrap();
+        assert_eq!(back.to_bits(), x.to_bits(), "{x:e}");
+    }
+    for x in [
+        19.512480490703638f64,
+        15.580632240779961,
+        4.5735503147535477e-4,
+    ] {
+        let back: f64 = serde_json::from_str(&serde_json::to_string(&x).unwrap()).unwrap();
+        assert_eq!(back.to_bits(), x.to_bits());
+    }
+}
