@@ -46,6 +46,72 @@ impl PipelineArgs {
     }
 }
 
+/// Where pipeline jobs run (`--executor`).
+#[derive(clap::ValueEnum, Clone, Copy, PartialEq, Eq, Debug)]
+enum ExecutorKind {
+    /// Threads of this process.
+    Local,
+    /// Tasks of Slurm job arrays on a cluster sharing the results directory.
+    Slurm,
+}
+
+/// Options of the executor.
+#[derive(clap::Args, Clone)]
+struct ExecutorArgs {
+    /// Where the jobs run.
+    #[arg(long, value_enum, default_value = "local")]
+    executor: ExecutorKind,
+    /// Slurm partition (`sbatch --partition`).
+    #[arg(long)]
+    partition: Option<String>,
+    /// Slurm: tasks of one array running at once (`--array=…%N`).
+    #[arg(long, default_value_t = 16)]
+    max_parallel: usize,
+    /// Slurm: CPUs per task (`--cpus-per-task`), all used as threads of the job.
+    #[arg(long, default_value_t = 1)]
+    cpus_per_task: usize,
+    /// Slurm: a further sbatch argument, e.g. `--sbatch-arg=--time=2-00:00:00` (repeatable).
+    #[arg(long = "sbatch-arg", allow_hyphen_values = true)]
+    sbatch_args: Vec<String>,
+    /// Slurm: submit the jobs whose inputs exist and exit; rerun to continue.
+    #[arg(long)]
+    detach: bool,
+    /// Slurm: seconds between polls of the store and squeue.
+    #[arg(long, default_value_t = 2.0)]
+    poll: f64,
+}
+
+impl ExecutorArgs {
+    fn slurm_options(&self) -> Result<rakedem::pipeline::slurm::SlurmOptions> {
+        Ok(rakedem::pipeline::slurm::SlurmOptions {
+            partition: self.partition.clone(),
+            max_parallel: self.max_parallel,
+            cpus_per_task: self.cpus_per_task,
+            sbatch_args: self.sbatch_args.clone(),
+            detach: self.detach,
+            poll_seconds: self.poll.max(0.1),
+            binary: std::env::current_exe().context("locating the replicate binary")?,
+        })
+    }
+
+    fn executor(&self) -> Result<pipeline::Executor> {
+        match self.executor {
+            ExecutorKind::Local => {
+                let slurm_only = [
+                    ("--partition", self.partition.is_some()),
+                    ("--sbatch-arg", !self.sbatch_args.is_empty()),
+                    ("--detach", self.detach),
+                ];
+                if let Some((flag, _)) = slurm_only.iter().find(|(_, set)| *set) {
+                    anyhow::bail!("{flag} only applies with --executor slurm");
+                }
+                Ok(pipeline::Executor::Local)
+            }
+            ExecutorKind::Slurm => Ok(pipeline::Executor::Slurm(self.slurm_options()?)),
+        }
+    }
+}
+
 fn pair(s: &str) -> Result<[f64; 2], String> {
     let v: Vec<f64> = s
         .split(',')
@@ -118,6 +184,15 @@ enum MeasureKind {
         #[arg(long, default_value_t = rakedem::analysis::angles::CONTACT_TOLERANCE)]
         tolerance: f64,
     },
+    /// A raking scenario's bed, measured exactly as the `rake` stage does: area ratio and
+    /// volume fraction in 400 × 500 µm cells over the platform, and mean z/d.
+    Bed {
+        #[arg(long)]
+        input: PathBuf,
+        /// The raking scenario file (`kind: rake`) the snapshot comes from.
+        #[arg(long)]
+        scenario: PathBuf,
+    },
     /// Angle of repose of a pile: angle_deg and its spread over sectors.
     Repose {
         #[arg(long)]
@@ -148,6 +223,29 @@ enum Command {
         /// Skip dump.lammpstrj.
         #[arg(long)]
         no_dump: bool,
+    },
+    /// Write a LAMMPS (29Sep2021, pair_style granular) deck and data file for a scenario.
+    ExportLammps {
+        /// The scenario file (`kind: rake` or an explicit simulation file).
+        scenario: PathBuf,
+        /// Output directory (in.rakedem, rakedem.data).
+        #[arg(long)]
+        out: PathBuf,
+        /// Export a blade with a rounded edge as a sharp one (a different blade shape; refused
+        /// otherwise, since LAMMPS 29Sep2021 cannot move a rounded blade).
+        #[arg(long)]
+        sharp_blade: bool,
+    },
+    /// Write the jobs of a stage as scenario files (`kind: rake` / `kind: drop`), e.g. to export
+    /// a paper-scale raking run to LAMMPS. Uses the stored summaries of the stages it needs.
+    Scenarios {
+        /// The stage (see `replicate dag`).
+        stage: String,
+        #[command(flatten)]
+        common: PipelineArgs,
+        /// Output directory: one YAML file per job, named by its conditions.
+        #[arg(long)]
+        out: PathBuf,
     },
     /// Benchmark particle-steps/s and memory on a dense cohesive bed pushed by a blade.
     Bench {
@@ -186,6 +284,8 @@ enum Command {
         /// Fail if any job would have to run (every result must come from the store).
         #[arg(long)]
         require_cached: bool,
+        #[command(flatten)]
+        exec: ExecutorArgs,
     },
     /// Bring the named stages up to date (with what they need).
     Run {
@@ -200,6 +300,29 @@ enum Command {
         force: bool,
         #[arg(long)]
         dry_run: bool,
+        #[command(flatten)]
+        exec: ExecutorArgs,
+    },
+    /// Run one stored job by its key (what a Slurm task runs on its node).
+    Job {
+        /// The job's cache key, or a unique prefix of at least 8 hex digits.
+        key: String,
+        /// The results directory the job was submitted from (shared with the nodes).
+        #[arg(long, default_value = "results")]
+        results: PathBuf,
+        /// The profile (default: whichever holds the key).
+        #[arg(long)]
+        profile: Option<String>,
+    },
+    /// Submit single jobs to Slurm again by key (e.g. a failed task shown by `status`).
+    Resubmit {
+        /// Job keys or unique prefixes (`replicate status` shows them).
+        #[arg(required = true)]
+        keys: Vec<String>,
+        #[command(flatten)]
+        common: PipelineArgs,
+        #[command(flatten)]
+        exec: ExecutorArgs,
     },
     /// Each stage and job: fresh, stale (and which part of its key changed) or missing.
     Status {
@@ -308,9 +431,26 @@ fn run() -> Result<ExitCode> {
             force,
             dry_run,
             require_cached,
+            exec,
         } => {
-            let ran = run_pipeline(&common, vec![], jobs, force, dry_run, require_cached)?;
+            let executor = exec.executor()?;
+            let ran = run_pipeline(
+                &common,
+                vec![],
+                jobs,
+                force,
+                dry_run,
+                require_cached,
+                executor,
+            )?;
             if dry_run {
+                return Ok(ExitCode::SUCCESS);
+            }
+            if exec.detach {
+                eprintln!(
+                    "detached: rerun the same command to continue; `replicate status --profile {}` shows the tasks",
+                    common.profile
+                );
                 return Ok(ExitCode::SUCCESS);
             }
             draw_figures(&common)?;
@@ -327,13 +467,41 @@ fn run() -> Result<ExitCode> {
             jobs,
             force,
             dry_run,
+            exec,
         } => {
-            let ok = run_pipeline(&common, stages, jobs, force, dry_run, false)?;
-            Ok(if ok {
+            let executor = exec.executor()?;
+            let ok = run_pipeline(&common, stages, jobs, force, dry_run, false, executor)?;
+            Ok(if ok || exec.detach {
                 ExitCode::SUCCESS
             } else {
                 ExitCode::FAILURE
             })
+        }
+        Command::Job {
+            key,
+            results,
+            profile,
+        } => {
+            pipeline::slurm::run_task(&results, profile.as_deref(), &key)?;
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Resubmit { keys, common, exec } => {
+            let subs = pipeline::slurm::resubmit(
+                &common.results,
+                &common.profile,
+                &keys,
+                &exec.slurm_options()?,
+            )?;
+            for s in &subs {
+                println!(
+                    "resubmitted {} {} as Slurm task {} (log {})",
+                    s.stage,
+                    s.label,
+                    s.task_id(),
+                    s.log.display()
+                );
+            }
+            Ok(ExitCode::SUCCESS)
         }
         Command::Status { common } => {
             let pipe = load_pipeline(&common)?;
@@ -361,7 +529,10 @@ fn run() -> Result<ExitCode> {
         Command::Measure { kind } => {
             use rakedem::analysis::{self, Region, Sphere};
             let load = |p: &PathBuf| -> Result<Vec<Sphere>> {
-                Ok(output::read_snapshot(p)?.iter().map(Sphere::from).collect())
+                Ok(output::read_particles(p)?
+                    .iter()
+                    .map(Sphere::from)
+                    .collect())
             };
             let json = match kind {
                 MeasureKind::AreaRatio {
@@ -422,6 +593,36 @@ fn run() -> Result<ExitCode> {
                     );
                     serde_json::json!({"histogram": a.histogram, "peak_deg": a.peak_deg(), "angles": a.angles, "vertices": a.vertices})
                 }
+                MeasureKind::Bed {
+                    input,
+                    scenario: scen,
+                } => {
+                    let text = std::fs::read_to_string(&scen)
+                        .with_context(|| format!("reading {}", scen.display()))?;
+                    let scenario::AnyScenario::Rake(spec) = scenario::parse_any(&text)
+                        .with_context(|| format!("in {}", scen.display()))?
+                    else {
+                        anyhow::bail!(
+                            "{}: `measure bed` needs a raking scenario (`kind: rake`)",
+                            scen.display()
+                        );
+                    };
+                    let reg = Region {
+                        x0: 0.0,
+                        x1: spec.length,
+                        y0: 0.0,
+                        y1: spec.width,
+                    };
+                    let all = load(&input)?;
+                    let b =
+                        scenario::measure_bed(&all, &reg, spec.gap).map_err(anyhow::Error::msg)?;
+                    serde_json::json!({
+                        "area_ratio_mean": b.area.mean, "area_ratio_std": b.area.std,
+                        "volume_fraction_mean": b.volume.mean, "volume_fraction_std": b.volume.std,
+                        "mean_z_over_d": b.mean_z_over_d, "in_bed": b.particles,
+                        "particles": all.len(), "cells": [b.area.nx, b.area.ny]
+                    })
+                }
                 MeasureKind::Repose {
                     input,
                     center,
@@ -440,6 +641,35 @@ fn run() -> Result<ExitCode> {
                 }
             };
             println!("{}", serde_json::to_string_pretty(&json)?);
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Scenarios { stage, common, out } => {
+            let pipe = load_pipeline(&common)?;
+            let sums = summaries(&pipe, &common);
+            let files = pipeline::write_scenarios(&pipe, &common.profile, &stage, &sums, &out)?;
+            for f in &files {
+                println!("{}", f.display());
+            }
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::ExportLammps {
+            scenario,
+            out,
+            sharp_blade,
+        } => {
+            let e = rakedem::lammps::export_file(&scenario, &out, sharp_blade)?;
+            println!(
+                "wrote {} and {}: {} particles, {} steps of {:.6e} s
+run: (cd {} && lmp -in in.rakedem -log log.lammps), or mpirun -np N lmp …; measure: replicate measure bed --input {}/final.lammpstrj --scenario {}",
+                e.deck.display(),
+                e.data.display(),
+                e.particles,
+                e.steps,
+                e.time_step,
+                out.display(),
+                out.display(),
+                scenario.display()
+            );
             Ok(ExitCode::SUCCESS)
         }
         Command::Bench {
@@ -498,6 +728,7 @@ fn run_pipeline(
     force: bool,
     dry_run: bool,
     require_cached: bool,
+    executor: pipeline::Executor,
 ) -> Result<bool> {
     let pipe = load_pipeline(a)?;
     let cores = std::thread::available_parallelism()
@@ -511,6 +742,7 @@ fn run_pipeline(
         stages,
         results: a.results.clone(),
         require_cached,
+        executor,
     };
     let started = std::time::Instant::now();
     let reports = pipeline::run(&pipe, &opts)?;

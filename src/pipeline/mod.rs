@@ -7,6 +7,7 @@ pub mod check;
 pub mod config;
 pub mod key;
 pub mod plan;
+pub mod slurm;
 pub mod stages;
 pub mod store;
 
@@ -38,10 +39,21 @@ pub struct RunOptions {
     pub results: PathBuf,
     /// Fail instead of running anything (CI: a second run must reuse every job).
     pub require_cached: bool,
+    /// Where the jobs run.
+    pub executor: Executor,
+}
+
+/// Where the jobs of a run are executed.
+#[derive(Debug, Clone)]
+pub enum Executor {
+    /// Threads of this process.
+    Local,
+    /// Tasks of Slurm job arrays ([`slurm`]).
+    Slurm(slurm::SlurmOptions),
 }
 
 /// A planned job with its key.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 pub struct Keyed {
     pub job: Job,
     pub key: String,
@@ -325,6 +337,42 @@ pub fn run(pipe: &Pipeline, opts: &RunOptions) -> Result<Vec<StageReport>> {
                 .total_cmp(&a.job.spec.cost())
                 .then(a.key.cmp(&b.key))
         });
+        if let Executor::Slurm(so) = &opts.executor {
+            match slurm_wave(&store, opts, so, todo, terminal)? {
+                Some(outcomes) => {
+                    tally(&mut reports, outcomes);
+                }
+                None => {
+                    // Detached: what depends on this wave cannot be planned yet.
+                    for (s, ks) in &planned {
+                        let r = reports.get_mut(s).unwrap();
+                        if r.reused < ks.len() {
+                            r.note = "submitted to Slurm (detached)".into();
+                        }
+                    }
+                    for s in &remaining {
+                        reports.insert(
+                            s.clone(),
+                            StageReport {
+                                stage: s.clone(),
+                                note: "waits for the submitted stages".into(),
+                                ..Default::default()
+                            },
+                        );
+                    }
+                    break;
+                }
+            }
+            if !finish_wave(pipe, &store, opts, &planned, &reports, &mut summaries)? {
+                failed_stages.extend(
+                    planned
+                        .iter()
+                        .filter(|(s, _)| reports[s].failed > 0)
+                        .map(|(s, _)| s.clone()),
+                );
+            }
+            continue;
+        }
         let total = todo.len();
         let queue = Mutex::new(todo.into_iter().collect::<VecDeque<Keyed>>());
         let outcomes: Mutex<Vec<(Keyed, Result<f64, String>)>> = Mutex::new(Vec::new());
@@ -392,33 +440,14 @@ pub fn run(pipe: &Pipeline, opts: &RunOptions) -> Result<Vec<StageReport>> {
             }
         });
         bar.finish_and_clear();
-        for (k, out) in outcomes.into_inner().unwrap() {
-            let rep = reports.get_mut(&k.job.stage).unwrap();
-            match out {
-                Ok(sec) => {
-                    rep.ran += 1;
-                    rep.seconds += sec;
-                }
-                Err(_) => rep.failed += 1,
-            }
-        }
-        // Summaries of the stages whose jobs all succeeded.
-        for (s, ks) in &planned {
-            if reports[s].failed > 0 {
-                failed_stages.push(s.clone());
-                continue;
-            }
-            let mut results = Vec::with_capacity(ks.len());
-            for k in ks {
-                results.push((
-                    k.job.clone(),
-                    k.key.clone(),
-                    load_result(&store, &opts.profile, k)?,
-                ));
-            }
-            let mut sum = stages::summarise(pipe, s, &opts.profile, &results, &summaries);
-            sum.hash = store.write_summary(&opts.profile, s, &summary_bytes(&sum))?;
-            summaries.insert(s.clone(), sum);
+        tally(&mut reports, outcomes.into_inner().unwrap());
+        if !finish_wave(pipe, &store, opts, &planned, &reports, &mut summaries)? {
+            failed_stages.extend(
+                planned
+                    .iter()
+                    .filter(|(s, _)| reports[s].failed > 0)
+                    .map(|(s, _)| s.clone()),
+            );
         }
     }
     let _ = failed_stages;
@@ -426,6 +455,264 @@ pub fn run(pipe: &Pipeline, opts: &RunOptions) -> Result<Vec<StageReport>> {
         .iter()
         .filter_map(|s| reports.get(s).cloned())
         .collect())
+}
+
+/// A job and how it ended: its run time [s] or the error.
+type Outcome = (Keyed, Result<f64, String>);
+
+/// Counts the outcomes of a wave's jobs into the stage reports.
+fn tally(reports: &mut BTreeMap<String, StageReport>, outcomes: Vec<Outcome>) {
+    for (k, out) in outcomes {
+        let rep = reports.get_mut(&k.job.stage).unwrap();
+        match out {
+            Ok(sec) => {
+                rep.ran += 1;
+                rep.seconds += sec;
+            }
+            Err(_) => rep.failed += 1,
+        }
+    }
+}
+
+/// Writes the summaries of the wave's stages whose jobs all succeeded; false if any failed.
+fn finish_wave(
+    pipe: &Pipeline,
+    store: &Store,
+    opts: &RunOptions,
+    planned: &[(String, Vec<Keyed>)],
+    reports: &BTreeMap<String, StageReport>,
+    summaries: &mut BTreeMap<String, Summary>,
+) -> Result<bool> {
+    let mut all_ok = true;
+    for (s, ks) in planned {
+        if reports[s].failed > 0 {
+            all_ok = false;
+            continue;
+        }
+        let mut results = Vec::with_capacity(ks.len());
+        for k in ks {
+            results.push((
+                k.job.clone(),
+                k.key.clone(),
+                load_result(store, &opts.profile, k)?,
+            ));
+        }
+        let mut sum = stages::summarise(pipe, s, &opts.profile, &results, summaries);
+        sum.hash = store.write_summary(&opts.profile, s, &summary_bytes(&sum))?;
+        summaries.insert(s.clone(), sum);
+    }
+    Ok(all_ok)
+}
+
+/// Runs one wave's missing jobs as Slurm array tasks and waits for them (see [`slurm`]).
+/// `None` when detached after submitting.
+fn slurm_wave(
+    store: &Store,
+    opts: &RunOptions,
+    so: &slurm::SlurmOptions,
+    todo: Vec<Keyed>,
+    terminal: bool,
+) -> Result<Option<Vec<Outcome>>> {
+    use slurm::TaskState;
+    if todo.is_empty() {
+        return Ok(Some(Vec::new()));
+    }
+    let latest = slurm::latest_submissions(&opts.results, &opts.profile);
+    let earlier: Vec<&slurm::Submission> = todo.iter().filter_map(|k| latest.get(&k.key)).collect();
+    let states = slurm::task_states(&earlier)?;
+    let mut waiting: BTreeMap<String, slurm::Submission> = BTreeMap::new();
+    let mut submit = Vec::new();
+    for k in &todo {
+        match latest.get(&k.key) {
+            Some(s) if states.get(&s.task_id()).is_some_and(|t| t.in_flight()) => {
+                waiting.insert(k.key.clone(), s.clone());
+            }
+            _ => submit.push(k.clone()),
+        }
+    }
+    let subs = slurm::submit(&opts.results, &opts.profile, &submit, so)?;
+    if let Some(first) = subs.first() {
+        eprintln!(
+            "submitted {} jobs as Slurm array {} (at most {} at once); logs in {}",
+            subs.len(),
+            first.array,
+            so.max_parallel,
+            first.log.parent().unwrap().display()
+        );
+    }
+    if !waiting.is_empty() {
+        eprintln!(
+            "{} jobs are already queued or running under Slurm; not submitted again",
+            waiting.len()
+        );
+    }
+    for s in subs {
+        waiting.insert(s.key.clone(), s);
+    }
+    if so.detach {
+        return Ok(None);
+    }
+    let by_key: BTreeMap<String, Keyed> = todo.into_iter().map(|k| (k.key.clone(), k)).collect();
+    let total = waiting.len();
+    let bar = if terminal {
+        let b = indicatif::ProgressBar::new(total as u64);
+        b.set_style(
+            indicatif::ProgressStyle::with_template(
+                "{bar:30} {pos}/{len} Slurm tasks  {elapsed}  {msg}",
+            )
+            .expect("template"),
+        );
+        b
+    } else {
+        indicatif::ProgressBar::hidden()
+    };
+    let mut outcomes = Vec::new();
+    let stored = |k: &Keyed| -> Option<f64> {
+        match store.verify(&opts.profile, &k.job.stage, &k.key) {
+            Ok(true) => Some(
+                store
+                    .manifest(&opts.profile, &k.job.stage, &k.key)
+                    .map(|m| m.seconds)
+                    .unwrap_or(0.0),
+            ),
+            _ => None,
+        }
+    };
+    while !waiting.is_empty() {
+        let mut done = Vec::new();
+        for (key, _) in waiting.iter() {
+            if let Some(sec) = stored(&by_key[key]) {
+                done.push((key.clone(), Ok(sec)));
+            }
+        }
+        let rest: Vec<&slurm::Submission> = waiting
+            .iter()
+            .filter(|(k, _)| !done.iter().any(|(d, _)| d == *k))
+            .map(|(_, s)| s)
+            .collect();
+        let states = slurm::task_states(&rest)?;
+        let (mut pending, mut running) = (0, 0);
+        for s in rest {
+            match &states[&s.task_id()] {
+                TaskState::Pending(_) => pending += 1,
+                TaskState::Running => running += 1,
+                ended => {
+                    // The task may have committed its output just before it ended.
+                    let k = &by_key[&s.key];
+                    let out = match stored(k) {
+                        Some(sec) => Ok(sec),
+                        None => Err(format!(
+                            "Slurm task {} {}; log: {}",
+                            s.task_id(),
+                            match ended {
+                                TaskState::Ended { state, ok: true } =>
+                                    format!("{state} without writing its output"),
+                                TaskState::Ended { state, .. } => state.clone(),
+                                _ => "is no longer known to Slurm and left no output".into(),
+                            },
+                            s.log.display()
+                        )),
+                    };
+                    done.push((s.key.clone(), out));
+                }
+            }
+        }
+        for (key, out) in done {
+            let s = waiting.remove(&key).unwrap();
+            let k = by_key[&key].clone();
+            let n = total - waiting.len();
+            match &out {
+                Ok(sec) if !terminal => eprintln!(
+                    "[{n}/{total}] Slurm task {} finished {} {} in {sec:.1} s",
+                    s.task_id(),
+                    k.job.stage,
+                    k.job.label()
+                ),
+                Err(e) => bar.suspend(|| {
+                    eprintln!(
+                        "error: job {} {} failed: {e}
+  resubmit it alone: replicate resubmit {} --profile {} --results {}",
+                        k.job.stage,
+                        k.job.label(),
+                        &key[..16],
+                        opts.profile,
+                        opts.results.display()
+                    )
+                }),
+                _ => {}
+            }
+            bar.inc(1);
+            outcomes.push((k, out));
+        }
+        bar.set_message(format!("{running} running, {pending} pending"));
+        if !waiting.is_empty() {
+            std::thread::sleep(std::time::Duration::from_secs_f64(so.poll_seconds));
+        }
+    }
+    bar.finish_and_clear();
+    Ok(Some(outcomes))
+}
+
+/// Writes every job of `stage` as a scenario file (`kind: rake` or `kind: drop`) into `out`,
+/// named by the job's conditions; returns the paths. The stages it needs must have summaries.
+pub fn write_scenarios(
+    pipe: &Pipeline,
+    profile_name: &str,
+    stage: &str,
+    summaries: &BTreeMap<String, Summary>,
+    out: &Path,
+) -> Result<Vec<PathBuf>> {
+    let profile = pipe
+        .file
+        .profiles
+        .get(profile_name)
+        .ok_or_else(|| anyhow!("unknown profile `{profile_name}`"))?;
+    if !pipe.file.stages.contains_key(stage) {
+        return Err(anyhow!(
+            "unknown stage `{stage}`; stages: {}",
+            pipe.topological_order().join(", ")
+        ));
+    }
+    let jobs = plan::expand(pipe, stage, profile, summaries)
+        .map_err(|e| anyhow!("stage {stage}: {e}"))?
+        .ok_or_else(|| {
+            anyhow!(
+                "stage {stage} needs the results of {:?} first: run `replicate run {} --profile {profile_name}`",
+                pipe.file.stages[stage].needs(),
+                pipe.file.stages[stage].needs().join(" ")
+            )
+        })?;
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    let mut files = Vec::new();
+    for j in jobs {
+        let (kind, mut value) = match &j.spec {
+            JobSpec::Rake(r) => ("rake", serde_yaml::to_value(r)?),
+            JobSpec::Drop(d) => ("drop", serde_yaml::to_value(d)?),
+        };
+        if let Some(m) = value.as_mapping_mut() {
+            m.insert("kind".into(), kind.into());
+        }
+        let name: String = j
+            .label()
+            .chars()
+            .map(|c| {
+                if c.is_ascii_alphanumeric() || c == '.' || c == '-' {
+                    c
+                } else {
+                    '_'
+                }
+            })
+            .collect();
+        let p = out.join(format!("{stage}__{name}.yaml"));
+        let text = format!(
+            "# Job of stage `{stage}`, profile `{profile_name}`: {} (written by `replicate scenarios`).\n{}",
+            j.label(),
+            serde_yaml::to_string(&value)?
+        );
+        std::fs::write(&p, text).with_context(|| format!("writing {}", p.display()))?;
+        files.push(p);
+    }
+    Ok(files)
 }
 
 /// One line per stage and job: fresh, stale (and what changed) or missing.
@@ -438,6 +725,8 @@ pub fn status(pipe: &Pipeline, profile_name: &str, results: &Path) -> Result<Vec
     let store = Store::open_read(results);
     let mut lines = Vec::new();
     let mut summaries: BTreeMap<String, Summary> = BTreeMap::new();
+    let submitted = slurm::latest_submissions(results, profile_name);
+    let mut slurm_counts: BTreeMap<&'static str, usize> = BTreeMap::new();
     for s in pipe.topological_order() {
         let jobs =
             plan::expand(pipe, &s, profile, &summaries).map_err(|e| anyhow!("stage {s}: {e}"))?;
@@ -456,25 +745,82 @@ pub fn status(pipe: &Pipeline, profile_name: &str, results: &Path) -> Result<Vec
         let old = store.manifests_of(profile_name, &s);
         let (mut fresh, mut stale, mut missing) = (0, 0, 0);
         let mut detail = Vec::new();
+        // Slurm tasks of this stage's jobs that are not in the store (one squeue call).
+        let open: Vec<&slurm::Submission> = ks
+            .iter()
+            .filter(|k| !matches!(store.verify(profile_name, &s, &k.key), Ok(true)))
+            .filter_map(|k| submitted.get(&k.key))
+            .collect();
+        let states = match slurm::task_states(&open) {
+            Ok(st) => st,
+            Err(e) => {
+                detail.push(format!("  (Slurm task states unavailable: {e})"));
+                BTreeMap::new()
+            }
+        };
+        let slurm_note = |k: &Keyed, counts: &mut BTreeMap<&'static str, usize>| -> String {
+            let Some(sub) = submitted.get(&k.key) else {
+                return String::new();
+            };
+            let (what, text) = match states.get(&sub.task_id()) {
+                Some(slurm::TaskState::Pending(why)) => ("pending", format!("pending ({why})")),
+                Some(slurm::TaskState::Running) => ("running", "running".to_string()),
+                Some(slurm::TaskState::Ended { state, ok }) => (
+                    "failed",
+                    format!(
+                        "{}; log {}; resubmit alone: replicate resubmit {} --profile {profile_name}",
+                        if *ok {
+                            format!("{state} but no output in the store")
+                        } else {
+                            state.clone()
+                        },
+                        sub.log.display(),
+                        &k.key[..16]
+                    ),
+                ),
+                Some(slurm::TaskState::Unknown) | None => (
+                    "failed",
+                    format!(
+                        "FAILED (unknown to Slurm, no output); log {}; resubmit alone: replicate resubmit {} --profile {profile_name}",
+                        sub.log.display(),
+                        &k.key[..16]
+                    ),
+                ),
+            };
+            *counts.entry(what).or_default() += 1;
+            format!(" — Slurm task {}: {text}", sub.task_id())
+        };
         for k in &ks {
             match store.verify(profile_name, &s, &k.key) {
-                Ok(true) => fresh += 1,
+                Ok(true) => {
+                    fresh += 1;
+                    if submitted.contains_key(&k.key) {
+                        *slurm_counts.entry("finished").or_default() += 1;
+                    }
+                }
                 Err(why) => {
                     stale += 1;
-                    detail.push(format!("  stale  {}: {why}", k.job.label()));
+                    let note = slurm_note(k, &mut slurm_counts);
+                    detail.push(format!("  stale  {}: {why}{note}", k.job.label()));
                 }
                 Ok(false) => match old.iter().rev().find(|m| m.label == k.job.label()) {
                     Some(m) => {
                         stale += 1;
+                        let note = slurm_note(k, &mut slurm_counts);
                         detail.push(format!(
-                            "  stale  {}: changed {}",
+                            "  stale  {}: changed {}{note}",
                             k.job.label(),
                             key::diff(&m.inputs, &k.inputs).join(", ")
                         ));
                     }
                     None => {
                         missing += 1;
-                        detail.push(format!("  missing {}", k.job.label()));
+                        let note = slurm_note(k, &mut slurm_counts);
+                        detail.push(format!(
+                            "  missing {} (key {}){note}",
+                            k.job.label(),
+                            &k.key[..16]
+                        ));
                     }
                 },
             }
@@ -494,6 +840,21 @@ pub fn status(pipe: &Pipeline, profile_name: &str, results: &Path) -> Result<Vec
         if let (Some(sm), true) = (sum, all_fresh) {
             summaries.insert(s.clone(), sm);
         }
+    }
+    if !submitted.is_empty() {
+        let c = |k: &str| slurm_counts.get(k).copied().unwrap_or(0);
+        lines.insert(
+            0,
+            format!(
+                "Slurm tasks of the current jobs: {} finished (in the store), {} running, {} pending, {} failed ({} submissions recorded in {})",
+                c("finished"),
+                c("running"),
+                c("pending"),
+                c("failed"),
+                slurm::submissions(results, profile_name).len(),
+                slurm::slurm_dir(results, profile_name).join("submissions.jsonl").display()
+            ),
+        );
     }
     Ok(lines)
 }

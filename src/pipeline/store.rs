@@ -39,16 +39,39 @@ pub struct Manifest {
 /// The store of one results directory.
 pub struct Store {
     pub root: PathBuf,
+    /// Where jobs are written before they are moved into place.
+    tmp: PathBuf,
     _lock: Option<File>,
 }
+
+/// Temporary directories of the process holding the lock (removed when a new one takes it).
+const TMP: &str = ".tmp";
+/// Temporary directories of Slurm tasks, which write while the submitting runner holds the lock
+/// or after it has exited; never cleaned by a runner, since a task may still be writing there.
+const TASK_TMP: &str = ".slurm/tmp";
 
 impl Store {
     /// Opens the store for reading only (no lock): `status`, `figures`, `check`.
     pub fn open_read(root: &Path) -> Store {
         Store {
             root: root.to_path_buf(),
+            tmp: root.join(TMP),
             _lock: None,
         }
+    }
+
+    /// Opens the store for one job run by a Slurm task (`replicate job KEY`): no lock, since
+    /// the runner that submitted the task may hold it, and temporary directories apart from the
+    /// runner's. Every write is still a complete directory renamed into place, so concurrent
+    /// tasks and the runner never see each other's partial output.
+    pub fn open_task(root: &Path) -> Result<Store> {
+        let tmp = root.join(TASK_TMP);
+        fs::create_dir_all(&tmp).with_context(|| format!("creating {}", tmp.display()))?;
+        Ok(Store {
+            root: root.to_path_buf(),
+            tmp,
+            _lock: None,
+        })
     }
 
     /// Opens the store for writing, taking `results/.lock`; a second writer gets a clear error.
@@ -82,10 +105,11 @@ impl Store {
         writeln!(w, "pid {}", std::process::id())?;
         let store = Store {
             root: root.to_path_buf(),
+            tmp: root.join(TMP),
             _lock: Some(f),
         };
         // Leftovers of killed runs: never read, removed.
-        let tmp = store.root.join(".tmp");
+        let tmp = store.tmp.clone();
         if tmp.exists() {
             fs::remove_dir_all(&tmp).with_context(|| format!("removing {}", tmp.display()))?;
         }
@@ -104,12 +128,9 @@ impl Store {
 
     /// A fresh temporary directory for a job.
     pub fn temp_dir(&self, key: &str) -> Result<PathBuf> {
-        let d = self.root.join(".tmp").join(format!(
-            "{}.{}.{}",
-            &key[..16],
-            std::process::id(),
-            nonce()
-        ));
+        let d = self
+            .tmp
+            .join(format!("{}.{}.{}", &key[..16], std::process::id(), nonce()));
         fs::create_dir_all(&d).with_context(|| format!("creating {}", d.display()))?;
         Ok(d)
     }
@@ -119,10 +140,12 @@ impl Store {
         let dest = self.job_dir(profile, stage, key);
         fs::create_dir_all(dest.parent().unwrap())?;
         if dest.exists() {
-            let trash = self
-                .root
-                .join(".tmp")
-                .join(format!("old.{}.{}", &key[..16], nonce()));
+            let trash = self.tmp.join(format!(
+                "old.{}.{}.{}",
+                &key[..16],
+                std::process::id(),
+                nonce()
+            ));
             fs::rename(&dest, &trash)?;
             fs::remove_dir_all(&trash).ok();
         }

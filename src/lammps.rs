@@ -1,0 +1,459 @@
+//! `replicate export-lammps`: a scenario as a LAMMPS input deck and data file, so that a single
+//! simulation too large for one machine runs on LAMMPS with MPI across nodes.
+//!
+//! The deck targets LAMMPS 29Sep2021 (Debian's `lammps`, the build documented in
+//! `docs/lammps.md`) with `pair_style granular`, and reproduces rakedem's contact law term by
+//! term for particle pairs (`jkr` + `damping tsuji` + `tangential mindlin`; the pair
+//! cross-check in tests/lammps_crosscheck.rs agrees to 7e-14). The engine's initial state
+//! (particle sizes, positions, velocities after the seeded generation) goes into the data file;
+//! materials, walls, blade motion, gravity and time step into the deck.
+//!
+//! Workarounds for 29Sep2021, each stated in the deck where it is applied:
+//! - Q1: `damping tsuji` evaluates Tsuji's polynomial; the deck passes the restitution for which
+//!   the polynomial returns rakedem's exact α(e).
+//! - Q5: pair coefficients are given for every type pair (`pair_coeff I J`), with E and an
+//!   explicit Mindlin `kt` that give rakedem's mixed E* and 8G* (LAMMPS mixing is broken).
+//! - Q2, Q3: wall fixes get `E_in = 2(1−ν)E*` and an explicit `kt = 8G*`.
+//! - Q4: JKR walls give NaN, so particle–wall cohesion uses `dmt` with γ' = (3/4)γ, which has
+//!   the same pull-off force 3πγR as JKR (DMT: 4πγ'R); the force–overlap curve differs (DMT
+//!   adds a constant −4πγ'R to Hertz where JKR is hysteretic), and the wall contact ends at zero
+//!   overlap. This is the one physical difference of an exported run.
+//! - Q6: the wall fixes are defined once, before the single `run`.
+//! - Q10: LAMMPS' `fix wall/gran` disagreed with its own pair style for an oblique spinning
+//!   impact (cause not found); rakedem's walls agree with the pair style.
+//!
+//! Refused, with a message naming the feature: surfaces of revolution (funnel, lifted
+//! cylinder, dish — no LAMMPS region is a thin two-sided shell), a blade with a rounded edge
+//! (regions made of a block and a cylinder cannot move: `region union` is static in
+//! 29Sep2021, and two separate wall fixes would count a contact twice where they meet), walls
+//! active only in a time window, removal below a floor, rolling resistance (rakedem's rolling
+//! stiffness follows k_t = 8G*a; `rolling sds` in 29Sep2021 has a constant k_roll) and more
+//! than one particle material touching a wall fix (one coefficient set per fix).
+
+use anyhow::{Context, Result, bail};
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+use crate::dem::{
+    self, ContactModel, DampingModel, PairParams, Simulation, SimulationSpec, TangentialModel, V3,
+    WallShape,
+};
+use crate::scenario::{self, AnyScenario};
+
+/// What was written.
+#[derive(Debug, Clone)]
+pub struct Export {
+    pub deck: PathBuf,
+    pub data: PathBuf,
+    /// Steps and time step of the run [s].
+    pub steps: u64,
+    pub time_step: f64,
+    pub particles: usize,
+}
+
+/// Exports a scenario file (`kind: rake` or an explicit simulation file).
+pub fn export_file(scenario_path: &Path, out: &Path, sharp_blade: bool) -> Result<Export> {
+    let text = std::fs::read_to_string(scenario_path)
+        .with_context(|| format!("reading {}", scenario_path.display()))?;
+    let parsed =
+        scenario::parse_any(&text).with_context(|| format!("in {}", scenario_path.display()))?;
+    let name = scenario_path.display().to_string();
+    let (spec, duration) = match parsed {
+        AnyScenario::Rake(r) => (
+            r.simulation_spec()
+                .map_err(|e| anyhow::anyhow!("{name}: {e}"))?,
+            r.duration(),
+        ),
+        AnyScenario::Explicit(f) => {
+            let s = f.to_spec().with_context(|| format!("in {name}"))?;
+            (s.spec, s.duration)
+        }
+        AnyScenario::Drop(_) => bail!(
+            "{name}: `kind: drop` cannot be exported: its funnel, lifted cylinder and dish are \
+             thin shells of revolution (both faces and rims are contact surfaces), which no \
+             LAMMPS 29Sep2021 region reproduces, and the dish removes particles below its rim; \
+             run angle-of-repose drops with rakedem (they fit one machine) or the pipeline's \
+             Slurm executor"
+        ),
+    };
+    export_spec(&spec, duration, out, &name, sharp_blade)
+}
+
+fn alpha_of(model: &ContactModel) -> impl Fn(f64) -> f64 {
+    let m = model.damping;
+    move |e| match m {
+        DampingModel::Restitution => dem::restitution::alpha_for_restitution(e),
+        DampingModel::TsujiPolynomial => dem::restitution::alpha_tsuji_polynomial(e),
+    }
+}
+
+fn pair_params(spec: &SimulationSpec, i: usize, j: usize) -> PairParams {
+    let over = spec
+        .overrides
+        .iter()
+        .find(|((a, b), _)| (*a == i && *b == j) || (*a == j && *b == i))
+        .map(|(_, o)| o);
+    PairParams::mix(
+        &spec.materials[i],
+        &spec.materials[j],
+        over,
+        alpha_of(&spec.contact),
+    )
+}
+
+/// `tangential …` of a pair or wall: Mindlin with an explicit kt = 8G*, or none.
+fn tangential(model: &TangentialModel, p: &PairParams) -> String {
+    match model {
+        TangentialModel::Mindlin { damping_ratio } => format!(
+            "tangential mindlin {:.17e} {:.17e} {:.17e}",
+            p.kt8, damping_ratio, p.mu_s
+        ),
+        TangentialModel::None => "tangential linear_nohistory 0.0 0.0".into(),
+    }
+}
+
+/// Writes `DIR/in.rakedem` and `DIR/rakedem.data` for an engine specification.
+pub fn export_spec(
+    spec: &SimulationSpec,
+    duration: f64,
+    out: &Path,
+    name: &str,
+    sharp_blade: bool,
+) -> Result<Export> {
+    // Refusals first: nothing is written for a scenario LAMMPS cannot run.
+    if spec.remove_below.is_some() {
+        bail!(
+            "{name}: `remove_below` (particles removed below a floor) has no equivalent in the \
+             exported deck; remove it from the scenario"
+        );
+    }
+    let used: Vec<usize> = {
+        let mut m: Vec<usize> = spec.particles.iter().map(|p| p.material).collect();
+        m.sort();
+        m.dedup();
+        m
+    };
+    for (i, w) in spec.walls.iter().enumerate() {
+        if w.active_from > 0.0 || w.active_until.is_finite() {
+            bail!(
+                "{name}: wall {i} acts only from {} s to {} s; LAMMPS wall fixes cannot be \
+                 switched within one run without re-applying the restitution conversion \
+                 (docs/lammps.md Q6); export a scenario whose walls are always active",
+                w.active_from,
+                w.active_until
+            );
+        }
+        match w.shape {
+            WallShape::Revolved { .. } => bail!(
+                "{name}: wall {i} is a surface of revolution (funnel, cylinder or dish): a thin \
+                 shell with two faces and rims, which no LAMMPS 29Sep2021 region reproduces"
+            ),
+            WallShape::Blade { edge_radius, .. } if edge_radius > 0.0 && !sharp_blade => bail!(
+                "{name}: wall {i} is a blade with a rounded edge (radius {edge_radius:e} m); in \
+                 LAMMPS 29Sep2021 a block-plus-cylinder region cannot move (`region union` is \
+                 static) and two separate wall fixes would count contacts twice where they meet. \
+                 Set `blade_edge_radius: 0` (a sharp blade) in the scenario, or pass \
+                 --sharp-blade to export this one with a sharp edge (a different blade shape)"
+            ),
+            _ => {}
+        }
+        if used.len() > 1 {
+            bail!(
+                "{name}: particles of {} materials touch wall {i}; a LAMMPS wall fix has one \
+                 coefficient set, so only single-material powders are exported",
+                used.len()
+            );
+        }
+    }
+    let nmat = spec.materials.len();
+    for i in 0..nmat {
+        for j in i..nmat {
+            let p = pair_params(spec, i, j);
+            if p.mu_r > 0.0 && spec.contact.has_rolling() {
+                bail!(
+                    "{name}: rolling resistance is on for materials {i}–{j} (μ_r = {}); rakedem's \
+                     rolling stiffness follows k_t = 8G*a while LAMMPS 29Sep2021 `rolling sds` has \
+                     a constant k_roll, so the exported run would not be the same model",
+                    p.mu_r
+                );
+            }
+        }
+    }
+    let sim = Simulation::new(spec.clone()).map_err(|e| anyhow::anyhow!("{name}: {e}"))?;
+    let dt = sim.dt();
+    let steps = (duration / dt).round() as u64;
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+
+    // ---------------------------------------------------------------- data file
+    let d = &spec.domain;
+    let mut data = String::new();
+    writeln!(
+        data,
+        "LAMMPS data file written by rakedem {} (replicate export-lammps {name})\n",
+        env!("CARGO_PKG_VERSION")
+    )?;
+    writeln!(data, "{} atoms", spec.particles.len())?;
+    writeln!(data, "{} atom types\n", nmat)?;
+    for (k, ax) in ["x", "y", "z"].iter().enumerate() {
+        writeln!(data, "{:.17e} {:.17e} {ax}lo {ax}hi", d.min[k], d.max[k])?;
+    }
+    writeln!(data, "\nAtoms # sphere: id type diameter density x y z\n")?;
+    for (i, p) in spec.particles.iter().enumerate() {
+        writeln!(
+            data,
+            "{} {} {:.17e} {:.17e} {:.17e} {:.17e} {:.17e}",
+            i + 1,
+            p.material + 1,
+            2.0 * p.radius,
+            spec.materials[p.material].density,
+            p.position.x,
+            p.position.y,
+            p.position.z
+        )?;
+    }
+    writeln!(data, "\nVelocities # id vx vy vz wx wy wz\n")?;
+    for (i, p) in spec.particles.iter().enumerate() {
+        let (v, w) = (p.velocity, p.angular_velocity);
+        writeln!(
+            data,
+            "{} {:.17e} {:.17e} {:.17e} {:.17e} {:.17e} {:.17e}",
+            i + 1,
+            v.x,
+            v.y,
+            v.z,
+            w.x,
+            w.y,
+            w.z
+        )?;
+    }
+    let data_path = out.join("rakedem.data");
+    std::fs::write(&data_path, data).with_context(|| format!("writing {}", data_path.display()))?;
+
+    // ---------------------------------------------------------------- deck
+    let dmax = spec
+        .particles
+        .iter()
+        .map(|p| 2.0 * p.radius)
+        .fold(0.0, f64::max);
+    let bnd = |k: usize| if d.periodic[k] { "p" } else { "f" };
+    let mut deck = String::new();
+    writeln!(
+        deck,
+        "# LAMMPS 29Sep2021 deck written by `replicate export-lammps {name}` (rakedem {}).\n\
+         # The same scenario as rakedem runs it: particles, materials, contact law, walls, blade\n\
+         # motion and time step; the workarounds for this LAMMPS version are explained where used\n\
+         # (numbers Qn refer to docs/lammps.md in the rakedem repository).\n\
+         # Run:  lmp -in in.rakedem -log log.lammps\n\
+         #       mpirun -np N lmp -in in.rakedem -log log.lammps     (as root: --allow-run-as-root)\n\
+         # Output: final.lammpstrj (last state), which `replicate measure` reads like final.csv;\n\
+         #         -var dump_every S also writes every S steps to dump.lammpstrj.\n",
+        env!("CARGO_PKG_VERSION")
+    )?;
+    writeln!(
+        deck,
+        "variable dump_every index 0\n\
+         variable thermo_every index {}\n",
+        (steps / 100).max(1)
+    )?;
+    writeln!(
+        deck,
+        "units           si\n\
+         atom_style      sphere\n\
+         boundary        {} {} {}\n\
+         newton          on\n\
+         comm_modify     vel yes                # pair granular needs ghost velocities\n\
+         read_data       rakedem.data\n",
+        bnd(0),
+        bnd(1),
+        bnd(2)
+    )?;
+    writeln!(
+        deck,
+        "# Pair coefficients for every type pair (Q5: LAMMPS' own mixing drops the model\n\
+         # selectors). E_in = 2(1-nu^2) E* with the nu given, so that LAMMPS' E* is rakedem's mixed\n\
+         # E*, and an explicit Mindlin kt = 8 G* (rakedem's mixing). The restitution given is\n\
+         # the input for which Tsuji's polynomial returns rakedem's exact alpha(e) (Q1).\n\
+         pair_style      granular"
+    )?;
+    for i in 0..nmat {
+        for j in i..nmat {
+            let p = pair_params(spec, i, j);
+            let nu = 0.3;
+            let e_in = 2.0 * (1.0 - nu * nu) * p.e_eff;
+            writeln!(
+                deck,
+                "# types {}-{}: E* = {:.6e} Pa, G* = {:.6e} Pa, e = {}, alpha = {:.6e}, mu_s = {}, gamma = {:e} J/m^2\n\
+                 pair_coeff      {} {} jkr {:.17e} {:.17e} {nu} {:.17e} damping tsuji {}",
+                i + 1,
+                j + 1,
+                p.e_eff,
+                p.g_eff,
+                p.restitution,
+                p.alpha,
+                p.mu_s,
+                p.gamma,
+                i + 1,
+                j + 1,
+                e_in,
+                dem::restitution::tsuji_input_for_alpha(p.alpha),
+                p.gamma,
+                tangential(&spec.contact.tangential, &p)
+            )?;
+        }
+    }
+    writeln!(
+        deck,
+        "\nneighbor        {:.6e} bin\n\
+         neigh_modify    every 1 delay 0 check yes\n\
+         timestep        {:.17e}           # rakedem's step (fraction of the Rayleigh time)\n\
+         fix             integ all nve/sphere",
+        0.3 * dmax,
+        dt
+    )?;
+    let g = spec.gravity;
+    if g.norm() > 0.0 {
+        let u = g / g.norm();
+        writeln!(
+            deck,
+            "fix             grav all gravity {:.17e} vector {:.17e} {:.17e} {:.17e}",
+            g.norm(),
+            u.x,
+            u.y,
+            u.z
+        )?;
+    }
+    writeln!(
+        deck,
+        "\n# Walls. Each fix has one coefficient set (the powder-wall pair). Q2/Q3: the wall fix\n\
+         # takes E_in = 2(1-nu) E* and an explicit kt = 8 G*. Q4: JKR walls give NaN in 29Sep2021,\n\
+         # so wall cohesion is DMT with gamma' = 3/4 gamma: the same pull-off force 3 pi gamma R.\n\
+         # Q6: wall fixes are defined once, before the single run. Q10: LAMMPS' wall fix was seen\n\
+         # to differ from its pair style for oblique spinning impacts (cause unknown)."
+    )?;
+    let pm = used.first().copied().unwrap_or(0);
+    for (i, w) in spec.walls.iter().enumerate() {
+        let p = pair_params(spec, pm, w.material);
+        let nu = 0.3;
+        let model = format!(
+            "dmt {:.17e} {:.17e} {nu} {:.17e} damping tsuji {}",
+            2.0 * (1.0 - nu) * p.e_eff,
+            dem::restitution::tsuji_input_for_alpha(p.alpha),
+            0.75 * p.gamma,
+            tangential(&spec.contact.tangential, &p)
+        );
+        let moving = w.velocity.norm() > 0.0;
+        let motion = |deck: &mut String| -> Result<String> {
+            let mut comp = |c: f64, ax: &str| -> Result<String> {
+                Ok(if c == 0.0 {
+                    "NULL".into()
+                } else {
+                    // Q8: `time` is not reset by reset_timestep; step*dt is.
+                    writeln!(
+                        deck,
+                        "variable        w{i}d{ax} equal \"{c:.17e}*(step*dt-{:.17e})*(step*dt>{:.17e})\"",
+                        w.move_from, w.move_from
+                    )?;
+                    format!("v_w{i}d{ax}")
+                })
+            };
+            let (x, y, z) = (
+                comp(w.velocity.x, "x")?,
+                comp(w.velocity.y, "y")?,
+                comp(w.velocity.z, "z")?,
+            );
+            Ok(format!(" move {x} {y} {z}"))
+        };
+        match w.shape {
+            WallShape::Plane { point, normal } => {
+                let axis = [V3::x(), V3::y(), V3::z()]
+                    .iter()
+                    .position(|a| (normal - a).norm() < 1e-12 || (normal + a).norm() < 1e-12);
+                match axis {
+                    Some(k) if !moving => {
+                        let ax = ["xplane", "yplane", "zplane"][k];
+                        let (lo, hi) = if normal[k] > 0.0 {
+                            (format!("{:.17e}", point[k]), "NULL".to_string())
+                        } else {
+                            ("NULL".to_string(), format!("{:.17e}", point[k]))
+                        };
+                        writeln!(
+                            deck,
+                            "# wall {i}: plane through {point:?} with normal {normal:?}\n\
+                             fix             wall{i} all wall/gran granular {model} {ax} {lo} {hi}"
+                        )?;
+                    }
+                    _ => {
+                        let mv = if moving {
+                            motion(&mut deck)?
+                        } else {
+                            String::new()
+                        };
+                        writeln!(
+                            deck,
+                            "# wall {i}: plane through {point:?} with normal {normal:?}\n\
+                             region          r{i} plane {:.17e} {:.17e} {:.17e} {:.17e} {:.17e} {:.17e} side in{mv} units box\n\
+                             fix             wall{i} all wall/gran/region granular {model} region r{i}",
+                            point.x, point.y, point.z, normal.x, normal.y, normal.z
+                        )?;
+                    }
+                }
+            }
+            WallShape::Blade {
+                front,
+                base,
+                gap,
+                thickness,
+                height,
+                edge_radius,
+            } => {
+                let mv = if moving {
+                    motion(&mut deck)?
+                } else {
+                    String::new()
+                };
+                if edge_radius > 0.0 {
+                    writeln!(
+                        deck,
+                        "# APPROXIMATION (--sharp-blade): rakedem's blade has a rounded lower edge of radius \
+                         {edge_radius:e} m; this one is sharp (same faces and gap). A rounded edge cannot be \
+                         a moving region in 29Sep2021 (`region union` is static)."
+                    )?;
+                }
+                writeln!(
+                    deck,
+                    "# wall {i}: blade x in [{:e}, {front:e}], lower edge {gap:e} m above z = {base:e}, \
+                     sharp edge, moving at {:?} m/s from t = {} s\n\
+                     region          r{i} block {:.17e} {:.17e} INF INF {:.17e} {:.17e} side out{mv} units box\n\
+                     fix             wall{i} all wall/gran/region granular {model} region r{i}",
+                    front - thickness,
+                    w.velocity,
+                    w.move_from,
+                    front - thickness,
+                    front,
+                    base + gap,
+                    base + gap + height
+                )?;
+            }
+            WallShape::Revolved { .. } => unreachable!("refused above"),
+        }
+    }
+    writeln!(
+        deck,
+        "\ncompute         ke all ke\n\
+         thermo_style    custom step time atoms c_ke\n\
+         thermo_modify   lost ignore norm no      # particles leaving the box are lost, as in rakedem\n\
+         thermo          ${{thermo_every}}\n\
+         if \"${{dump_every}} > 0\" then \"dump traj all custom ${{dump_every}} dump.lammpstrj id type radius x y z vx vy vz omegax omegay omegaz\"\n\
+         run             {steps}\n\
+         write_dump      all custom final.lammpstrj id type radius x y z vx vy vz omegax omegay omegaz modify format float %.17g"
+    )?;
+    let deck_path = out.join("in.rakedem");
+    std::fs::write(&deck_path, deck).with_context(|| format!("writing {}", deck_path.display()))?;
+    Ok(Export {
+        deck: deck_path,
+        data: data_path,
+        steps,
+        time_step: dt,
+        particles: spec.particles.len(),
+    })
+}

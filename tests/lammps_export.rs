@@ -1,0 +1,237 @@
+//! `replicate export-lammps` and `replicate measure` on LAMMPS dumps.
+//!
+//! A small raking scenario (tests/fixtures/lammps/rake_small.yaml) is run by rakedem with four
+//! replicate seeds and, exported, by LAMMPS 29Sep2021 with two; LAMMPS' final dumps are measured
+//! by `replicate measure bed` with the project's own definitions. Each LAMMPS run's area ratio
+//! and mean z/d must lie within three standard deviations of the rakedem seeds' mean: the
+//! exported run is the same model up to the documented wall workaround (DMT walls for JKR,
+//! src/lammps.rs), so it must look like one more replicate. Needs `lmp` on the PATH (`.ci/run`
+//! installs it and sets RAKEDEM_REQUIRE_LAMMPS=1, so in CI a missing `lmp` fails).
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+const ROOT: &str = env!("CARGO_MANIFEST_DIR");
+
+fn lmp_available() -> bool {
+    let found = Command::new("lmp")
+        .arg("-h")
+        .output()
+        .map(|o| o.status.success())
+        .unwrap_or(false);
+    if !found && std::env::var_os("RAKEDEM_REQUIRE_LAMMPS").is_some() {
+        panic!(
+            "RAKEDEM_REQUIRE_LAMMPS is set but `lmp` is not on the PATH (apt-get install lammps)"
+        );
+    }
+    if !found {
+        eprintln!("skipped: `lmp` not on the PATH");
+    }
+    found
+}
+
+fn replicate(args: &[&std::ffi::OsStr]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_replicate"))
+        .args(args)
+        .output()
+        .unwrap()
+}
+
+/// The fixture with another seed, written into `dir`.
+fn scenario_with_seed(dir: &Path, seed: u64) -> PathBuf {
+    let text =
+        std::fs::read_to_string(Path::new(ROOT).join("tests/fixtures/lammps/rake_small.yaml"))
+            .unwrap();
+    let text = text.replace("\nseed: 1\n", &format!("\nseed: {seed}\n"));
+    assert!(text.contains(&format!("\nseed: {seed}\n")));
+    let p = dir.join(format!("rake_seed{seed}.yaml"));
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+fn mean_std(v: &[f64]) -> (f64, f64) {
+    let m = v.iter().sum::<f64>() / v.len() as f64;
+    let s = (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (v.len() - 1) as f64).sqrt();
+    (m, s)
+}
+
+#[test]
+fn exported_raking_run_in_lammps_measures_like_a_rakedem_replicate() {
+    if !lmp_available() {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    // rakedem: four seeds.
+    let (mut area, mut zd) = (Vec::new(), Vec::new());
+    for seed in 1..=4 {
+        let p = scenario_with_seed(dir.path(), seed);
+        let text = std::fs::read_to_string(&p).unwrap();
+        let rakedem::scenario::AnyScenario::Rake(spec) =
+            rakedem::scenario::parse_any(&text).unwrap()
+        else {
+            panic!("not a rake scenario")
+        };
+        let (r, _) = spec.run(|_| {}).unwrap();
+        area.push(r.area_ratio_mean);
+        zd.push(r.mean_z_over_d.unwrap());
+    }
+    let (am, asd) = mean_std(&area);
+    let (zm, zsd) = mean_std(&zd);
+    eprintln!("rakedem: area ratio {am:.4} ± {asd:.4}, z/d {zm:.4} ± {zsd:.4} over 4 seeds");
+    assert!(asd > 0.0 && zsd > 0.0, "replicate seeds must differ");
+    // LAMMPS: two seeds, exported, run, measured.
+    for seed in 1..=2 {
+        let p = scenario_with_seed(dir.path(), seed);
+        let out = dir.path().join(format!("lammps{seed}"));
+        let o = replicate(&[
+            "export-lammps".as_ref(),
+            p.as_os_str(),
+            "--out".as_ref(),
+            out.as_os_str(),
+        ]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let deck = std::fs::read_to_string(out.join("in.rakedem")).unwrap();
+        for workaround in ["Q1", "Q2", "Q4", "Q5", "Q6"] {
+            assert!(
+                deck.contains(workaround),
+                "the deck explains workaround {workaround}"
+            );
+        }
+        let st = Command::new("lmp")
+            .current_dir(&out)
+            .args(["-in", "in.rakedem", "-log", "log.lammps", "-screen", "none"])
+            .status()
+            .unwrap();
+        assert!(
+            st.success(),
+            "lmp failed; see {}",
+            out.join("log.lammps").display()
+        );
+        let o = replicate(&[
+            "measure".as_ref(),
+            "bed".as_ref(),
+            "--input".as_ref(),
+            out.join("final.lammpstrj").as_os_str(),
+            "--scenario".as_ref(),
+            p.as_os_str(),
+        ]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let m: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+        let (a, z) = (
+            m["area_ratio_mean"].as_f64().unwrap(),
+            m["mean_z_over_d"].as_f64().unwrap(),
+        );
+        eprintln!("LAMMPS seed {seed}: area ratio {a:.4}, z/d {z:.4}");
+        assert!(
+            (a - am).abs() <= 3.0 * asd,
+            "LAMMPS area ratio {a} outside rakedem's {am} ± 3×{asd}"
+        );
+        assert!(
+            (z - zm).abs() <= 3.0 * zsd,
+            "LAMMPS mean z/d {z} outside rakedem's {zm} ± 3×{zsd}"
+        );
+    }
+}
+
+#[test]
+fn export_refuses_what_lammps_cannot_run_and_names_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let cases = [
+        ("examples/rake.yaml", "rounded edge"),
+        ("examples/drop.yaml", "kind: drop"),
+    ];
+    for (file, says) in cases {
+        let o = replicate(&[
+            "export-lammps".as_ref(),
+            Path::new(ROOT).join(file).as_os_str(),
+            "--out".as_ref(),
+            dir.path().join("x").as_os_str(),
+        ]);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success(), "{file} was exported");
+        assert!(err.contains(says), "{file}: `{err}` does not say `{says}`");
+    }
+    // Rolling resistance: a different stiffness law in LAMMPS' `rolling sds`.
+    let text =
+        std::fs::read_to_string(Path::new(ROOT).join("tests/fixtures/lammps/rake_small.yaml"))
+            .unwrap()
+            .replacen("rolling_friction: 0.0", "rolling_friction: 0.1", 1);
+    let p = dir.path().join("rolling.yaml");
+    std::fs::write(&p, text).unwrap();
+    let o = replicate(&[
+        "export-lammps".as_ref(),
+        p.as_os_str(),
+        "--out".as_ref(),
+        dir.path().join("y").as_os_str(),
+    ]);
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("rolling resistance"));
+    assert!(
+        !dir.path().join("x").exists() && !dir.path().join("y").exists(),
+        "nothing written"
+    );
+}
+
+#[test]
+fn measure_reads_a_lammps_dump_exactly_as_the_csv_snapshot() {
+    // The same state written by rakedem as final.csv and as a LAMMPS dump must read back to the
+    // same particles (rakedem writes both with round-trip float formatting).
+    let dir = tempfile::tempdir().unwrap();
+    let p = scenario_with_seed(dir.path(), 3);
+    let out = dir.path().join("sim");
+    let o = replicate(&[
+        "sim".as_ref(),
+        p.as_os_str(),
+        "--out".as_ref(),
+        out.as_os_str(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let csv = rakedem::output::read_particles(&out.join("final.csv")).unwrap();
+    let dump = rakedem::output::read_particles(&out.join("dump.lammpstrj")).unwrap();
+    assert_eq!(csv.len(), dump.len());
+    for (a, b) in csv.iter().zip(&dump) {
+        assert_eq!(a.position, b.position);
+        assert_eq!(a.radius, b.radius);
+        assert_eq!(a.velocity, b.velocity);
+    }
+    // And `measure bed` gives the same numbers from either file.
+    let bed = |f: &Path| -> serde_json::Value {
+        let o = replicate(&[
+            "measure".as_ref(),
+            "bed".as_ref(),
+            "--input".as_ref(),
+            f.as_os_str(),
+            "--scenario".as_ref(),
+            p.as_os_str(),
+        ]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        serde_json::from_slice(&o.stdout).unwrap()
+    };
+    assert_eq!(
+        bed(&out.join("final.csv")),
+        bed(&out.join("dump.lammpstrj"))
+    );
+}
+
+#[test]
+fn dump_errors_name_file_line_and_column() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("bad.lammpstrj");
+    std::fs::write(
+        &p,
+        "ITEM: TIMESTEP\n0\nITEM: NUMBER OF ATOMS\n1\nITEM: BOX BOUNDS ff pp ff\n0 1\n0 1\n0 1\nITEM: ATOMS id type x y z radius\n1 1 0.5 0.5 oops 0.1\n",
+    )
+    .unwrap();
+    let e = format!("{:#}", rakedem::output::read_particles(&p).unwrap_err());
+    assert!(
+        e.contains("bad.lammpstrj") && e.contains("line 10") && e.contains("`z`"),
+        "{e}"
+    );
+    std::fs::write(
+        &p,
+        "ITEM: TIMESTEP\n0\nITEM: NUMBER OF ATOMS\n1\nITEM: ATOMS id x y z\n1 0 0 0\n",
+    )
+    .unwrap();
+    let e = format!("{:#}", rakedem::output::read_particles(&p).unwrap_err());
+    assert!(e.contains("radius"), "{e}");
+}
