@@ -1,5 +1,7 @@
 //! Discrepancy analysis: when simulation and recordings differ, locate the mismatch.
 //!
+//! - [`catalog`]: the candidate physics (rolling resistance, wall friction, fines, clumps), their
+//!   parameters and how each changes a job;
 //! - [`recordings`]: the recordings file (measured observations with uncertainty, conditions,
 //!   set-up and source), parsed and checked with errors that name the file, the observation and
 //!   the key;
@@ -7,6 +9,7 @@
 //!   residuals, flags, whole-curve statistics, trends with particle size, speed and gap, the total
 //!   misfit, and the pattern in words.
 
+pub mod catalog;
 pub mod recordings;
 pub mod residuals;
 

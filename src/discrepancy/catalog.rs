@@ -1,0 +1,334 @@
+//! The catalog of candidate physics: mechanisms the default model leaves out, each with a
+//! physical description, its parameters and their ranges, the observables it should move, and
+//! how it changes a raking or angle-of-repose job. `replicate discover` fits them; `replicate
+//! conceal` plants them in a truth model.
+//!
+//! | name | physics | parameter(s) | engine support | verified by |
+//! | --- | --- | --- | --- | --- |
+//! | `rolling_resistance` | non-spherical particles and surface asperities resist rolling (the usual DEM stand-in for shape) | μ_r ∈ [0, 0.3] of powder–powder and powder–wall contacts | SDS rolling sub-model (`dem::contact`) | tests/physics_tangential.rs: a rolling sphere decelerates at (5/7)μ_r g |
+//! | `wall_friction` | blade and platform roughness of a few µm: more sliding and rolling resistance at the walls only | μ_w ∈ [0.5, 1.2] sliding, μ_rw ∈ [0, 0.3] rolling, powder–steel only | per-pair overrides (`dem::PairOverride`) | tests/physics_catalog.rs: 5/7 rule and rolling deceleration with the wall's own coefficients |
+//! | `fines` | a tail of particles below the sieve's lower bound (satellites broken off, sieving efficiency) | number fraction f ∈ [0, 0.3] below the sieve | truncated log-normal (`DiameterDistribution::Lognormal`) | tests/physics_catalog.rs: sampled fraction below the sieve equals f within binomial error |
+//! | `clumps` | satellites: rigid clumps of overlapping spheres | satellite fraction, size ratio | **not in the engine yet**: rigid clumps need a rigid-body integrator | – |
+//!
+//! The fines tail keeps the sieve's upper bound and the geometric centre √(ab) as median, and
+//! reaches down to a/2; its log-standard deviation σ is solved so that the number fraction below
+//! a is f (bisection on the truncated log-normal CDF). f is limited to what such a tail can hold:
+//! as σ → ∞ the fraction tends to ln 2 / ln(2b/a) (0.58 for 45–75 µm), far above the range.
+
+use serde::{Deserialize, Serialize};
+
+use super::recordings::Observable;
+use crate::dem::DiameterDistribution;
+use crate::scenario::{DropSpec, RakeSpec};
+
+/// A catalog mechanism.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, PartialOrd, Ord)]
+#[serde(rename_all = "snake_case")]
+pub enum Mechanism {
+    RollingResistance,
+    WallFriction,
+    Fines,
+    Clumps,
+}
+
+/// One fitted parameter of a mechanism.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Parameter {
+    pub name: &'static str,
+    pub unit: &'static str,
+    /// The range a fit explores.
+    pub min: f64,
+    pub max: f64,
+    /// The value that switches the mechanism off (the default model).
+    pub off: f64,
+}
+
+/// A catalog entry.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Entry {
+    pub mechanism: Mechanism,
+    pub name: &'static str,
+    pub description: &'static str,
+    pub parameters: Vec<Parameter>,
+    /// Observables the mechanism should move.
+    pub moves: Vec<Observable>,
+    /// Whether the engine can simulate it.
+    pub available: bool,
+}
+
+impl Mechanism {
+    pub const ALL: [Mechanism; 4] = [
+        Mechanism::RollingResistance,
+        Mechanism::WallFriction,
+        Mechanism::Fines,
+        Mechanism::Clumps,
+    ];
+
+    /// The catalog name (`rolling_resistance`, …).
+    pub fn name(self) -> &'static str {
+        match self {
+            Mechanism::RollingResistance => "rolling_resistance",
+            Mechanism::WallFriction => "wall_friction",
+            Mechanism::Fines => "fines",
+            Mechanism::Clumps => "clumps",
+        }
+    }
+
+    /// Looks a mechanism up by catalog name; the error lists the names.
+    pub fn from_name(s: &str) -> Result<Mechanism, String> {
+        Mechanism::ALL
+            .iter()
+            .copied()
+            .find(|m| m.name() == s)
+            .ok_or_else(|| {
+                format!(
+                    "`{s}` is not in the catalog; names: {}",
+                    Mechanism::ALL.map(|m| m.name()).join(", ")
+                )
+            })
+    }
+
+    /// Its catalog entry.
+    pub fn entry(self) -> Entry {
+        use Observable::*;
+        let p = |name, unit, min, max, off| Parameter {
+            name,
+            unit,
+            min,
+            max,
+            off,
+        };
+        match self {
+            Mechanism::RollingResistance => Entry {
+                mechanism: self,
+                name: self.name(),
+                description: "Rolling resistance of every contact (spring-dashpot-slider, cap μ_r·F_crit·R*): \
+                              the usual DEM stand-in for non-spherical particles and surface asperities. \
+                              Steepens piles and hinders spreading.",
+                parameters: vec![p("mu_r", "-", 0.0, 0.3, 0.0)],
+                moves: vec![
+                    AngleOfRepose,
+                    AreaRatio,
+                    AreaRatioSpread,
+                    MeanZOverD,
+                    VolumeFraction,
+                ],
+                available: true,
+            },
+            Mechanism::WallFriction => Entry {
+                mechanism: self,
+                name: self.name(),
+                description: "Rough blade and platform (asperities of a few µm): higher sliding friction \
+                              and a rolling resistance in powder–steel contacts only. Moves what the walls \
+                              touch: the bed left on the platform, the powder on the dish's floor.",
+                parameters: vec![
+                    p("mu_wall", "-", 0.5, 1.2, 0.5),
+                    p("mu_r_wall", "-", 0.0, 0.3, 0.0),
+                ],
+                moves: vec![
+                    AreaRatio,
+                    AreaRatioSpread,
+                    MeanZOverD,
+                    VolumeFraction,
+                    AngleOfRepose,
+                ],
+                available: true,
+            },
+            Mechanism::Fines => Entry {
+                mechanism: self,
+                name: self.name(),
+                description: "A fines tail below the sieve's lower bound (down to half of it): small \
+                              particles are relatively more cohesive (pull-off ∝ R, weight ∝ R³), fill \
+                              gaps and change coverage.",
+                parameters: vec![p("fines_fraction", "-", 0.0, 0.3, 0.0)],
+                moves: vec![AngleOfRepose, AreaRatio, MeanZOverD, VolumeFraction],
+                available: true,
+            },
+            Mechanism::Clumps => Entry {
+                mechanism: self,
+                name: self.name(),
+                description: "Satellites: non-spherical particles as rigid clumps of overlapping spheres. \
+                              Needs a rigid-body integrator in the engine, which it does not have yet.",
+                parameters: vec![
+                    p("clump_fraction", "-", 0.0, 0.5, 0.0),
+                    p("satellite_ratio", "-", 0.2, 0.5, 0.0),
+                ],
+                moves: vec![AngleOfRepose, AreaRatio, MeanZOverD],
+                available: false,
+            },
+        }
+    }
+
+    fn check(self, values: &[f64]) -> Result<(), String> {
+        let e = self.entry();
+        if !e.available {
+            return Err(format!(
+                "`{}` is in the catalog but the engine cannot simulate it yet: {}",
+                e.name, e.description
+            ));
+        }
+        if values.len() != e.parameters.len() {
+            return Err(format!(
+                "`{}` takes {} parameter(s) ({}), got {}",
+                e.name,
+                e.parameters.len(),
+                e.parameters
+                    .iter()
+                    .map(|p| p.name)
+                    .collect::<Vec<_>>()
+                    .join(", "),
+                values.len()
+            ));
+        }
+        for (p, v) in e.parameters.iter().zip(values) {
+            if !(v.is_finite() && *v >= p.min.min(p.off) && *v <= p.max) {
+                return Err(format!(
+                    "`{}`: {} = {v} is outside [{}, {}]",
+                    e.name, p.name, p.min, p.max
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    /// Applies the mechanism with parameter values `values` to a raking job.
+    pub fn apply_rake(self, values: &[f64], spec: &mut RakeSpec) -> Result<(), String> {
+        self.check(values)?;
+        match self {
+            Mechanism::RollingResistance => {
+                spec.powder.rolling_friction = values[0];
+                spec.steel.rolling_friction = values[0];
+            }
+            Mechanism::WallFriction => {
+                spec.wall_contact.friction = Some(values[0]);
+                spec.wall_contact.rolling_friction = Some(values[1]);
+            }
+            Mechanism::Fines => spec.diameter = with_fines(&spec.diameter, values[0])?,
+            Mechanism::Clumps => unreachable!("refused by check"),
+        }
+        Ok(())
+    }
+
+    /// Applies the mechanism with parameter values `values` to an angle-of-repose job.
+    pub fn apply_drop(self, values: &[f64], spec: &mut DropSpec) -> Result<(), String> {
+        self.check(values)?;
+        match self {
+            Mechanism::RollingResistance => {
+                spec.powder.rolling_friction = values[0];
+                spec.steel.rolling_friction = values[0];
+            }
+            Mechanism::WallFriction => {
+                spec.wall_contact.friction = Some(values[0]);
+                spec.wall_contact.rolling_friction = Some(values[1]);
+            }
+            Mechanism::Fines => spec.diameter = with_fines(&spec.diameter, values[0])?,
+            Mechanism::Clumps => unreachable!("refused by check"),
+        }
+        Ok(())
+    }
+}
+
+/// Standard normal CDF.
+fn phi(x: f64) -> f64 {
+    0.5 * libm::erfc(-x / std::f64::consts::SQRT_2)
+}
+
+/// Number fraction below `a` of a log-normal (median `m`, log-sd `sigma`) truncated to [lo, hi].
+pub fn fraction_below(a: f64, m: f64, sigma: f64, lo: f64, hi: f64) -> f64 {
+    let c = |x: f64| phi((x / m).ln() / sigma);
+    (c(a) - c(lo)) / (c(hi) - c(lo))
+}
+
+/// The sieve range of `d` with a fines tail holding number fraction `f` below its lower bound
+/// (see the module doc). `f = 0` returns the range unchanged.
+pub fn with_fines(d: &DiameterDistribution, f: f64) -> Result<DiameterDistribution, String> {
+    let (a, b) = match *d {
+        DiameterDistribution::UniformNumber { min, max }
+        | DiameterDistribution::UniformVolume { min, max } => (min, max),
+        ref other => {
+            return Err(format!(
+                "a fines tail is defined for a sieve range (uniform_number or uniform_volume), not {other:?}"
+            ));
+        }
+    };
+    if f == 0.0 {
+        return Ok(d.clone());
+    }
+    let (lo, m) = (0.5 * a, (a * b).sqrt());
+    let limit = 2f64.ln() / (2.0 * b / a).ln();
+    if !(f > 0.0 && f < 0.95 * limit) {
+        return Err(format!(
+            "fines fraction {f} must lie in (0, {:.3}) for the range [{a:e}, {b:e}] m",
+            0.95 * limit
+        ));
+    }
+    // fraction_below rises monotonically with σ from 0 towards `limit`.
+    let (mut s0, mut s1) = (1e-3, 50.0);
+    for _ in 0..200 {
+        let s = 0.5 * (s0 + s1);
+        if fraction_below(a, m, s, lo, b) < f {
+            s0 = s;
+        } else {
+            s1 = s;
+        }
+    }
+    Ok(DiameterDistribution::Lognormal {
+        median: m,
+        sigma: 0.5 * (s0 + s1),
+        min: lo,
+        max: b,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn names_round_trip_and_unknown_names_list_the_catalog() {
+        for m in Mechanism::ALL {
+            assert_eq!(Mechanism::from_name(m.name()), Ok(m));
+        }
+        let e = Mechanism::from_name("magic").unwrap_err();
+        assert!(
+            e.contains("rolling_resistance") && e.contains("clumps"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn the_fines_tail_holds_the_asked_fraction() {
+        let d = DiameterDistribution::UniformNumber {
+            min: 45e-6,
+            max: 75e-6,
+        };
+        for f in [0.02, 0.1, 0.3] {
+            let DiameterDistribution::Lognormal {
+                median,
+                sigma,
+                min,
+                max,
+            } = with_fines(&d, f).unwrap()
+            else {
+                panic!()
+            };
+            assert!((fraction_below(45e-6, median, sigma, min, max) - f).abs() < 1e-9);
+            assert_eq!((min, max), (22.5e-6, 75e-6));
+        }
+        assert_eq!(with_fines(&d, 0.0).unwrap(), d);
+        assert!(with_fines(&d, 0.7).unwrap_err().contains("must lie in"));
+    }
+
+    #[test]
+    fn normal_cdf_matches_tabulated_values() {
+        // Abramowitz & Stegun Table 26.1: Φ(1) = 0.8413447461, Φ(-2) = 0.0227501319.
+        assert!((phi(1.0) - 0.8413447461).abs() < 1e-9);
+        assert!((phi(-2.0) - 0.0227501319).abs() < 1e-9);
+    }
+
+    #[test]
+    fn clumps_are_refused_until_the_engine_has_them() {
+        let e = Mechanism::Clumps.check(&[0.1, 0.3]).unwrap_err();
+        assert!(e.contains("cannot simulate it yet"), "{e}");
+    }
+}
