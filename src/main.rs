@@ -224,6 +224,11 @@ enum Command {
         #[arg(long)]
         no_dump: bool,
     },
+    /// Check a recordings file (measured observations for discovery) and list what it holds.
+    Recordings {
+        /// The recordings YAML file.
+        file: PathBuf,
+    },
     /// Write a LAMMPS (29Sep2021, pair_style granular) deck and data file for a scenario.
     ExportLammps {
         /// The scenario file (`kind: rake` or an explicit simulation file).
@@ -649,6 +654,29 @@ fn run() -> Result<ExitCode> {
             let files = pipeline::write_scenarios(&pipe, &common.profile, &stage, &sums, &out)?;
             for f in &files {
                 println!("{}", f.display());
+            }
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Recordings { file } => {
+            let r = rakedem::discrepancy::load(&file)?;
+            println!(
+                "{}: {} observations, valid\n| id | observable | conditions | value | unit |\n|---|---|---|---|---|",
+                file.display(),
+                r.observations.len()
+            );
+            for o in &r.observations {
+                let value = match (&o.value, &o.uncertainty, &o.curve) {
+                    (Some(v), Some(u), _) => format!("{v} ± {u}"),
+                    (_, _, Some(c)) => format!("curve of {} points", c.x.len()),
+                    _ => String::new(),
+                };
+                println!(
+                    "| {} | {} | {} | {value} | {} |",
+                    o.id,
+                    o.observable.name(),
+                    rakedem::discrepancy::residuals::conditions_in_words(&o.conditions),
+                    o.unit
+                );
             }
             Ok(ExitCode::SUCCESS)
         }
