@@ -12,23 +12,6 @@ use std::collections::HashMap;
 use std::path::Path;
 use std::process::Command;
 
-fn lmp_available() -> bool {
-    let found = Command::new("lmp")
-        .arg("-h")
-        .output()
-        .map(|o| o.status.success())
-        .unwrap_or(false);
-    if !found && std::env::var_os("RAKEDEM_REQUIRE_LAMMPS").is_some() {
-        panic!(
-            "RAKEDEM_REQUIRE_LAMMPS is set but `lmp` is not on the PATH (apt-get install lammps)"
-        );
-    }
-    if !found {
-        eprintln!("skipped: `lmp` not on the PATH");
-    }
-    found
-}
-
 /// Runs a deck and returns its `RESULT name v1 v2 ...` lines.
 fn run_lmp(deck: &str, vars: &[(&str, String)]) -> HashMap<String, Vec<f64>> {
     let dir = tempfile::tempdir().unwrap();

@@ -8,27 +8,12 @@
 //! src/lammps.rs), so it must look like one more replicate. Needs `lmp` on the PATH (`.ci/run`
 //! installs it and sets RAKEDEM_REQUIRE_LAMMPS=1, so in CI a missing `lmp` fails).
 
+mod common;
+use common::lmp_available;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
 const ROOT: &str = env!("CARGO_MANIFEST_DIR");
-
-fn lmp_available() -> bool {
-    let found = Command::new("lmp")
-        .arg("-h")
-        .output()
-        .map(|o| o.status.success())
-        .unwrap_or(false);
-    if !found && std::env::var_os("RAKEDEM_REQUIRE_LAMMPS").is_some() {
-        panic!(
-            "RAKEDEM_REQUIRE_LAMMPS is set but `lmp` is not on the PATH (apt-get install lammps)"
-        );
-    }
-    if !found {
-        eprintln!("skipped: `lmp` not on the PATH");
-    }
-    found
-}
 
 fn replicate(args: &[&std::ffi::OsStr]) -> std::process::Output {
     Command::new(env!("CARGO_BIN_EXE_replicate"))

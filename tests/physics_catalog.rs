@@ -8,37 +8,12 @@
 
 mod common;
 use common::*;
-use rakedem::dem::{DiameterDistribution, Material, PairOverride, Simulation, V3, Wall, WallShape};
+use rakedem::dem::{DiameterDistribution, PairOverride, V3};
 use rakedem::discrepancy::catalog::{Mechanism, fraction_below, with_fines};
 use rand_chacha::ChaCha8Rng;
 use rand_core::SeedableRng;
 
 const G: f64 = 9.81;
-
-/// A sphere of material 0 resting on a plane of material 1 at its Hertz static overlap, with
-/// an override of the pair's coefficients.
-fn on_plane(sphere: Material, over: PairOverride, r: f64, v0: V3, w0: V3) -> Simulation {
-    let steel = Material {
-        density: 7900.0,
-        poisson_ratio: 0.3,
-        ..sphere.clone()
-    };
-    let m = mass(&sphere, r);
-    let delta = (3.0 * m * G / (4.0 * e_star2(&sphere, &steel) * r.sqrt())).powf(2.0 / 3.0);
-    let mut p = particle(0, r, V3::new(0.0, 0.0, r - delta), v0);
-    p.angular_velocity = w0;
-    let wall = Wall::fixed(
-        WallShape::Plane {
-            point: V3::zeros(),
-            normal: V3::z(),
-        },
-        1,
-    );
-    let mut sp = spec(vec![sphere, steel], vec![p], vec![wall], 2.0e-7);
-    sp.gravity = V3::new(0.0, 0.0, -G);
-    sp.overrides = vec![((0, 1), over)];
-    sim(sp)
-}
 
 #[test]
 fn rough_wall_friction_gives_the_five_sevenths_rule_with_the_walls_mu() {
@@ -51,10 +26,11 @@ fn rough_wall_friction_gives_the_five_sevenths_rule_with_the_walls_mu() {
     };
     let mut s = on_plane(
         ti64(0.5, 0.2, 0.0),
-        over,
+        Some(over),
         r,
         V3::new(v0, 0.0, 0.0),
         V3::zeros(),
+        G,
     );
     let t_star = 2.0 * v0 / (7.0 * mu_w * G);
     let mut t_roll = None;
@@ -86,10 +62,11 @@ fn rough_wall_rolling_resistance_decelerates_at_five_sevenths_mu_rw_g() {
     };
     let mut s = on_plane(
         ti64(0.5, 0.5, 0.0),
-        over,
+        Some(over),
         r,
         V3::new(v0, 0.0, 0.0),
         V3::new(0.0, v0 / r, 0.0),
+        G,
     );
     let expect = 5.0 / 7.0 * mu_rw * G;
     let t_stop = v0 / expect;

@@ -2,41 +2,23 @@
 
 mod common;
 use common::*;
-use rakedem::dem::{Material, Simulation, V3, Wall, WallShape};
+use rakedem::dem::V3;
 
 const G: f64 = 9.81;
-
-/// A sphere resting on a steel plane at its Hertz static overlap, launched along x.
-fn on_plane(sphere: Material, r: f64, v0: V3, w0: V3) -> Simulation {
-    let steel = Material {
-        density: 7900.0,
-        poisson_ratio: 0.3,
-        ..sphere.clone()
-    };
-    let m = mass(&sphere, r);
-    // Hertz static overlap: m g = (4/3) E* sqrt(R) δ^{3/2}.
-    let delta = (3.0 * m * G / (4.0 * e_star2(&sphere, &steel) * r.sqrt())).powf(2.0 / 3.0);
-    let mut p = particle(0, r, V3::new(0.0, 0.0, r - delta), v0);
-    p.angular_velocity = w0;
-    let wall = Wall::fixed(
-        WallShape::Plane {
-            point: V3::zeros(),
-            normal: V3::z(),
-        },
-        1,
-    );
-    let mut sp = spec(vec![sphere, steel], vec![p], vec![wall], 2.0e-7);
-    sp.gravity = V3::new(0.0, 0.0, -G);
-    // The overlap at the start is the static one, not an input error (only pairs are checked).
-    sim(sp)
-}
 
 #[test]
 fn sliding_sphere_ends_rolling_at_five_sevenths() {
     // Rigid-body mechanics (e.g. Goldstein; the billiard-ball result): a sphere launched sliding
     // without spin on a plane with Coulomb friction μ rolls from t* = 2v₀/(7μg) at v = (5/7)v₀.
     let (r, v0, mu) = (3.0e-5, 0.05, 0.3);
-    let mut s = on_plane(ti64(0.5, mu, 0.0), r, V3::new(v0, 0.0, 0.0), V3::zeros());
+    let mut s = on_plane(
+        ti64(0.5, mu, 0.0),
+        None,
+        r,
+        V3::new(v0, 0.0, 0.0),
+        V3::zeros(),
+        G,
+    );
     let t_star = 2.0 * v0 / (7.0 * mu * G);
     let mut t_roll = None;
     s.run_while(|s| {
@@ -67,7 +49,14 @@ fn rolling_resistance_decelerates_at_five_sevenths_mu_r_g() {
     let (r, v0, mu_r) = (3.0e-5, 0.05, 0.02);
     let mut m = ti64(0.5, 0.5, 0.0);
     m.rolling_friction = mu_r;
-    let mut s = on_plane(m, r, V3::new(v0, 0.0, 0.0), V3::new(0.0, v0 / r, 0.0));
+    let mut s = on_plane(
+        m,
+        None,
+        r,
+        V3::new(v0, 0.0, 0.0),
+        V3::new(0.0, v0 / r, 0.0),
+        G,
+    );
     let expect = 5.0 / 7.0 * mu_r * G;
     // Measure over the middle of the deceleration, away from the start-up transient.
     let t_stop = v0 / expect;
@@ -88,9 +77,11 @@ fn rolling_resistance_off_means_no_deceleration() {
     let (r, v0) = (3.0e-5, 0.05);
     let mut s = on_plane(
         ti64(0.5, 0.5, 0.0),
+        None,
         r,
         V3::new(v0, 0.0, 0.0),
         V3::new(0.0, v0 / r, 0.0),
+        G,
     );
     s.run_until(5.0e-3).unwrap();
     assert!(rel(s.velocities()[0].x, v0) < 1e-3);

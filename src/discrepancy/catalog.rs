@@ -18,7 +18,7 @@
 use serde::{Deserialize, Serialize};
 
 use super::recordings::Observable;
-use crate::dem::DiameterDistribution;
+use crate::dem::{DiameterDistribution, Material, PairOverride};
 use crate::scenario::{DropSpec, RakeSpec};
 
 /// A catalog mechanism.
@@ -193,35 +193,46 @@ impl Mechanism {
 
     /// Applies the mechanism with parameter values `values` to a raking job.
     pub fn apply_rake(self, values: &[f64], spec: &mut RakeSpec) -> Result<(), String> {
-        self.check(values)?;
-        match self {
-            Mechanism::RollingResistance => {
-                spec.powder.rolling_friction = values[0];
-                spec.steel.rolling_friction = values[0];
-            }
-            Mechanism::WallFriction => {
-                spec.wall_contact.friction = Some(values[0]);
-                spec.wall_contact.rolling_friction = Some(values[1]);
-            }
-            Mechanism::Fines => spec.diameter = with_fines(&spec.diameter, values[0])?,
-            Mechanism::Clumps => unreachable!("refused by check"),
-        }
-        Ok(())
+        self.apply(
+            values,
+            &mut spec.powder,
+            &mut spec.steel,
+            &mut spec.wall_contact,
+            &mut spec.diameter,
+        )
     }
 
     /// Applies the mechanism with parameter values `values` to an angle-of-repose job.
     pub fn apply_drop(self, values: &[f64], spec: &mut DropSpec) -> Result<(), String> {
+        self.apply(
+            values,
+            &mut spec.powder,
+            &mut spec.steel,
+            &mut spec.wall_contact,
+            &mut spec.diameter,
+        )
+    }
+
+    /// The settings a mechanism changes, common to both experiments.
+    fn apply(
+        self,
+        values: &[f64],
+        powder: &mut Material,
+        steel: &mut Material,
+        wall: &mut PairOverride,
+        diameter: &mut DiameterDistribution,
+    ) -> Result<(), String> {
         self.check(values)?;
         match self {
             Mechanism::RollingResistance => {
-                spec.powder.rolling_friction = values[0];
-                spec.steel.rolling_friction = values[0];
+                powder.rolling_friction = values[0];
+                steel.rolling_friction = values[0];
             }
             Mechanism::WallFriction => {
-                spec.wall_contact.friction = Some(values[0]);
-                spec.wall_contact.rolling_friction = Some(values[1]);
+                wall.friction = Some(values[0]);
+                wall.rolling_friction = Some(values[1]);
             }
-            Mechanism::Fines => spec.diameter = with_fines(&spec.diameter, values[0])?,
+            Mechanism::Fines => *diameter = with_fines(diameter, values[0])?,
             Mechanism::Clumps => unreachable!("refused by check"),
         }
         Ok(())

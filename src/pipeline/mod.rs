@@ -376,18 +376,11 @@ pub fn run(pipe: &Pipeline, opts: &RunOptions) -> Result<Vec<StageReport>> {
         let total = todo.len();
         let queue = Mutex::new(todo.into_iter().collect::<VecDeque<Keyed>>());
         let outcomes: Mutex<Vec<(Keyed, Result<f64, String>)>> = Mutex::new(Vec::new());
-        let bar = if terminal && total > 0 {
-            let b = indicatif::ProgressBar::new(total as u64);
-            b.set_style(
-                indicatif::ProgressStyle::with_template(
-                    "{bar:30} {pos}/{len} jobs  {elapsed} < {eta}  {msg}",
-                )
-                .expect("template"),
-            );
-            b
-        } else {
-            indicatif::ProgressBar::hidden()
-        };
+        let bar = progress_bar(
+            terminal,
+            total,
+            "{bar:30} {pos}/{len} jobs  {elapsed} < {eta}  {msg}",
+        );
         std::thread::scope(|scope| {
             for _ in 0..workers.min(total.max(1)) {
                 scope.spawn(|| {
@@ -455,6 +448,16 @@ pub fn run(pipe: &Pipeline, opts: &RunOptions) -> Result<Vec<StageReport>> {
         .iter()
         .filter_map(|s| reports.get(s).cloned())
         .collect())
+}
+
+/// A progress bar on a terminal, hidden otherwise (plain lines are printed instead).
+fn progress_bar(terminal: bool, total: usize, template: &str) -> indicatif::ProgressBar {
+    if !terminal || total == 0 {
+        return indicatif::ProgressBar::hidden();
+    }
+    let b = indicatif::ProgressBar::new(total as u64);
+    b.set_style(indicatif::ProgressStyle::with_template(template).expect("template"));
+    b
 }
 
 /// A job and how it ended: its run time [s] or the error.
@@ -554,18 +557,11 @@ fn slurm_wave(
     }
     let by_key: BTreeMap<String, Keyed> = todo.into_iter().map(|k| (k.key.clone(), k)).collect();
     let total = waiting.len();
-    let bar = if terminal {
-        let b = indicatif::ProgressBar::new(total as u64);
-        b.set_style(
-            indicatif::ProgressStyle::with_template(
-                "{bar:30} {pos}/{len} Slurm tasks  {elapsed}  {msg}",
-            )
-            .expect("template"),
-        );
-        b
-    } else {
-        indicatif::ProgressBar::hidden()
-    };
+    let bar = progress_bar(
+        terminal,
+        total,
+        "{bar:30} {pos}/{len} Slurm tasks  {elapsed}  {msg}",
+    );
     let mut outcomes = Vec::new();
     let stored = |k: &Keyed| -> Option<f64> {
         match store.verify(&opts.profile, &k.job.stage, &k.key) {

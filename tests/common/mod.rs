@@ -80,3 +80,59 @@ pub fn mass(m: &Material, r: f64) -> f64 {
 pub fn rel(a: f64, b: f64) -> f64 {
     (a - b).abs() / b.abs()
 }
+
+/// A sphere of material 0 resting on a plane of material 1 (steel-like: the sphere's material
+/// with ρ = 7900 kg/m³, ν = 0.3) at its Hertz static overlap, launched with v0 and w0, under
+/// gravity g along −z; `over` overrides the sphere–plane pair's coefficients.
+pub fn on_plane(
+    sphere: Material,
+    over: Option<rakedem::dem::PairOverride>,
+    r: f64,
+    v0: V3,
+    w0: V3,
+    g: f64,
+) -> Simulation {
+    let steel = Material {
+        density: 7900.0,
+        poisson_ratio: 0.3,
+        ..sphere.clone()
+    };
+    let m = mass(&sphere, r);
+    // Hertz static overlap: m g = (4/3) E* sqrt(R) δ^{3/2}.
+    let delta = (3.0 * m * g / (4.0 * e_star2(&sphere, &steel) * r.sqrt())).powf(2.0 / 3.0);
+    let mut p = particle(0, r, V3::new(0.0, 0.0, r - delta), v0);
+    p.angular_velocity = w0;
+    let wall = rakedem::dem::Wall::fixed(
+        rakedem::dem::WallShape::Plane {
+            point: V3::zeros(),
+            normal: V3::z(),
+        },
+        1,
+    );
+    let mut sp = spec(vec![sphere, steel], vec![p], vec![wall], 2.0e-7);
+    sp.gravity = V3::new(0.0, 0.0, -g);
+    if let Some(o) = over {
+        sp.overrides = vec![((0, 1), o)];
+    }
+    // The overlap at the start is the static one, not an input error (only pairs are checked).
+    sim(sp)
+}
+
+/// Whether LAMMPS' `lmp` is on the PATH; a missing `lmp` panics when RAKEDEM_REQUIRE_LAMMPS is
+/// set (CI), and is reported as a skip otherwise.
+pub fn lmp_available() -> bool {
+    let found = std::process::Command::new("lmp")
+        .arg("-h")
+        .output()
+        .map(|o| o.status.success())
+        .unwrap_or(false);
+    if !found && std::env::var_os("RAKEDEM_REQUIRE_LAMMPS").is_some() {
+        panic!(
+            "RAKEDEM_REQUIRE_LAMMPS is set but `lmp` is not on the PATH (apt-get install lammps)"
+        );
+    }
+    if !found {
+        eprintln!("skipped: `lmp` not on the PATH");
+    }
+    found
+}
