@@ -224,6 +224,52 @@ enum Command {
         #[arg(long)]
         no_dump: bool,
     },
+    /// Generate recordings from a truth model with a concealed mechanism (and truth.yaml apart).
+    Conceal {
+        /// Catalog mechanism (rolling_resistance, wall_friction, fines) or `none`.
+        #[arg(long)]
+        mechanism: String,
+        /// The mechanism's parameter value (μ_r, roughness or fines fraction); ignored for none.
+        #[arg(long, default_value_t = 0.0)]
+        strength: f64,
+        /// Seed of the truth runs and of the measurement noise.
+        #[arg(long)]
+        seed: u64,
+        /// Output directory (recordings.yaml, truth.yaml).
+        #[arg(long)]
+        out: PathBuf,
+        /// Surface energy of the truth model [J/m²] (default: the profile's calibrated γ).
+        #[arg(long)]
+        gamma: Option<f64>,
+        /// Design file (observations to record); default: the paper's observables.
+        #[arg(long)]
+        design: Option<PathBuf>,
+        #[command(flatten)]
+        common: PipelineArgs,
+        #[arg(long)]
+        jobs: Option<usize>,
+    },
+    /// Locate the mismatch between recordings and the model, fit candidate physics, decide.
+    Discover {
+        /// The recordings file.
+        recordings: PathBuf,
+        /// Output directory (report.md, report.json, fit.svg).
+        #[arg(long)]
+        out: PathBuf,
+        /// The calibrated surface energy [J/m²] (default: from the profile's calibrate_gamma).
+        #[arg(long)]
+        gamma: Option<f64>,
+        /// Replicate seeds of the baseline.
+        #[arg(long, default_value_t = 3)]
+        replicates: u64,
+        /// Candidates (catalog names); default: every available one.
+        #[arg(long, value_delimiter = ',')]
+        candidates: Vec<String>,
+        #[command(flatten)]
+        common: PipelineArgs,
+        #[arg(long)]
+        jobs: Option<usize>,
+    },
     /// Check a recordings file (measured observations for discovery) and list what it holds.
     Recordings {
         /// The recordings YAML file.
@@ -657,6 +703,96 @@ fn run() -> Result<ExitCode> {
             }
             Ok(ExitCode::SUCCESS)
         }
+        Command::Conceal {
+            mechanism,
+            strength,
+            seed,
+            out,
+            gamma,
+            design,
+            common,
+            jobs,
+        } => {
+            use rakedem::discrepancy::{conceal, model};
+            let pipe = load_pipeline(&common)?;
+            let ctx = model::Context::new(&pipe, &common.profile)?;
+            let gamma = match gamma {
+                Some(g) => g,
+                None => calibrated_gamma(&pipe, &common)?,
+            };
+            let design = match design {
+                Some(p) => conceal::load_design(&p)?,
+                None => conceal::default_design(),
+            };
+            let t = conceal::conceal(
+                &ctx,
+                &conceal::ConcealOptions {
+                    mechanism: &mechanism,
+                    strength,
+                    seed,
+                    gamma,
+                    design,
+                    results: &common.results,
+                    workers: jobs.unwrap_or_else(cores),
+                },
+                &out,
+            )?;
+            println!(
+                "wrote {}/recordings.yaml and {}/truth.yaml (mechanism {}, strength {})",
+                out.display(),
+                out.display(),
+                t.mechanism,
+                t.strength
+            );
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Discover {
+            recordings,
+            out,
+            gamma,
+            replicates,
+            candidates,
+            common,
+            jobs,
+        } => {
+            use rakedem::discrepancy::{catalog::Mechanism, discover, model};
+            let pipe = load_pipeline(&common)?;
+            let ctx = model::Context::new(&pipe, &common.profile)?;
+            let rec = rakedem::discrepancy::load(&recordings)?;
+            let gamma = match gamma {
+                Some(g) => g,
+                None => calibrated_gamma(&pipe, &common)?,
+            };
+            let candidates = if candidates.is_empty() {
+                Mechanism::ALL.to_vec()
+            } else {
+                candidates
+                    .iter()
+                    .map(|c| Mechanism::from_name(c).map_err(anyhow::Error::msg))
+                    .collect::<Result<Vec<_>>>()?
+            };
+            let r = discover::discover(
+                &ctx,
+                &rec,
+                &discover::DiscoverOptions {
+                    gamma,
+                    replicates,
+                    candidates,
+                    results: &common.results,
+                    workers: jobs.unwrap_or_else(cores),
+                },
+                &out,
+            )?;
+            for l in &r.summary {
+                println!("{l}");
+            }
+            println!(
+                "verdict: {}; report in {}/report.md",
+                r.verdict,
+                out.display()
+            );
+            Ok(ExitCode::SUCCESS)
+        }
         Command::Recordings { file } => {
             let r = rakedem::discrepancy::load(&file)?;
             println!(
@@ -731,6 +867,37 @@ run: (cd {} && lmp -in in.rakedem -log log.lammps), or mpirun -np N lmp …; mea
             Ok(ExitCode::SUCCESS)
         }
     }
+}
+
+fn cores() -> usize {
+    std::thread::available_parallelism()
+        .map(|n| n.get())
+        .unwrap_or(1)
+}
+
+/// The calibrated surface energy of a profile, from its stored calibrate_gamma summary.
+fn calibrated_gamma(pipe: &pipeline::config::Pipeline, a: &PipelineArgs) -> Result<f64> {
+    let store = pipeline::store::Store::open_read(&a.results);
+    let stage = pipe
+        .topological_order()
+        .into_iter()
+        .find(|s| pipe.file.stages[s].kind() == "calibrate_gamma")
+        .ok_or_else(|| {
+            anyhow::anyhow!(
+                "{} has no calibrate_gamma stage; pass --gamma",
+                a.pipeline.display()
+            )
+        })?;
+    pipeline::load_summary(&store, &a.profile, &stage)
+        .and_then(|s| s.calibrated_gamma)
+        .ok_or_else(|| {
+            anyhow::anyhow!(
+                "no calibrated surface energy for profile {} in {}: run `replicate run {stage} --profile {}` first, or pass --gamma",
+                a.profile,
+                a.results.display(),
+                a.profile
+            )
+        })
 }
 
 fn load_pipeline(a: &PipelineArgs) -> Result<pipeline::config::Pipeline> {

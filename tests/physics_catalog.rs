@@ -135,16 +135,15 @@ fn mechanisms_change_exactly_their_own_settings() {
     );
     assert_eq!(s.wall_contact, base.wall_contact);
     let mut s = (*base).clone();
-    Mechanism::WallFriction
-        .apply_rake(&[0.9, 0.05], &mut s)
-        .unwrap();
-    assert_eq!(s.wall_contact.friction, Some(0.9));
-    assert_eq!(s.wall_contact.rolling_friction, Some(0.05));
+    Mechanism::WallFriction.apply_rake(&[0.5], &mut s).unwrap();
+    assert!((s.wall_contact.friction.unwrap() - (0.5 + 0.15)).abs() < 1e-12);
+    assert!((s.wall_contact.rolling_friction.unwrap() - 0.05).abs() < 1e-12);
     assert_eq!(s.powder, base.powder);
     let mut s = (*base).clone();
     Mechanism::Fines.apply_rake(&[0.1], &mut s).unwrap();
     assert!(s.diameter.min_diameter() < 45e-6 && s.diameter.max_diameter() == 75e-6);
     assert_eq!(s.powder, base.powder);
-    assert!(Mechanism::WallFriction.apply_rake(&[0.9], &mut s).is_err());
+    assert!(Mechanism::WallFriction.apply_rake(&[0.5, 0.1], &mut s).is_err());
+    assert!(Mechanism::WallFriction.apply_rake(&[1.5], &mut s).is_err());
     assert!(Mechanism::Clumps.apply_rake(&[0.1, 0.3], &mut s).is_err());
 }

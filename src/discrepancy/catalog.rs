@@ -6,7 +6,7 @@
 //! | name | physics | parameter(s) | engine support | verified by |
 //! | --- | --- | --- | --- | --- |
 //! | `rolling_resistance` | non-spherical particles and surface asperities resist rolling (the usual DEM stand-in for shape) | μ_r ∈ [0, 0.3] of powder–powder and powder–wall contacts | SDS rolling sub-model (`dem::contact`) | tests/physics_tangential.rs: a rolling sphere decelerates at (5/7)μ_r g |
-//! | `wall_friction` | blade and platform roughness of a few µm: more sliding and rolling resistance at the walls only | μ_w ∈ [0.5, 1.2] sliding, μ_rw ∈ [0, 0.3] rolling, powder–steel only | per-pair overrides (`dem::PairOverride`) | tests/physics_catalog.rs: 5/7 rule and rolling deceleration with the wall's own coefficients |
+//! | `wall_friction` | blade and platform roughness of a few µm: more sliding and rolling resistance at the walls only | roughness r ∈ [0, 1]: powder–steel μ_w = μ + 0.3r, μ_rw = 0.1r | per-pair overrides (`dem::PairOverride`) | tests/physics_catalog.rs: 5/7 rule and rolling deceleration with the wall's own coefficients |
 //! | `fines` | a tail of particles below the sieve's lower bound (satellites broken off, sieving efficiency) | number fraction f ∈ [0, 0.3] below the sieve | truncated log-normal (`DiameterDistribution::Lognormal`) | tests/physics_catalog.rs: sampled fraction below the sieve equals f within binomial error |
 //! | `clumps` | satellites: rigid clumps of overlapping spheres | satellite fraction, size ratio | **not in the engine yet**: rigid clumps need a rigid-body integrator | – |
 //!
@@ -20,6 +20,11 @@ use serde::{Deserialize, Serialize};
 use super::recordings::Observable;
 use crate::dem::{DiameterDistribution, Material, PairOverride};
 use crate::scenario::{DropSpec, RakeSpec};
+
+/// Sliding friction added at the walls by full roughness (r = 1) [-].
+pub const WALL_MU_SPAN: f64 = 0.3;
+/// Rolling friction at the walls at full roughness [-].
+pub const WALL_MU_R_SPAN: f64 = 0.1;
 
 /// A catalog mechanism.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, PartialOrd, Ord)]
@@ -121,10 +126,7 @@ impl Mechanism {
                 description: "Rough blade and platform (asperities of a few µm): higher sliding friction \
                               and a rolling resistance in powder–steel contacts only. Moves what the walls \
                               touch: the bed left on the platform, the powder on the dish's floor.",
-                parameters: vec![
-                    p("mu_wall", "-", 0.5, 1.2, 0.5),
-                    p("mu_r_wall", "-", 0.0, 0.3, 0.0),
-                ],
+                parameters: vec![p("roughness", "-", 0.0, 1.0, 0.0)],
                 moves: vec![
                     AreaRatio,
                     AreaRatioSpread,
@@ -229,8 +231,10 @@ impl Mechanism {
                 steel.rolling_friction = values[0];
             }
             Mechanism::WallFriction => {
-                wall.friction = Some(values[0]);
-                wall.rolling_friction = Some(values[1]);
+                // Roughness r ∈ [0, 1]: sliding μ_w = μ_mixed + 0.3 r, rolling μ_rw = 0.1 r.
+                let mixed = (powder.friction * steel.friction).sqrt();
+                wall.friction = Some(mixed + WALL_MU_SPAN * values[0]);
+                wall.rolling_friction = Some(WALL_MU_R_SPAN * values[0]);
             }
             Mechanism::Fines => *diameter = with_fines(diameter, values[0])?,
             Mechanism::Clumps => unreachable!("refused by check"),

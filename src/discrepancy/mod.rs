@@ -10,6 +10,9 @@
 //!   misfit, and the pattern in words.
 
 pub mod catalog;
+pub mod conceal;
+pub mod discover;
+pub mod model;
 pub mod recordings;
 pub mod residuals;
 

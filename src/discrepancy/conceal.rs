@@ -1,0 +1,305 @@
+//! `replicate conceal`: recordings from a truth model with a concealed mechanism, to prove that
+//! discovery finds what is there and nothing else.
+//!
+//! The truth model is the pipeline's default model at surface energy γ plus mechanism M at
+//! strength S (the value of M's parameter; `none` for a null). Its recordings differ from what
+//! discovery simulates in every numerical respect, so that a pass is not the inverse crime:
+//! other seeds (10,000 + 100·K + replicate), hence other particle realisations, a different
+//! time step (0.15 of the Rayleigh time against the pipeline's fraction), and Gaussian
+//! measurement noise of stated size added to each value (seeded by K). `DIR/recordings.yaml`
+//! holds the values and their uncertainties and says nothing about M; `DIR/truth.yaml` holds the
+//! truth apart.
+
+use anyhow::{Context as _, Result, bail};
+use rand_chacha::ChaCha8Rng;
+use rand_core::{Rng, SeedableRng};
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+use super::catalog::Mechanism;
+use super::model::{self, Context, Group, ModelPoint, Numerics, Run};
+use super::recordings::{Conditions, Observable, Observation, Recordings, Setup, VERSION};
+
+/// An effect outside the catalog that conceal can plant: every contact's coefficient of
+/// restitution set to the strength (the default model has 0.5).
+pub const OUTSIDE_RESTITUTION: &str = "restitution";
+
+/// The time-step fraction of truth runs (discovery uses the pipeline's).
+pub const TRUTH_RAYLEIGH_FRACTION: f64 = 0.15;
+
+/// Measurement noise (one standard deviation) added to each recorded value.
+pub fn noise(obs: Observable) -> f64 {
+    match obs {
+        Observable::AngleOfRepose => 0.5,
+        Observable::AreaRatio | Observable::AreaRatioSpread => 0.01,
+        Observable::VolumeFraction => 0.005,
+        Observable::MeanZOverD => 0.02,
+        Observable::BalanceMass | Observable::HeightProfile => f64::NAN,
+    }
+}
+
+/// One designed observation: what to record under which conditions.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DesignEntry {
+    pub id: String,
+    pub observable: Observable,
+    pub conditions: Conditions,
+    #[serde(default)]
+    pub setup: Setup,
+}
+
+/// A design: the observations a concealed data set records.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Design {
+    pub observations: Vec<DesignEntry>,
+}
+
+/// The default design, mirroring the paper's observables: angles of repose of the three sieve
+/// ranges; area ratio, its spread and mean z/d of the three ranges raked at 40 mm/s and 150 µm;
+/// the area ratio of 45-75 µm at the other three speed × gap conditions of Fig. 10.
+pub fn default_design() -> Design {
+    let ranges = [
+        ("45-75", [45e-6, 75e-6]),
+        ("75-106", [75e-6, 106e-6]),
+        ("106-150", [106e-6, 150e-6]),
+    ];
+    let mut obs = Vec::new();
+    let cond = |r: [f64; 2], v: Option<f64>, g: Option<f64>| Conditions {
+        range: Some(r),
+        diameter: None,
+        surface_energy: None,
+        speed: v,
+        gap: g,
+    };
+    for (name, r) in ranges {
+        obs.push(DesignEntry {
+            id: format!("repose-{name}"),
+            observable: Observable::AngleOfRepose,
+            conditions: cond(r, None, None),
+            setup: Setup::default(),
+        });
+    }
+    for (name, r) in ranges {
+        for (o, tag) in [
+            (Observable::AreaRatio, "area"),
+            (Observable::AreaRatioSpread, "spread"),
+            (Observable::MeanZOverD, "zd"),
+        ] {
+            obs.push(DesignEntry {
+                id: format!("rake-{name}-{tag}"),
+                observable: o,
+                conditions: cond(r, Some(0.04), Some(150e-6)),
+                setup: Setup::default(),
+            });
+        }
+    }
+    for (v, g) in [(0.15, 150e-6), (0.04, 80e-6), (0.15, 80e-6)] {
+        obs.push(DesignEntry {
+            id: format!("grid-v{}-g{}-area", v * 1e3, g * 1e6),
+            observable: Observable::AreaRatio,
+            conditions: cond(ranges[0].1, Some(v), Some(g)),
+            setup: Setup::default(),
+        });
+    }
+    Design { observations: obs }
+}
+
+/// Loads a design file (YAML `observations: [{id, observable, conditions, setup}]`).
+pub fn load_design(path: &Path) -> Result<Design> {
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    let de = serde_yaml::Deserializer::from_str(&text);
+    serde_path_to_error::deserialize(de)
+        .map_err(|e| anyhow::anyhow!("{}: {}: {}", path.display(), e.path(), e.inner()))
+}
+
+/// What `truth.yaml` holds.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Truth {
+    /// Catalog name, `none`, or a name outside the catalog.
+    pub mechanism: String,
+    pub strength: f64,
+    /// Parameter name → value of the truth model.
+    pub parameters: std::collections::BTreeMap<String, f64>,
+    pub gamma: f64,
+    pub seed: u64,
+    pub rayleigh_fraction: f64,
+    pub seeds_used: Vec<u64>,
+    /// Noise standard deviation per observable.
+    pub noise: std::collections::BTreeMap<String, f64>,
+    pub profile: String,
+}
+
+/// Options of `replicate conceal`.
+pub struct ConcealOptions<'a> {
+    /// Catalog name or `none`.
+    pub mechanism: &'a str,
+    pub strength: f64,
+    pub seed: u64,
+    pub gamma: f64,
+    pub design: Design,
+    pub results: &'a Path,
+    pub workers: usize,
+}
+
+/// Simulates the truth model, adds noise and writes `recordings.yaml` and `truth.yaml`.
+pub fn conceal(ctx: &Context, o: &ConcealOptions, out: &Path) -> Result<Truth> {
+    // `restitution` is an effect outside the catalog (the right verdict is "not explained"
+    // or, if the data cannot tell, "nothing missing"; never a catalog name).
+    let outside = o.mechanism == OUTSIDE_RESTITUTION;
+    let mechanism = match o.mechanism {
+        "none" | OUTSIDE_RESTITUTION => None,
+        name => Some(Mechanism::from_name(name).map_err(|e| {
+            anyhow::anyhow!(
+                "{e}, `none`, or `{OUTSIDE_RESTITUTION}` (an effect outside the catalog)"
+            )
+        })?),
+    };
+    if outside && !(o.strength > 0.0 && o.strength <= 1.0) {
+        bail!(
+            "--strength for `{OUTSIDE_RESTITUTION}` is the coefficient of restitution, in (0, 1]"
+        );
+    }
+    let model_point = ModelPoint {
+        gamma: o.gamma,
+        mechanism: mechanism.map(|m| (m, vec![o.strength])),
+    };
+    if let Some(m) = mechanism {
+        let e = m.entry();
+        if e.parameters.len() != 1 {
+            bail!(
+                "`{}` has {} parameters; conceal sets one",
+                e.name,
+                e.parameters.len()
+            );
+        }
+    }
+    // Observations as a recordings file (values filled in below), grouped into runs.
+    let mut rec = Recordings {
+        version: VERSION,
+        description: None,
+        observations: o
+            .design
+            .observations
+            .iter()
+            .map(|d| Observation {
+                id: d.id.clone(),
+                observable: d.observable,
+                conditions: d.conditions.clone(),
+                setup: d.setup.clone(),
+                value: Some(0.0),
+                uncertainty: Some(noise(d.observable)),
+                curve: None,
+                unit: d.observable.unit().to_string(),
+                source: String::new(),
+            })
+            .collect(),
+    };
+    let groups: Vec<Group> = model::groups(&rec)?;
+    let seed = 10_000 + 100 * o.seed;
+    let runs: Vec<Run> = (0..groups.len())
+        .map(|g| Run {
+            group: g,
+            model: model_point.clone(),
+            seed,
+        })
+        .collect();
+    let numerics = Numerics {
+        rayleigh_fraction: TRUTH_RAYLEIGH_FRACTION,
+    };
+    let results = if outside {
+        // The same runs with the restitution changed, through a modified pipeline.
+        let mut pipe = ctx.pipe.clone();
+        pipe.file.materials.powder.restitution = o.strength;
+        pipe.file.materials.steel.restitution = o.strength;
+        let c2 = Context::new(&pipe, &ctx.profile_name)?;
+        model::simulate(
+            &c2, "conceal", &groups, &runs, &numerics, o.results, o.workers,
+        )?
+    } else {
+        model::simulate(
+            ctx, "conceal", &groups, &runs, &numerics, o.results, o.workers,
+        )?
+    };
+    if let Some(gi) = results.iter().position(|r| r.is_none()) {
+        bail!(
+            "the truth run of {} failed (see the warning above); a concealed data set needs \
+             every run",
+            super::residuals::conditions_in_words(&groups[gi].conditions)
+        );
+    }
+    let mut rng = ChaCha8Rng::seed_from_u64(o.seed);
+    let gauss = |rng: &mut ChaCha8Rng| {
+        let u1 = 1.0 - (rng.next_u64() >> 11) as f64 / (1u64 << 53) as f64;
+        let u2 = (rng.next_u64() >> 11) as f64 / (1u64 << 53) as f64;
+        (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+    };
+    let mut kept = Vec::new();
+    for (gi, g) in groups.iter().enumerate() {
+        for id in &g.observations {
+            let obs = rec.observations.iter_mut().find(|x| &x.id == id).unwrap();
+            let Some(v) = model::observe(obs.observable, &results[gi]) else {
+                eprintln!(
+                    "warning: the truth model gives no {} for `{id}` (e.g. no pile); not recorded",
+                    obs.observable.name()
+                );
+                continue;
+            };
+            let sigma = noise(obs.observable);
+            obs.value = Some(v + sigma * gauss(&mut rng));
+            obs.source = format!(
+                "`replicate conceal` data set, seed {}: one run per condition, Gaussian noise of \
+                 {sigma} {} added",
+                o.seed, obs.unit
+            );
+            kept.push(obs.id.clone());
+        }
+    }
+    rec.observations.retain(|x| kept.contains(&x.id));
+    if rec.observations.is_empty() {
+        bail!("the truth model gave no observable at all");
+    }
+    rec.description = Some(format!(
+        "Recordings generated by `replicate conceal` (profile {}); the model that made them is in \
+         truth.yaml beside this file.",
+        ctx.profile_name
+    ));
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    rec.validate(&out.join("recordings.yaml").display().to_string())
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    std::fs::write(
+        out.join("recordings.yaml"),
+        super::recordings::to_yaml(&rec),
+    )?;
+    let truth = Truth {
+        mechanism: o.mechanism.to_string(),
+        strength: o.strength,
+        parameters: if outside {
+            [("restitution".to_string(), o.strength)].into()
+        } else {
+            mechanism
+                .map(|m| {
+                    m.entry()
+                        .parameters
+                        .iter()
+                        .map(|p| (p.name.to_string(), o.strength))
+                        .collect()
+                })
+                .unwrap_or_default()
+        },
+        gamma: o.gamma,
+        seed: o.seed,
+        rayleigh_fraction: TRUTH_RAYLEIGH_FRACTION,
+        seeds_used: vec![seed],
+        noise: Observable::ALL
+            .iter()
+            .filter(|x| !x.is_curve())
+            .map(|x| (x.name().to_string(), noise(*x)))
+            .collect(),
+        profile: ctx.profile_name.clone(),
+    };
+    std::fs::write(out.join("truth.yaml"), serde_yaml::to_string(&truth)?)?;
+    Ok(truth)
+}

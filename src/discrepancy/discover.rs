@@ -1,0 +1,791 @@
+//! `replicate discover`: from recordings to a verdict on missing physics.
+//!
+//! 1. **Baseline.** Every recorded condition (a *group* of observations one run measures) is
+//!    simulated with the current calibrated model on `replicates` seeds, so the simulation's own
+//!    spread s is known.
+//! 2. **Locate.** Standardised residuals z = (recorded − mean)/σ, σ² = u² + s²(1 + 1/n), flags
+//!    for |z| > 3 and the pattern in words (`residuals::describe`). The fits below use
+//!    σ² = u² + s²(3 + 1/n): a response-surface design point is one run shifted by the
+//!    baseline's seed-1 offset, so its error is the difference of two realisations (2s² if
+//!    uncorrelated; common random numbers only reduce it); the "before" misfit uses the same σ.
+//! 3. **Hypothesise.** Each available catalog mechanism (`catalog`) is a candidate.
+//! 4. **Fit.** Each candidate's parameter θ is fitted together with the surface energy γ (a new
+//!    mechanism moves the angle of repose too, which is what γ was calibrated on). Simulations are
+//!    expensive and noisy, so: a 3 × 3 design in (θ, ln γ) — θ at off, the middle and the top of
+//!    its range, γ at ½, 1 and 2 × the calibrated value — run with common random numbers (one
+//!    seed for every design point, so differences between points are not realisation noise),
+//!    shifted onto the replicate mean at the baseline point; a quadratic response surface per
+//!    observation (the γ-only surface [1, ℓ, ℓ²] through its 3 points, plus [θ, θ², θℓ] fitted
+//!    to what the candidate's points add, so that the families are nested); χ²(θ, ln γ) minimised on a 61 × 61 grid inside the
+//!    design box (no extrapolation). Intervals are where the profile χ² rises by 1 × the
+//!    fit's scale factor max(1, χ²/dof). The model without a new mechanism is refitted in γ alone
+//!    the same way, so that every candidate is compared with the best the old physics can do.
+//!    Budget: `replicates` × groups + (2 + 6 × candidates) × groups simulations, all cached in
+//!    the store (a second discovery on the same conditions reruns nothing).
+//! 5. **Decide.** Δχ² = χ²(γ only) − χ²(candidate); AIC = χ² + 2k (k = 2 for a candidate, 1 for
+//!    γ only) and BIC = χ² + k ln N; held-out error = RMS z of each group predicted by a fit
+//!    without it. The threshold on the largest Δχ² is calibrated on the simulation's own noise:
+//!    the 99th percentile of max Δχ² over candidates in 400 data sets drawn from the γ-only fit
+//!    with the recordings' σ (parametric bootstrap; it includes the look-elsewhere effect of
+//!    trying every candidate). Verdicts:
+//!    - `found`: the best candidate exceeds the threshold and leaves an acceptable fit
+//!      (Wilson–Hilferty z of χ² ≤ 3.09, p ≥ 0.001);
+//!    - `nothing_missing`: the γ-only fit is acceptable and no candidate exceeds the threshold;
+//!    - `not_explained`: the γ-only fit is not acceptable and no candidate both exceeds the
+//!      threshold and fits acceptably.
+//!
+//!    Two candidates above the threshold whose AIC differ by less than 2 explain the data
+//!    equally; the report then names the measurement (observable and condition, among those the
+//!    simulated runs measure) where their fitted models differ most in units of the simulation's
+//!    spread.
+//! 6. **Report.** `DIR/report.md`, `DIR/report.json`, `DIR/fit.svg`.
+
+use anyhow::{Result, bail};
+use rand_chacha::ChaCha8Rng;
+use rand_core::{Rng, SeedableRng};
+use serde::Serialize;
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use super::catalog::Mechanism;
+use super::model::{self, Context, Group, ModelPoint, Numerics, Run};
+use super::recordings::{Observable, Recordings};
+use super::residuals::{self, Simulated};
+use crate::pipeline::stages::JobResult;
+
+/// Options of `replicate discover`.
+pub struct DiscoverOptions<'a> {
+    pub gamma: f64,
+    pub replicates: u64,
+    pub candidates: Vec<Mechanism>,
+    pub results: &'a Path,
+    pub workers: usize,
+}
+
+/// A fitted value with its interval.
+#[derive(Debug, Clone, Serialize)]
+pub struct Fitted {
+    pub value: f64,
+    pub lo: f64,
+    pub hi: f64,
+    pub unit: String,
+}
+
+/// One candidate's row of the ranked table.
+#[derive(Debug, Clone, Serialize)]
+pub struct CandidateReport {
+    pub name: String,
+    /// χ² of the baseline (calibrated model, no refit) and after the fit.
+    pub misfit_before: f64,
+    pub misfit_after: f64,
+    /// Δχ² against the γ-only refit.
+    pub delta_chi2: f64,
+    /// RMS standardised residual of each group predicted by a fit without it.
+    pub heldout_error: f64,
+    /// AIC = χ² + 2k.
+    pub criterion: f64,
+    pub bic: f64,
+    pub parameters: BTreeMap<String, Fitted>,
+    pub acceptable: bool,
+}
+
+/// `report.json`.
+#[derive(Debug, Clone, Serialize)]
+pub struct Report {
+    pub verdict: String,
+    pub mechanism: Option<String>,
+    pub parameters: BTreeMap<String, Fitted>,
+    pub candidates: Vec<CandidateReport>,
+    /// The γ-only refit (the old physics at its best).
+    pub gamma_only: CandidateReport,
+    pub threshold_delta_chi2: f64,
+    pub observations: usize,
+    pub pattern: Vec<String>,
+    pub summary: Vec<String>,
+    pub separating_measurement: Option<String>,
+    pub simulations: usize,
+    pub calibrated_gamma: f64,
+    pub replicates: u64,
+}
+
+/// Response surfaces of every observation (and every observable of every group) over the
+/// design box of one model family.
+struct Surface {
+    /// Per key (group index, observable): coefficients of [1, θ, ℓ, θ², ℓ², θℓ] (γ-only: θ
+    /// terms zero).
+    coef: BTreeMap<(usize, Observable), [f64; 6]>,
+    theta: Option<(f64, f64)>,
+}
+
+const ELL: f64 = std::f64::consts::LN_2;
+
+impl Surface {
+    fn eval(&self, key: &(usize, Observable), theta: f64, ell: f64) -> f64 {
+        let c = &self.coef[key];
+        c[0] + c[1] * theta
+            + c[2] * ell
+            + c[3] * theta * theta
+            + c[4] * ell * ell
+            + c[5] * theta * ell
+    }
+}
+
+/// Least squares on the basis columns `used` (nalgebra's SVD; rank-deficient designs get the
+/// minimum-norm solution).
+fn lstsq(rows: &[[f64; 6]], y: &[f64], used: &[usize]) -> [f64; 6] {
+    let a = nalgebra::DMatrix::from_fn(rows.len(), used.len(), |i, j| rows[i][used[j]]);
+    let b = nalgebra::DVector::from_column_slice(y);
+    let x = a
+        .svd(true, true)
+        .solve(&b, 1e-12)
+        .unwrap_or_else(|_| nalgebra::DVector::zeros(used.len()));
+    let mut c = [0.0; 6];
+    for (i, &u) in used.iter().enumerate() {
+        c[u] = x[i];
+    }
+    c
+}
+
+fn basis(theta: f64, ell: f64) -> [f64; 6] {
+    [1.0, theta, ell, theta * theta, ell * ell, theta * ell]
+}
+
+/// What the fit needs about each recorded observation.
+struct Obs {
+    id: String,
+    key: (usize, Observable),
+    recorded: f64,
+    sigma: f64,
+    /// γ is a setting of its group: ℓ does not act.
+    gamma_set: bool,
+}
+
+fn chi2(obs: &[Obs], s: &Surface, theta: f64, ell: f64, skip: Option<usize>) -> f64 {
+    obs.iter()
+        .filter(|o| Some(o.key.0) != skip)
+        .map(|o| {
+            let l = if o.gamma_set { 0.0 } else { ell };
+            ((o.recorded - s.eval(&o.key, theta, l)) / o.sigma).powi(2)
+        })
+        .sum()
+}
+
+/// The grid minimum of χ² over the design box: (χ², θ, ℓ).
+fn minimise(obs: &[Obs], s: &Surface, skip: Option<usize>) -> (f64, f64, f64) {
+    let n = 61;
+    let thetas: Vec<f64> = match s.theta {
+        Some((a, b)) => (0..n)
+            .map(|i| a + (b - a) * i as f64 / (n - 1) as f64)
+            .collect(),
+        None => vec![0.0],
+    };
+    let mut best = (f64::INFINITY, 0.0, 0.0);
+    for &t in &thetas {
+        for j in 0..n {
+            let ell = -ELL + 2.0 * ELL * j as f64 / (n - 1) as f64;
+            let c = chi2(obs, s, t, ell, skip);
+            if c < best.0 {
+                best = (c, t, ell);
+            }
+        }
+    }
+    best
+}
+
+/// Profile intervals of θ and ℓ where χ² ≤ min + scale.
+fn intervals(obs: &[Obs], s: &Surface, min: f64, scale: f64) -> ((f64, f64), (f64, f64)) {
+    let n = 61;
+    let (a, b) = s.theta.unwrap_or((0.0, 0.0));
+    let mut th = (f64::INFINITY, f64::NEG_INFINITY);
+    let mut el = (f64::INFINITY, f64::NEG_INFINITY);
+    for i in 0..n {
+        let t = if s.theta.is_some() {
+            a + (b - a) * i as f64 / (n - 1) as f64
+        } else {
+            0.0
+        };
+        for j in 0..n {
+            let ell = -ELL + 2.0 * ELL * j as f64 / (n - 1) as f64;
+            if chi2(obs, s, t, ell, None) <= min + scale {
+                th = (th.0.min(t), th.1.max(t));
+                el = (el.0.min(ell), el.1.max(ell));
+            }
+        }
+    }
+    (th, el)
+}
+
+/// Runs discovery on a recordings file; writes the report into `out`.
+pub fn discover(
+    ctx: &Context,
+    rec: &Recordings,
+    o: &DiscoverOptions,
+    out: &Path,
+) -> Result<Report> {
+    let groups: Vec<Group> = model::groups(rec)?;
+    let numerics = Numerics {
+        rayleigh_fraction: ctx.pipe.file.rayleigh_fraction,
+    };
+    if o.replicates < 2 {
+        bail!("--replicates must be at least 2: the simulation's own spread must be known");
+    }
+    let candidates: Vec<Mechanism> = o
+        .candidates
+        .iter()
+        .copied()
+        .filter(|m| m.entry().available)
+        .collect();
+    // ---------------------------------------------------------------- the runs
+    let base = ModelPoint {
+        gamma: o.gamma,
+        mechanism: None,
+    };
+    let mut runs: Vec<Run> = Vec::new();
+    for g in 0..groups.len() {
+        for seed in 1..=o.replicates {
+            runs.push(Run {
+                group: g,
+                model: base.clone(),
+                seed,
+            });
+        }
+    }
+    // Design points: (family, θ, ℓ). Family None = γ only.
+    let mut points: Vec<(Option<Mechanism>, f64, f64)> = vec![];
+    for l in [-ELL, 0.0, ELL] {
+        points.push((None, 0.0, l));
+    }
+    for &m in &candidates {
+        let p = &m.entry().parameters[0];
+        for t in [p.off, 0.5 * (p.off + p.max), p.max] {
+            for l in [-ELL, 0.0, ELL] {
+                points.push((Some(m), t, l));
+            }
+        }
+    }
+    let point_model = |m: Option<Mechanism>, t: f64, l: f64| ModelPoint {
+        gamma: o.gamma * l.exp(),
+        // θ = off is the default model itself: no mechanism, the same job.
+        mechanism: m
+            .filter(|mm| t != mm.entry().parameters[0].off)
+            .map(|mm| (mm, vec![t])),
+    };
+    let first_design_run = runs.len();
+    for &(m, t, l) in &points {
+        for g in 0..groups.len() {
+            runs.push(Run {
+                group: g,
+                model: point_model(m, t, l),
+                seed: 1,
+            });
+        }
+    }
+    let results: Vec<Option<JobResult>> = model::simulate(
+        ctx, "discover", &groups, &runs, &numerics, o.results, o.workers,
+    )?;
+    let unique: std::collections::BTreeSet<String> = runs
+        .iter()
+        .map(|r| format!("{}|{:?}|{}", r.group, r.model, r.seed))
+        .collect();
+
+    // ---------------------------------------------------------------- baseline and locate
+    let mut sims: BTreeMap<String, Simulated> = BTreeMap::new();
+    let mut spread: BTreeMap<(usize, Observable), (f64, f64, f64)> = BTreeMap::new(); // mean, sd, seed-1 value
+    for (gi, g) in groups.iter().enumerate() {
+        for obs in model::observables_of(g) {
+            let vals: Vec<f64> = (0..o.replicates as usize)
+                .filter_map(|s| model::observe(obs, &results[gi * o.replicates as usize + s]))
+                .collect();
+            if vals.len() < 2 {
+                continue;
+            }
+            let m = vals.iter().sum::<f64>() / vals.len() as f64;
+            let sd = (vals.iter().map(|v| (v - m).powi(2)).sum::<f64>() / (vals.len() - 1) as f64)
+                .sqrt();
+            spread.insert((gi, obs), (m, sd, vals[0]));
+        }
+        for id in &g.observations {
+            let ob = model::observation(rec, id);
+            let vals: Vec<f64> = (0..o.replicates as usize)
+                .filter_map(|s| {
+                    model::observe(ob.observable, &results[gi * o.replicates as usize + s])
+                })
+                .collect();
+            if vals.len() < 2 {
+                bail!(
+                    "observation `{id}`: the calibrated model gives no {} in {} of {} replicates \
+                     (e.g. no pile formed); it cannot be compared",
+                    ob.observable.name(),
+                    o.replicates as usize - vals.len(),
+                    o.replicates
+                );
+            }
+            sims.insert(id.clone(), Simulated::Scalar(vals));
+        }
+    }
+    let analysis = residuals::analyse(rec, &sims, &residuals::Options::default())?;
+    let pattern = residuals::describe(&analysis);
+
+    // ---------------------------------------------------------------- surfaces
+    let n_rep = o.replicates as f64;
+    let mut obs: Vec<Obs> = Vec::new();
+    for (gi, g) in groups.iter().enumerate() {
+        for id in &g.observations {
+            let ob = model::observation(rec, id);
+            let (_, sd, _) = spread[&(gi, ob.observable)];
+            let u = ob.uncertainty.unwrap_or(0.0);
+            // The recording's uncertainty, one realisation's spread and the replicate mean's,
+            // and the response surface's own error: a design point is one run, shifted by the
+            // baseline's seed-1 offset, so its error is the difference of two realisations, 2s²
+            // when they are uncorrelated (common random numbers only make it smaller).
+            obs.push(Obs {
+                id: id.clone(),
+                key: (gi, ob.observable),
+                recorded: ob.value.unwrap_or(f64::NAN),
+                sigma: (u * u + sd * sd * (3.0 + 1.0 / n_rep)).sqrt(),
+                gamma_set: g.gamma_is_set(),
+            });
+        }
+    }
+    let design_value = |pi: usize, gi: usize, obs: Observable| -> Option<f64> {
+        model::observe(obs, &results[first_design_run + pi * groups.len() + gi])
+    };
+    // Response surfaces. γ only: [1, ℓ, ℓ²] through its 3 points. A candidate: the γ-only
+    // surface plus [θ, θ², θℓ] fitted to what its points add, so that the families are nested
+    // (θ = off is exactly the γ-only model, and Δχ² ≥ 0).
+    let fit_surface = |family: Option<Mechanism>, null: Option<&Surface>| -> Result<Surface> {
+        let idx: Vec<usize> = points
+            .iter()
+            .enumerate()
+            .filter(|(_, p)| p.0 == family)
+            .map(|(i, _)| i)
+            .collect();
+        let mut coef = BTreeMap::new();
+        for &key in spread.keys() {
+            let (mean, _, seed1) = spread[&key];
+            let mut rows = Vec::new();
+            let mut ys = Vec::new();
+            for &pi in &idx {
+                let (_, t, l) = points[pi];
+                if let Some(v) = design_value(pi, key.0, key.1) {
+                    rows.push(basis(t, l));
+                    // Common random numbers: shift onto the replicate mean at the baseline.
+                    let y = v + (mean - seed1);
+                    ys.push(match null {
+                        Some(n) => y - n.eval(&key, 0.0, l),
+                        None => y,
+                    });
+                }
+            }
+            let used: Vec<usize> = if null.is_some() {
+                vec![1, 3, 5]
+            } else {
+                vec![0, 2, 4]
+            };
+            if rows.len() < used.len() {
+                bail!(
+                    "{}: too few design runs gave {} for group {} (e.g. no pile formed)",
+                    family.map(|m| m.name()).unwrap_or("gamma only"),
+                    key.1.name(),
+                    key.0
+                );
+            }
+            let mut c = lstsq(&rows, &ys, &used);
+            if let Some(n) = null {
+                for (ci, ni) in c.iter_mut().zip(&n.coef[&key]) {
+                    *ci += ni;
+                }
+            }
+            coef.insert(key, c);
+        }
+        Ok(Surface {
+            coef,
+            theta: family.map(|m| {
+                let p = &m.entry().parameters[0];
+                (p.off.min(p.min), p.max)
+            }),
+        })
+    };
+    let null_surface = fit_surface(None, None)?;
+    // The baseline's misfit with the same σ as every fit (the γ-only surface at ℓ = 0 is the
+    // replicate mean).
+    let chi2_before = chi2(&obs, &null_surface, 0.0, 0.0, None);
+    let nobs = obs.len();
+    let fit_family = |fam: Option<Mechanism>, s: &Surface| -> CandidateReport {
+        let k = if fam.is_some() { 2 } else { 1 };
+        let (c, t, l) = minimise(&obs, s, None);
+        let dof = nobs.saturating_sub(k).max(1);
+        let scale = (c / dof as f64).max(1.0);
+        let ((tlo, thi), (llo, lhi)) = intervals(&obs, s, c, scale);
+        // Held out: each group predicted by a fit without it.
+        let mut z2 = 0.0;
+        let mut nz = 0usize;
+        for gi in 0..groups.len() {
+            let (_, tt, ll) = minimise(&obs, s, Some(gi));
+            for ob in obs.iter().filter(|ob| ob.key.0 == gi) {
+                let l2 = if ob.gamma_set { 0.0 } else { ll };
+                z2 += ((ob.recorded - s.eval(&ob.key, tt, l2)) / ob.sigma).powi(2);
+                nz += 1;
+            }
+        }
+        let mut parameters = BTreeMap::new();
+        parameters.insert(
+            "surface_energy".to_string(),
+            Fitted {
+                value: o.gamma * l.exp(),
+                lo: o.gamma * llo.exp(),
+                hi: o.gamma * lhi.exp(),
+                unit: "J/m^2".into(),
+            },
+        );
+        if let Some(m) = fam {
+            let p = &m.entry().parameters[0];
+            parameters.insert(
+                p.name.to_string(),
+                Fitted {
+                    value: t,
+                    lo: tlo,
+                    hi: thi,
+                    unit: p.unit.into(),
+                },
+            );
+        }
+        CandidateReport {
+            name: fam
+                .map(|m| m.name().to_string())
+                .unwrap_or("gamma_only".into()),
+            misfit_before: chi2_before,
+            misfit_after: c,
+            delta_chi2: 0.0,
+            heldout_error: (z2 / nz.max(1) as f64).sqrt(),
+            criterion: c + 2.0 * k as f64,
+            bic: c + k as f64 * (nobs as f64).ln(),
+            parameters,
+            acceptable: residuals::wilson_hilferty(c, dof) <= 3.09,
+        }
+    };
+    let mut gamma_only = fit_family(None, &null_surface);
+    let mut cand_surfaces = Vec::new();
+    let mut reports = Vec::new();
+    for &m in &candidates {
+        let s = fit_surface(Some(m), Some(&null_surface))?;
+        let mut r = fit_family(Some(m), &s);
+        r.delta_chi2 = gamma_only.misfit_after - r.misfit_after;
+        reports.push(r);
+        cand_surfaces.push((m, s));
+    }
+    gamma_only.delta_chi2 = 0.0;
+
+    // ---------------------------------------------------------------- threshold (bootstrap)
+    let (_, _, l0) = minimise(&obs, &null_surface, None);
+    let mut rng = ChaCha8Rng::seed_from_u64(20261215);
+    let mut gauss = move || {
+        let u1 = 1.0 - (rng.next_u64() >> 11) as f64 / (1u64 << 53) as f64;
+        let u2 = (rng.next_u64() >> 11) as f64 / (1u64 << 53) as f64;
+        (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+    };
+    let mut maxima = Vec::new();
+    let boots = 400;
+    for _ in 0..boots {
+        let fake: Vec<Obs> = obs
+            .iter()
+            .map(|ob| Obs {
+                id: ob.id.clone(),
+                key: ob.key,
+                recorded: null_surface.eval(&ob.key, 0.0, if ob.gamma_set { 0.0 } else { l0 })
+                    + ob.sigma * gauss(),
+                sigma: ob.sigma,
+                gamma_set: ob.gamma_set,
+            })
+            .collect();
+        let c0 = minimise(&fake, &null_surface, None).0;
+        let best = cand_surfaces
+            .iter()
+            .map(|(_, s)| c0 - minimise(&fake, s, None).0)
+            .fold(0.0, f64::max);
+        maxima.push(best);
+    }
+    maxima.sort_by(f64::total_cmp);
+    let threshold = maxima[(0.99 * (boots - 1) as f64).round() as usize].max(1.0);
+
+    // ---------------------------------------------------------------- decide
+    reports.sort_by(|a, b| a.criterion.total_cmp(&b.criterion));
+    let above: Vec<&CandidateReport> = reports
+        .iter()
+        .filter(|r| r.delta_chi2 > threshold)
+        .collect();
+    let mut summary = Vec::new();
+    let (verdict, mechanism, parameters, separating) = match above.first() {
+        Some(best) if best.acceptable => {
+            let rivals: Vec<&&CandidateReport> = above[1..]
+                .iter()
+                .filter(|r| r.acceptable && r.criterion - best.criterion < 2.0)
+                .collect();
+            let sep = rivals.first().map(|rival| {
+                separating_measurement(&groups, &spread, &cand_surfaces, best, rival, o.gamma)
+            });
+            if let Some(r) = rivals.first() {
+                summary.push(format!(
+                    "{} and {} explain the recordings equally (AIC {:.1} vs {:.1}).",
+                    best.name, r.name, best.criterion, r.criterion
+                ));
+            }
+            summary.push(format!(
+                "Found: {} (Δχ² = {:.1} against the γ-only refit, threshold {:.1} from the \
+                 simulation's own noise); χ² {:.1} → {:.1} for {} observations.",
+                best.name, best.delta_chi2, threshold, chi2_before, best.misfit_after, nobs
+            ));
+            (
+                "found",
+                Some(best.name.clone()),
+                best.parameters.clone(),
+                sep,
+            )
+        }
+        _ if gamma_only.acceptable => {
+            summary.push(format!(
+                "No missing physics detected: the old physics with γ refitted fits (χ² {:.1} for \
+                 {} observations), and no candidate improves it by more than the threshold {:.1}.",
+                gamma_only.misfit_after, nobs, threshold
+            ));
+            ("nothing_missing", None, gamma_only.parameters.clone(), None)
+        }
+        _ => {
+            summary.push(format!(
+                "The mismatch is not explained by any candidate: the γ-only refit leaves χ² {:.1} \
+                 for {} observations{}.",
+                gamma_only.misfit_after,
+                nobs,
+                match reports.first() {
+                    Some(b) => format!(
+                        ", and the best candidate, {}, reaches χ² {:.1} (Δχ² {:.1}, threshold {:.1}){}",
+                        b.name,
+                        b.misfit_after,
+                        b.delta_chi2,
+                        threshold,
+                        if b.acceptable { "" } else { ", still not an acceptable fit" }
+                    ),
+                    None => String::new(),
+                }
+            ));
+            ("not_explained", None, BTreeMap::new(), None)
+        }
+    };
+    if let Some(s) = &separating {
+        summary.push(s.clone());
+    }
+    let report = Report {
+        verdict: verdict.into(),
+        mechanism,
+        parameters,
+        candidates: reports,
+        gamma_only,
+        threshold_delta_chi2: threshold,
+        observations: nobs,
+        pattern,
+        summary,
+        separating_measurement: separating,
+        simulations: unique.len(),
+        calibrated_gamma: o.gamma,
+        replicates: o.replicates,
+    };
+    write_report(&report, &obs, &null_surface, &cand_surfaces, out)?;
+    Ok(report)
+}
+
+/// The observable and condition where two fitted candidates differ most, in units of the
+/// simulation's replicate spread.
+fn separating_measurement(
+    groups: &[Group],
+    spread: &BTreeMap<(usize, Observable), (f64, f64, f64)>,
+    surfaces: &[(Mechanism, Surface)],
+    a: &CandidateReport,
+    b: &CandidateReport,
+    g0: f64,
+) -> String {
+    let get = |r: &CandidateReport| {
+        let (m, s) = surfaces.iter().find(|(m, _)| m.name() == r.name).unwrap();
+        let p = m.entry().parameters[0].name;
+        let t = r.parameters[p].value;
+        let g = r.parameters["surface_energy"].value;
+        (s, t, g)
+    };
+    let (sa, ta, ga) = get(a);
+    let (sb, tb, gb) = get(b);
+    let mut best: Option<(f64, String)> = None;
+    for (&(gi, obs), &(_, sd, _)) in spread {
+        let floor = super::conceal::noise(obs);
+        let s = sd.max(floor);
+        let set = groups[gi].gamma_is_set();
+        let la = if set { 0.0 } else { (ga / g0).ln() };
+        let lb = if set { 0.0 } else { (gb / g0).ln() };
+        let ya = sa.eval(&(gi, obs), ta, la);
+        let yb = sb.eval(&(gi, obs), tb, lb);
+        let d = (ya - yb).abs() / s;
+        if best.as_ref().is_none_or(|(x, _)| d > *x) {
+            best = Some((
+                d,
+                format!(
+                    "To separate {} from {}: measure {} at {} ({} predicts {ya:.4}, {} {yb:.4}; \
+                     {d:.1} simulation spreads apart).",
+                    a.name,
+                    b.name,
+                    obs.name(),
+                    residuals::conditions_in_words(&groups[gi].conditions),
+                    a.name,
+                    b.name
+                ),
+            ));
+        }
+    }
+    best.map(|b| b.1).unwrap_or_default()
+}
+
+fn write_report(
+    r: &Report,
+    obs: &[Obs],
+    null: &Surface,
+    cands: &[(Mechanism, Surface)],
+    out: &Path,
+) -> Result<()> {
+    std::fs::create_dir_all(out)?;
+    std::fs::write(out.join("report.json"), serde_json::to_vec_pretty(r)?)?;
+    let mut md = String::new();
+    md.push_str("# Discovery report\n\n");
+    for s in &r.summary {
+        md.push_str(&format!("{s}\n\n"));
+    }
+    md.push_str(&format!(
+        "Verdict: **{}**. {} observations; calibrated γ = {:.3e} J/m²; {} replicate seeds; {} simulations.\n\n## Where the baseline misses\n\n",
+        r.verdict, r.observations, r.calibrated_gamma, r.replicates, r.simulations
+    ));
+    for p in &r.pattern {
+        md.push_str(&format!("- {p}\n"));
+    }
+    md.push_str("\n## Candidates, ranked by AIC\n\n| candidate | fitted values (interval) | χ² before | χ² after | Δχ² | held-out RMS z | AIC | BIC | acceptable |\n|---|---|---|---|---|---|---|---|---|\n");
+    for c in r.candidates.iter().chain(std::iter::once(&r.gamma_only)) {
+        let vals: Vec<String> = c
+            .parameters
+            .iter()
+            .map(|(k, f)| {
+                format!(
+                    "{k} = {:.3e} [{:.3e}, {:.3e}] {}",
+                    f.value, f.lo, f.hi, f.unit
+                )
+            })
+            .collect();
+        md.push_str(&format!(
+            "| {} | {} | {:.1} | {:.1} | {:.1} | {:.2} | {:.1} | {:.1} | {} |\n",
+            c.name,
+            vals.join("; "),
+            c.misfit_before,
+            c.misfit_after,
+            c.delta_chi2,
+            c.heldout_error,
+            c.criterion,
+            c.bic,
+            if c.acceptable { "yes" } else { "no" }
+        ));
+    }
+    md.push_str(&format!(
+        "\nThreshold on Δχ²: {:.2} (99th percentile of the largest Δχ² over candidates in 400 data sets drawn from the γ-only fit).\n",
+        r.threshold_delta_chi2
+    ));
+    std::fs::write(out.join("report.md"), md)?;
+    // The figure: recordings, baseline and the best model, per observation in units of σ.
+    let best = r
+        .mechanism
+        .as_ref()
+        .and_then(|n| cands.iter().find(|(m, _)| m.name() == n));
+    let pred = |s: &Surface, c: &CandidateReport, mech: Option<Mechanism>, ob: &Obs| {
+        let t = mech
+            .map(|m| c.parameters[m.entry().parameters[0].name].value)
+            .unwrap_or(0.0);
+        let g = c.parameters["surface_energy"].value;
+        let l = if ob.gamma_set {
+            0.0
+        } else {
+            (g / r.calibrated_gamma).ln()
+        };
+        s.eval(&ob.key, t, l)
+    };
+    let mut rows = Vec::new();
+    for ob in obs {
+        let base = null.eval(&ob.key, 0.0, 0.0);
+        let improved = match best {
+            Some((m, s)) => {
+                let c = r.candidates.iter().find(|c| c.name == m.name()).unwrap();
+                pred(s, c, Some(*m), ob)
+            }
+            None => pred(null, &r.gamma_only, None, ob),
+        };
+        rows.push((
+            ob.id.clone(),
+            (base - ob.recorded) / ob.sigma,
+            (improved - ob.recorded) / ob.sigma,
+        ));
+    }
+    crate::figures::discovery_svg(
+        &out.join("fit.svg"),
+        &rows,
+        &format!(
+            "recordings (0 ± 1) vs baseline and {} — verdict {}",
+            r.mechanism.as_deref().unwrap_or("γ-only refit"),
+            r.verdict
+        ),
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn least_squares_recovers_an_exact_quadratic_surface() {
+        let truth = [0.3, -1.2, 0.5, 2.0, -0.7, 0.25];
+        let mut rows = Vec::new();
+        let mut y = Vec::new();
+        for t in [0.0, 0.15, 0.3] {
+            for l in [-ELL, 0.0, ELL] {
+                let b = basis(t, l);
+                y.push(b.iter().zip(&truth).map(|(x, c)| x * c).sum());
+                rows.push(b);
+            }
+        }
+        let c = lstsq(&rows, &y, &[0, 1, 2, 3, 4, 5]);
+        for (a, b) in c.iter().zip(&truth) {
+            assert!((a - b).abs() < 1e-9, "{c:?}");
+        }
+        // Only the γ terms: the θ columns stay zero.
+        let c = lstsq(&rows[..3], &y[..3], &[0, 2, 4]);
+        assert_eq!((c[1], c[3], c[5]), (0.0, 0.0, 0.0));
+    }
+
+    #[test]
+    fn the_grid_minimum_and_interval_of_a_known_chi2() {
+        // One observation y = θ recorded at 0.1 with σ = 0.01: minimum at θ = 0.1, and
+        // χ² ≤ 1 for |θ − 0.1| ≤ 0.01.
+        let key = (0usize, Observable::AreaRatio);
+        let mut coef = BTreeMap::new();
+        coef.insert(key, [0.0, 1.0, 0.0, 0.0, 0.0, 0.0]);
+        let s = Surface {
+            coef,
+            theta: Some((0.0, 0.3)),
+        };
+        let obs = vec![Obs {
+            id: "a".into(),
+            key,
+            recorded: 0.1,
+            sigma: 0.01,
+            gamma_set: true,
+        }];
+        let (c, t, _) = minimise(&obs, &s, None);
+        assert!(c < 1e-20 && (t - 0.1).abs() < 1e-12);
+        let ((lo, hi), _) = intervals(&obs, &s, c, 1.0);
+        // The 61-point grid has a step of 0.005.
+        assert!(
+            (lo - 0.09).abs() < 1e-9 && (hi - 0.11).abs() < 1e-9,
+            "{lo} {hi}"
+        );
+    }
+}

@@ -1,0 +1,464 @@
+//! Recorded conditions as simulations: which runs a recordings file needs, their job
+//! specifications under a model (the pipeline's materials and profile, a surface energy, an
+//! optional catalog mechanism), running them through the pipeline's store, and reading the
+//! observables off their results.
+//!
+//! Observations that one simulation measures together form a *group*: a raking run at given
+//! size, speed and gap gives area ratio, its spread over cells, volume fraction and mean z/d; a
+//! pile gives the angle of repose. Each group is simulated once per seed.
+//!
+//! Set-up keys are applied as the pipeline's scenarios understand them: the pile method and its
+//! dimensionless sizes (a funnel's height over the dish diameter, a cylinder's radius over the
+//! dish radius, the lift speed), and the particle count, scaled by the profile like every count.
+//! Absolute lab sizes (a 60 mm dish) are kept only as those ratios: a simulation of the whole
+//! lab pile is what the profiles exist to avoid.
+
+use anyhow::{Context as _, Result, anyhow, bail};
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::f64::consts::PI;
+use std::path::Path;
+
+use super::catalog::Mechanism;
+use super::recordings::{Conditions, Observable, Observation, PileMethod, Recordings, Setup};
+use crate::dem::{DiameterDistribution, PairOverride};
+use crate::pipeline::config::{Pipeline, Profile, StageDef};
+use crate::pipeline::plan::{Job, JobSpec, area_scale, mean_volume_uniform};
+use crate::pipeline::stages::JobResult;
+use crate::pipeline::store::Store;
+use crate::pipeline::{self, Keyed, key};
+use crate::scenario::{DropSpec, PourMethod, RakeSpec};
+
+/// The experiment a group of observations comes from.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Group {
+    /// `rake` or `repose`.
+    pub experiment: String,
+    pub conditions: Conditions,
+    pub setup: Setup,
+    /// Ids of the observations it measures.
+    pub observations: Vec<String>,
+}
+
+impl Group {
+    /// Whether the surface energy is a setting of this group (then γ is not fitted for it).
+    pub fn gamma_is_set(&self) -> bool {
+        self.conditions.surface_energy.is_some()
+    }
+}
+
+/// Groups a file's observations by experiment, conditions and set-up (file order kept).
+pub fn groups(rec: &Recordings) -> Result<Vec<Group>> {
+    let mut out: Vec<Group> = Vec::new();
+    for o in &rec.observations {
+        if o.observable.is_curve() {
+            bail!(
+                "observation `{}`: {} is a curve; discovery compares scalar observables only so \
+                 far (the simulations do not record curves yet)",
+                o.id,
+                o.observable.name()
+            );
+        }
+        let experiment = if o.observable.is_repose() {
+            "repose"
+        } else {
+            "rake"
+        };
+        match out.iter_mut().find(|g| {
+            g.experiment == experiment && g.conditions == o.conditions && g.setup == o.setup
+        }) {
+            Some(g) => g.observations.push(o.id.clone()),
+            None => out.push(Group {
+                experiment: experiment.into(),
+                conditions: o.conditions.clone(),
+                setup: o.setup.clone(),
+                observations: vec![o.id.clone()],
+            }),
+        }
+    }
+    Ok(out)
+}
+
+/// A model: the pipeline's default model at a surface energy, plus an optional mechanism.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ModelPoint {
+    /// Surface energy for groups where it is not a setting [J/m²].
+    pub gamma: f64,
+    /// A catalog mechanism and its parameter values.
+    pub mechanism: Option<(Mechanism, Vec<f64>)>,
+}
+
+/// Numerics: which seeds and time-step fraction the simulations use.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Numerics {
+    pub rayleigh_fraction: f64,
+}
+
+/// Builds job specifications for recorded conditions on one profile.
+pub struct Context<'a> {
+    pub pipe: &'a Pipeline,
+    pub profile_name: String,
+    pub profile: Profile,
+}
+
+impl<'a> Context<'a> {
+    pub fn new(pipe: &'a Pipeline, profile_name: &str) -> Result<Self> {
+        let profile = pipe
+            .file
+            .profiles
+            .get(profile_name)
+            .ok_or_else(|| {
+                anyhow!(
+                    "unknown profile `{profile_name}`; profiles: {}",
+                    pipe.file
+                        .profiles
+                        .keys()
+                        .cloned()
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                )
+            })?
+            .clone();
+        Ok(Context {
+            pipe,
+            profile_name: profile_name.into(),
+            profile,
+        })
+    }
+
+    fn size_range_name(&self, c: &Conditions) -> Option<String> {
+        let r = c.range?;
+        self.pipe
+            .file
+            .size_ranges
+            .iter()
+            .find(|(_, s)| (s.min - r[0]).abs() < 1e-12 && (s.max - r[1]).abs() < 1e-12)
+            .map(|(k, _)| k.clone())
+    }
+
+    fn diameter(&self, c: &Conditions) -> DiameterDistribution {
+        match (c.range, c.diameter) {
+            (Some([a, b]), _) => DiameterDistribution::UniformNumber { min: a, max: b },
+            (None, Some(d)) => DiameterDistribution::Fixed { value: d },
+            _ => unreachable!("validated: exactly one of range and diameter"),
+        }
+    }
+
+    /// The paper-scale count for a group, before the profile's scaling.
+    fn paper_count(&self, g: &Group) -> Result<usize> {
+        if let Some(n) = g.setup.count {
+            return Ok(n as usize);
+        }
+        let name = self.size_range_name(&g.conditions);
+        for def in self.pipe.file.stages.values() {
+            match (def, g.experiment.as_str(), &name) {
+                (StageDef::CalibrateGamma { counts, .. }, "repose", Some(n))
+                | (StageDef::RakeSizeRanges { counts, .. }, "rake", Some(n)) => {
+                    if let Some(c) = counts.get(n) {
+                        return Ok(*c);
+                    }
+                }
+                _ => {}
+            }
+        }
+        // A diameter or a range the pipeline does not list: the powder volume of the
+        // pipeline's 45-75 µm bed or pile, as the monodisperse sweep does.
+        let d = self.diameter(&g.conditions);
+        let (a, b) = (d.min_diameter(), d.max_diameter());
+        let reference = self.pipe.file.size_ranges.get("45-75").ok_or_else(|| {
+            anyhow!("pipeline.yaml has no size range `45-75` to scale counts from")
+        })?;
+        let n_ref = self
+            .pipe
+            .file
+            .stages
+            .values()
+            .find_map(|def| match (def, g.experiment.as_str()) {
+                (StageDef::CalibrateGamma { counts, .. }, "repose")
+                | (StageDef::RakeSizeRanges { counts, .. }, "rake") => counts.get("45-75").copied(),
+                _ => None,
+            })
+            .ok_or_else(|| anyhow!("no 45-75 µm count in pipeline.yaml to scale from"))?;
+        let volume = n_ref as f64 * mean_volume_uniform(reference.min, reference.max);
+        Ok(((volume / mean_volume_uniform(a, b)).round() as usize).max(1))
+    }
+
+    /// The job specification of a group under a model, for one seed.
+    pub fn spec(
+        &self,
+        g: &Group,
+        model: &ModelPoint,
+        numerics: &Numerics,
+        seed: u64,
+    ) -> Result<JobSpec> {
+        let f = &self.pipe.file;
+        let gamma = g.conditions.surface_energy.unwrap_or(model.gamma);
+        let mut powder = f.materials.powder.clone();
+        powder.surface_energy = gamma;
+        let wall = PairOverride {
+            surface_energy: Some(gamma),
+            ..Default::default()
+        };
+        let n = self.paper_count(g)?;
+        let mut spec = if g.experiment == "repose" {
+            let default_method = f
+                .stages
+                .values()
+                .find_map(|d| match d {
+                    StageDef::CalibrateGamma { method, .. } => Some(*method),
+                    _ => None,
+                })
+                .unwrap_or(PourMethod::Cylinder {
+                    radius_ratio: 0.5,
+                    lift_speed: 0.01,
+                });
+            let s = &g.setup;
+            let method = match s.method {
+                None => default_method,
+                Some(PileMethod::Funnel) => PourMethod::Funnel {
+                    drop_ratio: match (s.funnel_height, s.dish_radius) {
+                        (Some(h), Some(r)) => h / (2.0 * r),
+                        _ => 50.0 / 60.0,
+                    },
+                },
+                Some(PileMethod::Cylinder) => PourMethod::Cylinder {
+                    radius_ratio: s.cylinder_radius_ratio.unwrap_or(0.5),
+                    lift_speed: s.lift_speed.unwrap_or(0.01),
+                },
+            };
+            JobSpec::Drop(Box::new(DropSpec {
+                powder,
+                steel: f.materials.steel.clone(),
+                wall_contact: wall,
+                diameter: self.diameter(&g.conditions),
+                count: ((n as f64 * self.profile.drop.count_scale).round() as usize).max(1),
+                method,
+                dish_radius: None,
+                fill_time: 0.05,
+                max_time: self.profile.drop.max_time,
+                seed,
+                rayleigh_fraction: numerics.rayleigh_fraction,
+                contact: f.contact,
+            }))
+        } else {
+            let (speed, gap) = match (g.conditions.speed, g.conditions.gap) {
+                (Some(v), Some(d)) => (v, d),
+                _ => unreachable!("validated: raking observables carry speed and gap"),
+            };
+            let (length, width) = match g.setup.box_size {
+                Some([l, w]) => (l, w),
+                None => (self.profile.rake.length, self.profile.rake.width),
+            };
+            let scale = if g.setup.box_size.is_some() {
+                1.0
+            } else {
+                area_scale(&self.profile)
+            };
+            JobSpec::Rake(Box::new(RakeSpec {
+                powder,
+                steel: f.materials.steel.clone(),
+                wall_contact: wall,
+                diameter: self.diameter(&g.conditions),
+                count: ((n as f64 * scale).round() as usize).max(1),
+                length,
+                width,
+                height: self.profile.rake.height,
+                speed,
+                gap,
+                blade_thickness: 2.0e-4,
+                blade_edge_radius: None,
+                heap_height: (0.75 * self.profile.rake.height).min(1.5e-3),
+                settle_time: 0.04,
+                seed,
+                rayleigh_fraction: numerics.rayleigh_fraction,
+                contact: f.contact,
+                sample_interval: 2.0e-3,
+                angle_window_diameters: 5.0,
+            }))
+        };
+        if let Some((m, values)) = &model.mechanism {
+            match &mut spec {
+                JobSpec::Drop(d) => m.apply_drop(values, d),
+                JobSpec::Rake(r) => m.apply_rake(values, r),
+            }
+            .map_err(anyhow::Error::msg)?;
+        }
+        Ok(spec)
+    }
+}
+
+/// One simulation to run: a group under a model with a seed.
+#[derive(Debug, Clone)]
+pub struct Run {
+    pub group: usize,
+    pub model: ModelPoint,
+    pub seed: u64,
+}
+
+/// Keys and runs simulations through the store (`results/<profile>/<stage>/<key>/`), reusing
+/// stored ones; returns each run's result, in order, `None` for a run that failed (reported on
+/// stderr with its error; a failed run is not stored, so it is tried again next time). Jobs run
+/// `workers` at a time.
+pub fn simulate(
+    ctx: &Context,
+    stage: &str,
+    groups: &[Group],
+    runs: &[Run],
+    numerics: &Numerics,
+    results: &Path,
+    workers: usize,
+) -> Result<Vec<Option<JobResult>>> {
+    let mut keyed = Vec::with_capacity(runs.len());
+    for r in runs {
+        let g = &groups[r.group];
+        let spec = ctx.spec(g, &r.model, numerics, r.seed)?;
+        let mut params = BTreeMap::new();
+        params.insert("experiment".to_string(), g.experiment.clone().into());
+        params.insert(
+            "conditions".to_string(),
+            super::residuals::conditions_in_words(&g.conditions).into(),
+        );
+        if !g.gamma_is_set() {
+            params.insert("gamma".to_string(), r.model.gamma.into());
+        }
+        if let Some((m, v)) = &r.model.mechanism {
+            params.insert(m.name().to_string(), serde_json::json!(v));
+        }
+        let job = Job {
+            stage: stage.to_string(),
+            params,
+            seed: r.seed,
+            spec,
+            reads: BTreeMap::new(),
+        };
+        keyed.push(job);
+    }
+    // Keyed like pipeline jobs, with the command (`conceal`, `discover`) as the stage kind.
+    let keyed: Vec<Keyed> = keyed
+        .into_iter()
+        .map(|job| {
+            let inputs = key::key_inputs(&job, stage, &ctx.profile_name, key::ENGINE_FINGERPRINT);
+            let k = key::sha256_hex(key::canonical(&inputs).as_bytes());
+            Keyed {
+                job,
+                key: k,
+                inputs,
+            }
+        })
+        .collect();
+    run_keyed(&ctx.profile_name, &keyed, results, workers)
+}
+
+/// Runs keyed jobs (those not in the store) and loads every result.
+fn run_keyed(
+    profile: &str,
+    jobs: &[Keyed],
+    results: &Path,
+    workers: usize,
+) -> Result<Vec<Option<JobResult>>> {
+    let store = Store::open_write(results)?;
+    let mut todo: Vec<&Keyed> = Vec::new();
+    for k in jobs {
+        if !matches!(store.verify(profile, &k.job.stage, &k.key), Ok(true))
+            && !todo.iter().any(|t| t.key == k.key)
+        {
+            todo.push(k);
+        }
+    }
+    let total = todo.len();
+    let mut distinct: Vec<&str> = jobs.iter().map(|k| k.key.as_str()).collect();
+    distinct.sort();
+    distinct.dedup();
+    if total > 0 {
+        eprintln!(
+            "{} simulations to run ({} of {} distinct ones stored)",
+            total,
+            distinct.len() - total,
+            distinct.len()
+        );
+    }
+    let queue = std::sync::Mutex::new(todo.into_iter().collect::<std::collections::VecDeque<_>>());
+    let errors = std::sync::Mutex::new(Vec::<String>::new());
+    let done = std::sync::atomic::AtomicUsize::new(0);
+    let cores = std::thread::available_parallelism()
+        .map(|n| n.get())
+        .unwrap_or(1);
+    let workers = workers.max(1);
+    let threads = (cores / workers).max(1);
+    std::thread::scope(|s| {
+        for _ in 0..workers.min(total.max(1)) {
+            s.spawn(|| {
+                loop {
+                    let next = queue.lock().unwrap().pop_front();
+                    let Some(k) = next else { break };
+                    match pipeline::execute(&store, profile, k, threads) {
+                        Ok(_) => {
+                            let n = done.fetch_add(1, std::sync::atomic::Ordering::SeqCst) + 1;
+                            eprintln!("[{n}/{total}] {} {}", k.job.stage, k.job.label());
+                        }
+                        Err(e) => errors.lock().unwrap().push(format!(
+                            "{} {}: {e:#}",
+                            k.job.stage,
+                            k.job.label()
+                        )),
+                    }
+                }
+            });
+        }
+    });
+    let errors = errors.into_inner().unwrap();
+    for e in &errors {
+        eprintln!("warning: simulation failed: {e}");
+    }
+    jobs.iter()
+        .map(|k| match store.verify(profile, &k.job.stage, &k.key) {
+            Ok(true) => pipeline::load_result(&store, profile, k)
+                .map(Some)
+                .context("reading stored results"),
+            _ => Ok(None),
+        })
+        .collect()
+}
+
+/// The value of an observable in a run's result; `None` when the run gives none (no pile).
+pub fn observe(obs: Observable, r: &Option<JobResult>) -> Option<f64> {
+    match (obs, r.as_ref()?) {
+        (Observable::AngleOfRepose, JobResult::Drop(d)) => d.angle_deg,
+        (Observable::AreaRatio, JobResult::Rake(x)) => Some(x.area_ratio_mean),
+        (Observable::AreaRatioSpread, JobResult::Rake(x)) => Some(x.area_ratio_std),
+        (Observable::VolumeFraction, JobResult::Rake(x)) => Some(x.volume_fraction_mean),
+        (Observable::MeanZOverD, JobResult::Rake(x)) => x.mean_z_over_d,
+        _ => None,
+    }
+}
+
+/// The scalar observables a group's simulation measures.
+pub fn observables_of(g: &Group) -> Vec<Observable> {
+    if g.experiment == "repose" {
+        vec![Observable::AngleOfRepose]
+    } else {
+        vec![
+            Observable::AreaRatio,
+            Observable::AreaRatioSpread,
+            Observable::VolumeFraction,
+            Observable::MeanZOverD,
+        ]
+    }
+}
+
+/// The observation of `rec` with a given id.
+pub fn observation<'r>(rec: &'r Recordings, id: &str) -> &'r Observation {
+    rec.observations
+        .iter()
+        .find(|o| o.id == id)
+        .expect("group ids come from the file")
+}
+
+/// Mean particle volume of a sieve range, for reports [m³].
+pub fn particle_volume(c: &Conditions) -> f64 {
+    match (c.range, c.diameter) {
+        (Some([a, b]), _) => mean_volume_uniform(a, b),
+        (None, Some(d)) => PI / 6.0 * d.powi(3),
+        _ => f64::NAN,
+    }
+}

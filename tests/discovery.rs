@@ -1,0 +1,125 @@
+//! Discovery on concealed data at `ci` scale (tests/fixtures/pipeline/discovery.yaml, raking
+//! observables of tests/fixtures/discovery/design_rake.yaml): `replicate conceal` plants each
+//! available catalog mechanism once, and nothing once, in a truth model run with other seeds
+//! and another time step plus measurement noise; `replicate discover`, which never reads
+//! truth.yaml, must name the planted mechanism and say "nothing_missing" for the null.
+//!
+//! What this test does not assert, because it does not hold yet (see README, "Recordings and
+//! discovery"): that the fitted strength's interval covers the truth. Without angle-of-repose
+//! recordings the surface energy and the mechanism trade off, and the fitted strengths are
+//! biased (e.g. μ_r 0.165 [0.14, 0.19] for a truth of 0.2).
+//!
+//! All four discoveries share their simulations (same conditions, seeds and design points), so
+//! the store runs them once.
+
+use std::path::Path;
+use std::process::Command;
+
+const ROOT: &str = env!("CARGO_MANIFEST_DIR");
+
+fn replicate(args: &[&str], results: &Path) -> String {
+    let out = Command::new(env!("CARGO_BIN_EXE_replicate"))
+        .args(args)
+        .args([
+            "--pipeline",
+            &format!("{ROOT}/tests/fixtures/pipeline/discovery.yaml"),
+            "--profile",
+            "ci",
+            "--results",
+        ])
+        .arg(results)
+        .output()
+        .unwrap();
+    let text = format!(
+        "{}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(
+        out.status.success(),
+        "replicate {}:\n{text}",
+        args.join(" ")
+    );
+    text
+}
+
+#[test]
+fn discover_names_each_concealed_mechanism_and_nothing_for_the_null() {
+    let dir = tempfile::tempdir().unwrap();
+    let results = dir.path().join("results");
+    let design = format!("{ROOT}/tests/fixtures/discovery/design_rake.yaml");
+    let cases = [
+        ("rolling_resistance", "0.2", "1", "found"),
+        ("wall_friction", "0.7", "2", "found"),
+        ("fines", "0.28", "5", "found"),
+        ("none", "0", "4", "nothing_missing"),
+    ];
+    for (mechanism, strength, seed, verdict) in cases {
+        let case = dir.path().join(mechanism);
+        let c = case.to_str().unwrap();
+        replicate(
+            &[
+                "conceal",
+                "--mechanism",
+                mechanism,
+                "--strength",
+                strength,
+                "--seed",
+                seed,
+                "--out",
+                c,
+                "--gamma",
+                "1e-4",
+                "--design",
+                &design,
+            ],
+            &results,
+        );
+        // The recordings say nothing about the mechanism.
+        let rec = std::fs::read_to_string(case.join("recordings.yaml")).unwrap();
+        for name in ["rolling", "wall_friction", "fines", "truth model"] {
+            assert!(!rec.contains(name), "recordings.yaml mentions `{name}`");
+        }
+        // Discovery works on a copy without the truth beside it.
+        let blind = dir.path().join(format!("blind-{mechanism}"));
+        std::fs::create_dir_all(&blind).unwrap();
+        std::fs::copy(case.join("recordings.yaml"), blind.join("recordings.yaml")).unwrap();
+        let report_dir = blind.join("report");
+        replicate(
+            &[
+                "discover",
+                blind.join("recordings.yaml").to_str().unwrap(),
+                "--out",
+                report_dir.to_str().unwrap(),
+                "--gamma",
+                "1e-4",
+            ],
+            &results,
+        );
+        let report: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(report_dir.join("report.json")).unwrap())
+                .unwrap();
+        assert_eq!(report["verdict"], verdict, "{mechanism}: {report:#}");
+        if verdict == "found" {
+            assert_eq!(report["mechanism"], mechanism, "{mechanism}: {report:#}");
+            assert!(report["parameters"]["surface_energy"]["value"].is_number());
+        }
+        // The ranked table: every candidate with its misfit before and after, held-out error
+        // and criterion; the fit never makes a nested candidate worse than γ alone.
+        let cands = report["candidates"].as_array().unwrap();
+        assert_eq!(cands.len(), 3);
+        for c in cands {
+            for k in [
+                "name",
+                "misfit_before",
+                "misfit_after",
+                "heldout_error",
+                "criterion",
+            ] {
+                assert!(!c[k].is_null(), "candidate without `{k}`: {c}");
+            }
+            assert!(c["delta_chi2"].as_f64().unwrap() >= -1e-9, "{c}");
+        }
+        assert!(report_dir.join("report.md").exists() && report_dir.join("fit.svg").exists());
+    }
+}
