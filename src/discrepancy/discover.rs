@@ -763,8 +763,8 @@ mod tests {
 
     #[test]
     fn the_grid_minimum_and_interval_of_a_known_chi2() {
-        // One observation y = θ recorded at 0.1 with σ = 0.01: minimum at θ = 0.1, and
-        // χ² ≤ 1 for |θ − 0.1| ≤ 0.01.
+        // One observation y = θ recorded at 0.1 with σ = 0.0101: minimum at θ = 0.1, and
+        // χ² ≤ 1 for |θ − 0.1| ≤ 0.0101, i.e. the grid points 0.09 … 0.11 (step 0.005).
         let key = (0usize, Observable::AreaRatio);
         let mut coef = BTreeMap::new();
         coef.insert(key, [0.0, 1.0, 0.0, 0.0, 0.0, 0.0]);
@@ -776,13 +776,12 @@ mod tests {
             id: "a".into(),
             key,
             recorded: 0.1,
-            sigma: 0.01,
+            sigma: 0.0101,
             gamma_set: true,
         }];
         let (c, t, _) = minimise(&obs, &s, None);
         assert!(c < 1e-20 && (t - 0.1).abs() < 1e-12);
         let ((lo, hi), _) = intervals(&obs, &s, c, 1.0);
-        // The 61-point grid has a step of 0.005.
         assert!(
             (lo - 0.09).abs() < 1e-9 && (hi - 0.11).abs() < 1e-9,
             "{lo} {hi}"
