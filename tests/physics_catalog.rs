@@ -143,7 +143,11 @@ fn mechanisms_change_exactly_their_own_settings() {
     Mechanism::Fines.apply_rake(&[0.1], &mut s).unwrap();
     assert!(s.diameter.min_diameter() < 45e-6 && s.diameter.max_diameter() == 75e-6);
     assert_eq!(s.powder, base.powder);
-    assert!(Mechanism::WallFriction.apply_rake(&[0.5, 0.1], &mut s).is_err());
+    assert!(
+        Mechanism::WallFriction
+            .apply_rake(&[0.5, 0.1], &mut s)
+            .is_err()
+    );
     assert!(Mechanism::WallFriction.apply_rake(&[1.5], &mut s).is_err());
     assert!(Mechanism::Clumps.apply_rake(&[0.1, 0.3], &mut s).is_err());
 }
