@@ -16,18 +16,17 @@
 use anyhow::{Context as _, Result, anyhow, bail};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
-use std::f64::consts::PI;
 use std::path::Path;
 
 use super::catalog::Mechanism;
 use super::recordings::{Conditions, Observable, Observation, PileMethod, Recordings, Setup};
-use crate::dem::{DiameterDistribution, PairOverride};
+use crate::dem::DiameterDistribution;
 use crate::pipeline::config::{Pipeline, Profile, StageDef};
-use crate::pipeline::plan::{Job, JobSpec, area_scale, mean_volume_uniform};
+use crate::pipeline::plan::{Job, JobSpec, area_scale, drop_spec, mean_volume_uniform, rake_spec};
 use crate::pipeline::stages::JobResult;
 use crate::pipeline::store::Store;
 use crate::pipeline::{self, Keyed, key};
-use crate::scenario::{DropSpec, PourMethod, RakeSpec};
+use crate::scenario::PourMethod;
 
 /// The experiment a group of observations comes from.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -103,22 +102,7 @@ pub struct Context<'a> {
 
 impl<'a> Context<'a> {
     pub fn new(pipe: &'a Pipeline, profile_name: &str) -> Result<Self> {
-        let profile = pipe
-            .file
-            .profiles
-            .get(profile_name)
-            .ok_or_else(|| {
-                anyhow!(
-                    "unknown profile `{profile_name}`; profiles: {}",
-                    pipe.file
-                        .profiles
-                        .keys()
-                        .cloned()
-                        .collect::<Vec<_>>()
-                        .join(", ")
-                )
-            })?
-            .clone();
+        let profile = pipe.profile(profile_name)?.clone();
         Ok(Context {
             pipe,
             profile_name: profile_name.into(),
@@ -193,13 +177,8 @@ impl<'a> Context<'a> {
     ) -> Result<JobSpec> {
         let f = &self.pipe.file;
         let gamma = g.conditions.surface_energy.unwrap_or(model.gamma);
-        let mut powder = f.materials.powder.clone();
-        powder.surface_energy = gamma;
-        let wall = PairOverride {
-            surface_energy: Some(gamma),
-            ..Default::default()
-        };
         let n = self.paper_count(g)?;
+        let diameter = self.diameter(&g.conditions);
         let mut spec = if g.experiment == "repose" {
             let default_method = f
                 .stages
@@ -226,55 +205,28 @@ impl<'a> Context<'a> {
                     lift_speed: s.lift_speed.unwrap_or(0.01),
                 },
             };
-            JobSpec::Drop(Box::new(DropSpec {
-                powder,
-                steel: f.materials.steel.clone(),
-                wall_contact: wall,
-                diameter: self.diameter(&g.conditions),
-                count: ((n as f64 * self.profile.drop.count_scale).round() as usize).max(1),
-                method,
-                dish_radius: None,
-                fill_time: 0.05,
-                max_time: self.profile.drop.max_time,
-                seed,
-                rayleigh_fraction: numerics.rayleigh_fraction,
-                contact: f.contact,
-            }))
+            let count = ((n as f64 * self.profile.drop.count_scale).round() as usize).max(1);
+            let mut d = drop_spec(f, &self.profile, diameter, count, method, gamma, seed);
+            d.rayleigh_fraction = numerics.rayleigh_fraction;
+            JobSpec::Drop(Box::new(d))
         } else {
             let (speed, gap) = match (g.conditions.speed, g.conditions.gap) {
                 (Some(v), Some(d)) => (v, d),
                 _ => unreachable!("validated: raking observables carry speed and gap"),
             };
-            let (length, width) = match g.setup.box_size {
-                Some([l, w]) => (l, w),
-                None => (self.profile.rake.length, self.profile.rake.width),
-            };
+            // A recorded box is simulated as it was; otherwise the profile's, counts scaled.
             let scale = if g.setup.box_size.is_some() {
                 1.0
             } else {
                 area_scale(&self.profile)
             };
-            JobSpec::Rake(Box::new(RakeSpec {
-                powder,
-                steel: f.materials.steel.clone(),
-                wall_contact: wall,
-                diameter: self.diameter(&g.conditions),
-                count: ((n as f64 * scale).round() as usize).max(1),
-                length,
-                width,
-                height: self.profile.rake.height,
-                speed,
-                gap,
-                blade_thickness: 2.0e-4,
-                blade_edge_radius: None,
-                heap_height: (0.75 * self.profile.rake.height).min(1.5e-3),
-                settle_time: 0.04,
-                seed,
-                rayleigh_fraction: numerics.rayleigh_fraction,
-                contact: f.contact,
-                sample_interval: 2.0e-3,
-                angle_window_diameters: 5.0,
-            }))
+            let count = ((n as f64 * scale).round() as usize).max(1);
+            let mut r = rake_spec(f, &self.profile, diameter, count, speed, gap, gamma, seed);
+            if let Some([l, w]) = g.setup.box_size {
+                (r.length, r.width) = (l, w);
+            }
+            r.rayleigh_fraction = numerics.rayleigh_fraction;
+            JobSpec::Rake(Box::new(r))
         };
         if let Some((m, values)) = &model.mechanism {
             match &mut spec {
@@ -452,13 +404,4 @@ pub fn observation<'r>(rec: &'r Recordings, id: &str) -> &'r Observation {
         .iter()
         .find(|o| o.id == id)
         .expect("group ids come from the file")
-}
-
-/// Mean particle volume of a sieve range, for reports [m³].
-pub fn particle_volume(c: &Conditions) -> f64 {
-    match (c.range, c.diameter) {
-        (Some([a, b]), _) => mean_volume_uniform(a, b),
-        (None, Some(d)) => PI / 6.0 * d.powi(3),
-        _ => f64::NAN,
-    }
 }

@@ -268,6 +268,21 @@ pub struct Pipeline {
 }
 
 impl Pipeline {
+    /// A profile by name; the error lists the profiles.
+    pub fn profile(&self, name: &str) -> anyhow::Result<&Profile> {
+        self.file.profiles.get(name).ok_or_else(|| {
+            anyhow::anyhow!(
+                "unknown profile `{name}`; profiles: {}",
+                self.file
+                    .profiles
+                    .keys()
+                    .cloned()
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            )
+        })
+    }
+
     /// Reads and validates `pipeline.yaml`.
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
         let fname = path.display().to_string();

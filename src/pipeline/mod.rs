@@ -202,23 +202,7 @@ fn summary_bytes(s: &Summary) -> Vec<u8> {
 
 /// Runs (or, with `dry_run`, plans) the selected stages; returns a report per stage.
 pub fn run(pipe: &Pipeline, opts: &RunOptions) -> Result<Vec<StageReport>> {
-    let profile = pipe
-        .file
-        .profiles
-        .get(&opts.profile)
-        .ok_or_else(|| {
-            anyhow!(
-                "unknown profile `{}`; profiles: {}",
-                opts.profile,
-                pipe.file
-                    .profiles
-                    .keys()
-                    .cloned()
-                    .collect::<Vec<_>>()
-                    .join(", ")
-            )
-        })?
-        .clone();
+    let profile = pipe.profile(&opts.profile)?.clone();
     let selected = selection(pipe, &opts.stages)?;
     let store = if opts.dry_run {
         Store::open_read(&opts.results)
@@ -658,11 +642,7 @@ pub fn write_scenarios(
     summaries: &BTreeMap<String, Summary>,
     out: &Path,
 ) -> Result<Vec<PathBuf>> {
-    let profile = pipe
-        .file
-        .profiles
-        .get(profile_name)
-        .ok_or_else(|| anyhow!("unknown profile `{profile_name}`"))?;
+    let profile = pipe.profile(profile_name)?;
     if !pipe.file.stages.contains_key(stage) {
         return Err(anyhow!(
             "unknown stage `{stage}`; stages: {}",
@@ -713,11 +693,7 @@ pub fn write_scenarios(
 
 /// One line per stage and job: fresh, stale (and what changed) or missing.
 pub fn status(pipe: &Pipeline, profile_name: &str, results: &Path) -> Result<Vec<String>> {
-    let profile = pipe
-        .file
-        .profiles
-        .get(profile_name)
-        .ok_or_else(|| anyhow!("unknown profile `{profile_name}`"))?;
+    let profile = pipe.profile(profile_name)?;
     let store = Store::open_read(results);
     let mut lines = Vec::new();
     let mut summaries: BTreeMap<String, Summary> = BTreeMap::new();

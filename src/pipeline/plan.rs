@@ -5,10 +5,10 @@ use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::f64::consts::PI;
 
-use super::config::{Gamma, PAPER_BOX, Pipeline, Profile, StageDef};
+use super::config::{Gamma, PAPER_BOX, Pipeline, PipelineFile, Profile, StageDef};
 use super::stages::Summary;
 use crate::dem::{DiameterDistribution, PairOverride};
-use crate::scenario::{DropSpec, RakeSpec};
+use crate::scenario::{DropSpec, PourMethod, RakeSpec};
 
 /// What one job simulates.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -78,6 +78,79 @@ fn scaled(n: usize, f: f64) -> usize {
     ((n as f64 * f).round() as usize).max(1)
 }
 
+/// The pipeline's raking job for one condition: its materials, contact law and time step, the
+/// profile's box, the blade of the paper (200 µm thick, rounded edge), surface energy `gamma`
+/// for the powder and its contacts with steel.
+#[allow(clippy::too_many_arguments)]
+pub fn rake_spec(
+    f: &PipelineFile,
+    profile: &Profile,
+    diameter: DiameterDistribution,
+    count: usize,
+    speed: f64,
+    gap: f64,
+    gamma: f64,
+    seed: u64,
+) -> RakeSpec {
+    let mut powder = f.materials.powder.clone();
+    powder.surface_energy = gamma;
+    RakeSpec {
+        powder,
+        steel: f.materials.steel.clone(),
+        wall_contact: PairOverride {
+            surface_energy: Some(gamma),
+            ..Default::default()
+        },
+        diameter,
+        count,
+        length: profile.rake.length,
+        width: profile.rake.width,
+        height: profile.rake.height,
+        speed,
+        gap,
+        blade_thickness: 2.0e-4,
+        blade_edge_radius: None,
+        heap_height: (0.75 * profile.rake.height).min(1.5e-3),
+        settle_time: 0.04,
+        seed,
+        rayleigh_fraction: f.rayleigh_fraction,
+        contact: f.contact,
+        sample_interval: 2.0e-3,
+        angle_window_diameters: 5.0,
+    }
+}
+
+/// The pipeline's angle-of-repose job for one condition (see [`rake_spec`]).
+pub fn drop_spec(
+    f: &PipelineFile,
+    profile: &Profile,
+    diameter: DiameterDistribution,
+    count: usize,
+    method: PourMethod,
+    gamma: f64,
+    seed: u64,
+) -> DropSpec {
+    let mut powder = f.materials.powder.clone();
+    powder.surface_energy = gamma;
+    DropSpec {
+        powder,
+        steel: f.materials.steel.clone(),
+        wall_contact: PairOverride {
+            surface_energy: Some(gamma),
+            ..Default::default()
+        },
+        diameter,
+        count,
+        method,
+        dish_radius: None,
+        fill_time: 0.05,
+        max_time: profile.drop.max_time,
+        seed,
+        rayleigh_fraction: f.rayleigh_fraction,
+        contact: f.contact,
+    }
+}
+
 /// Expands a stage into its jobs. `upstream` holds the summaries of the stages it needs;
 /// `Ok(None)` when one of them is not available yet.
 pub fn expand(
@@ -111,35 +184,9 @@ pub fn expand(
             }
         }
     };
-    let rake =
-        |range_d: DiameterDistribution, count: usize, speed: f64, gap: f64, g: f64, seed: u64| {
-            let mut powder = f.materials.powder.clone();
-            powder.surface_energy = g;
-            RakeSpec {
-                powder,
-                steel: f.materials.steel.clone(),
-                wall_contact: PairOverride {
-                    surface_energy: Some(g),
-                    ..Default::default()
-                },
-                diameter: range_d,
-                count,
-                length: profile.rake.length,
-                width: profile.rake.width,
-                height: profile.rake.height,
-                speed,
-                gap,
-                blade_thickness: 2.0e-4,
-                blade_edge_radius: None,
-                heap_height: (0.75 * profile.rake.height).min(1.5e-3),
-                settle_time: 0.04,
-                seed,
-                rayleigh_fraction: f.rayleigh_fraction,
-                contact: f.contact,
-                sample_interval: 2.0e-3,
-                angle_window_diameters: 5.0,
-            }
-        };
+    let rake = |d: DiameterDistribution, count: usize, speed: f64, gap: f64, g: f64, seed: u64| {
+        rake_spec(f, profile, d, count, speed, gap, g, seed)
+    };
     let uni = |r: &str| {
         let s = &f.size_ranges[r];
         DiameterDistribution::UniformNumber {
@@ -172,25 +219,15 @@ pub fn expand(
             for r in ranges {
                 for &g in surface_energies {
                     for &seed in &profile.seeds {
-                        let mut powder = f.materials.powder.clone();
-                        powder.surface_energy = g;
-                        let spec = DropSpec {
-                            powder,
-                            steel: f.materials.steel.clone(),
-                            wall_contact: PairOverride {
-                                surface_energy: Some(g),
-                                ..Default::default()
-                            },
-                            diameter: uni(r),
-                            count: scaled(counts[r], profile.drop.count_scale),
-                            method: *method,
-                            dish_radius: None,
-                            fill_time: 0.05,
-                            max_time: profile.drop.max_time,
+                        let spec = drop_spec(
+                            f,
+                            profile,
+                            uni(r),
+                            scaled(counts[r], profile.drop.count_scale),
+                            *method,
+                            g,
                             seed,
-                            rayleigh_fraction: f.rayleigh_fraction,
-                            contact: f.contact,
-                        };
+                        );
                         push(
                             &mut jobs,
                             vec![("range", r.as_str().into()), ("gamma", g.into())],
