@@ -69,13 +69,7 @@ fn rough_wall_rolling_resistance_decelerates_at_five_sevenths_mu_rw_g() {
         G,
     );
     let expect = 5.0 / 7.0 * mu_rw * G;
-    let t_stop = v0 / expect;
-    let (t1, t2) = (0.2 * t_stop, 0.7 * t_stop);
-    s.run_until(t1).unwrap();
-    let v1 = s.velocities()[0].x;
-    s.run_until(t2).unwrap();
-    let v2 = s.velocities()[0].x;
-    let decel = (v1 - v2) / (t2 - t1);
+    let decel = mid_deceleration(&mut s, v0, expect);
     assert!(
         rel(decel, expect) < 0.02,
         "deceleration {decel} vs {expect}"

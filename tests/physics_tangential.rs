@@ -58,14 +58,7 @@ fn rolling_resistance_decelerates_at_five_sevenths_mu_r_g() {
         G,
     );
     let expect = 5.0 / 7.0 * mu_r * G;
-    // Measure over the middle of the deceleration, away from the start-up transient.
-    let t_stop = v0 / expect;
-    let (t1, t2) = (0.2 * t_stop, 0.7 * t_stop);
-    s.run_until(t1).unwrap();
-    let v1 = s.velocities()[0].x;
-    s.run_until(t2).unwrap();
-    let v2 = s.velocities()[0].x;
-    let decel = (v1 - v2) / (t2 - t1);
+    let decel = mid_deceleration(&mut s, v0, expect);
     assert!(
         rel(decel, expect) < 0.02,
         "deceleration {decel} vs {expect}"

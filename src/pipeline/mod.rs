@@ -212,7 +212,6 @@ pub fn run(pipe: &Pipeline, opts: &RunOptions) -> Result<Vec<StageReport>> {
     let terminal = std::io::stderr().is_terminal();
     let mut summaries: BTreeMap<String, Summary> = BTreeMap::new();
     let mut reports: BTreeMap<String, StageReport> = BTreeMap::new();
-    let mut failed_stages: Vec<String> = Vec::new();
     let threads_total = std::thread::available_parallelism()
         .map(|n| n.get())
         .unwrap_or(1);
@@ -304,11 +303,8 @@ pub fn run(pipe: &Pipeline, opts: &RunOptions) -> Result<Vec<StageReport>> {
             }
             // Downstream planning needs summaries: use stored ones where they exist.
             for (s, _) in &planned {
-                match load_summary(&store, &opts.profile, s) {
-                    Some(sum) => {
-                        summaries.insert(s.clone(), sum);
-                    }
-                    None => failed_stages.push(s.clone()),
+                if let Some(sum) = load_summary(&store, &opts.profile, s) {
+                    summaries.insert(s.clone(), sum);
                 }
             }
             continue;
@@ -347,14 +343,7 @@ pub fn run(pipe: &Pipeline, opts: &RunOptions) -> Result<Vec<StageReport>> {
                     break;
                 }
             }
-            if !finish_wave(pipe, &store, opts, &planned, &reports, &mut summaries)? {
-                failed_stages.extend(
-                    planned
-                        .iter()
-                        .filter(|(s, _)| reports[s].failed > 0)
-                        .map(|(s, _)| s.clone()),
-                );
-            }
+            finish_wave(pipe, &store, opts, &planned, &reports, &mut summaries)?;
             continue;
         }
         let total = todo.len();
@@ -418,16 +407,8 @@ pub fn run(pipe: &Pipeline, opts: &RunOptions) -> Result<Vec<StageReport>> {
         });
         bar.finish_and_clear();
         tally(&mut reports, outcomes.into_inner().unwrap());
-        if !finish_wave(pipe, &store, opts, &planned, &reports, &mut summaries)? {
-            failed_stages.extend(
-                planned
-                    .iter()
-                    .filter(|(s, _)| reports[s].failed > 0)
-                    .map(|(s, _)| s.clone()),
-            );
-        }
+        finish_wave(pipe, &store, opts, &planned, &reports, &mut summaries)?;
     }
-    let _ = failed_stages;
     Ok(selected
         .iter()
         .filter_map(|s| reports.get(s).cloned())
@@ -461,7 +442,8 @@ fn tally(reports: &mut BTreeMap<String, StageReport>, outcomes: Vec<Outcome>) {
     }
 }
 
-/// Writes the summaries of the wave's stages whose jobs all succeeded; false if any failed.
+/// Writes the summaries of the wave's stages whose jobs all succeeded (a stage with a failed job
+/// gets none, so the stages that need it are skipped and say why).
 fn finish_wave(
     pipe: &Pipeline,
     store: &Store,
@@ -469,11 +451,9 @@ fn finish_wave(
     planned: &[(String, Vec<Keyed>)],
     reports: &BTreeMap<String, StageReport>,
     summaries: &mut BTreeMap<String, Summary>,
-) -> Result<bool> {
-    let mut all_ok = true;
+) -> Result<()> {
     for (s, ks) in planned {
         if reports[s].failed > 0 {
-            all_ok = false;
             continue;
         }
         let mut results = Vec::with_capacity(ks.len());
@@ -488,7 +468,7 @@ fn finish_wave(
         sum.hash = store.write_summary(&opts.profile, s, &summary_bytes(&sum))?;
         summaries.insert(s.clone(), sum);
     }
-    Ok(all_ok)
+    Ok(())
 }
 
 /// Runs one wave's missing jobs as Slurm array tasks and waits for them (see [`slurm`]).

@@ -78,6 +78,17 @@ fn scaled(n: usize, f: f64) -> usize {
     ((n as f64 * f).round() as usize).max(1)
 }
 
+/// The pipeline's powder at surface energy γ, and the powder–steel contacts at the same γ.
+fn cohesive_powder(f: &PipelineFile, gamma: f64) -> (crate::dem::Material, PairOverride) {
+    let mut powder = f.materials.powder.clone();
+    powder.surface_energy = gamma;
+    let wall = PairOverride {
+        surface_energy: Some(gamma),
+        ..Default::default()
+    };
+    (powder, wall)
+}
+
 /// The pipeline's raking job for one condition: its materials, contact law and time step, the
 /// profile's box, the blade of the paper (200 µm thick, rounded edge), surface energy `gamma`
 /// for the powder and its contacts with steel.
@@ -92,15 +103,11 @@ pub fn rake_spec(
     gamma: f64,
     seed: u64,
 ) -> RakeSpec {
-    let mut powder = f.materials.powder.clone();
-    powder.surface_energy = gamma;
+    let (powder, wall_contact) = cohesive_powder(f, gamma);
     RakeSpec {
         powder,
         steel: f.materials.steel.clone(),
-        wall_contact: PairOverride {
-            surface_energy: Some(gamma),
-            ..Default::default()
-        },
+        wall_contact,
         diameter,
         count,
         length: profile.rake.length,
@@ -130,15 +137,11 @@ pub fn drop_spec(
     gamma: f64,
     seed: u64,
 ) -> DropSpec {
-    let mut powder = f.materials.powder.clone();
-    powder.surface_energy = gamma;
+    let (powder, wall_contact) = cohesive_powder(f, gamma);
     DropSpec {
         powder,
         steel: f.materials.steel.clone(),
-        wall_contact: PairOverride {
-            surface_energy: Some(gamma),
-            ..Default::default()
-        },
+        wall_contact,
         diameter,
         count,
         method,

@@ -136,3 +136,15 @@ pub fn lmp_available() -> bool {
     }
     found
 }
+
+/// The mean deceleration of particle 0 along x between 20 % and 70 % of the time `v0/expect`
+/// it would take to stop: the middle of the deceleration, away from the start-up transient.
+pub fn mid_deceleration(s: &mut Simulation, v0: f64, expect: f64) -> f64 {
+    let t_stop = v0 / expect;
+    let (t1, t2) = (0.2 * t_stop, 0.7 * t_stop);
+    s.run_until(t1).unwrap();
+    let v1 = s.velocities()[0].x;
+    s.run_until(t2).unwrap();
+    let v2 = s.velocities()[0].x;
+    (v1 - v2) / (t2 - t1)
+}
