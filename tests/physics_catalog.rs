@@ -33,15 +33,7 @@ fn rough_wall_friction_gives_the_five_sevenths_rule_with_the_walls_mu() {
         G,
     );
     let t_star = 2.0 * v0 / (7.0 * mu_w * G);
-    let mut t_roll = None;
-    s.run_while(|s| {
-        let slip = s.velocities()[0].x - s.angular_velocities()[0].y * r;
-        if t_roll.is_none() && slip.abs() < 1e-3 * v0 {
-            t_roll = Some(s.time());
-        }
-        s.time() < 3.0 * t_star
-    })
-    .unwrap();
+    let t_roll = run_until_rolling(&mut s, r, v0, 3.0 * t_star);
     assert!(rel(s.velocities()[0].x, 5.0 / 7.0 * v0) < 0.005);
     let t_roll = t_roll.expect("never rolled");
     assert!(

@@ -20,15 +20,7 @@ fn sliding_sphere_ends_rolling_at_five_sevenths() {
         G,
     );
     let t_star = 2.0 * v0 / (7.0 * mu * G);
-    let mut t_roll = None;
-    s.run_while(|s| {
-        let slip = s.velocities()[0].x - s.angular_velocities()[0].y * r;
-        if t_roll.is_none() && slip.abs() < 1e-3 * v0 {
-            t_roll = Some(s.time());
-        }
-        s.time() < 3.0 * t_star
-    })
-    .unwrap();
+    let t_roll = run_until_rolling(&mut s, r, v0, 3.0 * t_star);
     let v_end = s.velocities()[0].x;
     assert!(
         rel(v_end, 5.0 / 7.0 * v0) < 0.005,

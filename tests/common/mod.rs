@@ -148,3 +148,18 @@ pub fn mid_deceleration(s: &mut Simulation, v0: f64, expect: f64) -> f64 {
     let v2 = s.velocities()[0].x;
     (v1 - v2) / (t2 - t1)
 }
+
+/// Runs a sphere (particle 0, radius r, launched at v0 along x) until `t_end`; returns the first
+/// time its slip v_x − ω_y·r fell below 1e-3·v0 (rolling without sliding), if it did.
+pub fn run_until_rolling(s: &mut Simulation, r: f64, v0: f64, t_end: f64) -> Option<f64> {
+    let mut t_roll = None;
+    s.run_while(|s| {
+        let slip = s.velocities()[0].x - s.angular_velocities()[0].y * r;
+        if t_roll.is_none() && slip.abs() < 1e-3 * v0 {
+            t_roll = Some(s.time());
+        }
+        s.time() < t_end
+    })
+    .unwrap();
+    t_roll
+}
