@@ -83,6 +83,7 @@ fn base_spec(n: usize, particles: Vec<ParticleInit>, walls: Vec<Wall>) -> Simula
         skin: None,
         max_overlap_fraction: 0.2,
         allow_initial_overlap: true,
+        clumps: vec![],
     }
 }
 

@@ -46,6 +46,7 @@ fn golden_job() -> Job {
             ..ti
         },
         wall_contact: Default::default(),
+        satellites: None,
         diameter: DiameterDistribution::UniformNumber {
             min: 45e-6,
             max: 75e-6,

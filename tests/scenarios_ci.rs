@@ -30,6 +30,7 @@ fn rake(diameter: DiameterDistribution, count: usize, speed: f64, gap: f64) -> R
         steel: steel(),
         wall_contact: Default::default(),
         diameter,
+        satellites: None,
         count,
         length: 4.0e-3,
         width: 1.0e-3,
@@ -98,6 +99,7 @@ fn funnel_pile_forms_on_the_dish() {
         powder: ti64(1.0e-4),
         steel: steel(),
         wall_contact: Default::default(),
+        satellites: None,
         diameter: DiameterDistribution::UniformNumber {
             min: 106e-6,
             max: 150e-6,
@@ -142,6 +144,7 @@ fn lifted_cylinder_pile_forms_on_the_dish() {
                 ..ti64(gamma)
             },
             wall_contact: Default::default(),
+            satellites: None,
             diameter: DiameterDistribution::UniformNumber {
                 min: 106e-6,
                 max: 150e-6,

@@ -121,6 +121,46 @@ pub enum Placement {
     Random,
 }
 
+/// Satellites: a fraction of the particles carry one smaller sphere, half sunk into their
+/// surface (its centre on the host's surface, in a uniformly random direction); host and
+/// satellite form a rigid clump ([`super::clump`]).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Satellites {
+    /// Number fraction of particles that carry a satellite, in [0, 1].
+    pub fraction: f64,
+    /// Satellite radius over its host's radius, in (0, 1].
+    pub ratio: f64,
+}
+
+impl Satellites {
+    /// The clump's reach from the host's centre, in host radii: 1 + ratio.
+    pub fn extent(&self) -> f64 {
+        1.0 + self.ratio
+    }
+
+    pub fn validate(&self) -> Result<(), String> {
+        if !(0.0..=1.0).contains(&self.fraction) {
+            return Err(format!(
+                "satellites.fraction = {} must lie in [0, 1]",
+                self.fraction
+            ));
+        }
+        if !(self.ratio > 0.0 && self.ratio <= 1.0) {
+            return Err(format!(
+                "satellites.ratio = {} must lie in (0, 1]",
+                self.ratio
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// The reach of a generated particle over its radius: 1, or 1 + ratio with satellites.
+pub fn extent(satellites: Option<&Satellites>) -> f64 {
+    satellites.map_or(1.0, Satellites::extent)
+}
+
 /// Generates `count` spheres with diameters from `dist` inside the box [`lo`, `hi`] [m],
 /// returning (centre, radius) pairs. Deterministic in `seed`.
 pub fn generate_block(
@@ -131,10 +171,61 @@ pub fn generate_block(
     placement: Placement,
     seed: u64,
 ) -> Result<Vec<(V3, f64)>, String> {
+    Ok(generate_clumped_block(count, dist, lo, hi, placement, seed, None)?.0)
+}
+
+/// As [`generate_block`], with satellites: returns the spheres (the `count` hosts first, in the
+/// same order and, for the same extent, the same places as without satellites; then the
+/// satellites) and the clumps as [host, satellite] index pairs. Sites are spaced for the
+/// clump's reach, so clumps never overlap each other. Whether a host carries a satellite and
+/// where are drawn from their own random stream, so the hosts do not depend on `fraction`.
+pub fn generate_clumped_block(
+    count: usize,
+    dist: &DiameterDistribution,
+    lo: V3,
+    hi: V3,
+    placement: Placement,
+    seed: u64,
+    satellites: Option<&Satellites>,
+) -> Result<(Vec<(V3, f64)>, Vec<Vec<usize>>), String> {
+    if let Some(s) = satellites {
+        s.validate()?;
+    }
+    let ext = extent(satellites);
+    let mut spheres = place(count, dist, lo, hi, placement, seed, ext)?;
+    let mut clumps = Vec::new();
+    if let Some(s) = satellites {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5a7e_111e_c1a5_5e11);
+        for host in 0..count {
+            let carry = unit(&mut rng) < s.fraction;
+            // Uniform direction: cos θ uniform in [−1, 1], φ uniform.
+            let (cz, phi) = (2.0 * unit(&mut rng) - 1.0, 2.0 * std::f64::consts::PI * unit(&mut rng));
+            if carry {
+                let sz = (1.0 - cz * cz).max(0.0).sqrt();
+                let dir = V3::new(sz * phi.cos(), sz * phi.sin(), cz);
+                let (c, r) = spheres[host];
+                clumps.push(vec![host, spheres.len()]);
+                spheres.push((c + dir * r, s.ratio * r));
+            }
+        }
+    }
+    Ok((spheres, clumps))
+}
+
+/// Places `count` particles whose reach is `ext` × their radius.
+fn place(
+    count: usize,
+    dist: &DiameterDistribution,
+    lo: V3,
+    hi: V3,
+    placement: Placement,
+    seed: u64,
+    ext: f64,
+) -> Result<Vec<(V3, f64)>, String> {
     dist.validate()?;
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let diameters: Vec<f64> = (0..count).map(|_| dist.sample(&mut rng)).collect();
-    let dmax = dist.max_diameter();
+    let dmax = dist.max_diameter() * ext;
     let size = hi - lo;
     if size.iter().any(|s| *s < dmax) {
         return Err(format!(
@@ -156,7 +247,7 @@ pub fn generate_block(
                 .enumerate()
                 .map(|(k, &d)| {
                     let (ix, iy, iz) = (k % n[0], (k / n[0]) % n[1], k / (n[0] * n[1]));
-                    let slack = 0.5 * (a - d);
+                    let slack = 0.5 * (a - d * ext);
                     let jitter = V3::new(
                         (2.0 * unit(&mut rng) - 1.0) * slack,
                         (2.0 * unit(&mut rng) - 1.0) * slack,
@@ -178,7 +269,8 @@ pub fn generate_block(
                 (c, (c[2] * dims[1] + c[1]) * dims[0] + c[0])
             };
             let mut out: Vec<(V3, f64)> = Vec::with_capacity(count);
-            for &d in &diameters {
+            for &d0 in &diameters {
+                let (r0, d) = (0.5 * d0, d0 * ext);
                 let r = 0.5 * d;
                 let mut placed = false;
                 for _ in 0..10_000 {
@@ -194,6 +286,7 @@ pub fn generate_block(
                             for x in c[0].saturating_sub(1)..=(c[0] + 1).min(dims[0] - 1) {
                                 for &o in &cells[(z * dims[1] + y) * dims[0] + x] {
                                     let (q, ro) = out[o];
+                                    let ro = ro * ext;
                                     if (p - q).norm_squared() < (r + ro) * (r + ro) {
                                         free = false;
                                         break 'scan;
@@ -204,7 +297,7 @@ pub fn generate_block(
                     }
                     if free {
                         cells[cell(&p).1].push(out.len());
-                        out.push((p, r));
+                        out.push((p, r0));
                         placed = true;
                         break;
                     }

@@ -8,6 +8,7 @@
 //! The step reads like the algorithm (see [`Simulation::step`]): half kick and drift → rebuild the
 //! neighbour list if the skin is used up → contact forces (pairs and walls) → half kick.
 
+pub mod clump;
 pub mod contact;
 pub mod generate;
 pub mod material;
@@ -17,7 +18,9 @@ pub mod simulation;
 pub mod walls;
 
 pub use contact::{ContactModel, DampingModel, RollingModel, TangentialModel};
-pub use generate::{DiameterDistribution, Placement, generate_block};
+pub use generate::{
+    DiameterDistribution, Placement, Satellites, generate_block, generate_clumped_block,
+};
 pub use material::{Material, PairOverride, PairParams};
 pub use simulation::{
     Domain, Energies, EngineError, ParticleInit, Simulation, SimulationSpec, TimeStep,

@@ -10,6 +10,7 @@
 use rayon::prelude::*;
 use std::f64::consts::PI;
 
+use super::clump::Body;
 use super::contact::{self, ContactGeometry, ContactKinematics, ContactModel, History};
 use super::material::{Material, PairOverride, PairParams};
 use super::neighbor::{CellGrid, Csr, Periodicity, split_by};
@@ -19,6 +20,8 @@ use super::{DampingModel, V3};
 
 /// Particles per parallel work item. Results do not depend on it.
 const BLOCK: usize = 256;
+/// `body_of` value of a particle that belongs to no clump.
+const NO_BODY: u32 = u32::MAX;
 
 /// The simulation box [m]. Non-periodic faces are open: a particle that leaves is removed and
 /// counted as lost (walls, not the box, confine particles).
@@ -91,6 +94,9 @@ pub struct SimulationSpec {
     /// Accept particles that overlap at the start (a restart from a settled state); otherwise
     /// an initial overlap is an input error.
     pub allow_initial_overlap: bool,
+    /// Rigid clumps: groups of particle indices (at least two each, disjoint) that move as one
+    /// rigid body ([`super::clump`]). Members may overlap; they never interact with each other.
+    pub clumps: Vec<Vec<usize>>,
 }
 
 /// Errors of the engine. Messages say what to change.
@@ -206,6 +212,9 @@ pub struct Simulation {
     /// Radius [m].
     radius: Vec<f64>,
     mass: Vec<f64>,
+    /// The mass a contact sees: the particle's own, or its clump's.
+    contact_mass: Vec<f64>,
+    /// Zero for clump members (the body integrates them).
     inv_mass: Vec<f64>,
     inv_inertia: Vec<f64>,
     material: Vec<u16>,
@@ -215,6 +224,9 @@ pub struct Simulation {
     force: Vec<V3>,
     torque: Vec<V3>,
     alive: Vec<bool>,
+    bodies: Vec<Body>,
+    /// Clump index per particle, or [`NO_BODY`].
+    body_of: Vec<u32>,
 
     contacts: Contacts,
     ref_pos: Vec<V3>,
@@ -383,12 +395,37 @@ impl Simulation {
         };
         let pos: Vec<V3> = spec.particles.iter().map(|p| p.position).collect();
         let alive = vec![true; n];
+        let mut body_of = vec![NO_BODY; n];
+        for (b, members) in spec.clumps.iter().enumerate() {
+            if members.len() < 2 {
+                return Err(inv(format!(
+                    "clump {b}: has {} member(s); a clump needs at least two (leave a single sphere \
+                     out of `clumps`)",
+                    members.len()
+                )));
+            }
+            for &i in members {
+                if i >= n {
+                    return Err(inv(format!(
+                        "clump {b}: particle index {i} undefined ({n} particles)"
+                    )));
+                }
+                if body_of[i] != NO_BODY {
+                    return Err(inv(format!(
+                        "clump {b}: particle {i} already belongs to clump {}",
+                        body_of[i]
+                    )));
+                }
+                body_of[i] = b as u32;
+            }
+        }
         if n > 0 && !spec.allow_initial_overlap {
             let grid = CellGrid::build(d.min, length, d.periodic, 2.0 * max_radius, &pos, &alive);
             for i in 0..n {
                 let mut bad = None;
                 grid.for_each_near(&pos[i], |j| {
-                    if j > i && bad.is_none() {
+                    if j > i && bad.is_none() && (body_of[i] == NO_BODY || body_of[i] != body_of[j])
+                    {
                         let r = per.delta(&pos[i], &pos[j]).norm();
                         if r < radius[i] + radius[j] {
                             bad = Some(j);
@@ -418,12 +455,43 @@ impl Simulation {
         if !(spec.max_overlap_fraction > 0.0) {
             return Err(inv("max_overlap_fraction must be positive".into()));
         }
-        let inv_mass: Vec<f64> = mass.iter().map(|m| 1.0 / m).collect();
-        let inv_inertia: Vec<f64> = mass
+        let mut inv_mass: Vec<f64> = mass.iter().map(|m| 1.0 / m).collect();
+        let mut inv_inertia: Vec<f64> = mass
             .iter()
             .zip(&radius)
             .map(|(m, r)| 1.0 / (0.4 * m * r * r))
             .collect();
+        let mut vel: Vec<V3> = spec.particles.iter().map(|p| p.velocity).collect();
+        let mut omega: Vec<V3> = spec.particles.iter().map(|p| p.angular_velocity).collect();
+        let mut contact_mass = mass.clone();
+        let mut bodies = Vec::with_capacity(spec.clumps.len());
+        for members in &spec.clumps {
+            // Members unwrapped around the first one, so a clump may straddle a periodic face.
+            let first = pos[members[0]];
+            let at: Vec<V3> = members
+                .iter()
+                .map(|&i| first + per.delta(&pos[i], &first))
+                .collect();
+            let pick = |v: &[f64]| members.iter().map(|&i| v[i]).collect::<Vec<f64>>();
+            let pick3 = |v: &[V3]| members.iter().map(|&i| v[i]).collect::<Vec<V3>>();
+            let body = Body::new(
+                members.iter().map(|&i| i as u32).collect(),
+                &pick(&mass),
+                &pick(&radius),
+                &at,
+                &pick3(&vel),
+                &pick3(&omega),
+            );
+            let w = body.omega();
+            for (k, &i) in members.iter().enumerate() {
+                vel[i] = body.v + w.cross(&body.arm(k));
+                omega[i] = w;
+                contact_mass[i] = body.mass;
+                inv_mass[i] = 0.0;
+                inv_inertia[i] = 0.0;
+            }
+            bodies.push(body);
+        }
 
         let mut sim = Simulation {
             materials: spec.materials,
@@ -443,11 +511,14 @@ impl Simulation {
             step: 0,
             radius,
             mass,
+            contact_mass,
             inv_mass,
             inv_inertia,
             material,
-            vel: spec.particles.iter().map(|p| p.velocity).collect(),
-            omega: spec.particles.iter().map(|p| p.angular_velocity).collect(),
+            vel,
+            omega,
+            bodies,
+            body_of,
             force: vec![V3::zeros(); n],
             torque: vec![V3::zeros(); n],
             pos,
@@ -516,7 +587,7 @@ impl Simulation {
                 let (mut removed, mut lost, mut bad) = (0, 0, None);
                 for k in 0..pos.len() {
                     let i = b * BLOCK + k;
-                    if !alive[k] {
+                    if !alive[k] || self.body_of[i] != NO_BODY {
                         continue;
                     }
                     vel[k] += self.force[i] * (half * self.inv_mass[i]);
@@ -578,7 +649,114 @@ impl Simulation {
             self.removed += removed;
             self.lost += lost;
         }
+        if !self.bodies.is_empty() {
+            rebuild |= self.drift_bodies()?;
+        }
         Ok(rebuild)
+    }
+
+    /// Half kick and drift of the rigid clumps; places their members. Returns whether a
+    /// member used up half the skin or a clump left.
+    fn drift_bodies(&mut self) -> Result<bool, EngineError> {
+        let (dt, half) = (self.dt, 0.5 * self.dt);
+        let (dom, per, floor) = (&self.domain, self.per, self.remove_below);
+        let skin_half2 = 0.25 * self.skin * self.skin;
+        let mut rebuild = false;
+        let mut bad = None;
+        for body in self.bodies.iter_mut().filter(|b| b.alive) {
+            body.v += body.force * (half / body.mass);
+            body.l += body.torque * half;
+            body.x += body.v * dt;
+            body.rotate(dt);
+            let wrap = |p: &mut V3| {
+                for a in 0..3 {
+                    if per.periodic[a] {
+                        if p[a] >= dom.max[a] {
+                            p[a] -= per.length[a];
+                        } else if p[a] < dom.min[a] {
+                            p[a] += per.length[a];
+                        }
+                    }
+                }
+            };
+            wrap(&mut body.x);
+            let w = body.omega();
+            let mut lost = false;
+            for (k, &m) in body.members.iter().enumerate() {
+                let i = m as usize;
+                let arm = body.arm(k);
+                let mut p = body.x + arm;
+                wrap(&mut p);
+                let r_half = 0.5 * self.radius[i];
+                let moved = per.delta(&p, &self.pos[i]).norm();
+                if !(p.x.is_finite() && p.y.is_finite() && p.z.is_finite()) || moved > r_half {
+                    bad = Some((i, moved));
+                    break;
+                }
+                lost |= (0..3).any(|a| !per.periodic[a] && (p[a] < dom.min[a] || p[a] > dom.max[a]));
+                self.pos[i] = p;
+                self.vel[i] = body.v + w.cross(&arm);
+                self.omega[i] = w;
+                rebuild |= per.delta(&p, &self.ref_pos[i]).norm_squared() > skin_half2;
+            }
+            if bad.is_some() {
+                break;
+            }
+            let removed = !lost && floor.is_some_and(|f| body.x.z < f);
+            if lost || removed {
+                body.alive = false;
+                for &m in &body.members {
+                    let i = m as usize;
+                    self.alive[i] = false;
+                    self.vel[i] = V3::zeros();
+                    self.omega[i] = V3::zeros();
+                }
+                if lost {
+                    self.lost += body.members.len();
+                } else {
+                    self.removed += body.members.len();
+                }
+                rebuild = true;
+            }
+        }
+        if let Some((i, moved)) = bad {
+            let what = if moved.is_finite() {
+                format!(
+                    "clump member moved {:.3} radii in one step (contacts would be missed)",
+                    moved / self.radius[i]
+                )
+            } else {
+                "clump member position is not finite".to_string()
+            };
+            return Err(self.blow_up(i, what));
+        }
+        Ok(rebuild)
+    }
+
+    /// Sums the members' forces and torques onto their clumps, applies the closing half kick
+    /// (with `kick`) and gives the members the rigid motion.
+    fn kick_bodies(&mut self, kick: bool) {
+        let half = 0.5 * self.dt;
+        for body in self.bodies.iter_mut().filter(|b| b.alive) {
+            let (mut f, mut t) = (V3::zeros(), V3::zeros());
+            for (k, &m) in body.members.iter().enumerate() {
+                let i = m as usize;
+                f += self.force[i];
+                t += self.torque[i] + body.arm(k).cross(&self.force[i]);
+            }
+            body.force = f;
+            body.torque = t;
+            if kick {
+                body.v += f * (half / body.mass);
+                body.l += t * half;
+            }
+            let w = body.omega();
+            for (k, &m) in body.members.iter().enumerate() {
+                let i = m as usize;
+                self.vel[i] = body.v + w.cross(&body.arm(k));
+                self.omega[i] = w;
+            }
+        }
     }
 
     fn walls_moved_past_skin(&self) -> bool {
@@ -614,8 +792,14 @@ impl Simulation {
         );
         let old = std::mem::take(&mut self.contacts);
         let rolling = self.model.has_rolling();
-        let (pos, radius, alive, per, skin) =
-            (&self.pos, &self.radius, &self.alive, self.per, self.skin);
+        let (pos, radius, alive, per, skin, body_of) = (
+            &self.pos,
+            &self.radius,
+            &self.alive,
+            self.per,
+            self.skin,
+            &self.body_of,
+        );
         let shifts: Vec<V3> = self.walls.iter().map(|w| w.shift(self.time)).collect();
         let walls = &self.walls;
 
@@ -640,7 +824,7 @@ impl Simulation {
                     let (p0, w0) = (blk.partner.len(), blk.wpartner.len());
                     if alive[i] {
                         grid.for_each_near(&pos[i], |j| {
-                            if j > i {
+                            if j > i && (body_of[i] == NO_BODY || body_of[i] != body_of[j]) {
                                 let cut = radius[i] + radius[j] + skin;
                                 if per.delta(&pos[i], &pos[j]).norm_squared() < cut * cut {
                                     blk.partner.push(j as u32);
@@ -747,7 +931,7 @@ impl Simulation {
             &self.vel,
             &self.omega,
             &self.radius,
-            &self.mass,
+            &self.contact_mass,
             &self.material,
             &self.alive,
         );
@@ -896,7 +1080,7 @@ impl Simulation {
             self.gravity,
         );
         let half = if kick { 0.5 * dt } else { 0.0 };
-        let (inv_m, inv_i) = (&self.inv_mass, &self.inv_inertia);
+        let (inv_m, inv_i, own_mass) = (&self.inv_mass, &self.inv_inertia, &self.mass);
         self.force
             .par_chunks_mut(BLOCK)
             .zip(self.torque.par_chunks_mut(BLOCK))
@@ -916,7 +1100,7 @@ impl Simulation {
                         f += r.force;
                         tq += r.torque;
                     }
-                    f += gravity * mass[i];
+                    f += gravity * own_mass[i];
                     force[k] = f;
                     torque[k] = tq;
                     if kick {
@@ -925,6 +1109,9 @@ impl Simulation {
                     }
                 }
             });
+        if !self.bodies.is_empty() {
+            self.kick_bodies(kick);
+        }
         self.last_stats = stats;
         if stats.max_overlap_ratio > self.max_overlap_fraction {
             return Err(self.blow_up(
@@ -939,8 +1126,19 @@ impl Simulation {
     }
 
     /// Sets a particle's velocity [m/s] (prescribed motion between steps, e.g. a test rig).
+    /// For a clump member, sets its clump's centre-of-mass velocity (the spin is kept).
     pub fn set_velocity(&mut self, i: usize, v: V3) {
-        self.vel[i] = v;
+        match self.body_of[i] {
+            NO_BODY => self.vel[i] = v,
+            b => {
+                let body = &mut self.bodies[b as usize];
+                body.v = v;
+                let w = body.omega();
+                for (k, &m) in body.members.iter().enumerate() {
+                    self.vel[m as usize] = body.v + w.cross(&body.arm(k));
+                }
+            }
+        }
     }
 
     // ---- read access -------------------------------------------------------------------
@@ -1025,6 +1223,17 @@ impl Simulation {
     pub fn lost(&self) -> usize {
         self.lost
     }
+    /// The rigid clumps as lists of member indices.
+    pub fn clumps(&self) -> Vec<Vec<usize>> {
+        self.bodies
+            .iter()
+            .map(|b| b.members.iter().map(|&m| m as usize).collect())
+            .collect()
+    }
+    /// Clump index of particle i, if it belongs to one.
+    pub fn clump_of(&self, i: usize) -> Option<usize> {
+        (self.body_of[i] != NO_BODY).then_some(self.body_of[i] as usize)
+    }
     /// Neighbour-list builds so far.
     pub fn rebuilds(&self) -> u64 {
         self.rebuilds
@@ -1072,11 +1281,20 @@ impl Simulation {
             if self.alive[i] {
                 let m = self.mass[i];
                 e.kinetic_translational += 0.5 * m * self.vel[i].norm_squared();
-                e.kinetic_rotational += 0.5 / self.inv_inertia[i] * self.omega[i].norm_squared();
+                e.kinetic_rotational += 0.5 * self.sphere_inertia(i) * self.omega[i].norm_squared();
                 e.potential_gravity -= m * self.gravity.dot(&self.pos[i]);
             }
         }
         e
+    }
+    /// A sphere's own moment of inertia (2/5 m r²). Summed with the members' orbital terms over a
+    /// clump, it gives the clump's energy and angular momentum (see [`super::clump`]).
+    fn sphere_inertia(&self, i: usize) -> f64 {
+        if self.body_of[i] == NO_BODY {
+            1.0 / self.inv_inertia[i]
+        } else {
+            0.4 * self.mass[i] * self.radius[i] * self.radius[i]
+        }
     }
     /// Total linear momentum of the live particles [kg·m/s].
     pub fn momentum(&self) -> V3 {
@@ -1094,7 +1312,7 @@ impl Simulation {
         for i in 0..self.len() {
             if self.alive[i] {
                 l += self.pos[i].cross(&self.vel[i]) * self.mass[i]
-                    + self.omega[i] / self.inv_inertia[i];
+                    + self.omega[i] * self.sphere_inertia(i);
             }
         }
         l

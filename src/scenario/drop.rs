@@ -30,7 +30,7 @@ use std::f64::consts::PI;
 use crate::analysis::{self, ReposeOptions};
 use crate::dem::{
     self, ContactModel, DiameterDistribution, Domain, Material, PairOverride, ParticleInit,
-    Placement, Simulation, SimulationSpec, TimeStep, V3, Wall, WallShape,
+    Placement, Satellites, Simulation, SimulationSpec, TimeStep, V3, Wall, WallShape,
 };
 
 /// How the pile is made.
@@ -77,7 +77,11 @@ pub struct DropSpec {
     pub wall_contact: PairOverride,
     /// Particle diameters [m].
     pub diameter: DiameterDistribution,
-    /// Number of particles.
+    /// Satellites on a fraction of the particles, as rigid clumps (the `clumps` mechanism);
+    /// none by default.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub satellites: Option<Satellites>,
+    /// Number of particles (clumps count as one).
     pub count: usize,
     /// Funnel or cylinder.
     pub method: PourMethod,
@@ -185,7 +189,7 @@ impl DropSpec {
         };
         // The lattice block above the funnel (or inside the cylinder), inscribed in its top.
         let half = top_r / 2f64.sqrt() * 0.95;
-        let a = 1.02 * dmax;
+        let a = 1.02 * (dmax * dem::generate::extent(self.satellites.as_ref()));
         let per_layer = ((2.0 * half / a).floor()).powi(2);
         let layers = (self.count as f64 / per_layer).ceil();
         let z0 = match self.method {
@@ -223,13 +227,14 @@ impl DropSpec {
                 g.dish_r
             ));
         }
-        let block = dem::generate_block(
+        let (block, clumps) = dem::generate_clumped_block(
             self.count,
             &self.diameter,
             g.fill_lo,
             g.fill_hi,
             Placement::Lattice,
             self.seed,
+            self.satellites.as_ref(),
         )?;
         let particles = block
             .into_iter()
@@ -328,6 +333,7 @@ impl DropSpec {
             skin: None,
             max_overlap_fraction: 0.2,
             allow_initial_overlap: false,
+            clumps,
         })
     }
 

@@ -112,6 +112,9 @@ pub struct GenerateSpec {
     /// Initial velocity of every particle [m/s].
     #[serde(default)]
     pub velocity: [f64; 3],
+    /// Satellites on a fraction of the particles, as rigid clumps (`{fraction, ratio}`).
+    #[serde(default)]
+    pub satellites: Option<dem::Satellites>,
 }
 
 /// An axis-aligned box [m].
@@ -324,6 +327,7 @@ impl SimFile {
         };
 
         let mut particles = Vec::new();
+        let mut clumps: Vec<Vec<usize>> = Vec::new();
         for (k, p) in self.particles.iter().enumerate() {
             let key = format!("particles[{k}]");
             if let Some(g) = &p.generate {
@@ -338,15 +342,26 @@ impl SimFile {
                 g.diameter
                     .validate()
                     .map_err(|e| err(format!("{gk}.diameter"), e))?;
-                let block = dem::generate_block(
+                if let Some(sat) = &g.satellites {
+                    sat.validate()
+                        .map_err(|e| err(format!("{gk}.satellites"), e))?;
+                }
+                let (block, members) = dem::generate_clumped_block(
                     g.count,
                     &g.diameter,
                     v3(g.region.min),
                     v3(g.region.max),
                     g.placement,
                     g.seed,
+                    g.satellites.as_ref(),
                 )
                 .map_err(|e| err(format!("{gk}.region"), e))?;
+                let first = particles.len();
+                clumps.extend(
+                    members
+                        .into_iter()
+                        .map(|c| c.into_iter().map(|i| first + i).collect::<Vec<_>>()),
+                );
                 for (pos, r) in block {
                     particles.push(ParticleInit {
                         material: m,
@@ -573,6 +588,7 @@ impl SimFile {
                 skin: self.skin,
                 max_overlap_fraction,
                 allow_initial_overlap: false,
+                clumps,
             },
             duration,
             output_interval,

@@ -17,7 +17,7 @@ use super::measure_bed;
 use crate::analysis::{self, ContactAngles, Region};
 use crate::dem::{
     self, ContactModel, DiameterDistribution, Domain, EngineError, Material, PairOverride,
-    ParticleInit, Placement, Simulation, SimulationSpec, TimeStep, V3, Wall, WallShape,
+    ParticleInit, Placement, Satellites, Simulation, SimulationSpec, TimeStep, V3, Wall, WallShape,
 };
 
 /// A raking run. SI units.
@@ -33,7 +33,11 @@ pub struct RakeSpec {
     pub wall_contact: PairOverride,
     /// Particle diameters [m].
     pub diameter: DiameterDistribution,
-    /// Number of particles.
+    /// Satellites on a fraction of the particles, as rigid clumps (the `clumps` mechanism);
+    /// none by default.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub satellites: Option<Satellites>,
+    /// Number of particles (clumps count as one).
     pub count: usize,
     /// Platform length along x [m] (a whole number of 400 µm cells).
     pub length: f64,
@@ -166,7 +170,7 @@ impl RakeSpec {
 
     /// The x extent of the lattice block that holds `count` particles [m].
     pub fn heap_length(&self) -> f64 {
-        let a = self.diameter.max_diameter() * 1.02;
+        let a = self.diameter.max_diameter() * dem::generate::extent(self.satellites.as_ref()) * 1.02;
         let per_row = (self.width / a).floor() * (self.heap_height / a).floor();
         (self.count as f64 / per_row).ceil() * a + 1e-9
     }
@@ -177,13 +181,14 @@ impl RakeSpec {
         let dmax = self.diameter.max_diameter();
         let t = self.blade_thickness;
         let heap = self.heap_length();
-        let block = dem::generate_block(
+        let (block, clumps) = dem::generate_clumped_block(
             self.count,
             &self.diameter,
             V3::new(0.0, 0.0, 0.0),
             V3::new(heap, self.width, self.heap_height),
             Placement::Lattice,
             self.seed,
+            self.satellites.as_ref(),
         )?;
         let particles = block
             .into_iter()
@@ -238,6 +243,7 @@ impl RakeSpec {
             skin: None,
             max_overlap_fraction: 0.2,
             allow_initial_overlap: false,
+            clumps,
         })
     }
 

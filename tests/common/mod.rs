@@ -54,6 +54,7 @@ pub fn spec(
         skin: None,
         max_overlap_fraction: 0.2,
         allow_initial_overlap: false,
+        clumps: vec![],
     }
 }
 
