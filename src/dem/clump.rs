@@ -83,7 +83,10 @@ impl Body {
             axes.set_column(2, &(-axes.column(2)));
         }
         let q = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(axes));
-        let offsets = pos.iter().map(|p| q.inverse_transform_vector(&(p - x))).collect();
+        let offsets = pos
+            .iter()
+            .map(|p| q.inverse_transform_vector(&(p - x)))
+            .collect();
         Body {
             members,
             offsets,

@@ -174,6 +174,9 @@ pub fn generate_block(
     Ok(generate_clumped_block(count, dist, lo, hi, placement, seed, None)?.0)
 }
 
+/// Spheres as (centre, radius), and clumps as lists of sphere indices.
+pub type ClumpedBlock = (Vec<(V3, f64)>, Vec<Vec<usize>>);
+
 /// As [`generate_block`], with satellites: returns the spheres (the `count` hosts first, in the
 /// same order and, for the same extent, the same places as without satellites; then the
 /// satellites) and the clumps as [host, satellite] index pairs. Sites are spaced for the
@@ -187,7 +190,7 @@ pub fn generate_clumped_block(
     placement: Placement,
     seed: u64,
     satellites: Option<&Satellites>,
-) -> Result<(Vec<(V3, f64)>, Vec<Vec<usize>>), String> {
+) -> Result<ClumpedBlock, String> {
     if let Some(s) = satellites {
         s.validate()?;
     }
@@ -199,7 +202,10 @@ pub fn generate_clumped_block(
         for host in 0..count {
             let carry = unit(&mut rng) < s.fraction;
             // Uniform direction: cos θ uniform in [−1, 1], φ uniform.
-            let (cz, phi) = (2.0 * unit(&mut rng) - 1.0, 2.0 * std::f64::consts::PI * unit(&mut rng));
+            let (cz, phi) = (
+                2.0 * unit(&mut rng) - 1.0,
+                2.0 * std::f64::consts::PI * unit(&mut rng),
+            );
             if carry {
                 let sz = (1.0 - cz * cz).max(0.0).sqrt();
                 let dir = V3::new(sz * phi.cos(), sz * phi.sin(), cz);

@@ -1,12 +1,14 @@
 //! The DEM engine: spheres with Hertz–Mindlin contacts and JKR cohesion, rigid walls (planes,
-//! a moving blade, surfaces of revolution), periodic axes, velocity-Verlet integration, cell +
-//! Verlet-skin neighbour lists with contact history, deterministic rayon parallelism.
+//! a moving blade, surfaces of revolution), rigid clumps of spheres ([`clump`]), periodic axes,
+//! velocity-Verlet integration, cell + Verlet-skin neighbour lists with contact history,
+//! deterministic rayon parallelism.
 //!
 //! The engine knows nothing of files or command lines: a [`SimulationSpec`] goes in, a
 //! [`Simulation`] steps it, and its state can be read back. SI units throughout.
 //!
 //! The step reads like the algorithm (see [`Simulation::step`]): half kick and drift → rebuild the
-//! neighbour list if the skin is used up → contact forces (pairs and walls) → half kick.
+//! neighbour list if the skin is used up → contact forces (pairs and walls) → half kick; clump
+//! members' forces are summed onto their clumps, which are kicked and drifted as rigid bodies.
 
 pub mod clump;
 pub mod contact;

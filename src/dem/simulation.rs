@@ -212,8 +212,9 @@ pub struct Simulation {
     /// Radius [m].
     radius: Vec<f64>,
     mass: Vec<f64>,
-    /// The mass a contact sees: the particle's own, or its clump's.
-    contact_mass: Vec<f64>,
+    /// The mass a contact sees, where it is not the particle's own (clump members see their
+    /// clump's); `None` without clumps, so the force loop reads `mass` as it always did.
+    contact_mass: Option<Vec<f64>>,
     /// Zero for clump members (the body integrates them).
     inv_mass: Vec<f64>,
     inv_inertia: Vec<f64>,
@@ -511,7 +512,7 @@ impl Simulation {
             step: 0,
             radius,
             mass,
-            contact_mass,
+            contact_mass: (!bodies.is_empty()).then_some(contact_mass),
             inv_mass,
             inv_inertia,
             material,
@@ -575,6 +576,7 @@ impl Simulation {
         let half = 0.5 * dt;
         let (dom, per, floor) = (&self.domain, &self.per, self.remove_below);
         let skin_half2 = 0.25 * self.skin * self.skin;
+        let clumped = !self.bodies.is_empty();
         let out: Vec<(bool, usize, usize, Option<usize>)> = self
             .pos
             .par_chunks_mut(BLOCK)
@@ -587,7 +589,7 @@ impl Simulation {
                 let (mut removed, mut lost, mut bad) = (0, 0, None);
                 for k in 0..pos.len() {
                     let i = b * BLOCK + k;
-                    if !alive[k] || self.body_of[i] != NO_BODY {
+                    if !alive[k] || (clumped && self.body_of[i] != NO_BODY) {
                         continue;
                     }
                     vel[k] += self.force[i] * (half * self.inv_mass[i]);
@@ -693,7 +695,8 @@ impl Simulation {
                     bad = Some((i, moved));
                     break;
                 }
-                lost |= (0..3).any(|a| !per.periodic[a] && (p[a] < dom.min[a] || p[a] > dom.max[a]));
+                lost |=
+                    (0..3).any(|a| !per.periodic[a] && (p[a] < dom.min[a] || p[a] > dom.max[a]));
                 self.pos[i] = p;
                 self.vel[i] = body.v + w.cross(&arm);
                 self.omega[i] = w;
@@ -931,7 +934,7 @@ impl Simulation {
             &self.vel,
             &self.omega,
             &self.radius,
-            &self.contact_mass,
+            self.contact_mass.as_deref().unwrap_or(&self.mass),
             &self.material,
             &self.alive,
         );
@@ -1080,7 +1083,9 @@ impl Simulation {
             self.gravity,
         );
         let half = if kick { 0.5 * dt } else { 0.0 };
-        let (inv_m, inv_i, own_mass) = (&self.inv_mass, &self.inv_inertia, &self.mass);
+        let (inv_m, inv_i) = (&self.inv_mass, &self.inv_inertia);
+        // Gravity acts on each sphere's own mass (a clump member's, not its clump's).
+        let own_mass = &self.mass;
         self.force
             .par_chunks_mut(BLOCK)
             .zip(self.torque.par_chunks_mut(BLOCK))
@@ -1334,6 +1339,17 @@ impl Simulation {
             + c.reaction.capacity() * size_of::<Reaction>()
             + c.wall_hist.capacity() * size_of::<History>()
             + c.wall_roll.capacity() * 24
+            + self.body_of.capacity() * size_of::<u32>()
+            + self.contact_mass.as_ref().map_or(0, |m| m.capacity() * 8)
+            + self
+                .bodies
+                .iter()
+                .map(|b| {
+                    size_of::<Body>()
+                        + b.members.capacity() * size_of::<u32>()
+                        + b.offsets.capacity() * size_of::<V3>()
+                })
+                .sum::<usize>()
     }
     /// Listed neighbour pairs (within contact distance + skin).
     pub fn neighbor_pairs(&self) -> usize {

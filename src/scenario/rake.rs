@@ -170,7 +170,8 @@ impl RakeSpec {
 
     /// The x extent of the lattice block that holds `count` particles [m].
     pub fn heap_length(&self) -> f64 {
-        let a = self.diameter.max_diameter() * dem::generate::extent(self.satellites.as_ref()) * 1.02;
+        let a =
+            self.diameter.max_diameter() * dem::generate::extent(self.satellites.as_ref()) * 1.02;
         let per_row = (self.width / a).floor() * (self.heap_height / a).floor();
         (self.count as f64 / per_row).ceil() * a + 1e-9
     }
