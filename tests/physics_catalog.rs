@@ -136,4 +136,13 @@ fn mechanisms_change_exactly_their_own_settings() {
     );
     assert!(Mechanism::WallFriction.apply_rake(&[1.5], &mut s).is_err());
     assert!(Mechanism::Clumps.apply_rake(&[0.1, 0.3], &mut s).is_err());
+    let mut s = (*base).clone();
+    Mechanism::Clumps.apply_rake(&[0.4], &mut s).unwrap();
+    let sat = s.satellites.expect("satellites set");
+    assert_eq!((sat.fraction, sat.ratio), (0.4, 0.5));
+    assert_eq!((&s.powder, &s.diameter), (&base.powder, &base.diameter));
+    // Fraction 0 is the default model: no clumps at all, the same job.
+    let mut s = (*base).clone();
+    Mechanism::Clumps.apply_rake(&[0.0], &mut s).unwrap();
+    assert_eq!(&s, &*base);
 }

@@ -83,7 +83,10 @@ fn an_end_on_dumbbell_rebounds_with_the_restitution_and_does_not_spin() {
         .unwrap();
         for i in 0..2 {
             let ratio = s.velocities()[i].z / v;
-            assert!(rel(ratio, e) < 0.01, "e = {e}: member {i} rebounds at {ratio}");
+            assert!(
+                rel(ratio, e) < 0.01,
+                "e = {e}: member {i} rebounds at {ratio}"
+            );
             assert!(s.angular_velocities()[i].norm() * r < 1e-9 * v);
         }
     }
@@ -116,8 +119,15 @@ fn a_sliding_dumbbell_rolls_at_five_sevenths_of_its_speed() {
     let t_expect = 2.0 * v0 / (7.0 * mu * g);
     let t_roll = run_until_rolling(&mut s, r, v0, 2.0 * t_expect).expect("never rolled");
     let v = s.velocities()[0].x;
-    assert!(rel(v, 5.0 / 7.0 * v0) < 0.005, "v = {v}, 5/7 v0 = {}", 5.0 / 7.0 * v0);
-    assert!(rel(t_roll, t_expect) < 0.02, "t = {t_roll}, expected {t_expect}");
+    assert!(
+        rel(v, 5.0 / 7.0 * v0) < 0.005,
+        "v = {v}, 5/7 v0 = {}",
+        5.0 / 7.0 * v0
+    );
+    assert!(
+        rel(t_roll, t_expect) < 0.02,
+        "t = {t_roll}, expected {t_expect}"
+    );
     // The axis stays along y: no yaw or tilt from the symmetric contacts.
     let axis = s.positions()[1] - s.positions()[0];
     assert!((axis.normalize() - V3::y()).norm() < 1e-6, "axis {axis:?}");
@@ -132,7 +142,10 @@ fn a_free_symmetric_top_precesses_at_l_over_i1() {
     let (r, a) = (3.0e-5, 0.9 * 3.0e-5);
     let mat = ti64(0.5, 0.5, 0.0);
     let m = mass(&mat, r);
-    let (i_axis, i_perp) = (2.0 * 0.4 * m * r * r, 2.0 * 0.4 * m * r * r + 2.0 * m * a * a);
+    let (i_axis, i_perp) = (
+        2.0 * 0.4 * m * r * r,
+        2.0 * 0.4 * m * r * r + 2.0 * m * a * a,
+    );
     // Axis along x at the start; ω = (ω_a, 0, ω_p).
     let (w_a, w_p) = (300.0, 120.0);
     let arm = V3::new(a, 0.0, 0.0);
@@ -146,7 +159,10 @@ fn a_free_symmetric_top_precesses_at_l_over_i1() {
     let mut s = sim(sp);
     let l0 = s.angular_momentum();
     let l_expect = V3::new(i_axis * w_a, 0.0, i_perp * w_p);
-    assert!((l0 - l_expect).norm() < 1e-9 * l_expect.norm(), "{l0:?} vs {l_expect:?}");
+    assert!(
+        (l0 - l_expect).norm() < 1e-9 * l_expect.norm(),
+        "{l0:?} vs {l_expect:?}"
+    );
     let e0 = s.energies().kinetic_translational + s.energies().kinetic_rotational;
     let omega_expect = l0.norm() / i_perp;
     let lhat = l0.normalize();
@@ -166,9 +182,15 @@ fn a_free_symmetric_top_precesses_at_l_over_i1() {
     })
     .unwrap();
     let rate = angle / s.time();
-    assert!(rel(rate, omega_expect) < 1e-3, "Ω = {rate}, |L|/I₁ = {omega_expect}");
+    assert!(
+        rel(rate, omega_expect) < 1e-3,
+        "Ω = {rate}, |L|/I₁ = {omega_expect}"
+    );
     let l1 = s.angular_momentum();
-    assert!((l1 - l0).norm() < 1e-9 * l0.norm(), "L drifted: {l0:?} → {l1:?}");
+    assert!(
+        (l1 - l0).norm() < 1e-9 * l0.norm(),
+        "L drifted: {l0:?} → {l1:?}"
+    );
     let e1 = s.energies().kinetic_translational + s.energies().kinetic_rotational;
     assert!(rel(e1, e0) < 1e-6, "energy {e0} → {e1}");
 }
@@ -211,8 +233,14 @@ fn a_clump_at_rest_on_a_plane_shares_its_weight_by_the_lever_rule() {
     let n_s = m * g - n_h;
     let hertz = |rad: f64, z: f64| 4.0 / 3.0 * es * rad.sqrt() * (rad - z).powf(1.5);
     let (h_h, h_s) = (hertz(r, ph.z), hertz(sat, ps.z));
-    assert!(rel(h_h, n_h) < 0.02, "host: Hertz {h_h} N, lever rule {n_h} N");
-    assert!(rel(h_s, n_s) < 0.02, "satellite: Hertz {h_s} N, lever rule {n_s} N");
+    assert!(
+        rel(h_h, n_h) < 0.02,
+        "host: Hertz {h_h} N, lever rule {n_h} N"
+    );
+    assert!(
+        rel(h_s, n_s) < 0.02,
+        "satellite: Hertz {h_s} N, lever rule {n_s} N"
+    );
     let net = s.forces()[0] + s.forces()[1];
     assert!(net.norm() < 1e-3 * m * g, "net force {net:?}");
 }
@@ -330,6 +358,47 @@ fn clumped_settling_is_bitwise_identical_on_one_and_two_threads() {
     let (one, c1) = run(1);
     let (two, c2) = run(2);
     // The comparison means something only if the bed has formed many contacts by then.
-    assert!(c1.0 > 50 && c1.1 > 50, "the bed did not form contacts: {c1:?}");
-    assert!(one == two && c1 == c2, "final states differ between 1 and 2 threads");
+    assert!(
+        c1.0 > 50 && c1.1 > 50,
+        "the bed did not form contacts: {c1:?}"
+    );
+    assert!(
+        one == two && c1 == c2,
+        "final states differ between 1 and 2 threads"
+    );
+}
+
+/// Impossible clumps are input errors that say what is wrong.
+#[test]
+fn bad_clumps_are_refused_with_the_reason() {
+    let mat = ti64(0.5, 0.5, 0.0);
+    let base = dumbbell(
+        mat,
+        3.0e-5,
+        V3::new(0.0, 0.0, 1e-4),
+        V3::new(2e-5, 0.0, 0.0),
+        V3::zeros(),
+        vec![],
+        1.0e-7,
+    );
+    for (clumps, expect) in [
+        (vec![vec![0]], "needs at least two"),
+        (vec![vec![0, 5]], "index 5 undefined"),
+        (vec![vec![0, 1], vec![1, 0]], "already belongs to clump 0"),
+    ] {
+        let mut sp = base.clone();
+        sp.clumps = clumps;
+        let e = Simulation::new(sp).err().expect("accepted").to_string();
+        assert!(e.contains(expect), "`{e}` lacks `{expect}`");
+    }
+    // Without the clump the two overlapping spheres are an input error, as always.
+    let mut sp = base;
+    sp.clumps.clear();
+    assert!(
+        Simulation::new(sp)
+            .err()
+            .unwrap()
+            .to_string()
+            .contains("overlap at the start")
+    );
 }

@@ -8,7 +8,7 @@
 //! | `rolling_resistance` | non-spherical particles and surface asperities resist rolling (the usual DEM stand-in for shape) | μ_r ∈ [0, 0.3] of powder–powder and powder–wall contacts | SDS rolling sub-model (`dem::contact`) | tests/physics_tangential.rs: a rolling sphere decelerates at (5/7)μ_r g |
 //! | `wall_friction` | blade and platform roughness of a few µm: more sliding and rolling resistance at the walls only | roughness r ∈ [0, 1]: powder–steel μ_w = μ + 0.3r, μ_rw = 0.1r | per-pair overrides (`dem::PairOverride`) | tests/physics_catalog.rs: 5/7 rule and rolling deceleration with the wall's own coefficients |
 //! | `fines` | a tail of particles below the sieve's lower bound (satellites broken off, sieving efficiency) | number fraction f ∈ [0, 0.3] below the sieve | truncated log-normal (`DiameterDistribution::Lognormal`) | tests/physics_catalog.rs: sampled fraction below the sieve equals f within binomial error |
-//! | `clumps` | satellites: rigid clumps of overlapping spheres | satellite fraction, size ratio | **not in the engine yet**: rigid clumps need a rigid-body integrator | – |
+//! | `clumps` | satellites: a fraction of the particles carry a smaller sphere half sunk into their surface, as one rigid clump (non-spherical particles) | satellite fraction f ∈ [0, 0.6], satellite radius 0.5 × host | rigid clumps (`dem::clump`), `dem::Satellites` | tests/physics_clumps.rs: restitution and 5/7 rule of a dumbbell, torque-free precession Ω = \|L\|/I₁, lever-rule loads at rest, generation, determinism |
 //!
 //! The fines tail keeps the sieve's upper bound and the geometric centre √(ab) as median, and
 //! reaches down to a/2; its log-standard deviation σ is solved so that the number fraction below
@@ -18,13 +18,17 @@
 use serde::{Deserialize, Serialize};
 
 use super::recordings::Observable;
-use crate::dem::{DiameterDistribution, Material, PairOverride};
+use crate::dem::{DiameterDistribution, Material, PairOverride, Satellites};
 use crate::scenario::{DropSpec, RakeSpec};
 
 /// Sliding friction added at the walls by full roughness (r = 1) [-].
 pub const WALL_MU_SPAN: f64 = 0.3;
 /// Rolling friction at the walls at full roughness [-].
 pub const WALL_MU_R_SPAN: f64 = 0.1;
+/// Satellite radius over host radius in the `clumps` mechanism [-]. Fixed rather than fitted:
+/// the raking and pile observables cannot separate a few large satellites from many small
+/// ones, and the paper's Fig. 1 shows satellites of roughly half their host's size.
+pub const SATELLITE_RATIO: f64 = 0.3;
 
 /// A catalog mechanism.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, PartialOrd, Ord)]
@@ -149,14 +153,13 @@ impl Mechanism {
             Mechanism::Clumps => Entry {
                 mechanism: self,
                 name: self.name(),
-                description: "Satellites: non-spherical particles as rigid clumps of overlapping spheres. \
-                              Needs a rigid-body integrator in the engine, which it does not have yet.",
-                parameters: vec![
-                    p("clump_fraction", "-", 0.0, 0.5, 0.0),
-                    p("satellite_ratio", "-", 0.2, 0.5, 0.0),
-                ],
-                moves: vec![AngleOfRepose, AreaRatio, MeanZOverD],
-                available: false,
+                description: "Satellites (non-spherical particles): a fraction of the particles carry a \
+                              sphere of half their radius, half sunk into their surface, moving with them as \
+                              one rigid clump. Clumps interlock and resist rolling; they steepen piles and \
+                              change how the bed packs.",
+                parameters: vec![p("satellite_fraction", "-", 0.0, 0.6, 0.0)],
+                moves: vec![AngleOfRepose, AreaRatio, MeanZOverD, VolumeFraction],
+                available: true,
             },
         }
     }
@@ -201,6 +204,7 @@ impl Mechanism {
             &mut spec.steel,
             &mut spec.wall_contact,
             &mut spec.diameter,
+            &mut spec.satellites,
         )
     }
 
@@ -212,6 +216,7 @@ impl Mechanism {
             &mut spec.steel,
             &mut spec.wall_contact,
             &mut spec.diameter,
+            &mut spec.satellites,
         )
     }
 
@@ -223,6 +228,7 @@ impl Mechanism {
         steel: &mut Material,
         wall: &mut PairOverride,
         diameter: &mut DiameterDistribution,
+        satellites: &mut Option<Satellites>,
     ) -> Result<(), String> {
         self.check(values)?;
         match self {
@@ -237,7 +243,13 @@ impl Mechanism {
                 wall.rolling_friction = Some(WALL_MU_R_SPAN * values[0]);
             }
             Mechanism::Fines => *diameter = with_fines(diameter, values[0])?,
-            Mechanism::Clumps => unreachable!("refused by check"),
+            // f = 0 is the default model itself (no clumps), not clumps with none attached.
+            Mechanism::Clumps => {
+                *satellites = (values[0] > 0.0).then_some(Satellites {
+                    fraction: values[0],
+                    ratio: SATELLITE_RATIO,
+                })
+            }
         }
         Ok(())
     }
@@ -342,8 +354,11 @@ mod tests {
     }
 
     #[test]
-    fn clumps_are_refused_until_the_engine_has_them() {
+    fn clumps_take_one_fraction_in_range() {
+        assert!(Mechanism::Clumps.check(&[0.3]).is_ok());
         let e = Mechanism::Clumps.check(&[0.1, 0.3]).unwrap_err();
-        assert!(e.contains("cannot simulate it yet"), "{e}");
+        assert!(e.contains("takes 1 parameter"), "{e}");
+        let e = Mechanism::Clumps.check(&[0.9]).unwrap_err();
+        assert!(e.contains("outside [0, 0.6]"), "{e}");
     }
 }
