@@ -10,7 +10,10 @@
 //! the fitted strengths are biased), and that `fines` is identified (a fines tail moves these
 //! raking observables too little at this scale: 0 of 4 in the scoring run). `fines` is
 //! therefore not among the cases here; rolling resistance at 0.2 and wall roughness at 0.7 were
-//! named for both scoring seeds, and nulls were never called `found` (0 of 6).
+//! named for both scoring seeds, and nulls were never called `found` (0 of 6). `clumps` is a
+//! candidate in every discovery here but not planted: at this design's 106–150 µm / 150 µm gap
+//! condition a host with a satellite is longer than the gap, and its design runs jam under the
+//! rigid blade (the engine's overlap guard stops them), so that condition has no clump response.
 //!
 //! All four discoveries share their simulations (same conditions, seeds and design points), so
 //! the store runs them once.
@@ -51,13 +54,38 @@ fn discover_names_each_concealed_mechanism_and_nothing_for_the_null() {
     let dir = tempfile::tempdir().unwrap();
     let results = dir.path().join("results");
     let design = format!("{ROOT}/tests/fixtures/discovery/design_rake.yaml");
+    let with_profile = format!("{ROOT}/tests/fixtures/discovery/design_profile.yaml");
+    // (case, mechanism, strength, seed, verdict, design). The profile case records the same runs
+    // as the first plus the bed's height profile (a curve): nothing new is simulated.
     let cases = [
-        ("rolling_resistance", "0.2", "1", "found"),
-        ("wall_friction", "0.7", "2", "found"),
-        ("none", "0", "4", "nothing_missing"),
+        (
+            "rolling_resistance",
+            "rolling_resistance",
+            "0.2",
+            "1",
+            "found",
+            &design,
+        ),
+        (
+            "wall_friction",
+            "wall_friction",
+            "0.7",
+            "2",
+            "found",
+            &design,
+        ),
+        ("none", "none", "0", "4", "nothing_missing", &design),
+        (
+            "profile",
+            "rolling_resistance",
+            "0.2",
+            "1",
+            "found",
+            &with_profile,
+        ),
     ];
-    for (mechanism, strength, seed, verdict) in cases {
-        let case = dir.path().join(mechanism);
+    for (name, mechanism, strength, seed, verdict, design) in cases {
+        let case = dir.path().join(name);
         let c = case.to_str().unwrap();
         replicate(
             &[
@@ -73,7 +101,7 @@ fn discover_names_each_concealed_mechanism_and_nothing_for_the_null() {
                 "--gamma",
                 "1e-4",
                 "--design",
-                &design,
+                design,
             ],
             &results,
         );
@@ -83,7 +111,7 @@ fn discover_names_each_concealed_mechanism_and_nothing_for_the_null() {
             assert!(!rec.contains(name), "recordings.yaml mentions `{name}`");
         }
         // Discovery works on a copy without the truth beside it.
-        let blind = dir.path().join(format!("blind-{mechanism}"));
+        let blind = dir.path().join(format!("blind-{name}"));
         std::fs::create_dir_all(&blind).unwrap();
         std::fs::copy(case.join("recordings.yaml"), blind.join("recordings.yaml")).unwrap();
         let report_dir = blind.join("report");
@@ -109,7 +137,7 @@ fn discover_names_each_concealed_mechanism_and_nothing_for_the_null() {
         // The ranked table: every candidate with its misfit before and after, held-out error
         // and criterion; the fit never makes a nested candidate worse than γ alone.
         let cands = report["candidates"].as_array().unwrap();
-        assert_eq!(cands.len(), 3);
+        assert_eq!(cands.len(), 4);
         for c in cands {
             for k in [
                 "name",
@@ -123,6 +151,17 @@ fn discover_names_each_concealed_mechanism_and_nothing_for_the_null() {
             assert!(c["delta_chi2"].as_f64().unwrap() >= -1e-9, "{c}");
         }
         assert!(report_dir.join("report.md").exists() && report_dir.join("fit.svg").exists());
+        if name == "profile" {
+            // The curve is recorded point by point, located as a whole curve and fitted point
+            // by point: 9 scalars + 5 profile points.
+            assert!(
+                rec.contains("height_profile") && rec.contains("curve"),
+                "{rec}"
+            );
+            assert_eq!(report["observations"], 14, "{report:#}");
+            let pattern = report["pattern"].to_string();
+            assert!(pattern.contains("rake-45-75-profile"), "{pattern}");
+        }
     }
     // Same seed, same bytes: a second conceal (its runs now come from the store) and a second
     // discover write identical files.

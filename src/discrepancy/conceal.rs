@@ -18,7 +18,9 @@ use std::path::Path;
 
 use super::catalog::Mechanism;
 use super::model::{self, Context, Group, ModelPoint, Numerics, Run};
-use super::recordings::{Conditions, Observable, Observation, Recordings, Setup, VERSION};
+use super::recordings::{
+    Conditions, Curve, CurveUncertainty, Observable, Observation, Recordings, Setup, VERSION,
+};
 
 /// An effect outside the catalog that conceal can plant: every contact's coefficient of
 /// restitution set to the strength (the default model has 0.5).
@@ -34,7 +36,9 @@ pub fn noise(obs: Observable) -> f64 {
         Observable::AreaRatio | Observable::AreaRatioSpread => 0.01,
         Observable::VolumeFraction => 0.005,
         Observable::MeanZOverD => 0.02,
-        Observable::BalanceMass | Observable::HeightProfile => f64::NAN,
+        // A profilometer scan of the bed: 5 µm, a tenth of the finest particles.
+        Observable::HeightProfile => 5.0e-6,
+        Observable::BalanceMass => f64::NAN,
     }
 }
 
@@ -47,6 +51,9 @@ pub struct DesignEntry {
     pub conditions: Conditions,
     #[serde(default)]
     pub setup: Setup,
+    /// For a curve (`height_profile`): where along it to record [m].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub x: Option<Vec<f64>>,
 }
 
 /// A design: the observations a concealed data set records.
@@ -79,6 +86,7 @@ pub fn default_design() -> Design {
             observable: Observable::AngleOfRepose,
             conditions: cond(r, None, None),
             setup: Setup::default(),
+            x: None,
         });
     }
     for (name, r) in ranges {
@@ -92,6 +100,7 @@ pub fn default_design() -> Design {
                 observable: o,
                 conditions: cond(r, Some(0.04), Some(150e-6)),
                 setup: Setup::default(),
+                x: None,
             });
         }
     }
@@ -101,12 +110,14 @@ pub fn default_design() -> Design {
             observable: Observable::AreaRatio,
             conditions: cond(ranges[0].1, Some(v), Some(g)),
             setup: Setup::default(),
+            x: None,
         });
     }
     Design { observations: obs }
 }
 
-/// Loads a design file (YAML `observations: [{id, observable, conditions, setup}]`).
+/// Loads a design file (YAML `observations: [{id, observable, conditions, setup, x}]`; `x`, the
+/// positions to record, for a curve only).
 pub fn load_design(path: &Path) -> Result<Design> {
     let text =
         std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
@@ -184,18 +195,37 @@ pub fn conceal(ctx: &Context, o: &ConcealOptions, out: &Path) -> Result<Truth> {
             .design
             .observations
             .iter()
-            .map(|d| Observation {
-                id: d.id.clone(),
-                observable: d.observable,
-                conditions: d.conditions.clone(),
-                setup: d.setup.clone(),
-                value: Some(0.0),
-                uncertainty: Some(noise(d.observable)),
-                curve: None,
-                unit: d.observable.unit().to_string(),
-                source: String::new(),
+            .map(|d| {
+                let curve = d.observable.is_curve();
+                if curve != d.x.is_some() {
+                    bail!(
+                        "design entry `{}`: {} {}",
+                        d.id,
+                        d.observable.name(),
+                        if curve {
+                            "is a curve: give `x`, where along it to record"
+                        } else {
+                            "is a scalar: remove `x`"
+                        }
+                    );
+                }
+                Ok(Observation {
+                    id: d.id.clone(),
+                    observable: d.observable,
+                    conditions: d.conditions.clone(),
+                    setup: d.setup.clone(),
+                    value: (!curve).then_some(0.0),
+                    uncertainty: (!curve).then_some(noise(d.observable)),
+                    curve: d.x.as_ref().map(|x| Curve {
+                        x: x.clone(),
+                        y: vec![0.0; x.len()],
+                        uncertainty: CurveUncertainty::Same(noise(d.observable)),
+                    }),
+                    unit: d.observable.unit().to_string(),
+                    source: String::new(),
+                })
             })
-            .collect(),
+            .collect::<Result<_>>()?,
     };
     let groups: Vec<Group> = model::groups(&rec)?;
     let seed = 10_000 + 100 * o.seed;
@@ -240,6 +270,20 @@ pub fn conceal(ctx: &Context, o: &ConcealOptions, out: &Path) -> Result<Truth> {
     for (gi, g) in groups.iter().enumerate() {
         for id in &g.observations {
             let obs = rec.observations.iter_mut().find(|x| &x.id == id).unwrap();
+            let sigma = noise(obs.observable);
+            if let Some(c) = obs.curve.as_mut() {
+                let run = results[gi].as_ref().expect("checked above");
+                for (y, v) in c.y.iter_mut().zip(model::height_profile(run, &c.x)?) {
+                    *y = v + sigma * gauss(&mut rng);
+                }
+                obs.source = format!(
+                    "`replicate conceal` data set, seed {}: one run per condition, Gaussian noise \
+                     of {sigma} {} added at each point",
+                    o.seed, obs.unit
+                );
+                kept.push(obs.id.clone());
+                continue;
+            }
             let Some(v) = model::observe(obs.observable, &results[gi]) else {
                 eprintln!(
                     "warning: the truth model gives no {} for `{id}` (e.g. no pile); not recorded",
@@ -247,7 +291,6 @@ pub fn conceal(ctx: &Context, o: &ConcealOptions, out: &Path) -> Result<Truth> {
                 );
                 continue;
             };
-            let sigma = noise(obs.observable);
             obs.value = Some(v + sigma * gauss(&mut rng));
             obs.source = format!(
                 "`replicate conceal` data set, seed {}: one run per condition, Gaussian noise of \
@@ -295,7 +338,7 @@ pub fn conceal(ctx: &Context, o: &ConcealOptions, out: &Path) -> Result<Truth> {
         seeds_used: vec![seed],
         noise: Observable::ALL
             .iter()
-            .filter(|x| !x.is_curve())
+            .filter(|x| noise(**x).is_finite())
             .map(|x| (x.name().to_string(), noise(*x)))
             .collect(),
         profile: ctx.profile_name.clone(),

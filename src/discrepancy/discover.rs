@@ -18,7 +18,9 @@
 //!    observation (the γ-only surface [1, ℓ, ℓ²] through its 3 points, plus [θ, θ², θℓ] fitted
 //!    to what the candidate's points add, so that the families are nested); χ²(θ, ln γ) minimised on a 61 × 61 grid inside the
 //!    design box (no extrapolation). Intervals are where the profile χ² rises by 1 × the
-//!    fit's scale factor max(1, χ²/dof). The model without a new mechanism is refitted in γ alone
+//!    fit's scale factor max(1, χ²/dof), widened by the surfaces' own error: a surrogate
+//!    bootstrap (200 refits with every design value moved by √2·s·N(0, 1), re-minimised on the
+//!    recordings) adds its 16th–84th percentile half-widths in quadrature. The model without a new mechanism is refitted in γ alone
 //!    the same way, so that every candidate is compared with the best the old physics can do.
 //!    Budget: `replicates` × groups + (2 + 6 × candidates) × groups simulations, all cached in
 //!    the store (a second discovery on the same conditions reruns nothing).
@@ -51,7 +53,10 @@ use super::catalog::Mechanism;
 use super::model::{self, Context, Group, ModelPoint, Numerics, Run};
 use super::recordings::{Observable, Recordings};
 use super::residuals::{self, Simulated};
-use crate::pipeline::stages::JobResult;
+
+/// What a fit compares: (group, observable, point) — point 0 for a scalar, the index on the
+/// recorded x for a curve.
+type Key = (usize, Observable, usize);
 
 /// Options of `replicate discover`.
 pub struct DiscoverOptions<'a> {
@@ -87,6 +92,14 @@ pub struct CandidateReport {
     pub bic: f64,
     pub parameters: BTreeMap<String, Fitted>,
     pub acceptable: bool,
+    /// Design runs of this candidate that failed (the engine stopped them, e.g. a jam under
+    /// the blade), as "parameter, γ, conditions: reason".
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub failed_design_runs: Vec<String>,
+    /// Conditions where none of the candidate's runs with the mechanism on succeeded: there its
+    /// surface is the γ-only one (the candidate is not tested there).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub untested_conditions: Vec<String>,
 }
 
 /// `report.json`.
@@ -103,6 +116,9 @@ pub struct Report {
     pub pattern: Vec<String>,
     pub summary: Vec<String>,
     pub separating_measurement: Option<String>,
+    /// Recorded measurements the calibrated model cannot make (left out of the fit).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub not_reproduced: Vec<String>,
     pub simulations: usize,
     pub calibrated_gamma: f64,
     pub replicates: u64,
@@ -113,14 +129,14 @@ pub struct Report {
 struct Surface {
     /// Per key (group index, observable): coefficients of [1, θ, ℓ, θ², ℓ², θℓ] (γ-only: θ
     /// terms zero).
-    coef: BTreeMap<(usize, Observable), [f64; 6]>,
+    coef: BTreeMap<Key, [f64; 6]>,
     theta: Option<(f64, f64)>,
 }
 
 const ELL: f64 = std::f64::consts::LN_2;
 
 impl Surface {
-    fn eval(&self, key: &(usize, Observable), theta: f64, ell: f64) -> f64 {
+    fn eval(&self, key: &Key, theta: f64, ell: f64) -> f64 {
         let c = &self.coef[key];
         c[0] + c[1] * theta
             + c[2] * ell
@@ -153,7 +169,7 @@ fn basis(theta: f64, ell: f64) -> [f64; 6] {
 /// What the fit needs about each recorded observation.
 struct Obs {
     id: String,
-    key: (usize, Observable),
+    key: Key,
     recorded: f64,
     sigma: f64,
     /// γ is a setting of its group: ℓ does not act.
@@ -280,9 +296,16 @@ pub fn discover(
             });
         }
     }
-    let results: Vec<Option<JobResult>> = model::simulate(
+    let results = model::simulate(
         ctx, "discover", &groups, &runs, &numerics, o.results, o.workers,
     )?;
+    // What each run measures: scalars, and the height profile on its recorded x.
+    let values: Vec<BTreeMap<(Observable, usize), f64>> = runs
+        .iter()
+        .zip(&results)
+        .map(|(r, out)| model::run_values(rec, &groups[r.group], out))
+        .collect::<Result<_>>()?;
+    let rep_n = o.replicates as usize;
     let unique: std::collections::BTreeSet<String> = runs
         .iter()
         .map(|r| format!("{}|{:?}|{}", r.group, r.model, r.seed))
@@ -290,11 +313,16 @@ pub fn discover(
 
     // ---------------------------------------------------------------- baseline and locate
     let mut sims: BTreeMap<String, Simulated> = BTreeMap::new();
-    let mut spread: BTreeMap<(usize, Observable), (f64, f64, f64)> = BTreeMap::new(); // mean, sd, seed-1 value
+    let mut spread: BTreeMap<Key, (f64, f64, f64)> = BTreeMap::new(); // mean, sd, seed-1 value
+    let mut not_reproduced: Vec<String> = Vec::new();
+    let mut dropped: std::collections::BTreeSet<String> = std::collections::BTreeSet::new();
     for (gi, g) in groups.iter().enumerate() {
-        for obs in model::observables_of(g) {
-            let vals: Vec<f64> = (0..o.replicates as usize)
-                .filter_map(|s| model::observe(obs, &results[gi * o.replicates as usize + s]))
+        let measured: std::collections::BTreeSet<(Observable, usize)> = (0..rep_n)
+            .flat_map(|s| values[gi * rep_n + s].keys().copied())
+            .collect();
+        for (obs, j) in measured {
+            let vals: Vec<f64> = (0..rep_n)
+                .filter_map(|s| values[gi * rep_n + s].get(&(obs, j)).copied())
                 .collect();
             if vals.len() < 2 {
                 continue;
@@ -302,58 +330,116 @@ pub fn discover(
             let m = vals.iter().sum::<f64>() / vals.len() as f64;
             let sd = (vals.iter().map(|v| (v - m).powi(2)).sum::<f64>() / (vals.len() - 1) as f64)
                 .sqrt();
-            spread.insert((gi, obs), (m, sd, vals[0]));
+            spread.insert((gi, obs, j), (m, sd, vals[0]));
         }
         for id in &g.observations {
             let ob = model::observation(rec, id);
-            let vals: Vec<f64> = (0..o.replicates as usize)
-                .filter_map(|s| {
-                    model::observe(ob.observable, &results[gi * o.replicates as usize + s])
-                })
+            if let Some(c) = &ob.curve {
+                let curves: Vec<Vec<f64>> = (0..rep_n)
+                    .filter_map(|s| {
+                        let v = &values[gi * rep_n + s];
+                        (0..c.x.len())
+                            .map(|j| v.get(&(ob.observable, j)).copied())
+                            .collect::<Option<Vec<f64>>>()
+                    })
+                    .collect();
+                if curves.len() < 2 {
+                    bail!(
+                        "observation `{id}`: the calibrated model gives no {} in {} of {} \
+                         replicates; it cannot be compared",
+                        ob.observable.name(),
+                        rep_n - curves.len(),
+                        rep_n
+                    );
+                }
+                sims.insert(id.clone(), Simulated::Curve(curves));
+                continue;
+            }
+            let vals: Vec<f64> = (0..rep_n)
+                .filter_map(|s| values[gi * rep_n + s].get(&(ob.observable, 0)).copied())
                 .collect();
             if vals.len() < 2 {
-                bail!(
-                    "observation `{id}`: the calibrated model gives no {} in {} of {} replicates \
-                     (e.g. no pile formed); it cannot be compared",
+                // The model cannot make this measurement (e.g. the funnel arches and no pile
+                // forms): left out of the fit, reported, and never "nothing missing".
+                not_reproduced.push(format!(
+                    "`{id}` ({}, {}): the calibrated model gives none in {} of {} replicates",
                     ob.observable.name(),
-                    o.replicates as usize - vals.len(),
-                    o.replicates
-                );
+                    residuals::conditions_in_words(&g.conditions),
+                    rep_n - vals.len(),
+                    rep_n
+                ));
+                dropped.insert(id.clone());
+                continue;
             }
             sims.insert(id.clone(), Simulated::Scalar(vals));
         }
     }
-    let analysis = residuals::analyse(rec, &sims, &residuals::Options::default())?;
+    if dropped.len() == rec.observations.len() {
+        bail!(
+            "the calibrated model reproduces none of the recorded measurements: {}",
+            not_reproduced.join("; ")
+        );
+    }
+    let mut kept = rec.clone();
+    kept.observations.retain(|x| !dropped.contains(&x.id));
+    let analysis = residuals::analyse(&kept, &sims, &residuals::Options::default())?;
     let pattern = residuals::describe(&analysis);
 
     // ---------------------------------------------------------------- surfaces
     let n_rep = o.replicates as f64;
     let mut obs: Vec<Obs> = Vec::new();
     for (gi, g) in groups.iter().enumerate() {
-        for id in &g.observations {
+        for id in g.observations.iter().filter(|id| !dropped.contains(*id)) {
             let ob = model::observation(rec, id);
-            let (_, sd, _) = spread[&(gi, ob.observable)];
-            let u = ob.uncertainty.unwrap_or(0.0);
-            // The recording's uncertainty, one realisation's spread and the replicate mean's,
-            // and the response surface's own error: a design point is one run, shifted by the
-            // baseline's seed-1 offset, so its error is the difference of two realisations, 2s²
-            // when they are uncorrelated (common random numbers only make it smaller).
-            obs.push(Obs {
-                id: id.clone(),
-                key: (gi, ob.observable),
-                recorded: ob.value.unwrap_or(f64::NAN),
-                sigma: (u * u + sd * sd * (3.0 + 1.0 / n_rep)).sqrt(),
-                gamma_set: g.gamma_is_set(),
-            });
+            // A scalar is one point; a curve is one point per recorded x.
+            let points: Vec<(usize, String, f64, f64)> = match &ob.curve {
+                Some(c) => (0..c.x.len())
+                    .map(|j| {
+                        (
+                            j,
+                            format!("{id}@x={:e}", c.x[j]),
+                            c.y[j],
+                            c.uncertainty_at(j),
+                        )
+                    })
+                    .collect(),
+                None => vec![(
+                    0,
+                    id.clone(),
+                    ob.value.unwrap_or(f64::NAN),
+                    ob.uncertainty.unwrap_or(0.0),
+                )],
+            };
+            for (j, pid, recorded, u) in points {
+                let (_, sd, _) = spread[&(gi, ob.observable, j)];
+                // The recording's uncertainty, one realisation's spread and the replicate
+                // mean's, and the response surface's own error: a design point is one run,
+                // shifted by the baseline's seed-1 offset, so its error is the difference of
+                // two realisations, 2s² when they are uncorrelated (common random numbers only
+                // make it smaller).
+                obs.push(Obs {
+                    id: pid,
+                    key: (gi, ob.observable, j),
+                    recorded,
+                    sigma: (u * u + sd * sd * (3.0 + 1.0 / n_rep)).sqrt(),
+                    gamma_set: g.gamma_is_set(),
+                });
+            }
         }
     }
-    let design_value = |pi: usize, gi: usize, obs: Observable| -> Option<f64> {
-        model::observe(obs, &results[first_design_run + pi * groups.len() + gi])
+    let design_value = |pi: usize, key: &Key| -> Option<f64> {
+        values[first_design_run + pi * groups.len() + key.0]
+            .get(&(key.1, key.2))
+            .copied()
     };
     // Response surfaces. γ only: [1, ℓ, ℓ²] through its 3 points. A candidate: the γ-only
     // surface plus [θ, θ², θℓ] fitted to what its points add, so that the families are nested
     // (θ = off is exactly the γ-only model, and Δχ² ≥ 0).
-    let fit_surface = |family: Option<Mechanism>, null: Option<&Surface>| -> Result<Surface> {
+    let fit_surface = |family: Option<Mechanism>,
+                       null: Option<&Surface>,
+                       jitter: Option<&mut dyn FnMut() -> f64>|
+     -> Result<Surface> {
+        let mut jitter = jitter;
         let idx: Vec<usize> = points
             .iter()
             .enumerate()
@@ -362,15 +448,20 @@ pub fn discover(
             .collect();
         let mut coef = BTreeMap::new();
         for &key in spread.keys() {
-            let (mean, _, seed1) = spread[&key];
+            let (mean, sd, seed1) = spread[&key];
             let mut rows = Vec::new();
             let mut ys = Vec::new();
             for &pi in &idx {
                 let (_, t, l) = points[pi];
-                if let Some(v) = design_value(pi, key.0, key.1) {
+                if let Some(v) = design_value(pi, &key) {
                     rows.push(basis(t, l));
                     // Common random numbers: shift onto the replicate mean at the baseline.
-                    let y = v + (mean - seed1);
+                    // With `jitter`, a surrogate bootstrap replicate: the point's error, the
+                    // difference of two realisations, drawn as √2·s·N(0, 1).
+                    let e = jitter
+                        .as_mut()
+                        .map_or(0.0, |j| std::f64::consts::SQRT_2 * sd * j());
+                    let y = v + (mean - seed1) + e;
                     ys.push(match null {
                         Some(n) => y - n.eval(&key, 0.0, l),
                         None => y,
@@ -406,7 +497,7 @@ pub fn discover(
             }),
         })
     };
-    let null_surface = fit_surface(None, None)?;
+    let null_surface = fit_surface(None, None, None)?;
     // The baseline's misfit with the same σ as every fit (the γ-only surface at ℓ = 0 is the
     // replicate mean).
     let chi2_before = chi2(&obs, &null_surface, 0.0, 0.0, None);
@@ -462,15 +553,41 @@ pub fn discover(
             bic: c + k as f64 * (nobs as f64).ln(),
             parameters,
             acceptable: residuals::wilson_hilferty(c, dof) <= 3.09,
+            failed_design_runs: Vec::new(),
+            untested_conditions: Vec::new(),
         }
     };
     let mut gamma_only = fit_family(None, &null_surface);
     let mut cand_surfaces = Vec::new();
     let mut reports = Vec::new();
     for &m in &candidates {
-        let s = fit_surface(Some(m), Some(&null_surface))?;
+        let s = fit_surface(Some(m), Some(&null_surface), None)?;
         let mut r = fit_family(Some(m), &s);
         r.delta_chi2 = gamma_only.misfit_after - r.misfit_after;
+        let p = &m.entry().parameters[0];
+        for (gi, g) in groups.iter().enumerate() {
+            let mut on_ok = 0;
+            for (pi, &(fam, t, l)) in points.iter().enumerate() {
+                if fam != Some(m) {
+                    continue;
+                }
+                let ok = results[first_design_run + pi * groups.len() + gi].is_some();
+                if !ok {
+                    r.failed_design_runs.push(format!(
+                        "{} = {t}, γ = {:.3e} J/m², {}",
+                        p.name,
+                        o.gamma * l.exp(),
+                        residuals::conditions_in_words(&g.conditions)
+                    ));
+                } else if t != p.off {
+                    on_ok += 1;
+                }
+            }
+            if on_ok == 0 {
+                r.untested_conditions
+                    .push(residuals::conditions_in_words(&g.conditions));
+            }
+        }
         reports.push(r);
         cand_surfaces.push((m, s));
     }
@@ -508,6 +625,75 @@ pub fn discover(
     maxima.sort_by(f64::total_cmp);
     let threshold = maxima[(0.99 * (boots - 1) as f64).round() as usize].max(1.0);
 
+    // ---------------------------------------------------------------- surrogate error
+    // The response surfaces rest on one run per design point, so the fitted values carry the
+    // surfaces' own error besides the recordings'. Surrogate bootstrap: refit every surface
+    // with each design value moved by its error (√2·s·N(0, 1)), re-minimise on the recordings,
+    // and widen each interval by the 16th–84th percentile spread of the refitted optimum
+    // (half-widths added in quadrature, clipped to the design box).
+    let mut jit_rng = ChaCha8Rng::seed_from_u64(20261216);
+    let mut normal = move || {
+        let u1 = 1.0 - (jit_rng.next_u64() >> 11) as f64 / (1u64 << 53) as f64;
+        let u2 = (jit_rng.next_u64() >> 11) as f64 / (1u64 << 53) as f64;
+        (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+    };
+    let n_sur = 200;
+    let mut optima: Vec<Vec<(f64, f64)>> = vec![Vec::new(); candidates.len() + 1];
+    for _ in 0..n_sur {
+        let null_b = fit_surface(None, None, Some(&mut normal))?;
+        let (_, _, l) = minimise(&obs, &null_b, None);
+        optima[0].push((0.0, l));
+        for (ci, &m) in candidates.iter().enumerate() {
+            let s_b = fit_surface(Some(m), Some(&null_b), Some(&mut normal))?;
+            let (_, t, l) = minimise(&obs, &s_b, None);
+            optima[ci + 1].push((t, l));
+        }
+    }
+    let widen = |r: &mut CandidateReport, fam: Option<Mechanism>, opt: &[(f64, f64)]| {
+        let pct = |mut v: Vec<f64>, q: f64| {
+            v.sort_by(f64::total_cmp);
+            v[(q * (v.len() - 1) as f64).round() as usize]
+        };
+        let mut apply = |name: &str, vals: Vec<f64>, to: &dyn Fn(f64) -> f64, box_: (f64, f64)| {
+            let Some(f) = r.parameters.get_mut(name) else {
+                return;
+            };
+            let (p16, p84) = (pct(vals.clone(), 0.16), pct(vals, 0.84));
+            let (v, lo, hi) = (to(f.value), to(f.lo), to(f.hi));
+            let wl = ((v - lo).powi(2) + (v - p16).max(0.0).powi(2)).sqrt();
+            let wh = ((hi - v).powi(2) + (p84 - v).max(0.0).powi(2)).sqrt();
+            let from = |x: f64| {
+                if name == "surface_energy" {
+                    o.gamma * x.exp()
+                } else {
+                    x
+                }
+            };
+            f.lo = from((v - wl).max(box_.0));
+            f.hi = from((v + wh).min(box_.1));
+        };
+        apply(
+            "surface_energy",
+            opt.iter().map(|x| x.1).collect(),
+            &|g: f64| (g / o.gamma).ln(),
+            (-ELL, ELL),
+        );
+        if let Some(m) = fam {
+            let p = &m.entry().parameters[0];
+            apply(
+                p.name,
+                opt.iter().map(|x| x.0).collect(),
+                &|t: f64| t,
+                (p.off.min(p.min), p.max),
+            );
+        }
+    };
+    widen(&mut gamma_only, None, &optima[0]);
+    for r in reports.iter_mut() {
+        let ci = candidates.iter().position(|m| m.name() == r.name).unwrap();
+        widen(r, Some(candidates[ci]), &optima[ci + 1]);
+    }
+
     // ---------------------------------------------------------------- decide
     reports.sort_by(|a, b| a.criterion.total_cmp(&b.criterion));
     let above: Vec<&CandidateReport> = reports
@@ -522,7 +708,7 @@ pub fn discover(
                 .filter(|r| r.acceptable && r.criterion - best.criterion < 2.0)
                 .collect();
             let sep = rivals.first().map(|rival| {
-                separating_measurement(&groups, &spread, &cand_surfaces, best, rival, o.gamma)
+                separating_measurement(rec, &groups, &spread, &cand_surfaces, best, rival, o.gamma)
             });
             if let Some(r) = rivals.first() {
                 summary.push(format!(
@@ -542,7 +728,7 @@ pub fn discover(
                 sep,
             )
         }
-        _ if gamma_only.acceptable => {
+        _ if gamma_only.acceptable && not_reproduced.is_empty() => {
             summary.push(format!(
                 "No missing physics detected: the old physics with γ refitted fits (χ² {:.1} for \
                  {} observations), and no candidate improves it by more than the threshold {:.1}.",
@@ -574,6 +760,23 @@ pub fn discover(
     if let Some(s) = &separating {
         summary.push(s.clone());
     }
+    if !not_reproduced.is_empty() {
+        summary.push(format!(
+            "Left out of the fit, because the model cannot make the measurement at all (itself \
+             a mismatch, so the verdict is never `nothing_missing`): {}.",
+            not_reproduced.join("; ")
+        ));
+    }
+    for r in &reports {
+        if !r.untested_conditions.is_empty() {
+            summary.push(format!(
+                "{} is not tested at {}: every run there with the mechanism on failed (see the \
+                 failed design runs below), so its model there is the γ-only one.",
+                r.name,
+                r.untested_conditions.join("; ")
+            ));
+        }
+    }
     let report = Report {
         verdict: verdict.into(),
         mechanism,
@@ -585,6 +788,7 @@ pub fn discover(
         pattern,
         summary,
         separating_measurement: separating,
+        not_reproduced,
         simulations: unique.len(),
         calibrated_gamma: o.gamma,
         replicates: o.replicates,
@@ -596,8 +800,9 @@ pub fn discover(
 /// The observable and condition where two fitted candidates differ most, in units of the
 /// simulation's replicate spread.
 fn separating_measurement(
+    rec: &Recordings,
     groups: &[Group],
-    spread: &BTreeMap<(usize, Observable), (f64, f64, f64)>,
+    spread: &BTreeMap<Key, (f64, f64, f64)>,
     surfaces: &[(Mechanism, Surface)],
     a: &CandidateReport,
     b: &CandidateReport,
@@ -613,14 +818,14 @@ fn separating_measurement(
     let (sa, ta, ga) = get(a);
     let (sb, tb, gb) = get(b);
     let mut best: Option<(f64, String)> = None;
-    for (&(gi, obs), &(_, sd, _)) in spread {
+    for (&(gi, obs, j), &(_, sd, _)) in spread {
         let floor = super::conceal::noise(obs);
         let s = sd.max(floor);
         let set = groups[gi].gamma_is_set();
         let la = if set { 0.0 } else { (ga / g0).ln() };
         let lb = if set { 0.0 } else { (gb / g0).ln() };
-        let ya = sa.eval(&(gi, obs), ta, la);
-        let yb = sb.eval(&(gi, obs), tb, lb);
+        let ya = sa.eval(&(gi, obs, j), ta, la);
+        let yb = sb.eval(&(gi, obs, j), tb, lb);
         let d = (ya - yb).abs() / s;
         if best.as_ref().is_none_or(|(x, _)| d > *x) {
             best = Some((
@@ -630,7 +835,11 @@ fn separating_measurement(
                      {d:.1} simulation spreads apart).",
                     a.name,
                     b.name,
-                    obs.name(),
+                    match model::curve_x(rec, &groups[gi]).ok().flatten() {
+                        Some(x) if obs.is_curve() =>
+                            format!("{} at x = {:.3e} m", obs.name(), x[j]),
+                        _ => obs.name().to_string(),
+                    },
                     residuals::conditions_in_words(&groups[gi].conditions),
                     a.name,
                     b.name
@@ -691,6 +900,19 @@ fn write_report(
         "\nThreshold on Δχ²: {:.2} (99th percentile of the largest Δχ² over candidates in 400 data sets drawn from the γ-only fit).\n",
         r.threshold_delta_chi2
     ));
+    let failed: Vec<&CandidateReport> = r
+        .candidates
+        .iter()
+        .filter(|c| !c.failed_design_runs.is_empty())
+        .collect();
+    if !failed.is_empty() {
+        md.push_str("\n## Design runs that failed\n\n");
+        for c in failed {
+            for f in &c.failed_design_runs {
+                md.push_str(&format!("- {}: {f}\n", c.name));
+            }
+        }
+    }
     std::fs::write(out.join("report.md"), md)?;
     // The figure: recordings, baseline and the best model, per observation in units of σ.
     let best = r
@@ -765,7 +987,7 @@ mod tests {
     fn the_grid_minimum_and_interval_of_a_known_chi2() {
         // One observation y = θ recorded at 0.1 with σ = 0.0101: minimum at θ = 0.1, and
         // χ² ≤ 1 for |θ − 0.1| ≤ 0.0101, i.e. the grid points 0.09 … 0.11 (step 0.005).
-        let key = (0usize, Observable::AreaRatio);
+        let key = (0usize, Observable::AreaRatio, 0usize);
         let mut coef = BTreeMap::new();
         coef.insert(key, [0.0, 1.0, 0.0, 0.0, 0.0, 0.0]);
         let s = Surface {

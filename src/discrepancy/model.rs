@@ -50,12 +50,12 @@ impl Group {
 pub fn groups(rec: &Recordings) -> Result<Vec<Group>> {
     let mut out: Vec<Group> = Vec::new();
     for o in &rec.observations {
-        if o.observable.is_curve() {
+        if o.observable == Observable::BalanceMass {
             bail!(
-                "observation `{}`: {} is a curve; discovery compares scalar observables only so \
-                 far (the simulations do not record curves yet)",
-                o.id,
-                o.observable.name()
+                "observation `{}`: balance_mass is a curve the simulated drop does not record \
+                 (the funnel job keeps the final pile, not the dish's mass over time); record \
+                 the angle_of_repose instead",
+                o.id
             );
         }
         let experiment = if o.observable.is_repose() {
@@ -259,7 +259,7 @@ pub fn simulate(
     numerics: &Numerics,
     results: &Path,
     workers: usize,
-) -> Result<Vec<Option<JobResult>>> {
+) -> Result<Vec<Option<RunOutput>>> {
     let mut keyed = Vec::with_capacity(runs.len());
     for r in runs {
         let g = &groups[r.group];
@@ -307,7 +307,7 @@ fn run_keyed(
     jobs: &[Keyed],
     results: &Path,
     workers: usize,
-) -> Result<Vec<Option<JobResult>>> {
+) -> Result<Vec<Option<RunOutput>>> {
     let store = Store::open_write(results)?;
     let mut todo: Vec<&Keyed> = Vec::new();
     for k in jobs {
@@ -365,22 +365,136 @@ fn run_keyed(
     jobs.iter()
         .map(|k| match store.verify(profile, &k.job.stage, &k.key) {
             Ok(true) => pipeline::load_result(&store, profile, k)
-                .map(Some)
+                .map(|result| {
+                    Some(RunOutput {
+                        result,
+                        dir: store.job_dir(profile, &k.job.stage, &k.key),
+                        bed: match &k.job.spec {
+                            JobSpec::Rake(r) => Some((r.length, r.width)),
+                            JobSpec::Drop(_) => None,
+                        },
+                    })
+                })
                 .context("reading stored results"),
             _ => Ok(None),
         })
         .collect()
 }
 
+/// A finished run: its result, the directory its files are stored in, and for a raking run
+/// the platform's length and width [m].
+#[derive(Debug, Clone)]
+pub struct RunOutput {
+    pub result: JobResult,
+    pub dir: std::path::PathBuf,
+    pub bed: Option<(f64, f64)>,
+}
+
+/// The bed's height profile of a raking run at positions `x` [m] along the raking direction,
+/// from its stored final state (`final.csv`). Definition: the platform's width is cut into
+/// strips one mean diameter wide; in each strip, the surface height is the top (z + r) of the
+/// highest particle whose centre lies within half the smallest spacing of `x` (one 400 µm cell
+/// for a single point) of the position, and 0 where there is none; the profile is the mean over
+/// the strips [m]. Positions must lie on the platform, [0, length].
+pub fn height_profile(run: &RunOutput, x: &[f64]) -> Result<Vec<f64>> {
+    let (length, width) = run
+        .bed
+        .ok_or_else(|| anyhow!("a height profile needs a raking run"))?;
+    let JobResult::Rake(r) = &run.result else {
+        bail!("a height profile needs a raking run");
+    };
+    let rows = crate::output::read_particles(&run.dir.join("final.csv"))?;
+    let particles: Vec<([f64; 3], f64)> = rows.iter().map(|p| (p.position, p.radius)).collect();
+    profile_of(&particles, x, length, width, r.mean_diameter)
+}
+
+/// [`height_profile`] of particles (centre, radius) on a platform `length` × `width` [m], in
+/// strips `strip` wide.
+pub fn profile_of(
+    particles: &[([f64; 3], f64)],
+    x: &[f64],
+    length: f64,
+    width: f64,
+    strip: f64,
+) -> Result<Vec<f64>> {
+    if let Some(bad) = x.iter().find(|v| !(0.0..=length).contains(*v)) {
+        bail!(
+            "height_profile: x = {bad} m lies off the platform [0, {length}] m of the simulated bed"
+        );
+    }
+    let half = 0.5
+        * x.windows(2)
+            .map(|w| w[1] - w[0])
+            .fold(if x.len() < 2 { 4.0e-4 } else { f64::INFINITY }, f64::min);
+    let strips = ((width / strip).floor() as usize).max(1);
+    let mut top = vec![vec![0.0f64; strips]; x.len()];
+    for &([px, py, pz], radius) in particles {
+        let s = (((py / width).rem_euclid(1.0) * strips as f64) as usize).min(strips - 1);
+        for (i, xi) in x.iter().enumerate() {
+            if (px - xi).abs() <= half {
+                top[i][s] = top[i][s].max(pz + radius);
+            }
+        }
+    }
+    Ok(top
+        .iter()
+        .map(|t| t.iter().sum::<f64>() / strips as f64)
+        .collect())
+}
+
 /// The value of an observable in a run's result; `None` when the run gives none (no pile).
-pub fn observe(obs: Observable, r: &Option<JobResult>) -> Option<f64> {
-    match (obs, r.as_ref()?) {
+pub fn observe(obs: Observable, r: &Option<RunOutput>) -> Option<f64> {
+    match (obs, &r.as_ref()?.result) {
         (Observable::AngleOfRepose, JobResult::Drop(d)) => d.angle_deg,
         (Observable::AreaRatio, JobResult::Rake(x)) => Some(x.area_ratio_mean),
         (Observable::AreaRatioSpread, JobResult::Rake(x)) => Some(x.area_ratio_std),
         (Observable::VolumeFraction, JobResult::Rake(x)) => Some(x.volume_fraction_mean),
         (Observable::MeanZOverD, JobResult::Rake(x)) => x.mean_z_over_d,
         _ => None,
+    }
+}
+
+/// Everything a run measures for its group: each scalar observable at point 0, and each point
+/// j of the group's curve observation (the height profile on its recorded x) at point j.
+/// Empty for a failed run.
+pub fn run_values(
+    rec: &Recordings,
+    g: &Group,
+    r: &Option<RunOutput>,
+) -> Result<BTreeMap<(Observable, usize), f64>> {
+    let mut out = BTreeMap::new();
+    let Some(run) = r else {
+        return Ok(out);
+    };
+    for obs in observables_of(g) {
+        if let Some(v) = observe(obs, r) {
+            out.insert((obs, 0), v);
+        }
+    }
+    if let Some(x) = curve_x(rec, g)? {
+        for (j, v) in height_profile(run, &x)?.into_iter().enumerate() {
+            out.insert((Observable::HeightProfile, j), v);
+        }
+    }
+    Ok(out)
+}
+
+/// The x of a group's height-profile observation, if it has one (at most one per condition).
+pub fn curve_x(rec: &Recordings, g: &Group) -> Result<Option<Vec<f64>>> {
+    let curves: Vec<&Observation> = g
+        .observations
+        .iter()
+        .map(|id| observation(rec, id))
+        .filter(|o| o.observable == Observable::HeightProfile)
+        .collect();
+    match curves.as_slice() {
+        [] => Ok(None),
+        [o] => Ok(o.curve.as_ref().map(|c| c.x.clone())),
+        [a, b, ..] => bail!(
+            "observations `{}` and `{}`: two height profiles of the same condition; keep one",
+            a.id,
+            b.id
+        ),
     }
 }
 
@@ -404,4 +518,40 @@ pub fn observation<'r>(rec: &'r Recordings, id: &str) -> &'r Observation {
         .iter()
         .find(|o| o.id == id)
         .expect("group ids come from the file")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::profile_of;
+
+    /// A square monolayer of spheres (diameter d) on the first half of the platform and a
+    /// double layer on the second quarter of it: the profile is d over the monolayer, 2d over
+    /// the double layer and 0 on the bare platform.
+    #[test]
+    fn the_height_profile_of_known_layers() {
+        let (d, length, width) = (50e-6, 2.0e-3, 0.5e-3);
+        let mut ps = Vec::new();
+        let (nx, ny) = ((length / d) as usize, (width / d) as usize);
+        for i in 0..nx / 2 {
+            for j in 0..ny {
+                let (x, y) = ((i as f64 + 0.5) * d, (j as f64 + 0.5) * d);
+                ps.push(([x, y, 0.5 * d], 0.5 * d));
+                if i >= nx / 4 {
+                    ps.push(([x, y, 1.5 * d], 0.5 * d));
+                }
+            }
+        }
+        let x = [0.2e-3, 0.4e-3, 0.7e-3, 1.4e-3, 1.8e-3];
+        let h = profile_of(&ps, &x, length, width, d).unwrap();
+        let expect = [d, d, 2.0 * d, 0.0, 0.0];
+        for (a, b) in h.iter().zip(expect) {
+            assert!((a - b).abs() < 1e-12, "{h:?}");
+        }
+        assert!(
+            profile_of(&ps, &[2.5e-3], length, width, d)
+                .unwrap_err()
+                .to_string()
+                .contains("off the platform")
+        );
+    }
 }
