@@ -139,7 +139,10 @@ fn mechanisms_change_exactly_their_own_settings() {
     let mut s = (*base).clone();
     Mechanism::Clumps.apply_rake(&[0.4], &mut s).unwrap();
     let sat = s.satellites.expect("satellites set");
-    assert_eq!((sat.fraction, sat.ratio), (0.4, 0.5));
+    assert_eq!(
+        (sat.fraction, sat.ratio),
+        (0.4, rakedem::discrepancy::catalog::SATELLITE_RATIO)
+    );
     assert_eq!((&s.powder, &s.diameter), (&base.powder, &base.diameter));
     // Fraction 0 is the default model: no clumps at all, the same job.
     let mut s = (*base).clone();
