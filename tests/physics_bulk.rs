@@ -144,11 +144,7 @@ fn cohesive_settling_is_bitwise_identical_on_one_and_two_threads() {
         p.velocity = V3::new(0.0, 0.0, -0.2);
     }
     let run = |threads: usize| {
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(threads)
-            .build()
-            .unwrap();
-        pool.install(|| {
+        on_threads(threads, || {
             let mut s = Simulation::new(sp.clone()).unwrap();
             s.run_while(|s| s.steps() < 10_000).unwrap();
             (final_bytes(&s), s.contact_counts())

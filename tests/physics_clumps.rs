@@ -9,6 +9,13 @@ use rakedem::dem::{
     generate_clumped_block,
 };
 
+fn sieve_45_75() -> DiameterDistribution {
+    DiameterDistribution::UniformNumber {
+        min: 45e-6,
+        max: 75e-6,
+    }
+}
+
 fn floor() -> Wall {
     Wall::fixed(
         WallShape::Plane {
@@ -249,10 +256,7 @@ fn a_clump_at_rest_on_a_plane_shares_its_weight_by_the_lever_rule() {
 /// its host's surface with radius ratio × host radius, and no two clumps overlap.
 #[test]
 fn generated_satellites_sit_on_their_hosts_and_clumps_do_not_overlap() {
-    let d = DiameterDistribution::UniformNumber {
-        min: 45e-6,
-        max: 75e-6,
-    };
+    let d = sieve_45_75();
     let sat = Satellites {
         fraction: 0.3,
         ratio: 0.5,
@@ -305,10 +309,7 @@ fn generated_satellites_sit_on_their_hosts_and_clumps_do_not_overlap() {
 /// sums run in member order, outside the parallel loops).
 #[test]
 fn clumped_settling_is_bitwise_identical_on_one_and_two_threads() {
-    let d = DiameterDistribution::UniformNumber {
-        min: 45e-6,
-        max: 75e-6,
-    };
+    let d = sieve_45_75();
     let sat = Satellites {
         fraction: 0.4,
         ratio: 0.5,
@@ -339,11 +340,7 @@ fn clumped_settling_is_bitwise_identical_on_one_and_two_threads() {
     sp.domain.max = V3::new(4e-4, 4e-4, 2e-3);
     sp.clumps = clumps;
     let run = |threads: usize| {
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(threads)
-            .build()
-            .unwrap();
-        pool.install(|| {
+        on_threads(threads, || {
             let mut s = sim(sp.clone());
             s.run_until(8.0e-3).unwrap();
             let mut bytes = Vec::new();

@@ -164,3 +164,12 @@ pub fn run_until_rolling(s: &mut Simulation, r: f64, v0: f64, t_end: f64) -> Opt
     .unwrap();
     t_roll
 }
+
+/// Runs `f` inside a rayon pool of `threads` threads (for the thread-count determinism tests).
+pub fn on_threads<T: Send>(threads: usize, f: impl FnOnce() -> T + Send) -> T {
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .unwrap()
+        .install(f)
+}
