@@ -306,9 +306,17 @@ pub fn discover(
         .map(|(r, out)| model::run_values(rec, &groups[r.group], out))
         .collect::<Result<_>>()?;
     let rep_n = o.replicates as usize;
+    // Distinct jobs: where a group sets γ, the model's γ does not enter its job.
     let unique: std::collections::BTreeSet<String> = runs
         .iter()
-        .map(|r| format!("{}|{:?}|{}", r.group, r.model, r.seed))
+        .map(|r| {
+            let gamma = if groups[r.group].gamma_is_set() {
+                0.0
+            } else {
+                r.model.gamma
+            };
+            format!("{}|{gamma:e}|{:?}|{}", r.group, r.model.mechanism, r.seed)
+        })
         .collect();
 
     // ---------------------------------------------------------------- baseline and locate
@@ -503,7 +511,9 @@ pub fn discover(
     let chi2_before = chi2(&obs, &null_surface, 0.0, 0.0, None);
     let nobs = obs.len();
     let fit_family = |fam: Option<Mechanism>, s: &Surface| -> CandidateReport {
-        let k = if fam.is_some() { 2 } else { 1 };
+        // γ is a parameter only where some observation leaves it free (not a setting).
+        let gamma_free = obs.iter().any(|ob| !ob.gamma_set);
+        let k = usize::from(fam.is_some()) + usize::from(gamma_free);
         let (c, t, l) = minimise(&obs, s, None);
         let dof = nobs.saturating_sub(k).max(1);
         let scale = (c / dof as f64).max(1.0);
@@ -520,15 +530,17 @@ pub fn discover(
             }
         }
         let mut parameters = BTreeMap::new();
-        parameters.insert(
-            "surface_energy".to_string(),
-            Fitted {
-                value: o.gamma * l.exp(),
-                lo: o.gamma * llo.exp(),
-                hi: o.gamma * lhi.exp(),
-                unit: "J/m^2".into(),
-            },
-        );
+        if gamma_free {
+            parameters.insert(
+                "surface_energy".to_string(),
+                Fitted {
+                    value: o.gamma * l.exp(),
+                    lo: o.gamma * llo.exp(),
+                    hi: o.gamma * lhi.exp(),
+                    unit: "J/m^2".into(),
+                },
+            );
+        }
         if let Some(m) = fam {
             let p = &m.entry().parameters[0];
             parameters.insert(
@@ -573,12 +585,19 @@ pub fn discover(
                 }
                 let ok = results[first_design_run + pi * groups.len() + gi].is_some();
                 if !ok {
-                    r.failed_design_runs.push(format!(
-                        "{} = {t}, γ = {:.3e} J/m², {}",
+                    let gamma = if g.gamma_is_set() {
+                        String::new()
+                    } else {
+                        format!("γ = {:.3e} J/m², ", o.gamma * l.exp())
+                    };
+                    let line = format!(
+                        "{} = {t}, {gamma}{}",
                         p.name,
-                        o.gamma * l.exp(),
                         residuals::conditions_in_words(&g.conditions)
-                    ));
+                    );
+                    if !r.failed_design_runs.contains(&line) {
+                        r.failed_design_runs.push(line);
+                    }
                 } else if t != p.off {
                     on_ok += 1;
                 }
@@ -812,7 +831,7 @@ fn separating_measurement(
         let (m, s) = surfaces.iter().find(|(m, _)| m.name() == r.name).unwrap();
         let p = m.entry().parameters[0].name;
         let t = r.parameters[p].value;
-        let g = r.parameters["surface_energy"].value;
+        let g = r.parameters.get("surface_energy").map_or(g0, |f| f.value);
         (s, t, g)
     };
     let (sa, ta, ga) = get(a);
@@ -923,7 +942,10 @@ fn write_report(
         let t = mech
             .map(|m| c.parameters[m.entry().parameters[0].name].value)
             .unwrap_or(0.0);
-        let g = c.parameters["surface_energy"].value;
+        let g = c
+            .parameters
+            .get("surface_energy")
+            .map_or(r.calibrated_gamma, |f| f.value);
         let l = if ob.gamma_set {
             0.0
         } else {
