@@ -10,10 +10,12 @@
 //! the fitted strengths are biased), and that `fines` is identified (a fines tail moves these
 //! raking observables too little at this scale: 0 of 4 in the scoring run). `fines` is
 //! therefore not among the cases here; rolling resistance at 0.2 and wall roughness at 0.7 were
-//! named for both scoring seeds, and nulls were never called `found` (0 of 6). `clumps` is a
-//! candidate in every discovery here but not planted: at this design's 106–150 µm / 150 µm gap
-//! condition a host with a satellite is longer than the gap, and its design runs jam under the
-//! rigid blade (the engine's overlap guard stops them), so that condition has no clump response.
+//! named for both scoring seeds, and nulls were never called `found` (0 of 6). `clumps` is
+//! neither planted nor a candidate here (the scoring run has it in both roles): at this
+//! design's 106–150 µm / 150 µm gap condition a host with a satellite is longer than the gap,
+//! its design runs there jam under the rigid blade, and its 18 design runs (the satellites
+//! halve the time step) more than double the test's time: 272 s with it in a clean-clone CI
+//! run, 123 s without it on the same machine.
 //!
 //! All four discoveries share their simulations (same conditions, seeds and design points), so
 //! the store runs them once.
@@ -22,6 +24,9 @@ use std::path::Path;
 use std::process::Command;
 
 const ROOT: &str = env!("CARGO_MANIFEST_DIR");
+
+/// The candidates tried here: the catalog without `clumps` (see the module doc).
+const CANDIDATES: &str = "rolling_resistance,wall_friction,fines";
 
 fn replicate(args: &[&str], results: &Path) -> String {
     let out = Command::new(env!("CARGO_BIN_EXE_replicate"))
@@ -123,6 +128,8 @@ fn discover_names_each_concealed_mechanism_and_nothing_for_the_null() {
                 report_dir.to_str().unwrap(),
                 "--gamma",
                 "1e-4",
+                "--candidates",
+                CANDIDATES,
             ],
             &results,
         );
@@ -137,7 +144,7 @@ fn discover_names_each_concealed_mechanism_and_nothing_for_the_null() {
         // The ranked table: every candidate with its misfit before and after, held-out error
         // and criterion; the fit never makes a nested candidate worse than γ alone.
         let cands = report["candidates"].as_array().unwrap();
-        assert_eq!(cands.len(), 4);
+        assert_eq!(cands.len(), 3);
         for c in cands {
             for k in [
                 "name",
@@ -199,6 +206,8 @@ fn discover_names_each_concealed_mechanism_and_nothing_for_the_null() {
             r2.to_str().unwrap(),
             "--gamma",
             "1e-4",
+            "--candidates",
+            CANDIDATES,
         ],
         &results,
     );
