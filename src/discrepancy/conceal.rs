@@ -11,8 +11,6 @@
 //! truth apart.
 
 use anyhow::{Context as _, Result, bail};
-use rand_chacha::ChaCha8Rng;
-use rand_core::{Rng, SeedableRng};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
@@ -260,12 +258,7 @@ pub fn conceal(ctx: &Context, o: &ConcealOptions, out: &Path) -> Result<Truth> {
             super::residuals::conditions_in_words(&groups[gi].conditions)
         );
     }
-    let mut rng = ChaCha8Rng::seed_from_u64(o.seed);
-    let gauss = |rng: &mut ChaCha8Rng| {
-        let u1 = 1.0 - (rng.next_u64() >> 11) as f64 / (1u64 << 53) as f64;
-        let u2 = (rng.next_u64() >> 11) as f64 / (1u64 << 53) as f64;
-        (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
-    };
+    let mut gauss = super::normal_stream(o.seed);
     let mut kept = Vec::new();
     for (gi, g) in groups.iter().enumerate() {
         for id in &g.observations {
@@ -274,7 +267,7 @@ pub fn conceal(ctx: &Context, o: &ConcealOptions, out: &Path) -> Result<Truth> {
             if let Some(c) = obs.curve.as_mut() {
                 let run = results[gi].as_ref().expect("checked above");
                 for (y, v) in c.y.iter_mut().zip(model::height_profile(run, &c.x)?) {
-                    *y = v + sigma * gauss(&mut rng);
+                    *y = v + sigma * gauss();
                 }
                 obs.source = format!(
                     "`replicate conceal` data set, seed {}: one run per condition, Gaussian noise \
@@ -291,7 +284,7 @@ pub fn conceal(ctx: &Context, o: &ConcealOptions, out: &Path) -> Result<Truth> {
                 );
                 continue;
             };
-            obs.value = Some(v + sigma * gauss(&mut rng));
+            obs.value = Some(v + sigma * gauss());
             obs.source = format!(
                 "`replicate conceal` data set, seed {}: one run per condition, Gaussian noise of \
                  {sigma} {} added",

@@ -43,8 +43,6 @@
 //! 6. **Report.** `DIR/report.md`, `DIR/report.json`, `DIR/fit.svg`.
 
 use anyhow::{Result, bail};
-use rand_chacha::ChaCha8Rng;
-use rand_core::{Rng, SeedableRng};
 use serde::Serialize;
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -614,12 +612,7 @@ pub fn discover(
 
     // ---------------------------------------------------------------- threshold (bootstrap)
     let (_, _, l0) = minimise(&obs, &null_surface, None);
-    let mut rng = ChaCha8Rng::seed_from_u64(20261215);
-    let mut gauss = move || {
-        let u1 = 1.0 - (rng.next_u64() >> 11) as f64 / (1u64 << 53) as f64;
-        let u2 = (rng.next_u64() >> 11) as f64 / (1u64 << 53) as f64;
-        (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
-    };
+    let mut gauss = super::normal_stream(20261215);
     let mut maxima = Vec::new();
     let boots = 400;
     for _ in 0..boots {
@@ -650,12 +643,7 @@ pub fn discover(
     // with each design value moved by its error (√2·s·N(0, 1)), re-minimise on the recordings,
     // and widen each interval by the 16th–84th percentile spread of the refitted optimum
     // (half-widths added in quadrature, clipped to the design box).
-    let mut jit_rng = ChaCha8Rng::seed_from_u64(20261216);
-    let mut normal = move || {
-        let u1 = 1.0 - (jit_rng.next_u64() >> 11) as f64 / (1u64 << 53) as f64;
-        let u2 = (jit_rng.next_u64() >> 11) as f64 / (1u64 << 53) as f64;
-        (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
-    };
+    let mut normal = super::normal_stream(20261216);
     let n_sur = 200;
     let mut optima: Vec<Vec<(f64, f64)>> = vec![Vec::new(); candidates.len() + 1];
     for _ in 0..n_sur {
