@@ -226,10 +226,13 @@ enum Command {
     },
     /// Generate recordings from a truth model with a concealed mechanism (and truth.yaml apart).
     Conceal {
-        /// Catalog mechanism (rolling_resistance, wall_friction, fines) or `none`.
+        /// Catalog mechanism (rolling_resistance, wall_friction, fines, clumps), `none`, or an
+        /// effect outside the catalog: `restitution` (every contact's coefficient) or
+        /// `oversize` (a tail above the sieve).
         #[arg(long)]
         mechanism: String,
-        /// The mechanism's parameter value (μ_r, roughness or fines fraction); ignored for none.
+        /// The mechanism's parameter value (μ_r, roughness, fines or satellite fraction, the
+        /// restitution, the oversize fraction); ignored for none.
         #[arg(long, default_value_t = 0.0)]
         strength: f64,
         /// Seed of the truth runs and of the measurement noise.
@@ -259,8 +262,9 @@ enum Command {
         /// The calibrated surface energy [J/m²] (default: from the profile's calibrate_gamma).
         #[arg(long)]
         gamma: Option<f64>,
-        /// Replicate seeds of the baseline.
-        #[arg(long, default_value_t = 3)]
+        /// Replicate seeds of the baseline (5: the spread of 3 is too uncertain, with 2
+        /// degrees of freedom, and made sound fits look unacceptable in DISCOVERY.md).
+        #[arg(long, default_value_t = 5)]
         replicates: u64,
         /// Candidates (catalog names); default: every available one.
         #[arg(long, value_delimiter = ',')]

@@ -8,7 +8,7 @@
 //! | `rolling_resistance` | non-spherical particles and surface asperities resist rolling (the usual DEM stand-in for shape) | μ_r ∈ [0, 0.3] of powder–powder and powder–wall contacts | SDS rolling sub-model (`dem::contact`) | tests/physics_tangential.rs: a rolling sphere decelerates at (5/7)μ_r g |
 //! | `wall_friction` | blade and platform roughness of a few µm: more sliding and rolling resistance at the walls only | roughness r ∈ [0, 1]: powder–steel μ_w = μ + 0.3r, μ_rw = 0.1r | per-pair overrides (`dem::PairOverride`) | tests/physics_catalog.rs: 5/7 rule and rolling deceleration with the wall's own coefficients |
 //! | `fines` | a tail of particles below the sieve's lower bound (satellites broken off, sieving efficiency) | number fraction f ∈ [0, 0.3] below the sieve | truncated log-normal (`DiameterDistribution::Lognormal`) | tests/physics_catalog.rs: sampled fraction below the sieve equals f within binomial error |
-//! | `clumps` | satellites: a fraction of the particles carry a smaller sphere half sunk into their surface, as one rigid clump (non-spherical particles) | satellite fraction f ∈ [0, 0.6], satellite radius 0.5 × host | rigid clumps (`dem::clump`), `dem::Satellites` | tests/physics_clumps.rs: restitution and 5/7 rule of a dumbbell, torque-free precession Ω = \|L\|/I₁, lever-rule loads at rest, generation, determinism |
+//! | `clumps` | satellites: a fraction of the particles carry a smaller sphere half sunk into their surface, as one rigid clump (non-spherical particles) | satellite fraction f ∈ [0, 0.6], satellite radius 0.3 × host | rigid clumps (`dem::clump`), `dem::Satellites` | tests/physics_clumps.rs: restitution and 5/7 rule of a dumbbell, torque-free precession Ω = \|L\|/I₁, lever-rule loads at rest, generation, determinism |
 //!
 //! The fines tail keeps the sieve's upper bound and the geometric centre √(ab) as median, and
 //! reaches down to a/2; its log-standard deviation σ is solved so that the number fraction below
@@ -27,7 +27,8 @@ pub const WALL_MU_SPAN: f64 = 0.3;
 pub const WALL_MU_R_SPAN: f64 = 0.1;
 /// Satellite radius over host radius in the `clumps` mechanism [-]. Fixed rather than fitted:
 /// the raking and pile observables cannot separate a few large satellites from many small
-/// ones, and the paper's Fig. 1 shows satellites of roughly half their host's size.
+/// ones. The paper's Fig. 1 shows satellites up to about half their host's size, but at 0.5
+/// most clumped runs of 106–150 µm jammed under the blade at the 150 µm gap.
 pub const SATELLITE_RATIO: f64 = 0.3;
 
 /// A catalog mechanism.
@@ -97,6 +98,15 @@ impl Mechanism {
             })
     }
 
+    /// Whether a seed draws the same particles with the mechanism on as without it, so that
+    /// design runs share their random numbers with the baseline's (common random numbers):
+    /// contact laws and walls change no particle, satellites have their own random stream
+    /// and leave the hosts as they were, but a fines tail resamples every diameter (a
+    /// truncated log-normal by rejection, not the sieve range's inverse CDF).
+    pub fn keeps_particles(self) -> bool {
+        !matches!(self, Mechanism::Fines)
+    }
+
     /// Its catalog entry.
     pub fn entry(self) -> Entry {
         use Observable::*;
@@ -147,14 +157,20 @@ impl Mechanism {
                               particles are relatively more cohesive (pull-off ∝ R, weight ∝ R³), fill \
                               gaps and change coverage.",
                 parameters: vec![p("fines_fraction", "-", 0.0, 0.3, 0.0)],
-                moves: vec![AngleOfRepose, AreaRatio, MeanZOverD, VolumeFraction],
+                moves: vec![
+                    AngleOfRepose,
+                    AreaRatio,
+                    MeanZOverD,
+                    VolumeFraction,
+                    LayerMeanDiameter,
+                ],
                 available: true,
             },
             Mechanism::Clumps => Entry {
                 mechanism: self,
                 name: self.name(),
                 description: "Satellites (non-spherical particles): a fraction of the particles carry a \
-                              sphere of half their radius, half sunk into their surface, moving with them as \
+                              sphere of 0.3 × their radius, centred on their surface, moving with them as \
                               one rigid clump. Clumps interlock and resist rolling; they steepen piles and \
                               change how the bed packs.",
                 parameters: vec![p("satellite_fraction", "-", 0.0, 0.6, 0.0)],
@@ -266,34 +282,73 @@ pub fn fraction_below(a: f64, m: f64, sigma: f64, lo: f64, hi: f64) -> f64 {
     (c(a) - c(lo)) / (c(hi) - c(lo))
 }
 
+/// The sieve bounds (a, b) of a sieve-range distribution.
+fn sieve_bounds(d: &DiameterDistribution, what: &str) -> Result<(f64, f64), String> {
+    match *d {
+        DiameterDistribution::UniformNumber { min, max }
+        | DiameterDistribution::UniformVolume { min, max } => Ok((min, max)),
+        ref other => Err(format!(
+            "{what} is defined for a sieve range (uniform_number or uniform_volume), not {other:?}"
+        )),
+    }
+}
+
 /// The sieve range of `d` with a fines tail holding number fraction `f` below its lower bound
 /// (see the module doc). `f = 0` returns the range unchanged.
 pub fn with_fines(d: &DiameterDistribution, f: f64) -> Result<DiameterDistribution, String> {
-    let (a, b) = match *d {
-        DiameterDistribution::UniformNumber { min, max }
-        | DiameterDistribution::UniformVolume { min, max } => (min, max),
-        ref other => {
-            return Err(format!(
-                "a fines tail is defined for a sieve range (uniform_number or uniform_volume), not {other:?}"
-            ));
-        }
-    };
+    with_tail(d, f, false)
+}
+
+/// Upper end of an oversize tail over the sieve's upper bound b [-]: 1.4 b keeps the largest
+/// 75–106 µm particle (148 µm) below the 150 µm blade gap.
+pub const OVERSIZE_SPAN: f64 = 1.4;
+
+/// The sieve range of `d` with an *oversize* tail holding number fraction `f` above its upper
+/// bound b, up to 1.4 b (torn sieve, agglomerates): the mirror of [`with_fines`], median √(ab),
+/// lower bound a. Not a catalog mechanism: `replicate conceal --mechanism oversize` plants it
+/// as an effect outside the catalog (the fines tail can only shrink the particles).
+pub fn with_oversize(d: &DiameterDistribution, f: f64) -> Result<DiameterDistribution, String> {
+    with_tail(d, f, true)
+}
+
+/// A log-normal of median √(ab) truncated so that number fraction `f` lies beyond one sieve
+/// bound: below a, down to a/2 (fines), or above b, up to 1.4 b (`above`, oversize).
+fn with_tail(
+    d: &DiameterDistribution,
+    f: f64,
+    above: bool,
+) -> Result<DiameterDistribution, String> {
+    let name = if above { "oversize" } else { "fines" };
+    let (a, b) = sieve_bounds(d, &format!("a {name} tail"))?;
     if f == 0.0 {
         return Ok(d.clone());
     }
-    let (lo, m) = (0.5 * a, (a * b).sqrt());
-    let limit = 2f64.ln() / (2.0 * b / a).ln();
+    let m = (a * b).sqrt();
+    // The fraction such a tail can hold, reached as σ → ∞.
+    let (lo, hi, limit) = if above {
+        let hi = OVERSIZE_SPAN * b;
+        (a, hi, OVERSIZE_SPAN.ln() / (hi / a).ln())
+    } else {
+        (0.5 * a, b, 2f64.ln() / (2.0 * b / a).ln())
+    };
     if !(f > 0.0 && f < 0.95 * limit) {
         return Err(format!(
-            "fines fraction {f} must lie in (0, {:.3}) for the range [{a:e}, {b:e}] m",
+            "{name} fraction {f} must lie in (0, {:.3}) for the range [{a:e}, {b:e}] m",
             0.95 * limit
         ));
     }
-    // fraction_below rises monotonically with σ from 0 towards `limit`.
+    // The tail's fraction rises monotonically with σ: bisection.
+    let frac = |s: f64| {
+        if above {
+            1.0 - fraction_below(b, m, s, lo, hi)
+        } else {
+            fraction_below(a, m, s, lo, hi)
+        }
+    };
     let (mut s0, mut s1) = (1e-3, 50.0);
     for _ in 0..200 {
         let s = 0.5 * (s0 + s1);
-        if fraction_below(a, m, s, lo, b) < f {
+        if frac(s) < f {
             s0 = s;
         } else {
             s1 = s;
@@ -303,7 +358,7 @@ pub fn with_fines(d: &DiameterDistribution, f: f64) -> Result<DiameterDistributi
         median: m,
         sigma: 0.5 * (s0 + s1),
         min: lo,
-        max: b,
+        max: hi,
     })
 }
 
@@ -323,27 +378,43 @@ mod tests {
         );
     }
 
+    /// The fines tail holds f below 45 µm, down to 22.5 µm; the oversize tail holds f above
+    /// 75 µm, up to 105 µm; f = 0 is the sieve range itself; a fraction beyond what the tail
+    /// can hold as σ → ∞ is refused (fines ln 2 / ln(150/45) = 0.576, oversize ln 1.4 /
+    /// ln(105/45) = 0.397).
     #[test]
-    fn the_fines_tail_holds_the_asked_fraction() {
+    fn the_tails_hold_the_asked_fraction() {
         let d = DiameterDistribution::UniformNumber {
             min: 45e-6,
             max: 75e-6,
         };
-        for f in [0.02, 0.1, 0.3] {
-            let DiameterDistribution::Lognormal {
-                median,
-                sigma,
-                min,
-                max,
-            } = with_fines(&d, f).unwrap()
-            else {
-                panic!()
-            };
-            assert!((fraction_below(45e-6, median, sigma, min, max) - f).abs() < 1e-9);
-            assert_eq!((min, max), (22.5e-6, 75e-6));
+        type Tail = fn(&DiameterDistribution, f64) -> Result<DiameterDistribution, String>;
+        let cases: [(Tail, [f64; 2], f64, bool); 2] = [
+            (with_fines, [22.5e-6, 75e-6], 0.7, false),
+            (with_oversize, [45e-6, 105e-6], 0.39, true),
+        ];
+        for (tail, bounds, too_much, above) in cases {
+            for f in [0.02, 0.1, 0.3] {
+                let DiameterDistribution::Lognormal {
+                    median,
+                    sigma,
+                    min,
+                    max,
+                } = tail(&d, f).unwrap()
+                else {
+                    panic!()
+                };
+                let got = if above {
+                    1.0 - fraction_below(75e-6, median, sigma, min, max)
+                } else {
+                    fraction_below(45e-6, median, sigma, min, max)
+                };
+                assert!((got - f).abs() < 1e-9, "{got} vs {f}");
+                assert!((min - bounds[0]).abs() < 1e-18 && (max - bounds[1]).abs() < 1e-18);
+            }
+            assert_eq!(tail(&d, 0.0).unwrap(), d);
+            assert!(tail(&d, too_much).unwrap_err().contains("must lie in"));
         }
-        assert_eq!(with_fines(&d, 0.0).unwrap(), d);
-        assert!(with_fines(&d, 0.7).unwrap_err().contains("must lie in"));
     }
 
     #[test]

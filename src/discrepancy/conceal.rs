@@ -24,6 +24,11 @@ use super::recordings::{
 /// restitution set to the strength (the default model has 0.5).
 pub const OUTSIDE_RESTITUTION: &str = "restitution";
 
+/// An effect outside the catalog that conceal can plant: an oversize tail holding number
+/// fraction `strength` above each sieve range's upper bound (`catalog::with_oversize`). The
+/// catalog's `fines` can only add small particles.
+pub const OUTSIDE_OVERSIZE: &str = "oversize";
+
 /// The time-step fraction of truth runs (discovery uses the pipeline's).
 pub const TRUTH_RAYLEIGH_FRACTION: f64 = 0.15;
 
@@ -34,6 +39,9 @@ pub fn noise(obs: Observable) -> f64 {
         Observable::AreaRatio | Observable::AreaRatioSpread => 0.01,
         Observable::VolumeFraction => 0.005,
         Observable::MeanZOverD => 0.02,
+        // Image analysis of the layer: 1 µm on the mean of some hundred particles sized at
+        // about 1 µm per pixel (calibration, focus and edge detection).
+        Observable::LayerMeanDiameter => 1.0e-6,
         // A profilometer scan of the bed: 5 µm, a tenth of the finest particles.
         Observable::HeightProfile => 5.0e-6,
         Observable::BalanceMass => f64::NAN,
@@ -155,20 +163,27 @@ pub struct ConcealOptions<'a> {
 
 /// Simulates the truth model, adds noise and writes `recordings.yaml` and `truth.yaml`.
 pub fn conceal(ctx: &Context, o: &ConcealOptions, out: &Path) -> Result<Truth> {
-    // `restitution` is an effect outside the catalog (the right verdict is "not explained"
-    // or, if the data cannot tell, "nothing missing"; never a catalog name).
+    // `restitution` and `oversize` are effects outside the catalog (the right verdict is "not
+    // explained" or, if the data cannot tell, "nothing missing"; never a catalog name).
     let outside = o.mechanism == OUTSIDE_RESTITUTION;
+    let oversize = o.mechanism == OUTSIDE_OVERSIZE;
     let mechanism = match o.mechanism {
-        "none" | OUTSIDE_RESTITUTION => None,
+        "none" | OUTSIDE_RESTITUTION | OUTSIDE_OVERSIZE => None,
         name => Some(Mechanism::from_name(name).map_err(|e| {
             anyhow::anyhow!(
-                "{e}, `none`, or `{OUTSIDE_RESTITUTION}` (an effect outside the catalog)"
+                "{e}, `none`, `{OUTSIDE_RESTITUTION}` or `{OUTSIDE_OVERSIZE}` (effects outside \
+                 the catalog)"
             )
         })?),
     };
     if outside && !(o.strength > 0.0 && o.strength <= 1.0) {
         bail!(
             "--strength for `{OUTSIDE_RESTITUTION}` is the coefficient of restitution, in (0, 1]"
+        );
+    }
+    if oversize && !(o.strength > 0.0 && o.strength < 1.0) {
+        bail!(
+            "--strength for `{OUTSIDE_OVERSIZE}` is the number fraction above the sieve, in (0, 1)"
         );
     }
     let model_point = ModelPoint {
@@ -246,6 +261,13 @@ pub fn conceal(ctx: &Context, o: &ConcealOptions, out: &Path) -> Result<Truth> {
         model::simulate(
             &c2, "conceal", &groups, &runs, &numerics, o.results, o.workers,
         )?
+    } else if oversize {
+        // The same runs with an oversize tail on every sieve range.
+        let mut c2 = Context::new(ctx.pipe, &ctx.profile_name)?;
+        c2.oversize = Some(o.strength);
+        model::simulate(
+            &c2, "conceal", &groups, &runs, &numerics, o.results, o.workers,
+        )?
     } else {
         model::simulate(
             ctx, "conceal", &groups, &runs, &numerics, o.results, o.workers,
@@ -261,13 +283,14 @@ pub fn conceal(ctx: &Context, o: &ConcealOptions, out: &Path) -> Result<Truth> {
     let mut gauss = super::normal_stream(o.seed);
     let mut kept = Vec::new();
     for (gi, g) in groups.iter().enumerate() {
+        // What the run measures, as discovery reads it (scalars at point 0, curve points).
+        let values = model::run_values(&rec, g, &results[gi])?;
         for id in &g.observations {
             let obs = rec.observations.iter_mut().find(|x| &x.id == id).unwrap();
             let sigma = noise(obs.observable);
             if let Some(c) = obs.curve.as_mut() {
-                let run = results[gi].as_ref().expect("checked above");
-                for (y, v) in c.y.iter_mut().zip(model::height_profile(run, &c.x)?) {
-                    *y = v + sigma * gauss();
+                for (j, y) in c.y.iter_mut().enumerate() {
+                    *y = values[&(obs.observable, j)] + sigma * gauss();
                 }
                 obs.source = format!(
                     "`replicate conceal` data set, seed {}: one run per condition, Gaussian noise \
@@ -277,7 +300,7 @@ pub fn conceal(ctx: &Context, o: &ConcealOptions, out: &Path) -> Result<Truth> {
                 kept.push(obs.id.clone());
                 continue;
             }
-            let Some(v) = model::observe(obs.observable, &results[gi]) else {
+            let Some(&v) = values.get(&(obs.observable, 0)) else {
                 eprintln!(
                     "warning: the truth model gives no {} for `{id}` (e.g. no pile); not recorded",
                     obs.observable.name()
@@ -314,6 +337,8 @@ pub fn conceal(ctx: &Context, o: &ConcealOptions, out: &Path) -> Result<Truth> {
         strength: o.strength,
         parameters: if outside {
             [("restitution".to_string(), o.strength)].into()
+        } else if oversize {
+            [("oversize_fraction".to_string(), o.strength)].into()
         } else {
             mechanism
                 .map(|m| {

@@ -10,20 +10,32 @@
 //!    uncorrelated; common random numbers only reduce it); the "before" misfit uses the same σ.
 //! 3. **Hypothesise.** Each available catalog mechanism (`catalog`) is a candidate.
 //! 4. **Fit.** Each candidate's parameter θ is fitted together with the surface energy γ (a new
-//!    mechanism moves the angle of repose too, which is what γ was calibrated on). Simulations are
-//!    expensive and noisy, so: a 3 × 3 design in (θ, ln γ) — θ at off, the middle and the top of
-//!    its range, γ at ½, 1 and 2 × the calibrated value — run with common random numbers (one
-//!    seed for every design point, so differences between points are not realisation noise),
-//!    shifted onto the replicate mean at the baseline point; a quadratic response surface per
-//!    observation (the γ-only surface [1, ℓ, ℓ²] through its 3 points, plus [θ, θ², θℓ] fitted
-//!    to what the candidate's points add, so that the families are nested); χ²(θ, ln γ) minimised on a 61 × 61 grid inside the
-//!    design box (no extrapolation). Intervals are where the profile χ² rises by 1 × the
-//!    fit's scale factor max(1, χ²/dof), widened by the surfaces' own error: a surrogate
-//!    bootstrap (200 refits with every design value moved by √2·s·N(0, 1), re-minimised on the
-//!    recordings) adds its 16th–84th percentile half-widths in quadrature. The model without a new mechanism is refitted in γ alone
-//!    the same way, so that every candidate is compared with the best the old physics can do.
-//!    Budget: `replicates` × groups + (2 + 6 × candidates) × groups simulations, all cached in
-//!    the store (a second discovery on the same conditions reruns nothing).
+//!    mechanism moves the angle of repose too, which is what γ was calibrated on). Simulations
+//!    are expensive and noisy, so: a 3 × 3 design in (θ, ln γ) — θ at off, the middle and the
+//!    top of its range, γ at ½, 1 and 2 × the calibrated value.
+//!    - *Common random numbers* where the mechanism keeps the particles a seed draws
+//!      (`Mechanism::keeps_particles`): every design point on seed 1, shifted onto the
+//!      replicate mean at the baseline point, so differences between points are not
+//!      realisation noise. A fines tail resamples every diameter, so its points with the
+//!      tail on get seeds of their own (101, …) and are not shifted.
+//!    - *Response surfaces*, one per observation: the γ-only surface [1, ℓ, ℓ²] through its 3
+//!      points, plus [θ, θ², θℓ] fitted to what the candidate's points add, so that the
+//!      families are nested.
+//!    - *Minimum*: χ²(θ, ln γ) on a 61 × 61 grid inside the design box (no extrapolation).
+//!    - *Intervals*: where the profile χ² rises by 1 × the fit's scale factor max(1, χ²/dof),
+//!      widened by the surfaces' own error. A surrogate bootstrap (200 refits, re-minimised on
+//!      the recordings) adds its 16th–84th percentile half-widths in quadrature. Each refit
+//!      moves the design values by their error: √2·s·N(0, 1) for shifted points, one draw
+//!      per observation shared by all of a candidate's points (they are one realisation, seed
+//!      1); s·N(0, 1) per point where they have seeds of their own. That error is scaled by
+//!      the candidate's *design scatter*, the RMS standardised residual of its points about
+//!      its surface per observable (at least 1), so a mechanism that makes runs noisier than
+//!      the baseline widens its own intervals.
+//!
+//!    The model without a new mechanism is refitted in γ alone the same way, so that every
+//!    candidate is compared with the best the old physics can do. Budget: `replicates` ×
+//!    groups + (2 + 6 × candidates) × groups simulations, all cached in the store (a second
+//!    discovery on the same conditions reruns nothing).
 //! 5. **Decide.** Δχ² = χ²(γ only) − χ²(candidate); AIC = χ² + 2k (k = 2 for a candidate, 1 for
 //!    γ only) and BIC = χ² + k ln N; held-out error = RMS z of each group predicted by a fit
 //!    without it. The threshold on the largest Δχ² is calibrated on the simulation's own noise:
@@ -98,6 +110,12 @@ pub struct CandidateReport {
     /// surface is the γ-only one (the candidate is not tested there).
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub untested_conditions: Vec<String>,
+    /// Per observable: the RMS residual of the candidate's design points about its surface in
+    /// units of their assumed error (at least 1). The surrogate bootstrap scales the points'
+    /// errors by it, so a mechanism that makes runs noisier than the baseline's spread widens
+    /// its own intervals.
+    #[serde(skip_serializing_if = "BTreeMap::is_empty")]
+    pub design_scatter: BTreeMap<String, f64>,
 }
 
 /// `report.json`.
@@ -132,6 +150,10 @@ struct Surface {
 }
 
 const ELL: f64 = std::f64::consts::LN_2;
+
+/// A surrogate-bootstrap draw: the N(0, 1) stream and the candidate's design scatter factor
+/// per observable.
+type Jitter<'a> = (&'a mut dyn FnMut() -> f64, &'a BTreeMap<Observable, f64>);
 
 impl Surface {
     fn eval(&self, key: &Key, theta: f64, ell: f64) -> f64 {
@@ -284,13 +306,31 @@ pub fn discover(
             .filter(|mm| t != mm.entry().parameters[0].off)
             .map(|mm| (mm, vec![t])),
     };
+    // Seeds: 1 for every point of a family that keeps the particles (common random numbers).
+    // A family that draws other particles gains nothing from sharing seed 1 and would carry
+    // that one realisation's error into every point, so its points with the mechanism on get
+    // seeds of their own, 101, 102, …, and the surface averages their errors out.
+    let seeds: Vec<u64> = {
+        let mut k = BTreeMap::<Mechanism, u64>::new();
+        points
+            .iter()
+            .map(|&(m, t, _)| match m {
+                Some(mm) if !mm.keeps_particles() && t != mm.entry().parameters[0].off => {
+                    let n = k.entry(mm).or_insert(100);
+                    *n += 1;
+                    *n
+                }
+                _ => 1,
+            })
+            .collect()
+    };
     let first_design_run = runs.len();
-    for &(m, t, l) in &points {
+    for (&(m, t, l), &seed) in points.iter().zip(&seeds) {
         for g in 0..groups.len() {
             runs.push(Run {
                 group: g,
                 model: point_model(m, t, l),
-                seed: 1,
+                seed,
             });
         }
     }
@@ -443,8 +483,8 @@ pub fn discover(
     // (θ = off is exactly the γ-only model, and Δχ² ≥ 0).
     let fit_surface = |family: Option<Mechanism>,
                        null: Option<&Surface>,
-                       jitter: Option<&mut dyn FnMut() -> f64>|
-     -> Result<Surface> {
+                       jitter: Option<Jitter>|
+     -> Result<(Surface, BTreeMap<Observable, f64>)> {
         let mut jitter = jitter;
         let idx: Vec<usize> = points
             .iter()
@@ -453,25 +493,58 @@ pub fn discover(
             .map(|(i, _)| i)
             .collect();
         let mut coef = BTreeMap::new();
+        // Per observable: Σ (residual / assumed error)² and the residual degrees of freedom of
+        // the candidate's points with the mechanism on (a θ = off point adds nothing to the θ
+        // terms).
+        let mut scatter: BTreeMap<Observable, (f64, usize)> = BTreeMap::new();
+        let crn = family.is_none_or(|m| m.keeps_particles());
         for &key in spread.keys() {
             let (mean, sd, seed1) = spread[&key];
             let mut rows = Vec::new();
             let mut ys = Vec::new();
+            let mut errs = Vec::new();
+            // One draw per observation for a candidate that keeps the particles: its points
+            // share seed 1, so their errors against the baseline's seed-1 runs are one
+            // realisation's, common to all of them (independent draws would let the
+            // surface average out an error it cannot).
+            let common = match (&mut jitter, family) {
+                (Some((j, _)), Some(_)) if crn => j(),
+                _ => 0.0,
+            };
             for &pi in &idx {
                 let (_, t, l) = points[pi];
                 if let Some(v) = design_value(pi, &key) {
                     rows.push(basis(t, l));
-                    // Common random numbers: shift onto the replicate mean at the baseline.
-                    // With `jitter`, a surrogate bootstrap replicate: the point's error, the
-                    // difference of two realisations, drawn as √2·s·N(0, 1).
-                    let e = jitter
-                        .as_mut()
-                        .map_or(0.0, |j| std::f64::consts::SQRT_2 * sd * j());
-                    let y = v + (mean - seed1) + e;
+                    // Common random numbers: where the family draws the same particles for a
+                    // seed, shift onto the replicate mean at the baseline; the point's error is
+                    // then the difference of two realisations, √2·s. A family that draws other
+                    // particles (a fines tail resamples every diameter) is one independent
+                    // realisation per point (seeds 101, …), error s, and is not shifted: the
+                    // baseline's seed-1 offset would only add its own error to every point.
+                    // With `jitter`, a surrogate bootstrap replicate: the point's error drawn
+                    // as that, times the family's measured scatter factor, times N(0, 1) —
+                    // the common draw where the points share their particles, and none at
+                    // θ = off, which is the γ-only run itself.
+                    let (shift, err) = if crn {
+                        (mean - seed1, std::f64::consts::SQRT_2 * sd)
+                    } else {
+                        (0.0, sd)
+                    };
+                    let on = family.is_some_and(|m| t != m.entry().parameters[0].off);
+                    let e = match &mut jitter {
+                        None => 0.0,
+                        Some((_, _)) if family.is_some() && !on => 0.0,
+                        Some((_, factor)) if family.is_some() && crn => {
+                            err * factor.get(&key.1).copied().unwrap_or(1.0) * common
+                        }
+                        Some((j, factor)) => err * factor.get(&key.1).copied().unwrap_or(1.0) * j(),
+                    };
+                    let y = v + shift + e;
                     ys.push(match null {
                         Some(n) => y - n.eval(&key, 0.0, l),
                         None => y,
                     });
+                    errs.push(err);
                 }
             }
             let used: Vec<usize> = if null.is_some() {
@@ -488,6 +561,19 @@ pub fn discover(
                 );
             }
             let mut c = lstsq(&rows, &ys, &used);
+            if null.is_some() {
+                let on: Vec<usize> = (0..rows.len()).filter(|&i| rows[i][1] != 0.0).collect();
+                if on.len() > used.len() {
+                    let e = scatter.entry(key.1).or_insert((0.0, 0));
+                    for &i in &on {
+                        let fit: f64 = used.iter().map(|&u| rows[i][u] * c[u]).sum();
+                        if errs[i] > 0.0 {
+                            e.0 += ((ys[i] - fit) / errs[i]).powi(2);
+                        }
+                    }
+                    e.1 += on.len() - used.len();
+                }
+            }
             if let Some(n) = null {
                 for (ci, ni) in c.iter_mut().zip(&n.coef[&key]) {
                     *ci += ni;
@@ -495,15 +581,26 @@ pub fn discover(
             }
             coef.insert(key, c);
         }
-        Ok(Surface {
-            coef,
-            theta: family.map(|m| {
-                let p = &m.entry().parameters[0];
-                (p.off.min(p.min), p.max)
-            }),
-        })
+        // The scatter factor: the design points' RMS standardised residual about the surface,
+        // never below 1 (the assumed error is a floor: it holds when the mechanism leaves the
+        // run-to-run spread as the baseline's).
+        let factor = scatter
+            .into_iter()
+            .filter(|(_, (_, dof))| *dof > 0)
+            .map(|(o, (ss, dof))| (o, (ss / dof as f64).sqrt().max(1.0)))
+            .collect();
+        Ok((
+            Surface {
+                coef,
+                theta: family.map(|m| {
+                    let p = &m.entry().parameters[0];
+                    (p.off.min(p.min), p.max)
+                }),
+            },
+            factor,
+        ))
     };
-    let null_surface = fit_surface(None, None, None)?;
+    let (null_surface, _) = fit_surface(None, None, None)?;
     // The baseline's misfit with the same σ as every fit (the γ-only surface at ℓ = 0 is the
     // replicate mean).
     let chi2_before = chi2(&obs, &null_surface, 0.0, 0.0, None);
@@ -565,14 +662,21 @@ pub fn discover(
             acceptable: residuals::wilson_hilferty(c, dof) <= 3.09,
             failed_design_runs: Vec::new(),
             untested_conditions: Vec::new(),
+            design_scatter: BTreeMap::new(),
         }
     };
     let mut gamma_only = fit_family(None, &null_surface);
     let mut cand_surfaces = Vec::new();
+    let mut factors = Vec::new();
     let mut reports = Vec::new();
     for &m in &candidates {
-        let s = fit_surface(Some(m), Some(&null_surface), None)?;
+        let (s, factor) = fit_surface(Some(m), Some(&null_surface), None)?;
         let mut r = fit_family(Some(m), &s);
+        r.design_scatter = factor
+            .iter()
+            .map(|(o, f)| (o.name().to_string(), *f))
+            .collect();
+        factors.push(factor);
         r.delta_chi2 = gamma_only.misfit_after - r.misfit_after;
         let p = &m.entry().parameters[0];
         for (gi, g) in groups.iter().enumerate() {
@@ -640,18 +744,20 @@ pub fn discover(
     // ---------------------------------------------------------------- surrogate error
     // The response surfaces rest on one run per design point, so the fitted values carry the
     // surfaces' own error besides the recordings'. Surrogate bootstrap: refit every surface
-    // with each design value moved by its error (√2·s·N(0, 1)), re-minimise on the recordings,
+    // with the design values moved by their error (see `fit_surface` and the module doc),
+    // re-minimise on the recordings,
     // and widen each interval by the 16th–84th percentile spread of the refitted optimum
     // (half-widths added in quadrature, clipped to the design box).
     let mut normal = super::normal_stream(20261216);
     let n_sur = 200;
     let mut optima: Vec<Vec<(f64, f64)>> = vec![Vec::new(); candidates.len() + 1];
     for _ in 0..n_sur {
-        let null_b = fit_surface(None, None, Some(&mut normal))?;
+        let none = BTreeMap::new();
+        let (null_b, _) = fit_surface(None, None, Some((&mut normal, &none)))?;
         let (_, _, l) = minimise(&obs, &null_b, None);
         optima[0].push((0.0, l));
         for (ci, &m) in candidates.iter().enumerate() {
-            let s_b = fit_surface(Some(m), Some(&null_b), Some(&mut normal))?;
+            let (s_b, _) = fit_surface(Some(m), Some(&null_b), Some((&mut normal, &factors[ci])))?;
             let (_, t, l) = minimise(&obs, &s_b, None);
             optima[ci + 1].push((t, l));
         }

@@ -98,6 +98,9 @@ pub struct Context<'a> {
     pub pipe: &'a Pipeline,
     pub profile_name: String,
     pub profile: Profile,
+    /// An oversize tail of this number fraction on every sieve range (`catalog::with_oversize`):
+    /// an effect outside the catalog that only `replicate conceal` plants. `None` otherwise.
+    pub oversize: Option<f64>,
 }
 
 impl<'a> Context<'a> {
@@ -107,6 +110,7 @@ impl<'a> Context<'a> {
             pipe,
             profile_name: profile_name.into(),
             profile,
+            oversize: None,
         })
     }
 
@@ -178,7 +182,10 @@ impl<'a> Context<'a> {
         let f = &self.pipe.file;
         let gamma = g.conditions.surface_energy.unwrap_or(model.gamma);
         let n = self.paper_count(g)?;
-        let diameter = self.diameter(&g.conditions);
+        let mut diameter = self.diameter(&g.conditions);
+        if let Some(f) = self.oversize {
+            diameter = super::catalog::with_oversize(&diameter, f).map_err(anyhow::Error::msg)?;
+        }
         let mut spec = if g.experiment == "repose" {
             let default_method = f
                 .stages
@@ -276,6 +283,9 @@ pub fn simulate(
         if let Some((m, v)) = &r.model.mechanism {
             params.insert(m.name().to_string(), serde_json::json!(v));
         }
+        if let Some(f) = ctx.oversize {
+            params.insert("oversize".to_string(), f.into());
+        }
         let job = Job {
             stage: stage.to_string(),
             params,
@@ -364,18 +374,19 @@ fn run_keyed(
     }
     jobs.iter()
         .map(|k| match store.verify(profile, &k.job.stage, &k.key) {
-            Ok(true) => pipeline::load_result(&store, profile, k)
-                .map(|result| {
-                    Some(RunOutput {
-                        result,
-                        dir: store.job_dir(profile, &k.job.stage, &k.key),
-                        bed: match &k.job.spec {
-                            JobSpec::Rake(r) => Some((r.length, r.width)),
-                            JobSpec::Drop(_) => None,
-                        },
-                    })
-                })
-                .context("reading stored results"),
+            Ok(true) => {
+                let result =
+                    pipeline::load_result(&store, profile, k).context("reading stored results")?;
+                Ok(Some(RunOutput {
+                    result,
+                    dir: store.job_dir(profile, &k.job.stage, &k.key),
+                    bed: match &k.job.spec {
+                        JobSpec::Rake(r) => Some((r.length, r.width)),
+                        JobSpec::Drop(_) => None,
+                    },
+                    clumps: clumps_of(&k.job.spec)?,
+                }))
+            }
             _ => Ok(None),
         })
         .collect()
@@ -388,6 +399,9 @@ pub struct RunOutput {
     pub result: JobResult,
     pub dir: std::path::PathBuf,
     pub bed: Option<(f64, f64)>,
+    /// The run's rigid clumps (particle ids), regenerated from its spec: the particle
+    /// generator is deterministic, so the stored files need no clump column.
+    pub clumps: Vec<Vec<usize>>,
 }
 
 /// The bed's height profile of a raking run at positions `x` [m] along the raking direction,
@@ -442,6 +456,65 @@ pub fn profile_of(
         .collect())
 }
 
+/// The clumps of a raking job (none without satellites, and then nothing is regenerated; no
+/// pile observable needs them).
+fn clumps_of(spec: &JobSpec) -> Result<Vec<Vec<usize>>> {
+    Ok(match spec {
+        JobSpec::Rake(r) if r.satellites.is_some() => {
+            r.simulation_spec().map_err(anyhow::Error::msg)?.clumps
+        }
+        _ => Vec::new(),
+    })
+}
+
+/// The layer's mean diameter of a raking run (`layer_mean_diameter`), from its stored final
+/// state: the number mean over the particles whose centre lies over the platform, [0, length]
+/// in x — the particles the bed measures count — with each clump taken as one particle of
+/// its volume-equivalent diameter 2(Σ r³)^(1/3) at its volume-weighted centre [m]. `None`
+/// when no particle is left on the platform.
+pub fn layer_mean_diameter(run: &RunOutput) -> Result<Option<f64>> {
+    let (length, _) = run
+        .bed
+        .ok_or_else(|| anyhow!("a layer's mean diameter needs a raking run"))?;
+    let rows = crate::output::read_particles(&run.dir.join("final.csv"))?;
+    let particles: Vec<(usize, f64, f64)> = rows
+        .iter()
+        .map(|p| (p.id, p.position[0], p.radius))
+        .collect();
+    Ok(mean_body_diameter(&particles, &run.clumps, 0.0, length))
+}
+
+/// [`layer_mean_diameter`] of particles (id, x, radius), grouped into `clumps` (ids; members
+/// missing from `particles` were removed with their clump), over x ∈ [x0, x1].
+pub fn mean_body_diameter(
+    particles: &[(usize, f64, f64)],
+    clumps: &[Vec<usize>],
+    x0: f64,
+    x1: f64,
+) -> Option<f64> {
+    let mut body: BTreeMap<usize, usize> = BTreeMap::new();
+    for (b, c) in clumps.iter().enumerate() {
+        for &i in c {
+            body.insert(i, b);
+        }
+    }
+    // Per body: Σ r³ and Σ r³ x. Spheres outside every clump are bodies of their own, keyed
+    // after the clumps.
+    let mut sums: BTreeMap<usize, (f64, f64)> = BTreeMap::new();
+    for &(id, x, r) in particles {
+        let b = body.get(&id).copied().unwrap_or(clumps.len() + id);
+        let e = sums.entry(b).or_insert((0.0, 0.0));
+        e.0 += r.powi(3);
+        e.1 += r.powi(3) * x;
+    }
+    let d: Vec<f64> = sums
+        .values()
+        .filter(|(v, vx)| (x0..=x1).contains(&(vx / v)))
+        .map(|(v, _)| 2.0 * v.cbrt())
+        .collect();
+    (!d.is_empty()).then(|| d.iter().sum::<f64>() / d.len() as f64)
+}
+
 /// The value of an observable in a run's result; `None` when the run gives none (no pile).
 pub fn observe(obs: Observable, r: &Option<RunOutput>) -> Option<f64> {
     match (obs, &r.as_ref()?.result) {
@@ -470,6 +543,17 @@ pub fn run_values(
         if let Some(v) = observe(obs, r) {
             out.insert((obs, 0), v);
         }
+    }
+    let records = |o: Observable| {
+        g.observations
+            .iter()
+            .any(|id| observation(rec, id).observable == o)
+    };
+    // Read from the stored final state, so only where the group records it.
+    if records(Observable::LayerMeanDiameter)
+        && let Some(v) = layer_mean_diameter(run)?
+    {
+        out.insert((Observable::LayerMeanDiameter, 0), v);
     }
     if let Some(x) = curve_x(rec, g)? {
         for (j, v) in height_profile(run, &x)?.into_iter().enumerate() {
@@ -522,7 +606,33 @@ pub fn observation<'r>(rec: &'r Recordings, id: &str) -> &'r Observation {
 
 #[cfg(test)]
 mod tests {
-    use super::profile_of;
+    use super::{mean_body_diameter, profile_of};
+
+    /// Three spheres of 40, 60 and 80 µm on the platform, one of 100 µm off it, and a host of
+    /// 60 µm carrying a satellite of 0.3 × its radius: the clump is one particle of diameter
+    /// 60·(1 + 0.3³)^(1/3) µm, and the mean is over four particles.
+    #[test]
+    fn the_layer_mean_diameter_counts_a_clump_as_one_particle() {
+        let r = |d: f64| 0.5 * d * 1e-6;
+        let ps = [
+            (0, 0.1e-3, r(40.0)),
+            (1, 0.5e-3, r(60.0)),
+            (2, 0.9e-3, r(80.0)),
+            (3, 1.5e-3, r(100.0)),
+            (4, 0.3e-3, r(60.0)),
+            (5, 0.3e-3 + r(60.0), 0.3 * r(60.0)),
+        ];
+        let clumps = vec![vec![4, 5]];
+        let eq = 60.0 * (1.0f64 + 0.027).cbrt();
+        let expect = (40.0 + 60.0 + 80.0 + eq) / 4.0 * 1e-6;
+        let got = mean_body_diameter(&ps, &clumps, 0.0, 1.2e-3).unwrap();
+        assert!((got - expect).abs() < 1e-15, "{got} vs {expect}");
+        // Without the clump, the satellite is a particle of its own.
+        let spheres = mean_body_diameter(&ps, &[], 0.0, 1.2e-3).unwrap();
+        let expect = (40.0 + 60.0 + 80.0 + 60.0 + 18.0) / 5.0 * 1e-6;
+        assert!((spheres - expect).abs() < 1e-15);
+        assert_eq!(mean_body_diameter(&ps, &clumps, 2.0e-3, 3.0e-3), None);
+    }
 
     /// A square monolayer of spheres (diameter d) on the first half of the platform and a
     /// double layer on the second quarter of it: the profile is d over the monolayer, 2d over

@@ -101,6 +101,10 @@ pub enum Observable {
     VolumeFraction,
     /// Mean particle height over diameter, (z − z_p + R)/(2R) averaged [-].
     MeanZOverD,
+    /// Number-mean diameter of the particles left on the platform [m], as image analysis of
+    /// the spread layer sizes them: a clump (a particle with a satellite) counts as one particle
+    /// of its volume-equivalent diameter.
+    LayerMeanDiameter,
     /// Bed height vs position: a curve, x = position along the raking direction [m], y = bed
     /// height [m] (raking).
     HeightProfile,
@@ -108,13 +112,14 @@ pub enum Observable {
 
 impl Observable {
     /// Every observable, in file order of the documentation.
-    pub const ALL: [Observable; 7] = [
+    pub const ALL: [Observable; 8] = [
         Observable::AngleOfRepose,
         Observable::BalanceMass,
         Observable::AreaRatio,
         Observable::AreaRatioSpread,
         Observable::VolumeFraction,
         Observable::MeanZOverD,
+        Observable::LayerMeanDiameter,
         Observable::HeightProfile,
     ];
 
@@ -127,6 +132,7 @@ impl Observable {
             Observable::AreaRatioSpread => "area_ratio_spread",
             Observable::VolumeFraction => "volume_fraction",
             Observable::MeanZOverD => "mean_z_over_d",
+            Observable::LayerMeanDiameter => "layer_mean_diameter",
             Observable::HeightProfile => "height_profile",
         }
     }
@@ -140,7 +146,7 @@ impl Observable {
             | Observable::AreaRatioSpread
             | Observable::VolumeFraction
             | Observable::MeanZOverD => "-",
-            Observable::HeightProfile => "m",
+            Observable::LayerMeanDiameter | Observable::HeightProfile => "m",
         }
     }
 
