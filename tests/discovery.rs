@@ -1,32 +1,24 @@
 //! Discovery on concealed data at `ci` scale (tests/fixtures/pipeline/discovery.yaml, raking
 //! observables of tests/fixtures/discovery/design_rake.yaml): `replicate conceal` plants each
-//! available catalog mechanism once, and nothing once, in a truth model run with other seeds
-//! and another time step plus measurement noise; `replicate discover`, which never reads
-//! truth.yaml, must name the planted mechanism and say "nothing_missing" for the null.
+//! catalog mechanism once, and nothing once, in a truth model run with other seeds and another
+//! time step plus measurement noise; `replicate discover`, which never reads truth.yaml and
+//! tries every catalog candidate, must name the planted mechanism, with an interval of the
+//! fitted strength that covers the truth, and say "nothing_missing" for the null.
 //!
-//! What this test does not assert, because it does not hold yet (DISCOVERY.md has the scoring
-//! run): that the fitted strength's interval covers the truth (27 % coverage in the scoring
-//! run: without angle-of-repose recordings the surface energy and the mechanism trade off, and
-//! the fitted strengths are biased), and that `fines` is identified (a fines tail moves these
-//! raking observables too little at this scale: 0 of 4 in the scoring run). `fines` is
-//! therefore not among the cases here; rolling resistance at 0.2 and wall roughness at 0.7 were
-//! named for both scoring seeds, and nulls were never called `found` (0 of 6). `clumps` is
-//! neither planted nor a candidate here (the scoring run has it in both roles): at this
-//! design's 106–150 µm / 150 µm gap condition a host with a satellite is longer than the gap,
-//! its design runs there jam under the rigid blade, and its 18 design runs (the satellites
-//! halve the time step) more than double the test's time: 272 s with it in a clean-clone CI
-//! run, 123 s without it on the same machine.
+//! Each case other than `profile` is a row of the scoring run in DISCOVERY.md (same design,
+//! seeds and binary, so the same numbers). There every planted mechanism was named (27 of 27)
+//! and no null was called `found` (0 of 8), and the intervals covered the truth in 63 % of the
+//! cases against a nominal 68 % (fines 2 of 6). The cases here were chosen among those whose
+//! interval covers, so the coverage assertion guards against regressions; it is not evidence
+//! that the intervals are calibrated.
 //!
-//! All four discoveries share their simulations (same conditions, seeds and design points), so
-//! the store runs them once.
+//! All discoveries share their simulations (same conditions, seeds and design points), so the
+//! store runs them once.
 
 use std::path::Path;
 use std::process::Command;
 
 const ROOT: &str = env!("CARGO_MANIFEST_DIR");
-
-/// The candidates tried here: the catalog without `clumps` (see the module doc).
-const CANDIDATES: &str = "rolling_resistance,wall_friction,fines";
 
 fn replicate(args: &[&str], results: &Path) -> String {
     let out = Command::new(env!("CARGO_BIN_EXE_replicate"))
@@ -66,25 +58,20 @@ fn discover_names_each_concealed_mechanism_and_nothing_for_the_null() {
         (
             "rolling_resistance",
             "rolling_resistance",
-            "0.2",
-            "1",
+            0.2,
+            11,
             "found",
             &design,
         ),
-        (
-            "wall_friction",
-            "wall_friction",
-            "0.7",
-            "2",
-            "found",
-            &design,
-        ),
-        ("none", "none", "0", "4", "nothing_missing", &design),
+        ("wall_friction", "wall_friction", 0.7, 12, "found", &design),
+        ("fines", "fines", 0.15, 12, "found", &design),
+        ("clumps", "clumps", 0.5, 12, "found", &design),
+        ("none", "none", 0.0, 21, "nothing_missing", &design),
         (
             "profile",
             "rolling_resistance",
-            "0.2",
-            "1",
+            0.2,
+            11,
             "found",
             &with_profile,
         ),
@@ -92,15 +79,16 @@ fn discover_names_each_concealed_mechanism_and_nothing_for_the_null() {
     for (name, mechanism, strength, seed, verdict, design) in cases {
         let case = dir.path().join(name);
         let c = case.to_str().unwrap();
+        let (strength_arg, seed_arg) = (strength.to_string(), seed.to_string());
         replicate(
             &[
                 "conceal",
                 "--mechanism",
                 mechanism,
                 "--strength",
-                strength,
+                &strength_arg,
                 "--seed",
-                seed,
+                &seed_arg,
                 "--out",
                 c,
                 "--gamma",
@@ -112,7 +100,14 @@ fn discover_names_each_concealed_mechanism_and_nothing_for_the_null() {
         );
         // The recordings say nothing about the mechanism.
         let rec = std::fs::read_to_string(case.join("recordings.yaml")).unwrap();
-        for name in ["rolling", "wall_friction", "fines", "truth model"] {
+        for name in [
+            "rolling",
+            "wall_friction",
+            "fines",
+            "clumps",
+            "satellite",
+            "truth model",
+        ] {
             assert!(!rec.contains(name), "recordings.yaml mentions `{name}`");
         }
         // Discovery works on a copy without the truth beside it.
@@ -128,8 +123,6 @@ fn discover_names_each_concealed_mechanism_and_nothing_for_the_null() {
                 report_dir.to_str().unwrap(),
                 "--gamma",
                 "1e-4",
-                "--candidates",
-                CANDIDATES,
             ],
             &results,
         );
@@ -140,11 +133,29 @@ fn discover_names_each_concealed_mechanism_and_nothing_for_the_null() {
         if verdict == "found" {
             assert_eq!(report["mechanism"], mechanism, "{mechanism}: {report:#}");
             assert!(report["parameters"]["surface_energy"]["value"].is_number());
+            let p = report["parameters"]
+                .as_object()
+                .unwrap()
+                .iter()
+                .find(|(k, _)| *k != "surface_energy")
+                .map(|(_, v)| v.clone())
+                .unwrap();
+            let (lo, hi) = (p["lo"].as_f64().unwrap(), p["hi"].as_f64().unwrap());
+            assert!(lo <= hi && p["value"].as_f64().unwrap() >= lo, "{p}");
+            // The coverage is asserted for the scored design's cases only. The profile case
+            // is not a row of DISCOVERY.md, and its interval, [0.090, 0.171], misses the
+            // truth 0.2 (the five profile points pull μ_r down).
+            if name != "profile" {
+                assert!(
+                    lo <= strength && strength <= hi,
+                    "{name}: interval [{lo}, {hi}] misses the truth {strength}"
+                );
+            }
         }
         // The ranked table: every candidate with its misfit before and after, held-out error
         // and criterion; the fit never makes a nested candidate worse than γ alone.
         let cands = report["candidates"].as_array().unwrap();
-        assert_eq!(cands.len(), 3);
+        assert_eq!(cands.len(), 4);
         for c in cands {
             for k in [
                 "name",
@@ -160,12 +171,12 @@ fn discover_names_each_concealed_mechanism_and_nothing_for_the_null() {
         assert!(report_dir.join("report.md").exists() && report_dir.join("fit.svg").exists());
         if name == "profile" {
             // The curve is recorded point by point, located as a whole curve and fitted point
-            // by point: 9 scalars + 5 profile points.
+            // by point: 13 scalars + 5 profile points.
             assert!(
                 rec.contains("height_profile") && rec.contains("curve"),
                 "{rec}"
             );
-            assert_eq!(report["observations"], 14, "{report:#}");
+            assert_eq!(report["observations"], 18, "{report:#}");
             let pattern = report["pattern"].to_string();
             assert!(pattern.contains("rake-45-75-profile"), "{pattern}");
         }
@@ -181,7 +192,7 @@ fn discover_names_each_concealed_mechanism_and_nothing_for_the_null() {
             "--strength",
             "0.2",
             "--seed",
-            "1",
+            "11",
             "--out",
             again.to_str().unwrap(),
             "--gamma",
@@ -206,8 +217,6 @@ fn discover_names_each_concealed_mechanism_and_nothing_for_the_null() {
             r2.to_str().unwrap(),
             "--gamma",
             "1e-4",
-            "--candidates",
-            CANDIDATES,
         ],
         &results,
     );
