@@ -165,7 +165,7 @@ pub struct ConcealOptions<'a> {
 pub fn conceal(ctx: &Context, o: &ConcealOptions, out: &Path) -> Result<Truth> {
     // `restitution` and `oversize` are effects outside the catalog (the right verdict is "not
     // explained" or, if the data cannot tell, "nothing missing"; never a catalog name).
-    let outside = o.mechanism == OUTSIDE_RESTITUTION;
+    let restitution = o.mechanism == OUTSIDE_RESTITUTION;
     let oversize = o.mechanism == OUTSIDE_OVERSIZE;
     let mechanism = match o.mechanism {
         "none" | OUTSIDE_RESTITUTION | OUTSIDE_OVERSIZE => None,
@@ -176,7 +176,7 @@ pub fn conceal(ctx: &Context, o: &ConcealOptions, out: &Path) -> Result<Truth> {
             )
         })?),
     };
-    if outside && !(o.strength > 0.0 && o.strength <= 1.0) {
+    if restitution && !(o.strength > 0.0 && o.strength <= 1.0) {
         bail!(
             "--strength for `{OUTSIDE_RESTITUTION}` is the coefficient of restitution, in (0, 1]"
         );
@@ -252,7 +252,7 @@ pub fn conceal(ctx: &Context, o: &ConcealOptions, out: &Path) -> Result<Truth> {
     let numerics = Numerics {
         rayleigh_fraction: TRUTH_RAYLEIGH_FRACTION,
     };
-    let results = if outside {
+    let results = if restitution {
         // The same runs with the restitution changed, through a modified pipeline.
         let mut pipe = ctx.pipe.clone();
         pipe.file.materials.powder.restitution = o.strength;
@@ -335,7 +335,7 @@ pub fn conceal(ctx: &Context, o: &ConcealOptions, out: &Path) -> Result<Truth> {
     let truth = Truth {
         mechanism: o.mechanism.to_string(),
         strength: o.strength,
-        parameters: if outside {
+        parameters: if restitution {
             [("restitution".to_string(), o.strength)].into()
         } else if oversize {
             [("oversize_fraction".to_string(), o.strength)].into()

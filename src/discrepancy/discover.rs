@@ -503,6 +503,7 @@ pub fn discover(
             let mut rows = Vec::new();
             let mut ys = Vec::new();
             let mut errs = Vec::new();
+            let mut ons = Vec::new();
             // One draw per observation for a candidate that keeps the particles: its points
             // share seed 1, so their errors against the baseline's seed-1 runs are one
             // realisation's, common to all of them (independent draws would let the
@@ -533,7 +534,7 @@ pub fn discover(
                     let on = family.is_some_and(|m| t != m.entry().parameters[0].off);
                     let e = match &mut jitter {
                         None => 0.0,
-                        Some((_, _)) if family.is_some() && !on => 0.0,
+                        Some(_) if family.is_some() && !on => 0.0,
                         Some((_, factor)) if family.is_some() && crn => {
                             err * factor.get(&key.1).copied().unwrap_or(1.0) * common
                         }
@@ -545,6 +546,7 @@ pub fn discover(
                         None => y,
                     });
                     errs.push(err);
+                    ons.push(on);
                 }
             }
             let used: Vec<usize> = if null.is_some() {
@@ -562,7 +564,7 @@ pub fn discover(
             }
             let mut c = lstsq(&rows, &ys, &used);
             if null.is_some() {
-                let on: Vec<usize> = (0..rows.len()).filter(|&i| rows[i][1] != 0.0).collect();
+                let on: Vec<usize> = (0..rows.len()).filter(|&i| ons[i]).collect();
                 if on.len() > used.len() {
                     let e = scatter.entry(key.1).or_insert((0.0, 0));
                     for &i in &on {
