@@ -7,7 +7,8 @@
 //!    for |z| > 3 and the pattern in words (`residuals::describe`). The fits below use
 //!    σ² = u² + s²(3 + 1/n): a response-surface design point is one run shifted by the
 //!    baseline's seed-1 offset, so its error is the difference of two realisations (2s² if
-//!    uncorrelated; common random numbers only reduce it); the "before" misfit uses the same σ.
+//!    uncorrelated; common random numbers only reduce it; a fines point, one unshifted
+//!    realisation, has s², so its σ is conservative); the "before" misfit uses the same σ.
 //! 3. **Hypothesise.** Each available catalog mechanism (`catalog`) is a candidate.
 //! 4. **Fit.** Each candidate's parameter θ is fitted together with the surface energy γ (a new
 //!    mechanism moves the angle of repose too, which is what γ was calibrated on). Simulations
