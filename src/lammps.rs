@@ -65,7 +65,9 @@ pub fn export_file(scenario_path: &Path, out: &Path, sharp_blade: bool) -> Resul
             r.duration(),
         ),
         AnyScenario::Explicit(f) => {
-            let s = f.to_spec().with_context(|| format!("in {name}"))?;
+            let s = f
+                .to_spec_for(scenario_path)
+                .with_context(|| format!("in {name}"))?;
             (s.spec, s.duration)
         }
         AnyScenario::Drop(_) => bail!(

@@ -455,7 +455,7 @@ fn run() -> Result<ExitCode> {
                 }
             };
             let sc = file
-                .to_spec()
+                .to_spec_for(&path)
                 .with_context(|| format!("in {}", path.display()))?;
             let opts = OutputOptions {
                 trajectory: !no_trajectory,

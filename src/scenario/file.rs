@@ -2,11 +2,16 @@
 //!
 //! Parsing goes through `serde_path_to_error`, so a type error or an unknown key is reported with
 //! its path (`walls[1].blade.gapp`) and the line; value checks that serde cannot express
-//! (a negative radius, a blade below the platform) are done in [`SimFile::to_spec`] and name the
+//! (a negative radius, a blade below the platform) are done in [`SimFile::to_spec_in`] and name the
 //! key the same way.
+//!
+//! Particles can be read from a snapshot (`particles: [{from: {file, material}}]`, a `final.csv`
+//! or a LAMMPS text dump), and `initial_overlap: keep` starts a settled bed with its contacts
+//! ([`InitialOverlap`]).
 
 use serde::Deserialize;
 use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
 
 use crate::dem::{
     self, ContactModel, DiameterDistribution, Domain, Material, PairOverride, ParticleInit,
@@ -29,9 +34,12 @@ pub struct SimFile {
     pub gravity: [f64; 3],
     /// The box.
     pub domain: DomainSpec,
-    /// Explicit particles and generated blocks, in id order.
+    /// Explicit particles, generated blocks and snapshots read from files, in id order.
     #[serde(default)]
     pub particles: Vec<ParticleEntry>,
+    /// Whether particles may overlap at the start (default: refused).
+    #[serde(default)]
+    pub initial_overlap: InitialOverlap,
     /// Walls.
     #[serde(default)]
     pub walls: Vec<WallEntry>,
@@ -48,6 +56,28 @@ pub struct SimFile {
     /// Blow-up threshold: overlap over the smaller radius (default 0.2).
     #[serde(default)]
     pub max_overlap_fraction: Option<f64>,
+}
+
+/// What to do with particles that overlap at the start (`initial_overlap`); maps to
+/// [`SimulationSpec::allow_initial_overlap`].
+///
+/// With `keep`, every pair that overlaps (δ > 0) starts as a contact at the first force
+/// evaluation: its JKR contact radius is solved from the overlap, and its tangential (and
+/// rolling) displacement starts at zero, because neither a `final.csv` nor a LAMMPS dump carries
+/// contact history. This is what LAMMPS does on `read_data`/`read_dump` (history is not in a
+/// dump); friction re-mobilises within a few contact times. Pairs within the JKR tension range but
+/// not overlapping (δ_c < δ ≤ 0) start apart: a snapshot cannot tell a contact in tension from a
+/// near miss, and in a settled bed under gravity contacts sit at δ > 0 (the JKR zero-load overlap
+/// a0²/(3R*) is positive).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum InitialOverlap {
+    /// An overlapping pair at the start is an input error (particles placed by hand or generated
+    /// must not overlap).
+    #[default]
+    Refuse,
+    /// Overlapping pairs start as contacts (a restart from a settled state).
+    Keep,
 }
 
 fn auto_step() -> serde_yaml::Value {
@@ -80,18 +110,31 @@ pub struct DomainSpec {
     pub periodic: [bool; 3],
 }
 
-/// One entry of `particles`: either an explicit particle or `{generate: ...}`.
+/// One entry of `particles`: exactly one of an explicit particle (`material`, `radius`,
+/// `position`, optional `velocity` and `angular_velocity`, default zero), `{generate: ...}` or
+/// `{from: ...}`.
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ParticleEntry {
     pub material: Option<String>,
     pub radius: Option<f64>,
     pub position: Option<[f64; 3]>,
-    #[serde(default)]
-    pub velocity: [f64; 3],
-    #[serde(default)]
-    pub angular_velocity: [f64; 3],
+    pub velocity: Option<[f64; 3]>,
+    pub angular_velocity: Option<[f64; 3]>,
     pub generate: Option<GenerateSpec>,
+    pub from: Option<FromSpec>,
+}
+
+/// Particles read from a snapshot file, in id order, all of one material.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FromSpec {
+    /// A CSV with the columns of `final.csv` ([`crate::output::SNAPSHOT_HEADER`]) or a LAMMPS
+    /// text dump (its last frame), read by [`crate::output::read_particles`]; SI units. A
+    /// relative path is resolved against the scenario file's directory.
+    pub file: PathBuf,
+    /// The material (a name of `materials`) of every particle read.
+    pub material: String,
 }
 
 /// A generated block of particles.
@@ -272,8 +315,19 @@ fn non_negative(key: &str, v: f64) -> Result<f64, KeyError> {
 }
 
 impl SimFile {
-    /// Checks every value and builds the engine specification.
+    /// [`SimFile::to_spec_in`] the current directory (relative `from` files are read from there).
     pub fn to_spec(&self) -> Result<Scenario, KeyError> {
+        self.to_spec_in(Path::new(""))
+    }
+
+    /// [`SimFile::to_spec_in`] the directory of `scenario_path`, the file this was read from.
+    pub fn to_spec_for(&self, scenario_path: &Path) -> Result<Scenario, KeyError> {
+        self.to_spec_in(scenario_path.parent().unwrap_or(Path::new("")))
+    }
+
+    /// Checks every value and builds the engine specification; relative `particles[k].from.file`
+    /// paths are resolved against `base_dir` (the scenario file's directory).
+    pub fn to_spec_in(&self, base_dir: &Path) -> Result<Scenario, KeyError> {
         let names: Vec<&String> = self.materials.keys().collect();
         if names.is_empty() {
             return Err(err("materials", "at least one material is needed"));
@@ -328,15 +382,34 @@ impl SimFile {
 
         let mut particles = Vec::new();
         let mut clumps: Vec<Vec<usize>> = Vec::new();
+        let mut sources: Vec<Source> = Vec::new();
         for (k, p) in self.particles.iter().enumerate() {
             let key = format!("particles[{k}]");
+            let explicit = p.material.is_some()
+                || p.radius.is_some()
+                || p.position.is_some()
+                || p.velocity.is_some()
+                || p.angular_velocity.is_some();
+            let kinds: Vec<&str> = [
+                (explicit, "explicit particle fields"),
+                (p.generate.is_some(), "`generate`"),
+                (p.from.is_some(), "`from`"),
+            ]
+            .into_iter()
+            .filter_map(|(on, name)| on.then_some(name))
+            .collect();
+            if kinds.len() > 1 {
+                return Err(err(
+                    &key,
+                    format!(
+                        "has {}; an entry is exactly one of: an explicit particle (material, \
+                         radius, position, velocity, angular_velocity), `generate` or `from`",
+                        kinds.join(" and ")
+                    ),
+                ));
+            }
+            let first = particles.len();
             if let Some(g) = &p.generate {
-                if p.material.is_some() || p.radius.is_some() || p.position.is_some() {
-                    return Err(err(
-                        &key,
-                        "an entry is either explicit (material, radius, position) or `generate`, not both",
-                    ));
-                }
                 let gk = format!("{key}.generate");
                 let m = mat(&format!("{gk}.material"), &g.material)?;
                 g.diameter
@@ -356,7 +429,6 @@ impl SimFile {
                     g.satellites.as_ref(),
                 )
                 .map_err(|e| err(format!("{gk}.region"), e))?;
-                let first = particles.len();
                 clumps.extend(
                     members
                         .into_iter()
@@ -371,6 +443,29 @@ impl SimFile {
                         angular_velocity: V3::zeros(),
                     });
                 }
+                sources.push(Source {
+                    first,
+                    key: gk,
+                    file: None,
+                });
+            } else if let Some(f) = &p.from {
+                let fk = format!("{key}.from");
+                let m = mat(&format!("{fk}.material"), &f.material)?;
+                let (path, rows) = read_from(&format!("{fk}.file"), &f.file, base_dir, &domain)?;
+                for r in &rows {
+                    particles.push(ParticleInit {
+                        material: m,
+                        radius: r.radius,
+                        position: v3(r.position),
+                        velocity: v3(r.velocity),
+                        angular_velocity: v3(r.angular_velocity),
+                    });
+                }
+                sources.push(Source {
+                    first,
+                    key: fk,
+                    file: Some((path, rows.iter().map(|r| r.id).collect())),
+                });
             } else {
                 let material = p
                     .material
@@ -386,8 +481,13 @@ impl SimFile {
                     material: mat(&format!("{key}.material"), material)?,
                     radius: positive(&format!("{key}.radius"), radius)?,
                     position: v3(position),
-                    velocity: v3(p.velocity),
-                    angular_velocity: v3(p.angular_velocity),
+                    velocity: v3(p.velocity.unwrap_or_default()),
+                    angular_velocity: v3(p.angular_velocity.unwrap_or_default()),
+                });
+                sources.push(Source {
+                    first,
+                    key,
+                    file: None,
                 });
             }
         }
@@ -574,6 +674,14 @@ impl SimFile {
             "max_overlap_fraction",
             self.max_overlap_fraction.unwrap_or(0.2),
         )?;
+        check_start_overlaps(
+            &particles,
+            &clumps,
+            &domain,
+            &sources,
+            self.initial_overlap,
+            max_overlap_fraction,
+        )?;
         Ok(Scenario {
             spec: SimulationSpec {
                 materials: self.materials.values().cloned().collect(),
@@ -587,11 +695,236 @@ impl SimFile {
                 time_step,
                 skin: self.skin,
                 max_overlap_fraction,
-                allow_initial_overlap: false,
+                allow_initial_overlap: self.initial_overlap == InitialOverlap::Keep,
                 clumps,
             },
             duration,
             output_interval,
         })
     }
+}
+
+/// Where a run of particles came from, for messages: `particles[first..]` up to the next source.
+struct Source {
+    /// Index of its first particle.
+    first: usize,
+    /// Its key (`particles[2].from`).
+    key: String,
+    /// For `from`: the resolved file and the file's id of each particle, in order.
+    file: Option<(PathBuf, Vec<usize>)>,
+}
+
+/// The key of particle `i`'s source, and a phrase naming where particles `i` and `j` came from
+/// (`ids 7 and 9 of bed.csv, `particles[0].from``).
+fn describe_pair(sources: &[Source], i: usize, j: usize) -> (&str, String) {
+    let find = |i: usize| {
+        let k = sources
+            .iter()
+            .rposition(|s| s.first <= i)
+            .expect("every particle has a source");
+        (k, &sources[k])
+    };
+    let ((ki, si), (kj, sj)) = (find(i), find(j));
+    let one = |s: &Source, i: usize| match &s.file {
+        Some((path, ids)) => format!("id {} of {}, `{}`", ids[i - s.first], path.display(), s.key),
+        None => format!("`{}`", s.key),
+    };
+    let what = match (&si.file, ki == kj) {
+        (Some((path, ids)), true) => format!(
+            "ids {} and {} of {}, `{}`",
+            ids[i - si.first],
+            ids[j - si.first],
+            path.display(),
+            si.key
+        ),
+        (None, true) => format!("both from `{}`", si.key),
+        _ => format!("particle {i}: {}; particle {j}: {}", one(si, i), one(sj, j)),
+    };
+    (&si.key, what)
+}
+
+/// Reads the particles of a `from` block: resolves the path, reads it with
+/// [`crate::output::read_particles`], orders by id, and checks what the readers cannot (ids
+/// unique, numbers finite, radii positive, positions inside the non-periodic extent of the
+/// domain). Positions on periodic axes are wrapped into the box (LAMMPS `xu` columns are
+/// unwrapped); positions inside it are kept bit for bit.
+fn read_from(
+    key: &str,
+    file: &Path,
+    base_dir: &Path,
+    domain: &Domain,
+) -> Result<(PathBuf, Vec<crate::output::SnapshotRow>), KeyError> {
+    let path = base_dir.join(file);
+    let whence = if file.is_absolute() {
+        String::new()
+    } else if base_dir.as_os_str().is_empty() {
+        format!(
+            " (`{}` is relative to the current directory)",
+            file.display()
+        )
+    } else {
+        format!(
+            " (`{}` is relative to the scenario file's directory, {})",
+            file.display(),
+            base_dir.display()
+        )
+    };
+    let mut rows =
+        crate::output::read_particles(&path).map_err(|e| err(key, format!("{e:#}{whence}")))?;
+    let at = |id: usize, what: String| err(key, format!("{}: id {id}: {what}", path.display()));
+    if rows.is_empty() {
+        return Err(err(
+            key,
+            format!(
+                "{} holds no particles: a `from` block needs at least one",
+                path.display()
+            ),
+        ));
+    }
+    rows.sort_by_key(|r| r.id);
+    if let Some(w) = rows.windows(2).find(|w| w[0].id == w[1].id) {
+        return Err(at(
+            w[0].id,
+            "appears more than once: a snapshot holds each particle once (a `trajectory.csv` \
+             holds every frame; use `final.csv`)"
+                .into(),
+        ));
+    }
+    let axis = ["x", "y", "z"];
+    for r in &mut rows {
+        if !(r.radius > 0.0 && r.radius.is_finite()) {
+            return Err(at(r.id, format!("radius {} m must be positive", r.radius)));
+        }
+        for (name, v) in [
+            ("position", r.position),
+            ("velocity", r.velocity),
+            ("angular velocity", r.angular_velocity),
+        ] {
+            if let Some(a) = (0..3).find(|&a| !v[a].is_finite()) {
+                return Err(at(
+                    r.id,
+                    format!("{name} {} = {} is not finite", axis[a], v[a]),
+                ));
+            }
+        }
+        for (a, name) in axis.iter().enumerate() {
+            let (lo, hi, x) = (domain.min[a], domain.max[a], r.position[a]);
+            if domain.periodic[a] {
+                if x < lo || x >= hi {
+                    let wrapped = lo + (x - lo).rem_euclid(hi - lo);
+                    r.position[a] = if wrapped < hi { wrapped } else { lo };
+                }
+            } else if x < lo || x > hi {
+                return Err(at(
+                    r.id,
+                    format!(
+                        "{name} = {x:e} m lies outside the domain [{lo:e}, {hi:e}] m: widen \
+                         `domain` (the file's box is not used) or check the file's units (SI)"
+                    ),
+                ));
+            }
+        }
+    }
+    Ok((path, rows))
+}
+
+/// The start check on particle pairs, with messages that name the sources and the key. With
+/// `refuse` it is the engine's check ([`dem::Simulation::new`]: same grid, same pairs, same
+/// order, so it reports the pair the engine would) and says how to keep the overlaps. With `keep`
+/// it refuses overlaps beyond `max_overlap_fraction` of the smaller radius, which the engine
+/// would report as a blow-up at step 0 with advice on the time step that does not apply: a
+/// settled bed overlaps far less, so such a file has the wrong units or sizes.
+fn check_start_overlaps(
+    particles: &[ParticleInit],
+    clumps: &[Vec<usize>],
+    domain: &Domain,
+    sources: &[Source],
+    mode: InitialOverlap,
+    max_overlap_fraction: f64,
+) -> Result<(), KeyError> {
+    let n = particles.len();
+    if n == 0 {
+        return Ok(());
+    }
+    let length = [0, 1, 2].map(|k| domain.max[k] - domain.min[k]);
+    let per = dem::neighbor::Periodicity {
+        length,
+        periodic: domain.periodic,
+    };
+    let pos: Vec<V3> = particles.iter().map(|p| p.position).collect();
+    let radius: Vec<f64> = particles.iter().map(|p| p.radius).collect();
+    let max_radius = radius.iter().cloned().fold(0.0, f64::max);
+    let mut body_of = vec![usize::MAX; n];
+    for (b, members) in clumps.iter().enumerate() {
+        for &i in members {
+            body_of[i] = b;
+        }
+    }
+    let grid = dem::neighbor::CellGrid::build(
+        domain.min,
+        length,
+        domain.periodic,
+        2.0 * max_radius,
+        &pos,
+        &vec![true; n],
+    );
+    // (overlap over the smaller radius, i, j) of the worst pair, for `keep`.
+    let mut worst: Option<(f64, usize, usize)> = None;
+    for i in 0..n {
+        let mut bad = None;
+        grid.for_each_near(&pos[i], |j| {
+            if j > i && bad.is_none() && (body_of[i] == usize::MAX || body_of[i] != body_of[j]) {
+                let r = per.delta(&pos[i], &pos[j]).norm();
+                let delta = radius[i] + radius[j] - r;
+                match mode {
+                    InitialOverlap::Refuse if r < radius[i] + radius[j] => bad = Some(j),
+                    InitialOverlap::Keep => {
+                        let ratio = delta / radius[i].min(radius[j]);
+                        if ratio > max_overlap_fraction && worst.is_none_or(|w| ratio > w.0) {
+                            worst = Some((ratio, i, j));
+                        }
+                    }
+                    _ => {}
+                }
+            }
+        });
+        if let Some(j) = bad {
+            let (key, what) = describe_pair(sources, i, j);
+            let r = per.delta(&pos[i], &pos[j]).norm();
+            let ratio = (radius[i] + radius[j] - r) / radius[i].min(radius[j]);
+            let fix = if ratio > max_overlap_fraction {
+                format!(
+                    "move them apart (an overlap of {ratio:.3} of the smaller radius is beyond \
+                     `max_overlap_fraction` ({max_overlap_fraction}), so `initial_overlap: keep` \
+                     cannot start it either)"
+                )
+            } else {
+                "move them apart, or, for a restart from a settled state, set `initial_overlap: \
+                 keep` to start overlapping pairs as contacts"
+                    .into()
+            };
+            return Err(err(
+                key,
+                format!(
+                    "particles {i} and {j} overlap at the start (centres {r:.4e} m apart, radii \
+                     {:.4e} + {:.4e} m; {what}): {fix}",
+                    radius[i], radius[j]
+                ),
+            ));
+        }
+    }
+    if let Some((ratio, i, j)) = worst {
+        let (key, what) = describe_pair(sources, i, j);
+        return Err(err(
+            key,
+            format!(
+                "particles {i} and {j} start overlapping by {ratio:.3} of the smaller radius \
+                 ({what}), beyond `max_overlap_fraction` ({max_overlap_fraction}), at which \
+                 the engine stops a run as a blow-up; a settled bed overlaps far less: check \
+                 that the file is in SI units (LAMMPS `units si`) and whether its size column is \
+                 a radius or a diameter"
+            ),
+        ));
+    }
+    Ok(())
 }
