@@ -755,7 +755,8 @@ fn read_from(
     domain: &Domain,
 ) -> Result<(PathBuf, Vec<crate::output::SnapshotRow>), KeyError> {
     let path = base_dir.join(file);
-    let whence = if file.is_absolute() {
+    // Where a relative path was looked for, when the file is not there.
+    let whence = if file.is_absolute() || path.is_file() {
         String::new()
     } else if base_dir.as_os_str().is_empty() {
         format!(
