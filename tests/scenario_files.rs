@@ -20,11 +20,12 @@ fn fixtures(kind: &str) -> Vec<PathBuf> {
     v
 }
 
-/// Parses, validates and starts the scenario; the error text of the first stage that fails.
+/// Parses, validates and starts the scenario as `replicate sim` does (files it reads are relative
+/// to it); the error text of the first stage that fails.
 fn load(path: &Path) -> Result<Simulation, String> {
     let text = std::fs::read_to_string(path).unwrap();
     let file = scenario::parse(&text).map_err(|e| e.to_string())?;
-    let sc = file.to_spec().map_err(|e| e.to_string())?;
+    let sc = file.to_spec_for(path).map_err(|e| e.to_string())?;
     Simulation::new(sc.spec).map_err(|e| e.to_string())
 }
 
