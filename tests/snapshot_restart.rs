@@ -133,15 +133,20 @@ fn log_column(path: &Path, name: &str) -> Vec<f64> {
 ///
 /// - No particle moves by 1 % of the smallest diameter: a particle leaving its pocket moves a
 ///   good fraction of a diameter, an exploding bed many. What the restart does move is bounded
-///   by the gaps: friction re-mobilises by stretching the tangential springs again (μF/k_t, a few
-///   nm here), and a particle that hung on the history of two contacts sags onto a neighbour
-///   (1.7e-7 m in the LAMMPS bed, 0.4 % of d_min).
+///   by the springs: friction re-mobilises by stretching the tangential springs again (μF/k_t, a
+///   few nm here), and a sphere resting on two contacts, which only friction and rolling
+///   resistance keep from turning about the line through them, turns until those springs carry
+///   it again, keeping both contacts (1.6e-7 m in the LAMMPS bed, 0.4 % of d_min).
 /// - The median displacement stays below the snapshot's largest overlap: the bulk stays in place.
 /// - No particle is faster than a free fall through that 1 % (sqrt(2 g 0.01 d_min), ~3 mm/s):
 ///   the creep releases no more energy than that.
 /// - No particle sinks into the plane by 1 % of its radius: that Hertz overlap needs ~10³
 ///   particle weights on one contact, and the bed is ~7 layers deep.
 /// - The number of pair contacts stays within 5 % of the start: the contact network persists.
+///
+/// The bounds tell a bed at rest from one that is not: the rakedem bed restarted with radii
+/// 0.1 % larger (overlaps ~3 times the settled ones) moves particles by 2.4e-5 m at 1.8e-2 m/s
+/// and loses half its contacts.
 fn assert_stays_settled(
     start: &[SnapshotRow],
     frames: &[Vec<SnapshotRow>],
