@@ -315,12 +315,13 @@ fn non_negative(key: &str, v: f64) -> Result<f64, KeyError> {
 }
 
 impl SimFile {
-    /// [`SimFile::to_spec_in`] the current directory (relative `from` files are read from there).
+    /// [`SimFile::to_spec_in`] with relative `from` files read from the current directory.
     pub fn to_spec(&self) -> Result<Scenario, KeyError> {
         self.to_spec_in(Path::new(""))
     }
 
-    /// [`SimFile::to_spec_in`] the directory of `scenario_path`, the file this was read from.
+    /// [`SimFile::to_spec_in`] with relative `from` files read from the directory of
+    /// `scenario_path`, the file this was parsed from (what `replicate sim` does).
     pub fn to_spec_for(&self, scenario_path: &Path) -> Result<Scenario, KeyError> {
         self.to_spec_in(scenario_path.parent().unwrap_or(Path::new("")))
     }
