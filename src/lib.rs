@@ -11,6 +11,7 @@
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
 pub mod analysis;
+pub mod atomic;
 pub mod bench;
 pub mod dem;
 pub mod discrepancy;

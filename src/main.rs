@@ -223,6 +223,14 @@ enum Command {
         /// Skip dump.lammpstrj.
         #[arg(long)]
         no_dump: bool,
+        /// Save the whole state into OUT/checkpoint.ckpt at this wall-clock interval (e.g. 30s,
+        /// 10m), so that `--resume` can continue a killed run.
+        #[arg(long, value_parser = humantime::parse_duration)]
+        checkpoint_every: Option<std::time::Duration>,
+        /// Continue from OUT/checkpoint.ckpt (refused if it belongs to another scenario or
+        /// engine); without one the run starts from the beginning.
+        #[arg(long)]
+        resume: bool,
     },
     /// Generate recordings from a truth model with a concealed mechanism (and truth.yaml apart).
     Conceal {
@@ -430,26 +438,48 @@ fn run() -> Result<ExitCode> {
             out,
             no_trajectory,
             no_dump,
+            checkpoint_every,
+            resume,
         } => {
             let text = std::fs::read_to_string(&path)
                 .with_context(|| format!("reading {}", path.display()))?;
             let parsed =
                 scenario::parse_any(&text).with_context(|| format!("in {}", path.display()))?;
+            std::fs::create_dir_all(&out)
+                .with_context(|| format!("creating {}", out.display()))?;
+            let ck_path = out.join("checkpoint.ckpt");
+            if !resume && ck_path.exists() {
+                std::fs::remove_file(&ck_path)?;
+            }
+            // Without --checkpoint-every a resumed run saves no new checkpoints.
+            let mut ck = (checkpoint_every.is_some() || resume).then(|| {
+                scenario::Checkpointer::new(
+                    &ck_path,
+                    checkpoint_every.unwrap_or(std::time::Duration::MAX),
+                )
+                .with_tag(rakedem::pipeline::key::sha256_hex(text.as_bytes()))
+            });
             let file = match parsed {
                 scenario::AnyScenario::Explicit(f) => *f,
                 scenario::AnyScenario::Rake(spec) => {
                     let (result, sim) = spec
-                        .run(|_| {})
+                        .run_checkpointed(ck.as_mut(), |_| {})
                         .with_context(|| format!("running {}", path.display()))?;
                     output::write_experiment(&out, &sim, &result)?;
+                    if let Some(ck) = &ck {
+                        ck.remove()?;
+                    }
                     println!("{}", serde_json::to_string_pretty(&result)?);
                     return Ok(ExitCode::SUCCESS);
                 }
                 scenario::AnyScenario::Drop(spec) => {
                     let (result, sim) = spec
-                        .run(|_| {})
+                        .run_checkpointed(ck.as_mut(), |_| {})
                         .with_context(|| format!("running {}", path.display()))?;
                     output::write_experiment(&out, &sim, &result)?;
+                    if let Some(ck) = &ck {
+                        ck.remove()?;
+                    }
                     println!("{}", serde_json::to_string_pretty(&result)?);
                     return Ok(ExitCode::SUCCESS);
                 }
@@ -462,7 +492,7 @@ fn run() -> Result<ExitCode> {
                 dump: !no_dump,
                 progress: true,
             };
-            let (s, t) = output::run_to_dir(sc, &out, opts)
+            let (s, t) = output::run_to_dir(sc, &out, opts, ck.as_mut())
                 .with_context(|| format!("running {}", path.display()))?;
             eprintln!(
                 "{} particles ({} remaining, {} removed, {} lost), {} steps of {:.3e} s in {:.1} s \

@@ -247,7 +247,7 @@ fn a_settled_final_csv_restarts_with_its_contacts_kept_and_is_refused_by_default
         progress: false,
     };
     let settle = load(&fixture("snapshot/settle.yaml")).unwrap();
-    output::run_to_dir(settle, &dir.path().join("settle"), quiet).unwrap();
+    output::run_to_dir(settle, &dir.path().join("settle"), quiet, None).unwrap();
     let csv = dir.path().join("settle/final.csv");
     let rows = output::read_snapshot(&csv).unwrap();
     assert_eq!(rows.len(), 400);
@@ -271,7 +271,7 @@ fn a_settled_final_csv_restarts_with_its_contacts_kept_and_is_refused_by_default
         dump: false,
         progress: false,
     };
-    let (summary, _) = output::run_to_dir(sc, &out, opts).unwrap();
+    let (summary, _) = output::run_to_dir(sc, &out, opts, None).unwrap();
     assert_eq!((summary.remaining, summary.lost), (400, 0));
     let fr = frames(&out.join("trajectory.csv"));
     assert_eq!(fr.len(), 11);
@@ -427,7 +427,7 @@ fn a_bed_settled_by_lammps_restarts_with_its_contacts_kept() {
         dump: false,
         progress: false,
     };
-    let (summary, _) = output::run_to_dir(sc, &out, opts).unwrap();
+    let (summary, _) = output::run_to_dir(sc, &out, opts, None).unwrap();
     assert_eq!((summary.remaining, summary.lost), (324, 0));
     let fr = frames(&out.join("trajectory.csv"));
     for (a, b) in fr[0].iter().zip(&rows) {

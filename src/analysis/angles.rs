@@ -6,12 +6,11 @@ use super::Sphere;
 use super::geometry::angle_between;
 
 /// Histogram of contact angles over 0–180° in 1° bins.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, serde::Deserialize)]
 pub struct ContactAngles {
     /// Counts per 1° bin: bin k holds angles in [k°, k+1°).
     pub histogram: Vec<u64>,
     /// Sum of the angles [°] per bin (for the peak estimate).
-    #[serde(skip)]
     pub sums: Vec<f64>,
     /// Number of angles counted.
     pub angles: u64,

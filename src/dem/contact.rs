@@ -140,7 +140,7 @@ pub struct ContactKinematics {
 }
 
 /// Per-contact history. SI units.
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
 pub struct History {
     /// Square root of the contact radius at the last step, sqrt(a) [m^{1/2}]; 0 when there is no
     /// contact. A positive value means the contact is established (JKR contacts then survive in
@@ -188,12 +188,19 @@ pub fn pulloff_overlap(p: &PairParams, r_eff: f64) -> f64 {
 /// JKR contact radius a [m] for overlap δ: the largest root of `δ = a²/R* − 2·sqrt(πγa/E*)`.
 ///
 /// Written by hand (no crate solves it): with `s = sqrt(a)` it is the quartic
-/// `s⁴ − c·s − R*δ = 0`, `c = 2R*·sqrt(πγ/E*)`, convex for s > 0. Newton's method started above
-/// the root decreases monotonically onto it; started below it (on the stable branch, where the
-/// slope is positive) its first step lands above, after which it decreases monotonically. So it
-/// converges from any `guess` on the stable branch (the last step's radius: one or two
-/// iterations) or, without one, from an upper bound. It stops once a step changes s by less than
-/// 1e-7 relative: by quadratic convergence the result is then within ~1e-13 of the root.
+/// `f(s) = s⁴ − c·s − R*δ = 0`, `c = 2R*·sqrt(πγ/E*)`, convex for s > 0. Newton's method started
+/// above the root decreases monotonically onto it; started below it (on the stable branch, where
+/// the slope is positive) its first step lands above, after which it decreases monotonically. So
+/// it converges from any `guess` on the stable branch or, without one, from an upper bound.
+///
+/// From a guess (the last step's radius, off by the step's change of overlap) the first step is
+/// Chebyshev's, `s − Δ − (f''/2f')·Δ²` with the Newton step `Δ = f/f'`: cubic, and still one
+/// division. From a relative error ε it leaves about 1.25·ε³ where 4s³ ≫ c, and at most ~9·ε³
+/// on the well-conditioned part of the branch (4s³ > 2c; the constant grows as the slope
+/// 4s³ − c shrinks towards pull-off). A first step of less than 1e-5·s there therefore ends
+/// within ~1e-14·s of the root, and the solve stops: a contact at rest or changing slowly costs
+/// one division. Otherwise Newton steps follow until a step changes s by less than 1e-7 relative,
+/// after which the iterate is within ~1e-14·s of the root by quadratic convergence.
 /// Valid for δ above the pull-off overlap, where that root is the stable branch.
 #[inline]
 pub fn jkr_contact_radius(delta: f64, r_eff: f64, gamma: f64, e_eff: f64) -> f64 {
@@ -213,9 +220,18 @@ pub fn jkr_sqrt_radius_from(delta: f64, r_eff: f64, jkr_c: f64, guess: f64) -> f
     let mut s;
     // A guess must lie on the stable branch (4s³ > c) to be used.
     let g = guess;
-    if g > 0.0 && 4.0 * g * g * g > 1.0001 * c {
-        // From below the root the first step overshoots above it; from above it descends.
-        s = g;
+    let g3 = g * g * g;
+    if g > 0.0 && 4.0 * g3 > 1.0001 * c {
+        // Chebyshev's step, cubic with one division: s − Δ − (f''/2f')·Δ², Δ = f/f',
+        // f' = 4s³ − c, f'' = 12s².
+        let r = 1.0 / (4.0 * g3 - c);
+        let d = (g3 * g - c * g - rd) * r;
+        let next = g - d - 6.0 * g * g * r * d * d;
+        if d.abs() < 1e-5 * next && 4.0 * g3 > 2.0 * c {
+            return next;
+        }
+        // From below the root the next step overshoots above it; from above it descends.
+        s = next;
     } else {
         // Upper bound: if s³ ≥ 2c and s⁴ ≥ 2R*δ then s⁴ ≥ c·s + R*δ.
         s = (2.0 * c).cbrt().max((2.0 * rd.max(0.0)).sqrt().sqrt());
@@ -247,8 +263,8 @@ pub fn normal_elastic_from(delta: f64, r_eff: f64, p: &PairParams, guess: f64) -
     if p.gamma > 0.0 {
         let s = jkr_sqrt_radius_from(delta, r_eff, p.jkr_c, guess);
         let a = s * s;
-        let a32 = a * s;
-        let f = p.k43 * a32 * a32 / r_eff - p.jkr_cohesion * a32;
+        // a³/R* = a·(δ + c'·sqrt(a)) by the overlap relation (c' = 2·sqrt(πγ/E*)): no division.
+        let f = p.k43 * a * (delta + p.jkr_c * s) - p.jkr_cohesion * a * s;
         (f, a, s)
     } else {
         let a = (r_eff * delta).sqrt();
@@ -270,6 +286,41 @@ fn rotate_into_plane(xi: &mut V3, n: &V3) {
             V3::zeros()
         };
     }
+}
+
+/// The spring–dashpot–slider shared by sliding and rolling: the history ξ (kept as an array) is
+/// rotated into the current tangent plane (an established contact only), advanced by `v·dt`, and
+/// the force `F = −k·ξ − η·v` is capped at `cap` with ξ reset so that the spring alone carries
+/// the cap. Returns F.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn slider(
+    hist: &mut [f64; 3],
+    n: &V3,
+    v: V3,
+    k: f64,
+    eta: f64,
+    cap: f64,
+    was_touching: bool,
+    dt: f64,
+) -> V3 {
+    let mut xi = v3(*hist);
+    if was_touching {
+        rotate_into_plane(&mut xi, n);
+    }
+    xi += v * dt;
+    let mut f = -(xi * k) - v * eta;
+    let f_mag2 = f.norm_squared();
+    if f_mag2 > cap * cap {
+        f *= cap / f_mag2.sqrt();
+        xi = if k > 0.0 {
+            -(f + v * eta) / k
+        } else {
+            V3::zeros()
+        };
+    }
+    *hist = xi.into();
+    f
 }
 
 /// Evaluates the contact law for one established contact (see the module doc for each step).
@@ -310,25 +361,9 @@ pub fn evaluate(
     // 4. tangential
     if let TangentialModel::Mindlin { damping_ratio } = model.tangential {
         let v_t = k.v_rel - n * v_n - k.w_sum.cross(&n);
-        let mut xi = v3(hist.xi_t);
-        if was_touching {
-            rotate_into_plane(&mut xi, &n);
-        }
-        xi += v_t * dt;
         let k_t = p.kt8 * a;
         let eta_t = damping_ratio * eta_n;
-        let mut f_t = -(xi * k_t) - v_t * eta_t;
-        let cap = p.mu_s * f_crit;
-        let f_mag2 = f_t.norm_squared();
-        if f_mag2 > cap * cap {
-            f_t *= cap / f_mag2.sqrt();
-            xi = if k_t > 0.0 {
-                -(f_t + v_t * eta_t) / k_t
-            } else {
-                V3::zeros()
-            };
-        }
-        hist.xi_t = xi.into();
+        let f_t = slider(&mut hist.xi_t, &n, v_t, k_t, eta_t, p.mu_s * f_crit, was_touching, dt);
         force += f_t;
         n_cross_ft = n.cross(&f_t);
 
@@ -343,25 +378,9 @@ pub fn evaluate(
             && p.mu_r > 0.0
         {
             let v_r = k.w_rel.cross(&n) * g.r_eff;
-            let mut xr = v3(*roll);
-            if was_touching {
-                rotate_into_plane(&mut xr, &n);
-            }
-            xr += v_r * dt;
             let k_r = stiffness_ratio * k_t;
             let eta_r = damping_ratio * eta_t;
-            let mut f_r = -(xr * k_r) - v_r * eta_r;
-            let cap_r = p.mu_r * f_crit;
-            let fr2 = f_r.norm_squared();
-            if fr2 > cap_r * cap_r {
-                f_r *= cap_r / fr2.sqrt();
-                xr = if k_r > 0.0 {
-                    -(f_r + v_r * eta_r) / k_r
-                } else {
-                    V3::zeros()
-                };
-            }
-            *roll = xr.into();
+            let f_r = slider(roll, &n, v_r, k_r, eta_r, p.mu_r * f_crit, was_touching, dt);
             torque_roll = n.cross(&f_r) * g.r_eff;
         }
     }

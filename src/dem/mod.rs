@@ -10,6 +10,7 @@
 //! neighbour list if the skin is used up → contact forces (pairs and walls) → half kick; clump
 //! members' forces are summed onto their clumps, which are kicked and drifted as rigid bodies.
 
+pub mod checkpoint;
 pub mod clump;
 pub mod contact;
 pub mod generate;
@@ -28,7 +29,8 @@ pub use simulation::{
     Domain, Energies, EngineError, ParticleInit, Simulation, SimulationSpec, TimeStep,
     rayleigh_time,
 };
-pub use walls::{Wall, WallShape};
+pub use checkpoint::{CheckpointError, EngineState};
+pub use walls::{JamEvent, Mount, MountState, Wall, WallShape};
 
 /// The engine's 3-vector.
 pub type V3 = nalgebra::Vector3<f64>;

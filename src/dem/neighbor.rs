@@ -160,7 +160,7 @@ impl CellGrid {
 }
 
 /// Half neighbour list in compressed rows: row i holds the partners j > i, sorted.
-#[derive(Debug, Default, Clone)]
+#[derive(Debug, Default, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Csr {
     /// `start[i]..start[i+1]` indexes the entries of row i.
     pub start: Vec<u32>,

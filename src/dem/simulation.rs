@@ -10,13 +10,14 @@
 use rayon::prelude::*;
 use std::f64::consts::PI;
 
+use super::checkpoint::{BodyState, EngineState};
 use super::clump::Body;
 use super::contact::{self, ContactGeometry, ContactKinematics, ContactModel, History};
 use super::material::{Material, PairOverride, PairParams};
 use super::neighbor::{CellGrid, Csr, Periodicity, split_by};
 use super::restitution;
-use super::walls::Wall;
-use super::{DampingModel, V3};
+use super::walls::{JamEvent, MountState, Wall};
+use super::{DampingModel, RollingModel, TangentialModel, V3};
 
 /// Particles per parallel work item. Results do not depend on it.
 const BLOCK: usize = 256;
@@ -105,6 +106,19 @@ pub enum EngineError {
     /// The specification is impossible.
     #[error("{0}")]
     Invalid(String),
+    /// Two particles overlap at the start and the specification does not allow it.
+    #[error(
+        "particles {i} and {j} overlap at the start (centres {distance:.4e} m apart, radii \
+         {r_i:.4e} + {r_j:.4e} m): move them apart, or allow the overlap (a restart from a \
+         settled state: `initial_overlap: keep` in a scenario file)"
+    )]
+    InitialOverlap {
+        i: usize,
+        j: usize,
+        distance: f64,
+        r_i: f64,
+        r_j: f64,
+    },
     /// The fixed time step exceeds the stable limit.
     #[error(
         "time_step = {dt:.3e} s exceeds the stable limit {limit:.3e} s ({frac} × the Rayleigh time \
@@ -190,6 +204,53 @@ impl StepStats {
     }
 }
 
+/// A wall's share of one force evaluation: the upward load of the powder on it [N], the
+/// particles touching it and their largest overlap over radius [-].
+#[derive(Debug, Clone, Copy, Default)]
+struct WallLoad {
+    load: f64,
+    touching: usize,
+    max_overlap_ratio: f64,
+}
+
+/// What one block of particles reports from the force pass.
+struct BlockOut {
+    stats: StepStats,
+    /// Per wall, only when a wall has a mount.
+    loads: Vec<WallLoad>,
+}
+
+/// One contact of particle i with a partner (a particle or a wall), the same routine for both:
+/// the JKR hysteresis decides whether it exists (a broken contact loses its history), the
+/// overlap diagnostics are updated, and the contact law runs. `r_min` is the smaller radius.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn touch(
+    model: &ContactModel,
+    p: &PairParams,
+    g: &ContactGeometry,
+    kin: &ContactKinematics,
+    h: &mut History,
+    roll: Option<&mut [f64; 3]>,
+    dt: f64,
+    r_min: f64,
+    i: usize,
+    st: &mut StepStats,
+) -> Option<contact::ContactForce> {
+    if !contact::in_contact(g.delta, h.touching(), p, g.r_eff) {
+        *h = History::default();
+        if let Some(x) = roll {
+            *x = [0.0; 3];
+        }
+        return None;
+    }
+    if g.delta > st.max_overlap_ratio * r_min {
+        st.max_overlap_ratio = g.delta / r_min;
+        st.worst = i;
+    }
+    Some(contact::evaluate(model, p, g, kin, h, roll, dt))
+}
+
 /// A running DEM simulation.
 pub struct Simulation {
     materials: Vec<Material>,
@@ -237,6 +298,12 @@ pub struct Simulation {
     removed: usize,
     lost: usize,
     last_stats: StepStats,
+    /// State of each wall's mount (unused for rigid walls).
+    mounts: Vec<MountState>,
+    /// Whether any wall has a mount (the force loop then sums the walls' loads).
+    mounted: bool,
+    /// Jam events so far, in order of their start.
+    jams: Vec<JamEvent>,
 }
 
 impl Simulation {
@@ -249,6 +316,11 @@ impl Simulation {
         for (k, m) in spec.materials.iter().enumerate() {
             m.validate()
                 .map_err(|e| inv(format!("material {k}: {e}")))?;
+        }
+        for (w, wall) in spec.walls.iter().enumerate() {
+            if let Some(m) = &wall.mount {
+                m.validate().map_err(|e| inv(format!("wall {w}: {e}")))?;
+            }
         }
         let nm = spec.materials.len();
         let d = &spec.domain;
@@ -306,6 +378,18 @@ impl Simulation {
             }
         }
 
+        if matches!(spec.contact.tangential, TangentialModel::None)
+            && !matches!(spec.contact.rolling, RollingModel::None)
+            && pair_table.iter().chain(&wall_table).any(|p| p.mu_r > 0.0)
+        {
+            return Err(inv(
+                "contact: rolling friction > 0 with `tangential: none`: the rolling slider is \
+                 capped by the tangential model's critical force and damped relative to its \
+                 dashpot, so it cannot act alone; set `tangential: {model: mindlin}`, or \
+                 `rolling: {model: none}`, or rolling_friction 0"
+                    .into(),
+            ));
+        }
         let n = spec.particles.len();
         let mut radius = Vec::with_capacity(n);
         let mut mass = Vec::with_capacity(n);
@@ -434,13 +518,13 @@ impl Simulation {
                     }
                 });
                 if let Some(j) = bad {
-                    return Err(inv(format!(
-                        "particles {i} and {j} overlap at the start (centres {:.4e} m apart, radii \
-                         {:.4e} + {:.4e} m): move them apart",
-                        per.delta(&pos[i], &pos[j]).norm(),
-                        radius[i],
-                        radius[j]
-                    )));
+                    return Err(EngineError::InitialOverlap {
+                        i,
+                        j,
+                        distance: per.delta(&pos[i], &pos[j]).norm(),
+                        r_i: radius[i],
+                        r_j: radius[j],
+                    });
                 }
             }
         }
@@ -532,6 +616,9 @@ impl Simulation {
             removed: 0,
             lost: 0,
             last_stats: StepStats::default(),
+            mounts: vec![MountState::default(); spec.walls.len()],
+            mounted: spec.walls.iter().any(|w| w.mount.is_some()),
+            jams: Vec::new(),
             walls: spec.walls,
         };
         sim.rebuild();
@@ -654,6 +741,9 @@ impl Simulation {
         if !self.bodies.is_empty() {
             rebuild |= self.drift_bodies()?;
         }
+        if self.mounted {
+            self.drift_mounts();
+        }
         Ok(rebuild)
     }
 
@@ -764,10 +854,46 @@ impl Simulation {
 
     fn walls_moved_past_skin(&self) -> bool {
         let lim2 = 0.25 * self.skin * self.skin;
-        self.walls
-            .iter()
-            .zip(&self.ref_wall_shift)
-            .any(|(w, s)| (w.shift(self.time) - s).norm_squared() > lim2)
+        (0..self.walls.len())
+            .any(|w| (self.wall_shift(w) - self.ref_wall_shift[w]).norm_squared() > lim2)
+    }
+
+    /// Half kick and drift of the walls' mounts; a mount that comes down onto its stop stops
+    /// there (an inelastic stop).
+    fn drift_mounts(&mut self) {
+        let (dt, half) = (self.dt, 0.5 * self.dt);
+        for (w, m) in self.mounts.iter_mut().enumerate() {
+            if self.walls[w].mount.is_none() {
+                continue;
+            }
+            m.lift_velocity += m.acceleration * half;
+            m.lift += m.lift_velocity * dt;
+            if m.lift <= 0.0 {
+                m.lift = 0.0;
+                m.lift_velocity = 0.0;
+            }
+        }
+    }
+
+    /// Displacement [m] of wall w from its position at t = 0: its prescribed motion plus the
+    /// lift of its mount.
+    pub fn wall_shift(&self, w: usize) -> V3 {
+        self.walls[w].shift(self.time) + V3::z() * self.mounts[w].lift
+    }
+
+    /// Velocity [m/s] of wall w's surface: its prescribed motion plus its mount's lift speed.
+    pub fn wall_surface_velocity(&self, w: usize) -> V3 {
+        self.walls[w].surface_velocity(self.time) + V3::z() * self.mounts[w].lift_velocity
+    }
+
+    /// The jam events so far: intervals in which the powder lifted a mounted wall off its stop.
+    pub fn jams(&self) -> &[JamEvent] {
+        &self.jams
+    }
+
+    /// The state of wall w's mount (all zero for a rigid wall).
+    pub fn mount_state(&self, w: usize) -> MountState {
+        self.mounts[w]
     }
 
     fn blow_up(&self, particle: usize, what: String) -> EngineError {
@@ -803,7 +929,7 @@ impl Simulation {
             self.skin,
             &self.body_of,
         );
-        let shifts: Vec<V3> = self.walls.iter().map(|w| w.shift(self.time)).collect();
+        let shifts: Vec<V3> = (0..self.walls.len()).map(|w| self.wall_shift(w)).collect();
         let walls = &self.walls;
 
         /// One block's share of the new lists: flat partners and per-row lengths.
@@ -922,6 +1048,15 @@ impl Simulation {
         let wb: Vec<usize> = (0..=nb)
             .map(|b| self.contacts.walls.start[(b * BLOCK).min(n)] as usize)
             .collect();
+        let wall_state: Vec<(V3, V3, bool)> = (0..self.walls.len())
+            .map(|w| {
+                (
+                    self.wall_shift(w),
+                    self.wall_surface_velocity(w),
+                    self.walls[w].active(self.time),
+                )
+            })
+            .collect();
         let c = &mut self.contacts;
         let hist = split_by(&mut c.pair_hist, &pb);
         let roll = split_by(&mut c.pair_roll, &pb);
@@ -938,7 +1073,7 @@ impl Simulation {
             &self.material,
             &self.alive,
         );
-        let (per, model, dt, t) = (self.per, &self.model, self.dt, self.time);
+        let (per, model, dt) = (self.per, &self.model, self.dt);
         let (pair_table, wall_table, nm, walls) = (
             &self.pair_table,
             &self.wall_table,
@@ -946,12 +1081,9 @@ impl Simulation {
             &self.walls,
         );
         let nw = walls.len();
-        let wall_state: Vec<(V3, V3, bool)> = walls
-            .iter()
-            .map(|w| (w.shift(t), w.surface_velocity(t), w.active(t)))
-            .collect();
+        let mounted = self.mounted;
 
-        let stats: StepStats = self
+        let blocks: Vec<BlockOut> = self
             .force
             .par_chunks_mut(BLOCK)
             .zip(self.torque.par_chunks_mut(BLOCK))
@@ -965,7 +1097,15 @@ impl Simulation {
             .enumerate()
             .map(
                 |(b, ((force, torque), ((((hist, roll), react), whist), wroll)))| {
-                    let mut st = StepStats::default();
+                    let mut out = BlockOut {
+                        stats: StepStats::default(),
+                        loads: if mounted {
+                            vec![WallLoad::default(); nw]
+                        } else {
+                            Vec::new()
+                        },
+                    };
+                    let st = &mut out.stats;
                     let (p0, w0) = (pb[b], wb[b]);
                     for k in 0..force.len() {
                         let i = b * BLOCK + k;
@@ -983,49 +1123,42 @@ impl Simulation {
                             let le = e - p0;
                             let h = &mut hist[le];
                             let dvec = per.delta(&xi, &pos[j]);
-                            let radsum = ri + radius[j];
+                            let (rj, mj) = (radius[j], mass[j]);
+                            let radsum = ri + rj;
                             let r2 = dvec.norm_squared();
                             if r2 >= radsum * radsum && !h.touching() {
                                 react[le] = Reaction::default();
                                 continue;
                             }
                             let r = r2.sqrt();
-                            let delta = radsum - r;
-                            let r_eff = ri * radius[j] / radsum;
-                            let p = &pair_table[mat_i * nm + material[j] as usize];
-                            if !contact::in_contact(delta, h.touching(), p, r_eff) {
-                                *h = History::default();
-                                if let Some(x) = roll.get_mut(le) {
-                                    *x = [0.0; 3];
-                                }
-                                react[le] = Reaction::default();
-                                continue;
-                            }
-                            let rmin = ri.min(radius[j]);
-                            if delta > st.max_overlap_ratio * rmin {
-                                st.max_overlap_ratio = delta / rmin;
-                                st.worst = i;
-                            }
-                            let nrm = dvec * (1.0 / r);
+                            // R* = R_i R_j/(R_i + R_j) and m* = m_i m_j/(m_i + m_j) from one
+                            // division.
+                            let q = 1.0 / (radsum * (mi + mj));
                             let g = ContactGeometry {
-                                normal: nrm,
-                                delta,
-                                r_eff,
-                                m_eff: mi * mass[j] / (mi + mass[j]),
+                                normal: dvec * (1.0 / r),
+                                delta: radsum - r,
+                                r_eff: ri * rj * (mi + mj) * q,
+                                m_eff: mi * mj * radsum * q,
                             };
                             let kin = ContactKinematics {
                                 v_rel: vel[i] - vel[j],
-                                w_sum: omega[i] * ri + omega[j] * radius[j],
+                                w_sum: omega[i] * ri + omega[j] * rj,
                                 w_rel: omega[i] - omega[j],
                             };
-                            let out =
-                                contact::evaluate(model, p, &g, &kin, h, roll.get_mut(le), dt);
+                            let p = &pair_table[mat_i * nm + material[j] as usize];
+                            let roll_h = roll.get_mut(le);
+                            let Some(out) =
+                                touch(model, p, &g, &kin, h, roll_h, dt, ri.min(rj), i, st)
+                            else {
+                                react[le] = Reaction::default();
+                                continue;
+                            };
+                            let half_delta = 0.5 * g.delta;
                             f += out.force;
-                            tq += out.torque_roll - out.n_cross_ft * (ri - 0.5 * delta);
+                            tq += out.torque_roll - out.n_cross_ft * (ri - half_delta);
                             react[le] = Reaction {
                                 force: -out.force,
-                                torque: -out.torque_roll
-                                    - out.n_cross_ft * (radius[j] - 0.5 * delta),
+                                torque: -out.torque_roll - out.n_cross_ft * (rj - half_delta),
                             };
                         }
                         for e in wlinks.row(i) {
@@ -1037,24 +1170,11 @@ impl Simulation {
                                 *h = History::default();
                                 continue;
                             }
-                            let (dist, nrm) = walls[w].shape.distance(&xi, &shift);
-                            let delta = ri - dist;
-                            let p = &wall_table[mat_i * nw + w];
-                            if !contact::in_contact(delta, h.touching(), p, ri) {
-                                *h = History::default();
-                                if let Some(x) = wroll.get_mut(le) {
-                                    *x = [0.0; 3];
-                                }
-                                continue;
-                            }
-                            let ratio = delta / ri;
-                            if ratio > st.max_overlap_ratio {
-                                st.max_overlap_ratio = ratio;
-                                st.worst = i;
-                            }
+                            let (dist, normal) = walls[w].shape.distance(&xi, &shift);
+                            // The wall is a partner of infinite radius and mass: R* = R_i, m* = m_i.
                             let g = ContactGeometry {
-                                normal: nrm,
-                                delta,
+                                normal,
+                                delta: ri - dist,
                                 r_eff: ri,
                                 m_eff: mi,
                             };
@@ -1063,18 +1183,39 @@ impl Simulation {
                                 w_sum: omega[i] * ri,
                                 w_rel: omega[i],
                             };
-                            let out =
-                                contact::evaluate(model, p, &g, &kin, h, wroll.get_mut(le), dt);
-                            f += out.force;
-                            tq += out.torque_roll - out.n_cross_ft * (ri - 0.5 * delta);
+                            let p = &wall_table[mat_i * nw + w];
+                            let Some(c) = touch(model, p, &g, &kin, h, wroll.get_mut(le), dt, ri, i, st)
+                            else {
+                                continue;
+                            };
+                            f += c.force;
+                            tq += c.torque_roll - c.n_cross_ft * (ri - 0.5 * g.delta);
+                            if mounted {
+                                let l = &mut out.loads[w];
+                                l.load -= c.force.z;
+                                l.touching += 1;
+                                l.max_overlap_ratio = l.max_overlap_ratio.max(g.delta / ri);
+                            }
                         }
                         force[k] = f;
                         torque[k] = tq;
                     }
-                    st
+                    out
                 },
             )
-            .reduce(StepStats::default, StepStats::merge);
+            .collect();
+        // Block results in block order: the maximum is order-independent, the walls' loads are
+        // summed in particle order whatever the thread count.
+        let mut stats = StepStats::default();
+        let mut loads = vec![WallLoad::default(); if mounted { nw } else { 0 }];
+        for blk in &blocks {
+            stats = StepStats::merge(stats, blk.stats);
+            for (l, x) in loads.iter_mut().zip(&blk.loads) {
+                l.load += x.load;
+                l.touching += x.touching;
+                l.max_overlap_ratio = l.max_overlap_ratio.max(x.max_overlap_ratio);
+            }
+        }
 
         // Gather the reactions in a fixed order, add gravity, and kick.
         let (reverse, reaction, gravity) = (
@@ -1117,6 +1258,9 @@ impl Simulation {
         if !self.bodies.is_empty() {
             self.kick_bodies(kick);
         }
+        if mounted {
+            self.kick_mounts(&loads, kick);
+        }
         self.last_stats = stats;
         if stats.max_overlap_ratio > self.max_overlap_fraction {
             return Err(self.blow_up(
@@ -1128,6 +1272,169 @@ impl Simulation {
             ));
         }
         Ok(())
+    }
+
+    /// The mounts' closing half kick under the loads of this evaluation, and the jam events:
+    /// a mounted wall off its stop is a jam in progress.
+    fn kick_mounts(&mut self, loads: &[WallLoad], kick: bool) {
+        let half = 0.5 * self.dt;
+        for w in 0..self.walls.len() {
+            let Some(mount) = self.walls[w].mount else {
+                continue;
+            };
+            let l = loads[w];
+            let m = &mut self.mounts[w];
+            m.acceleration = mount.acceleration(l.load, m.lift, m.lift_velocity);
+            if kick {
+                m.lift_velocity += m.acceleration * half;
+            }
+            let lifted = m.lift > 0.0;
+            let lift = m.lift;
+            let open = self
+                .jams
+                .iter()
+                .rposition(|e| e.wall == w && e.end.is_none());
+            match (lifted, open) {
+                (true, None) => self.jams.push(JamEvent {
+                    wall: w,
+                    start: self.time,
+                    end: None,
+                    position: (self.walls[w].shift(self.time)).into(),
+                    max_lift: lift,
+                    max_load: l.load,
+                    max_particles: l.touching,
+                    max_overlap_ratio: l.max_overlap_ratio,
+                }),
+                (true, Some(k)) => {
+                    let e = &mut self.jams[k];
+                    e.max_lift = e.max_lift.max(lift);
+                    e.max_load = e.max_load.max(l.load);
+                    e.max_particles = e.max_particles.max(l.touching);
+                    e.max_overlap_ratio = e.max_overlap_ratio.max(l.max_overlap_ratio);
+                }
+                (false, Some(k)) => self.jams[k].end = Some(self.time),
+                (false, None) => {}
+            }
+        }
+    }
+
+    /// The whole dynamic state, for a checkpoint ([`super::checkpoint`]).
+    pub fn state(&self) -> EngineState {
+        let c = &self.contacts;
+        EngineState {
+            time: self.time,
+            step: self.step,
+            pos: self.pos.clone(),
+            vel: self.vel.clone(),
+            omega: self.omega.clone(),
+            force: self.force.clone(),
+            torque: self.torque.clone(),
+            alive: self.alive.clone(),
+            bodies: self
+                .bodies
+                .iter()
+                .map(|b| BodyState {
+                    x: b.x,
+                    v: b.v,
+                    q: b.q,
+                    l: b.l,
+                    force: b.force,
+                    torque: b.torque,
+                    alive: b.alive,
+                })
+                .collect(),
+            pairs: c.pairs.clone(),
+            pair_hist: c.pair_hist.clone(),
+            pair_roll: c.pair_roll.clone(),
+            walls: c.walls.clone(),
+            wall_hist: c.wall_hist.clone(),
+            wall_roll: c.wall_roll.clone(),
+            ref_pos: self.ref_pos.clone(),
+            ref_wall_shift: self.ref_wall_shift.clone(),
+            rebuilds: self.rebuilds,
+            removed: self.removed,
+            lost: self.lost,
+            max_overlap_ratio: self.last_stats.max_overlap_ratio,
+            worst: self.last_stats.worst,
+            mounts: self.mounts.clone(),
+            jams: self.jams.clone(),
+        }
+    }
+
+    /// A simulation of `spec` continued from `state` (taken by [`Simulation::state`] of a
+    /// simulation of the same spec): every later step is bitwise the one the original run takes.
+    /// A state whose sizes do not fit the spec is refused.
+    pub fn restore(spec: SimulationSpec, state: EngineState) -> Result<Self, EngineError> {
+        let mut sim = Simulation::new(spec)?;
+        let n = sim.len();
+        let fits = state.pos.len() == n
+            && [&state.vel, &state.omega, &state.force, &state.torque, &state.ref_pos]
+                .iter()
+                .all(|v| v.len() == n)
+            && state.alive.len() == n
+            && state.bodies.len() == sim.bodies.len()
+            && state.mounts.len() == sim.walls.len()
+            && state.ref_wall_shift.len() == sim.walls.len()
+            && state.pairs.start.len() == n + 1
+            && state.walls.start.len() == n + 1
+            && state.pair_hist.len() == state.pairs.partner.len()
+            && state.wall_hist.len() == state.walls.partner.len()
+            && state.pairs.partner.iter().all(|&j| (j as usize) < n)
+            && state.walls.partner.iter().all(|&w| (w as usize) < sim.walls.len())
+            && (state.pair_roll.is_empty() || state.pair_roll.len() == state.pair_hist.len())
+            && (state.wall_roll.is_empty() || state.wall_roll.len() == state.wall_hist.len());
+        if !fits {
+            return Err(EngineError::Invalid(format!(
+                "the checkpoint does not fit this simulation ({} particles, {} walls, {} clumps \
+                 saved; {n}, {}, {} specified): it was written for another run",
+                state.pos.len(),
+                state.mounts.len(),
+                state.bodies.len(),
+                sim.walls.len(),
+                sim.bodies.len()
+            )));
+        }
+        for (b, s) in sim.bodies.iter_mut().zip(state.bodies) {
+            b.x = s.x;
+            b.v = s.v;
+            b.q = s.q;
+            b.l = s.l;
+            b.force = s.force;
+            b.torque = s.torque;
+            b.alive = s.alive;
+        }
+        sim.time = state.time;
+        sim.step = state.step;
+        sim.pos = state.pos;
+        sim.vel = state.vel;
+        sim.omega = state.omega;
+        sim.force = state.force;
+        sim.torque = state.torque;
+        sim.alive = state.alive;
+        let reverse = state.pairs.transpose(n);
+        let reaction = vec![Reaction::default(); state.pairs.partner.len()];
+        sim.contacts = Contacts {
+            pairs: state.pairs,
+            pair_hist: state.pair_hist,
+            pair_roll: state.pair_roll,
+            reaction,
+            reverse,
+            walls: state.walls,
+            wall_hist: state.wall_hist,
+            wall_roll: state.wall_roll,
+        };
+        sim.ref_pos = state.ref_pos;
+        sim.ref_wall_shift = state.ref_wall_shift;
+        sim.rebuilds = state.rebuilds;
+        sim.removed = state.removed;
+        sim.lost = state.lost;
+        sim.last_stats = StepStats {
+            max_overlap_ratio: state.max_overlap_ratio,
+            worst: state.worst,
+        };
+        sim.mounts = state.mounts;
+        sim.jams = state.jams;
+        Ok(sim)
     }
 
     /// Sets a particle's velocity [m/s] (prescribed motion between steps, e.g. a test rig).

@@ -136,6 +136,94 @@ pub struct Wall {
     pub active_from: f64,
     /// Time [s] until which the wall exerts forces (a funnel's plug is removed then).
     pub active_until: f64,
+    /// A compliant vertical mount (the blade of a recoater); `None` is a rigid wall that follows
+    /// its prescribed motion whatever the load.
+    pub mount: Option<Mount>,
+}
+
+/// A spring-loaded vertical mount, as a recoater blade has: the wall sits on a stop at its
+/// prescribed position, held down by `preload`; when the powder pushes it up with more than the
+/// preload it lifts against the spring `stiffness` (and a dashpot of `damping_ratio` × critical),
+/// and it drops back onto the stop once the load is gone. A powder column wedged between the
+/// blade and the platform therefore lifts the blade instead of being compressed without limit:
+/// a jam is a physical event ([`JamEvent`]), not a numerical blow-up. SI units.
+///
+/// The mount's dynamics are integrated with velocity Verlet alongside the particles; its upward
+/// load is the sum, in particle order, of the wall-contact forces (so it is the same for any
+/// thread count).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Mount {
+    /// Downward force holding the wall on its stop [N].
+    pub preload: f64,
+    /// Spring stiffness once lifted [N/m].
+    pub stiffness: f64,
+    /// Moving mass [kg].
+    pub mass: f64,
+    /// Damping as a fraction of the critical damping 2·sqrt(k·m) of the spring [-].
+    pub damping_ratio: f64,
+}
+
+impl Mount {
+    /// Checks that the mount is physical.
+    pub fn validate(&self) -> Result<(), String> {
+        for (k, v) in [
+            ("preload", self.preload),
+            ("stiffness", self.stiffness),
+            ("mass", self.mass),
+        ] {
+            if !(v > 0.0 && v.is_finite()) {
+                return Err(format!("mount {k} = {v} must be positive"));
+            }
+        }
+        if !(self.damping_ratio >= 0.0 && self.damping_ratio.is_finite()) {
+            return Err(format!(
+                "mount damping_ratio = {} must be >= 0",
+                self.damping_ratio
+            ));
+        }
+        Ok(())
+    }
+
+    /// Acceleration [m/s²] of the mount at lift `z` [m] and lift speed `v` [m/s] under the
+    /// upward powder load `load` [N]; on the stop (z = 0) a net downward force is carried by the
+    /// stop.
+    pub fn acceleration(&self, load: f64, z: f64, v: f64) -> f64 {
+        let c = self.damping_ratio * 2.0 * (self.stiffness * self.mass).sqrt();
+        let f = load - self.preload - self.stiffness * z - c * v;
+        if z <= 0.0 && f <= 0.0 {
+            0.0
+        } else {
+            f / self.mass
+        }
+    }
+}
+
+/// The state of a wall's mount [m, m/s, m/s²]: lift above the stop, its rate and acceleration.
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct MountState {
+    pub lift: f64,
+    pub lift_velocity: f64,
+    pub acceleration: f64,
+}
+
+/// A jam: an interval during which the powder lifted a mounted wall off its stop. SI units.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct JamEvent {
+    /// Index of the wall that lifted.
+    pub wall: usize,
+    /// Time the wall left its stop, and the time it came back (`None`: still lifted at the end).
+    pub start: f64,
+    pub end: Option<f64>,
+    /// Displacement of the wall from its t = 0 position at the start (x, y, z) [m].
+    pub position: [f64; 3],
+    /// Largest lift [m].
+    pub max_lift: f64,
+    /// Largest upward powder load [N].
+    pub max_load: f64,
+    /// Most particles touching the wall at one time during the event.
+    pub max_particles: usize,
+    /// Largest overlap of a particle with the wall over its radius [-].
+    pub max_overlap_ratio: f64,
 }
 
 impl Wall {
@@ -148,6 +236,7 @@ impl Wall {
             move_from: 0.0,
             active_from: 0.0,
             active_until: f64::INFINITY,
+            mount: None,
         }
     }
 

@@ -7,7 +7,7 @@
 
 use std::fs::{self, File};
 use std::io::{BufWriter, Write};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::time::Instant;
 
 use anyhow::{Context, Result};
@@ -41,23 +41,7 @@ pub fn write_snapshot_rows(sim: &Simulation, w: &mut impl Write) -> std::io::Res
     Ok(())
 }
 
-/// Writes a file atomically: to a temporary name beside it, then renamed into place.
-pub fn write_atomic(
-    path: &Path,
-    f: impl FnOnce(&mut BufWriter<File>) -> std::io::Result<()>,
-) -> Result<()> {
-    let tmp = path.with_extension("partial");
-    {
-        let mut w = BufWriter::new(
-            File::create(&tmp).with_context(|| format!("creating {}", tmp.display()))?,
-        );
-        f(&mut w).with_context(|| format!("writing {}", tmp.display()))?;
-        w.flush()?;
-        w.get_ref().sync_all()?;
-    }
-    fs::rename(&tmp, path).with_context(|| format!("moving {} into place", path.display()))?;
-    Ok(())
-}
+pub use crate::atomic::write_atomic;
 
 /// Writes `final.csv`-style snapshot of the current state to `path`, atomically.
 pub fn write_snapshot(sim: &Simulation, path: &Path) -> Result<()> {
@@ -166,6 +150,8 @@ pub struct RunSummary {
     /// [s]
     pub simulated_time: f64,
     pub neighbor_rebuilds: u64,
+    /// Jam events: intervals in which powder lifted a mounted wall off its stop.
+    pub jams: Vec<crate::dem::JamEvent>,
 }
 
 /// How long a run took, in `timing.json` (kept apart: it differs from run to run).
@@ -197,33 +183,63 @@ impl Default for OutputOptions {
     }
 }
 
-/// Runs a scenario to its duration, writing outputs into `dir`.
+/// Where `run_to_dir` had got to: the next frame and the lengths of the files it appends to.
+#[derive(Debug, Serialize, serde::Deserialize)]
+struct DirProgress {
+    frame: u64,
+    lengths: Vec<(String, u64)>,
+}
+
+/// Runs a scenario to its duration, writing outputs into `dir`. With a checkpointer it saves
+/// its state as checkpoints fall due and, when `dir` holds one, continues from it: the files it
+/// appends to are cut back to their length at that checkpoint, so every output is bitwise that
+/// of an uninterrupted run.
 pub fn run_to_dir(
     scenario: Scenario,
     dir: &Path,
     opts: OutputOptions,
+    mut ck: Option<&mut crate::scenario::Checkpointer>,
 ) -> Result<(RunSummary, RunTiming)> {
     fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-    let mut sim = Simulation::new(scenario.spec)?;
-    let open = |name: &str| -> Result<(PathBuf, BufWriter<File>)> {
+    let fresh = DirProgress {
+        frame: 0,
+        lengths: Vec::new(),
+    };
+    let (mut sim, at) = crate::scenario::checkpoint::start(scenario.spec, &ck, fresh)?;
+    let resumed = at.frame > 0;
+    let open = |name: &str| -> Result<(String, BufWriter<File>)> {
         let p = dir.join(name);
-        let f = File::create(&p).with_context(|| format!("creating {}", p.display()))?;
-        Ok((p, BufWriter::new(f)))
+        let f = if resumed {
+            let len = at
+                .lengths
+                .iter()
+                .find(|(n, _)| n == name)
+                .map(|(_, l)| *l)
+                .with_context(|| format!("the checkpoint has no length for {name}"))?;
+            let f = fs::OpenOptions::new()
+                .append(true)
+                .open(&p)
+                .with_context(|| format!("reopening {} to continue it", p.display()))?;
+            f.set_len(len)
+                .with_context(|| format!("cutting {} back to the checkpoint", p.display()))?;
+            f
+        } else {
+            File::create(&p).with_context(|| format!("creating {}", p.display()))?
+        };
+        Ok((name.to_string(), BufWriter::new(f)))
     };
-    let (_, mut log) = open("log.csv")?;
-    writeln!(log, "{LOG_HEADER}")?;
-    let mut traj = if opts.trajectory {
-        Some(open("trajectory.csv")?.1)
-    } else {
-        None
-    };
-    let mut dump = if opts.dump {
-        Some(open("dump.lammpstrj")?.1)
-    } else {
-        None
-    };
-    if let Some(t) = traj.as_mut() {
-        writeln!(t, "{SNAPSHOT_HEADER}")?;
+    let mut files = vec![open("log.csv")?];
+    if opts.trajectory {
+        files.push(open("trajectory.csv")?);
+    }
+    if opts.dump {
+        files.push(open("dump.lammpstrj")?);
+    }
+    if !resumed {
+        writeln!(files[0].1, "{LOG_HEADER}")?;
+        if opts.trajectory {
+            writeln!(files[1].1, "{SNAPSHOT_HEADER}")?;
+        }
     }
     let frames = (scenario.duration / scenario.output_interval)
         .round()
@@ -242,27 +258,40 @@ pub fn run_to_dir(
     };
     let started = Instant::now();
     let steps0 = sim.steps();
-    let mut emit = |sim: &Simulation| -> Result<()> {
-        write_log_line(sim, &mut log)?;
-        if let Some(t) = traj.as_mut() {
-            write_snapshot_rows(sim, t)?;
-        }
-        if let Some(d) = dump.as_mut() {
-            write_dump_frame(sim, d)?;
+    let emit = |sim: &Simulation, files: &mut [(String, BufWriter<File>)]| -> Result<()> {
+        for (name, w) in files.iter_mut() {
+            match name.as_str() {
+                "log.csv" => write_log_line(sim, w)?,
+                "trajectory.csv" => write_snapshot_rows(sim, w)?,
+                _ => write_dump_frame(sim, w)?,
+            }
         }
         Ok(())
     };
-    emit(&sim)?;
-    for k in 1..=frames {
+    if !resumed {
+        emit(&sim, &mut files)?;
+    }
+    for k in at.frame.max(1)..=frames {
         let target = (k as f64 * scenario.output_interval).min(scenario.duration);
-        if let Err(e) = sim.run_until(target) {
-            // Keep what was written up to the failure, then report it.
-            emit(&sim).ok();
-            return Err(anyhow::Error::new(e).context("simulation stopped"));
+        // The files are flushed before a checkpoint records their lengths.
+        let mut lengths = Vec::with_capacity(files.len());
+        for (name, w) in files.iter_mut() {
+            w.flush()?;
+            lengths.push((name.clone(), w.get_ref().metadata()?.len()));
         }
-        emit(&sim)?;
+        let progress = DirProgress { frame: k, lengths };
+        if let Err(e) = crate::scenario::checkpoint::advance(&mut sim, target, &mut ck, &progress)
+        {
+            // Keep what was written up to the failure, then report it.
+            emit(&sim, &mut files).ok();
+            return Err(e.context("simulation stopped"));
+        }
+        emit(&sim, &mut files)?;
         bar.set_position(k);
         bar.set_message(format!("t = {:.3e} s", sim.time()));
+    }
+    for (_, w) in files.iter_mut() {
+        w.flush()?;
     }
     bar.finish_and_clear();
     let wall = started.elapsed().as_secs_f64();
@@ -276,9 +305,10 @@ pub fn run_to_dir(
         lost: sim.lost(),
         time_step: sim.dt(),
         rayleigh_time_min: sim.rayleigh_time_min(),
-        steps,
+        steps: sim.steps(),
         simulated_time: sim.time(),
         neighbor_rebuilds: sim.rebuilds(),
+        jams: sim.jams().to_vec(),
     };
     let timing = RunTiming {
         wall_seconds: wall,
@@ -291,6 +321,9 @@ pub fn run_to_dir(
     };
     write_json(&dir.join("summary.json"), &summary)?;
     write_json(&dir.join("timing.json"), &timing)?;
+    if let Some(ck) = ck {
+        ck.remove()?;
+    }
     Ok((summary, timing))
 }
 

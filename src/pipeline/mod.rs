@@ -117,18 +117,35 @@ pub fn execute(
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
         .build()?;
-    let (result, sim) = pool.install(|| -> Result<(JobResult, crate::dem::Simulation)> {
+    // A job killed before it is committed continues from its checkpoint on the next run.
+    let mut ck = store.checkpoint(&k.key)?;
+    let resumed = ck.path().exists();
+    let run = pool.install(|| -> Result<(JobResult, crate::dem::Simulation)> {
         Ok(match &k.job.spec {
             JobSpec::Drop(d) => {
-                let (r, s) = d.run(|_| {})?;
+                let (r, s) = d.run_checkpointed(Some(&mut ck), |_| {})?;
                 (JobResult::Drop(r), s)
             }
             JobSpec::Rake(r) => {
-                let (x, s) = r.run(|_| {})?;
+                let (x, s) = r.run_checkpointed(Some(&mut ck), |_| {})?;
                 (JobResult::Rake(x), s)
             }
         })
-    })?;
+    });
+    let (result, sim) = match run {
+        Ok(x) => x,
+        // A checkpoint that cannot be continued (damaged, another engine) is not this job's
+        // state: say so, drop it, and run the job from the start.
+        Err(e) if resumed && is_checkpoint_error(&e) => {
+            eprintln!(
+                "{}: {e:#}; running the job from the start",
+                k.job.label()
+            );
+            ck.remove()?;
+            return execute(store, profile, k, threads);
+        }
+        Err(e) => return Err(e),
+    };
     let seconds = started.elapsed().as_secs_f64();
     let result_bytes = serde_json::to_vec_pretty(&result)?;
     let mut outputs = BTreeMap::new();
@@ -172,7 +189,14 @@ pub fn execute(
         &serde_json::to_vec_pretty(&manifest)?,
     )?;
     let dest = store.commit(&tmp, profile, &k.job.stage, &k.key)?;
+    ck.remove()?;
     Ok((result, dest))
+}
+
+/// Whether an error is a checkpoint that cannot be continued.
+fn is_checkpoint_error(e: &anyhow::Error) -> bool {
+    e.chain()
+        .any(|c| c.downcast_ref::<crate::dem::CheckpointError>().is_some())
 }
 
 /// Reads a stored job result.

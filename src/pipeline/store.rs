@@ -12,6 +12,7 @@ use serde::{Deserialize, Serialize};
 use std::fs::{self, File};
 use std::io::Write;
 use std::path::{Path, PathBuf};
+use std::time::Duration;
 
 use super::key::sha256_hex;
 
@@ -42,6 +43,28 @@ pub struct Store {
     /// Where jobs are written before they are moved into place.
     tmp: PathBuf,
     _lock: Option<File>,
+    /// Wall-clock interval between a running job's checkpoints (see [`Store::checkpoint`]).
+    pub checkpoint_every: Duration,
+}
+
+/// Where running jobs keep their checkpoints: never cleaned by a runner (a killed job continues
+/// from its checkpoint on the next run, under the local or the Slurm executor), and each removed
+/// when its job is committed.
+const CHECKPOINTS: &str = ".checkpoints";
+
+/// Default interval between checkpoints of a running job: a killed job loses at most this much
+/// work, and saving costs a few milliseconds per 10,000 particles.
+pub const DEFAULT_CHECKPOINT_EVERY: Duration = Duration::from_secs(300);
+
+/// The checkpoint interval from `RAKEDEM_CHECKPOINT_EVERY` (e.g. `30s`, `10m`; Slurm tasks
+/// inherit it from the submitting environment), else [`DEFAULT_CHECKPOINT_EVERY`].
+pub fn checkpoint_every_from_env() -> Result<Duration> {
+    match std::env::var("RAKEDEM_CHECKPOINT_EVERY") {
+        Ok(v) => humantime::parse_duration(&v).with_context(|| {
+            format!("RAKEDEM_CHECKPOINT_EVERY = `{v}` is not a duration: write e.g. 30s or 10m")
+        }),
+        Err(_) => Ok(DEFAULT_CHECKPOINT_EVERY),
+    }
 }
 
 /// Temporary directories of the process holding the lock (removed when a new one takes it).
@@ -57,6 +80,7 @@ impl Store {
             root: root.to_path_buf(),
             tmp: root.join(TMP),
             _lock: None,
+            checkpoint_every: DEFAULT_CHECKPOINT_EVERY,
         }
     }
 
@@ -71,6 +95,7 @@ impl Store {
             root: root.to_path_buf(),
             tmp,
             _lock: None,
+            checkpoint_every: checkpoint_every_from_env()?,
         })
     }
 
@@ -107,6 +132,7 @@ impl Store {
             root: root.to_path_buf(),
             tmp: root.join(TMP),
             _lock: Some(f),
+            checkpoint_every: checkpoint_every_from_env()?,
         };
         // Leftovers of killed runs: never read, removed.
         let tmp = store.tmp.clone();
@@ -124,6 +150,17 @@ impl Store {
     /// Path of a stage summary.
     pub fn summary_path(&self, profile: &str, stage: &str) -> PathBuf {
         self.root.join(profile).join(stage).join("summary.json")
+    }
+
+    /// The checkpointer of a job (its file under `.checkpoints/`, named by its key).
+    pub fn checkpoint(&self, key: &str) -> Result<crate::scenario::Checkpointer> {
+        let dir = self.root.join(CHECKPOINTS);
+        fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+        Ok(crate::scenario::Checkpointer::new(
+            dir.join(format!("{}.ckpt", &key[..16])),
+            self.checkpoint_every,
+        )
+        .with_tag(key))
     }
 
     /// A fresh temporary directory for a job.

@@ -27,6 +27,7 @@
 use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;
 
+use super::checkpoint::{self, Checkpointer};
 use crate::analysis::{self, ReposeOptions};
 use crate::dem::{
     self, ContactModel, DiameterDistribution, Domain, Material, PairOverride, ParticleInit,
@@ -145,6 +146,16 @@ struct Geometry {
     top_r: f64,
     fill_lo: V3,
     fill_hi: V3,
+}
+
+/// A drop run's loop state, as a checkpoint keeps it.
+#[derive(Debug, Serialize, Deserialize)]
+struct DropProgress {
+    /// The end of the 5 ms chunk under way [s] (`None` between chunks and during the fill).
+    target: Option<f64>,
+    /// Particles in the funnel at the last decrease, and its time [s].
+    last_count: usize,
+    last_change: f64,
 }
 
 impl DropSpec {
@@ -340,11 +351,26 @@ impl DropSpec {
     /// Runs the experiment and measures the pile.
     pub fn run(
         &self,
+        on_progress: impl FnMut(&Simulation),
+    ) -> Result<(DropResult, Simulation), anyhow::Error> {
+        self.run_checkpointed(None, on_progress)
+    }
+
+    /// [`DropSpec::run`] with checkpoints (see [`super::checkpoint`]); the result is bitwise
+    /// that of an uninterrupted run.
+    pub fn run_checkpointed(
+        &self,
+        mut ck: Option<&mut Checkpointer>,
         mut on_progress: impl FnMut(&Simulation),
     ) -> Result<(DropResult, Simulation), anyhow::Error> {
         let spec = self.simulation_spec().map_err(anyhow::Error::msg)?;
         let g = self.geometry();
-        let mut sim = Simulation::new(spec)?;
+        let fresh = DropProgress {
+            target: None,
+            last_count: usize::MAX,
+            last_change: self.fill_time,
+        };
+        let (mut sim, mut at) = checkpoint::start(spec, &ck, fresh)?;
         let n = sim.len() as f64;
         let mean_mass: f64 = sim.masses().iter().sum::<f64>() / n;
         // Settled: rms speed below 5 mm/s (spheres without rolling resistance keep rolling slowly
@@ -364,23 +390,30 @@ impl DropSpec {
                 usize::from(bottom < top)
             }
         };
-        sim.run_until(self.fill_time)?;
+        checkpoint::advance(&mut sim, self.fill_time, &mut ck, &at)?;
+        if at.target.is_none() {
+            // The fill ends on the step that reaches fill_time.
+            at.last_change = sim.time();
+        }
         // A funnel that lets no particle out for 50 ms has arched: stop early, report the jam.
-        let (mut last_count, mut last_change) = (usize::MAX, sim.time());
         loop {
-            let t = sim.time();
-            sim.run_until((t + 5e-3).min(self.max_time))?;
+            // Checks every 5 ms of simulated time, counted from the last check.
+            let t = *at
+                .target
+                .get_or_insert((sim.time() + 5e-3).min(self.max_time));
+            checkpoint::advance(&mut sim, t, &mut ck, &at)?;
+            at.target = None;
             on_progress(&sim);
             if sim.time() + 0.5 * sim.dt() >= self.max_time {
                 break;
             }
             let inside = in_funnel_count(&sim);
-            if inside < last_count {
-                last_count = inside;
-                last_change = sim.time();
+            if inside < at.last_count {
+                at.last_count = inside;
+                at.last_change = sim.time();
             } else if matches!(self.method, PourMethod::Funnel { .. })
                 && inside > 0
-                && sim.time() - last_change > 0.05
+                && sim.time() - at.last_change > 0.05
             {
                 break;
             }

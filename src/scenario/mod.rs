@@ -7,10 +7,12 @@
 //! A scenario file with `kind: rake` or `kind: drop` holds a [`rake::RakeSpec`] or
 //! [`drop::DropSpec`] (besides `kind`); without `kind` it is an explicit [`file::SimFile`].
 
+pub mod checkpoint;
 pub mod drop;
 pub mod file;
 pub mod rake;
 
+pub use checkpoint::Checkpointer;
 pub use drop::{DropResult, DropSpec, PourMethod};
 pub use file::{KeyError, Scenario, SimFile, parse};
 pub use rake::{RakeResult, RakeSpec};

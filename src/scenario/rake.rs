@@ -13,10 +13,11 @@
 
 use serde::{Deserialize, Serialize};
 
+use super::checkpoint::{self, Checkpointer};
 use super::measure_bed;
 use crate::analysis::{self, ContactAngles, Region};
 use crate::dem::{
-    self, ContactModel, DiameterDistribution, Domain, EngineError, Material, PairOverride,
+    self, ContactModel, DiameterDistribution, Domain, Material, PairOverride,
     ParticleInit, Placement, Satellites, Simulation, SimulationSpec, TimeStep, V3, Wall, WallShape,
 };
 
@@ -55,6 +56,11 @@ pub struct RakeSpec {
     /// Radius of the blade's rounded lower edge [m] (default thickness/2).
     #[serde(default)]
     pub blade_edge_radius: Option<f64>,
+    /// How the blade is held: a spring-loaded mount that lifts when powder jams under it
+    /// ([`BladeMount`], the default), or `null` for a rigid blade that follows its prescribed
+    /// path whatever the load (a jam then ends the run at the overlap guard).
+    #[serde(default = "default_mount")]
+    pub blade_mount: Option<BladeMount>,
     /// Height of the initial lattice block of powder [m].
     #[serde(default = "default_heap_height")]
     pub heap_height: f64,
@@ -77,6 +83,106 @@ pub struct RakeSpec {
     pub angle_window_diameters: f64,
 }
 
+/// The blade's compliant mount, in the powder's own terms (the engine's [`dem::Mount`] in SI
+/// units follows from it and the materials).
+///
+/// Why a mount, and why these values: the engine's Young's modulus is reduced (10 MPa instead of
+/// 113 GPa), so a particle wedged between a rigid blade and the platform is squeezed ~10⁴ times
+/// deeper, for the same force, than the real one. A real recoater resolves such a jam with
+/// micrometre-scale deflections of its blade and gantry; a rigid blade in the model
+/// compresses the particle until the overlap guard stops the run. Keeping the *ratio* of the
+/// blade's compliance to the powder's contact compliance, as the modulus reduction requires,
+/// gives a mount that yields at a small particle overlap:
+/// - `preload_overlap`: the blade lifts once the powder pushes it up harder than one
+///   blade contact of the smallest particle (Hertz) at this overlap over its radius (default
+///   0.05: a quarter of the 20 % overlap guard, and above the overlaps of ordinary raking, ~1–2 %
+///   at the blade's impact speeds);
+/// - `travel_diameters`: a further preload of load lifts it by this many smallest diameters
+///   (default 0.5), so clearing a particle costs about one more preload;
+/// - `mass_particles`: its moving mass in largest-particle masses (default 10): heavy enough to
+///   be stable at the particles' time step, light enough that its period (~0.5 ms at 45–75 µm)
+///   is no longer than the time the blade takes to pass one particle;
+/// - `damping_ratio`: of its spring (default 1, critical: no ringing after a jam).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BladeMount {
+    #[serde(default = "default_preload_overlap")]
+    pub preload_overlap: f64,
+    #[serde(default = "default_travel")]
+    pub travel_diameters: f64,
+    #[serde(default = "default_mass_particles")]
+    pub mass_particles: f64,
+    #[serde(default = "default_damping_ratio")]
+    pub damping_ratio: f64,
+}
+
+impl Default for BladeMount {
+    fn default() -> Self {
+        BladeMount {
+            preload_overlap: default_preload_overlap(),
+            travel_diameters: default_travel(),
+            mass_particles: default_mass_particles(),
+            damping_ratio: default_damping_ratio(),
+        }
+    }
+}
+
+fn default_mount() -> Option<BladeMount> {
+    Some(BladeMount::default())
+}
+fn default_preload_overlap() -> f64 {
+    0.05
+}
+fn default_travel() -> f64 {
+    0.5
+}
+fn default_mass_particles() -> f64 {
+    10.0
+}
+fn default_damping_ratio() -> f64 {
+    1.0
+}
+
+impl BladeMount {
+    /// The engine's mount for a blade of `steel` raking `powder` of diameters in
+    /// [`d_min`, `d_max`] [m].
+    pub fn mount(&self, powder: &Material, steel: &Material, d_min: f64, d_max: f64) -> dem::Mount {
+        let e_eff = 1.0
+            / ((1.0 - powder.poisson_ratio.powi(2)) / powder.youngs_modulus
+                + (1.0 - steel.poisson_ratio.powi(2)) / steel.youngs_modulus);
+        let r = 0.5 * d_min;
+        let delta = self.preload_overlap * r;
+        // Hertz, sphere on a plane: F = (4/3)·E*·sqrt(R)·δ^{3/2}.
+        let preload = 4.0 / 3.0 * e_eff * r.sqrt() * delta.powf(1.5);
+        let m_max = powder.density * std::f64::consts::PI / 6.0 * d_max.powi(3);
+        dem::Mount {
+            preload,
+            stiffness: preload / (self.travel_diameters * d_min),
+            mass: self.mass_particles * m_max,
+            damping_ratio: self.damping_ratio,
+        }
+    }
+
+    fn check(&self) -> Result<(), String> {
+        for (k, v) in [
+            ("preload_overlap", self.preload_overlap),
+            ("travel_diameters", self.travel_diameters),
+            ("mass_particles", self.mass_particles),
+        ] {
+            if !(v > 0.0 && v.is_finite()) {
+                return Err(format!("blade_mount.{k} = {v} must be positive"));
+            }
+        }
+        if !(self.damping_ratio >= 0.0 && self.damping_ratio.is_finite()) {
+            return Err(format!(
+                "blade_mount.damping_ratio = {} must be >= 0",
+                self.damping_ratio
+            ));
+        }
+        Ok(())
+    }
+}
+
 fn default_blade_thickness() -> f64 {
     2.0e-4
 }
@@ -94,6 +200,15 @@ fn default_sample_interval() -> f64 {
 }
 fn default_window() -> f64 {
     5.0
+}
+
+/// A raking run's loop state, as a checkpoint keeps it.
+#[derive(Debug, Serialize, Deserialize)]
+struct RakeProgress {
+    angles: ContactAngles,
+    samples: u64,
+    /// Time of the next contact-angle sample [s].
+    next: f64,
 }
 
 /// What a raking run measures.
@@ -126,6 +241,10 @@ pub struct RakeResult {
     /// Steps and time step [s].
     pub steps: u64,
     pub time_step: f64,
+    /// Jams: the intervals in which the powder lifted the blade off its mount's stop (when,
+    /// where, how many particles touched it, the largest lift, load and overlap).
+    #[serde(default)]
+    pub jams: Vec<dem::JamEvent>,
 }
 
 impl RakeSpec {
@@ -164,6 +283,9 @@ impl RakeSpec {
         }
         if self.count == 0 {
             return Err("count must be positive".into());
+        }
+        if let Some(m) = &self.blade_mount {
+            m.check()?;
         }
         Ok(())
     }
@@ -215,6 +337,14 @@ impl RakeSpec {
         );
         blade.velocity = V3::new(self.speed, 0.0, 0.0);
         blade.move_from = self.settle_time;
+        blade.mount = self.blade_mount.as_ref().map(|m| {
+            m.mount(
+                &self.powder,
+                &self.steel,
+                self.diameter.min_diameter(),
+                dmax,
+            )
+        });
         let walls = vec![
             Wall::fixed(
                 WallShape::Plane {
@@ -259,34 +389,47 @@ impl RakeSpec {
     /// contact-angle sample (for progress reporting).
     pub fn run(
         &self,
+        on_sample: impl FnMut(&Simulation),
+    ) -> Result<(RakeResult, Simulation), anyhow::Error> {
+        self.run_checkpointed(None, on_sample)
+    }
+
+    /// [`RakeSpec::run`] with checkpoints: continued from the checkpoint if there is one, saving
+    /// new ones as they fall due ([`super::checkpoint`]). The result is bitwise that of an
+    /// uninterrupted run.
+    pub fn run_checkpointed(
+        &self,
+        mut ck: Option<&mut Checkpointer>,
         mut on_sample: impl FnMut(&Simulation),
     ) -> Result<(RakeResult, Simulation), anyhow::Error> {
         let spec = self.simulation_spec().map_err(anyhow::Error::msg)?;
-        let mut sim = Simulation::new(spec)?;
         let dmax = self.diameter.max_diameter();
-        let mut angles = ContactAngles::default();
-        let mut samples = 0;
-        sim.run_until(self.settle_time)?;
+        let fresh = RakeProgress {
+            angles: ContactAngles::default(),
+            samples: 0,
+            next: self.settle_time + self.sample_interval,
+        };
+        let (mut sim, mut at) = checkpoint::start(spec, &ck, fresh)?;
+        checkpoint::advance(&mut sim, self.settle_time, &mut ck, &at)?;
         let end = self.duration();
-        let mut next = self.settle_time + self.sample_interval;
         while sim.time() + 0.5 * sim.dt() < end {
-            let t = next.min(end);
-            sim.run_until(t)
-                .map_err(|e: EngineError| anyhow::Error::new(e))?;
+            let t = at.next.min(end);
+            checkpoint::advance(&mut sim, t, &mut ck, &at)?;
             // Contact angles among the particles just in front of the blade.
             let front = self.speed * (sim.time() - self.settle_time).max(0.0);
             let window = Some((front, front + self.angle_window_diameters * dmax));
             let sph = analysis::spheres_of(&sim);
             let sph = analysis::bed::with_periodic_images(&sph, Some((0.0, self.width)));
-            angles.merge(&analysis::contact_angles(
+            at.angles.merge(&analysis::contact_angles(
                 &sph,
                 window,
                 analysis::angles::CONTACT_TOLERANCE,
             ));
-            samples += 1;
+            at.samples += 1;
             on_sample(&sim);
-            next += self.sample_interval;
+            at.next += self.sample_interval;
         }
+        let (angles, samples) = (at.angles, at.samples);
         let region = Region {
             x0: 0.0,
             x1: self.length,
@@ -329,6 +472,7 @@ impl RakeSpec {
                 mean_diameter: mean_d,
                 steps: sim.steps(),
                 time_step: sim.dt(),
+                jams: sim.jams().to_vec(),
             },
             sim,
         ))
