@@ -445,8 +445,7 @@ fn run() -> Result<ExitCode> {
                 .with_context(|| format!("reading {}", path.display()))?;
             let parsed =
                 scenario::parse_any(&text).with_context(|| format!("in {}", path.display()))?;
-            std::fs::create_dir_all(&out)
-                .with_context(|| format!("creating {}", out.display()))?;
+            std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
             let ck_path = out.join("checkpoint.ckpt");
             if !resume && ck_path.exists() {
                 std::fs::remove_file(&ck_path)?;

@@ -131,7 +131,10 @@ fn a_mounted_blade_lifts_over_the_wedged_sphere_and_reports_the_jam() {
     assert!(j.end.is_some(), "{j:?}");
     assert_eq!(sim.mount_state(2).lift, 0.0);
     let p = sim.positions()[0];
-    assert!(sim.alive()[0] && (p.x - 1.0e-3).abs() < R && p.z < 1.1 * R, "{p:?}");
+    assert!(
+        sim.alive()[0] && (p.x - 1.0e-3).abs() < R && p.z < 1.1 * R,
+        "{p:?}"
+    );
 }
 
 #[test]
@@ -152,7 +155,11 @@ fn assert_same(a: &Simulation, b: &Simulation) {
     for (name, x, y) in [
         ("position", a.positions(), b.positions()),
         ("velocity", a.velocities(), b.velocities()),
-        ("angular velocity", a.angular_velocities(), b.angular_velocities()),
+        (
+            "angular velocity",
+            a.angular_velocities(),
+            b.angular_velocities(),
+        ),
         ("force", a.forces(), b.forces()),
     ] {
         for (i, (p, q)) in x.iter().zip(y).enumerate() {
@@ -259,8 +266,7 @@ fn clumped_bed() -> SimulationSpec {
 }
 
 #[test]
-fn a_clumped_rolling_bed_continued_from_a_checkpoint_is_bitwise_the_same_on_one_and_two_threads()
-{
+fn a_clumped_rolling_bed_continued_from_a_checkpoint_is_bitwise_the_same_on_one_and_two_threads() {
     for threads in [1, 2] {
         resume_matches(clumped_bed, 4e-3, 6e-3, threads);
     }

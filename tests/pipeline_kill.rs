@@ -1,5 +1,6 @@
 //! A run killed with SIGKILL in the middle resumes: finished jobs are reused, nothing
-//! half-written is read, and the final results equal those of an uninterrupted run.
+//! half-written is read, a job killed in the middle continues from its checkpoint, and the
+//! final results equal those of an uninterrupted run.
 
 use std::path::Path;
 use std::process::{Command, Stdio};
@@ -108,5 +109,53 @@ fn sigkill_then_rerun_resumes_and_matches_an_uninterrupted_run() {
         results_of(killed.path()),
         results_of(clean.path()),
         "resumed results differ from a clean run"
+    );
+}
+
+#[test]
+fn a_job_killed_mid_run_continues_from_its_checkpoint_and_matches_an_uninterrupted_run() {
+    let killed = tempfile::tempdir().unwrap();
+    let mut child = replicate(killed.path(), &[])
+        .env("RAKEDEM_CHECKPOINT_EVERY", "100ms")
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    // Kill it once the first job has saved a checkpoint, before any job is committed.
+    let ckpts = killed.path().join(".checkpoints");
+    let t0 = Instant::now();
+    while std::fs::read_dir(&ckpts).map(|r| r.count()).unwrap_or(0) == 0 {
+        assert!(
+            child.try_wait().unwrap().is_none(),
+            "finished before a checkpoint"
+        );
+        assert!(t0.elapsed() < Duration::from_secs(300), "no checkpoint");
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    child.kill().unwrap();
+    child.wait().unwrap();
+    let stage = killed.path().join("ci/rake_speed_gap");
+    let done = std::fs::read_dir(&stage).map(|r| r.count()).unwrap_or(0);
+    assert_eq!(done, 0, "killed too late");
+
+    let out = replicate(killed.path(), &[]).output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{err}");
+    assert!(err.contains("continuing from its checkpoint"), "{err}");
+    let left = std::fs::read_dir(&ckpts).map(|r| r.count()).unwrap_or(0);
+    assert_eq!(left, 0, "committed jobs keep no checkpoint");
+
+    let clean = tempfile::tempdir().unwrap();
+    assert!(
+        replicate(clean.path(), &[])
+            .output()
+            .unwrap()
+            .status
+            .success()
+    );
+    assert_eq!(
+        results_of(killed.path()),
+        results_of(clean.path()),
+        "results continued from a checkpoint differ from a clean run"
     );
 }

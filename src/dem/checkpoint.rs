@@ -20,10 +20,10 @@
 use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
 
+use super::V3;
 use super::contact::History;
 use super::neighbor::Csr;
 use super::walls::{JamEvent, MountState};
-use super::V3;
 
 /// The engine fingerprint (SHA-256 of `src/dem`, `src/scenario` and `src/analysis`, computed by
 /// `build.rs`): a checkpoint is continued only by the engine that wrote it.
@@ -153,7 +153,7 @@ pub fn decode(bytes: &[u8]) -> Result<(EngineState, Vec<u8>), CheckpointError> {
     if Sha256::digest(&env.payload).as_slice() != env.sha256.as_slice() {
         return Err(CheckpointError::Damaged("payload hash mismatch".into()));
     }
-    let p: Payload = postcard::from_bytes(&env.payload)
-        .map_err(|e| CheckpointError::Damaged(e.to_string()))?;
+    let p: Payload =
+        postcard::from_bytes(&env.payload).map_err(|e| CheckpointError::Damaged(e.to_string()))?;
     Ok((p.state, p.caller))
 }

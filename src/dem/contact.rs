@@ -363,7 +363,16 @@ pub fn evaluate(
         let v_t = k.v_rel - n * v_n - k.w_sum.cross(&n);
         let k_t = p.kt8 * a;
         let eta_t = damping_ratio * eta_n;
-        let f_t = slider(&mut hist.xi_t, &n, v_t, k_t, eta_t, p.mu_s * f_crit, was_touching, dt);
+        let f_t = slider(
+            &mut hist.xi_t,
+            &n,
+            v_t,
+            k_t,
+            eta_t,
+            p.mu_s * f_crit,
+            was_touching,
+            dt,
+        );
         force += f_t;
         n_cross_ft = n.cross(&f_t);
 

@@ -20,6 +20,7 @@ pub mod restitution;
 pub mod simulation;
 pub mod walls;
 
+pub use checkpoint::{CheckpointError, EngineState};
 pub use contact::{ContactModel, DampingModel, RollingModel, TangentialModel};
 pub use generate::{
     DiameterDistribution, Placement, Satellites, generate_block, generate_clumped_block,
@@ -29,7 +30,6 @@ pub use simulation::{
     Domain, Energies, EngineError, ParticleInit, Simulation, SimulationSpec, TimeStep,
     rayleigh_time,
 };
-pub use checkpoint::{CheckpointError, EngineState};
 pub use walls::{JamEvent, Mount, MountState, Wall, WallShape};
 
 /// The engine's 3-vector.

@@ -1184,7 +1184,8 @@ impl Simulation {
                                 w_rel: omega[i],
                             };
                             let p = &wall_table[mat_i * nw + w];
-                            let Some(c) = touch(model, p, &g, &kin, h, wroll.get_mut(le), dt, ri, i, st)
+                            let Some(c) =
+                                touch(model, p, &g, &kin, h, wroll.get_mut(le), dt, ri, i, st)
                             else {
                                 continue;
                             };
@@ -1368,9 +1369,15 @@ impl Simulation {
         let mut sim = Simulation::new(spec)?;
         let n = sim.len();
         let fits = state.pos.len() == n
-            && [&state.vel, &state.omega, &state.force, &state.torque, &state.ref_pos]
-                .iter()
-                .all(|v| v.len() == n)
+            && [
+                &state.vel,
+                &state.omega,
+                &state.force,
+                &state.torque,
+                &state.ref_pos,
+            ]
+            .iter()
+            .all(|v| v.len() == n)
             && state.alive.len() == n
             && state.bodies.len() == sim.bodies.len()
             && state.mounts.len() == sim.walls.len()
@@ -1380,7 +1387,11 @@ impl Simulation {
             && state.pair_hist.len() == state.pairs.partner.len()
             && state.wall_hist.len() == state.walls.partner.len()
             && state.pairs.partner.iter().all(|&j| (j as usize) < n)
-            && state.walls.partner.iter().all(|&w| (w as usize) < sim.walls.len())
+            && state
+                .walls
+                .partner
+                .iter()
+                .all(|&w| (w as usize) < sim.walls.len())
             && (state.pair_roll.is_empty() || state.pair_roll.len() == state.pair_hist.len())
             && (state.wall_roll.is_empty() || state.wall_roll.len() == state.wall_hist.len());
         if !fits {

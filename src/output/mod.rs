@@ -280,8 +280,7 @@ pub fn run_to_dir(
             lengths.push((name.clone(), w.get_ref().metadata()?.len()));
         }
         let progress = DirProgress { frame: k, lengths };
-        if let Err(e) = crate::scenario::checkpoint::advance(&mut sim, target, &mut ck, &progress)
-        {
+        if let Err(e) = crate::scenario::checkpoint::advance(&mut sim, target, &mut ck, &progress) {
             // Keep what was written up to the failure, then report it.
             emit(&sim, &mut files).ok();
             return Err(e.context("simulation stopped"));

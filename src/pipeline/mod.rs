@@ -120,6 +120,13 @@ pub fn execute(
     // A job killed before it is committed continues from its checkpoint on the next run.
     let mut ck = store.checkpoint(&k.key)?;
     let resumed = ck.path().exists();
+    if resumed {
+        eprintln!(
+            "{}: continuing from its checkpoint {}",
+            k.job.label(),
+            ck.path().display()
+        );
+    }
     let run = pool.install(|| -> Result<(JobResult, crate::dem::Simulation)> {
         Ok(match &k.job.spec {
             JobSpec::Drop(d) => {
@@ -137,10 +144,7 @@ pub fn execute(
         // A checkpoint that cannot be continued (damaged, another engine) is not this job's
         // state: say so, drop it, and run the job from the start.
         Err(e) if resumed && is_checkpoint_error(&e) => {
-            eprintln!(
-                "{}: {e:#}; running the job from the start",
-                k.job.label()
-            );
+            eprintln!("{}: {e:#}; running the job from the start", k.job.label());
             ck.remove()?;
             return execute(store, profile, k, threads);
         }

@@ -81,12 +81,8 @@ impl Checkpointer {
         };
         let (state, caller) = dem::checkpoint::decode(&bytes)
             .with_context(|| format!("checkpoint {}", self.path.display()))?;
-        let block: Block<P> = serde_json::from_slice(&caller).with_context(|| {
-            format!(
-                "checkpoint {}: the scenario's progress does not read back",
-                self.path.display()
-            )
-        })?;
+        let block: Block<serde_json::Value> = serde_json::from_slice(&caller)
+            .with_context(|| format!("checkpoint {}: damaged", self.path.display()))?;
         if block.tag != self.tag {
             anyhow::bail!(
                 "checkpoint {} belongs to another run ({:.16}…, this one {:.16}…): remove it, or \
@@ -96,7 +92,13 @@ impl Checkpointer {
                 self.tag
             );
         }
-        Ok(Some((state, block.progress)))
+        let progress = serde_json::from_value(block.progress).with_context(|| {
+            format!(
+                "checkpoint {}: the scenario's progress does not read back",
+                self.path.display()
+            )
+        })?;
+        Ok(Some((state, progress)))
     }
 
     /// Saves the simulation's state and the scenario's progress now.

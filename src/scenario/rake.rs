@@ -17,8 +17,8 @@ use super::checkpoint::{self, Checkpointer};
 use super::measure_bed;
 use crate::analysis::{self, ContactAngles, Region};
 use crate::dem::{
-    self, ContactModel, DiameterDistribution, Domain, Material, PairOverride,
-    ParticleInit, Placement, Satellites, Simulation, SimulationSpec, TimeStep, V3, Wall, WallShape,
+    self, ContactModel, DiameterDistribution, Domain, Material, PairOverride, ParticleInit,
+    Placement, Satellites, Simulation, SimulationSpec, TimeStep, V3, Wall, WallShape,
 };
 
 /// A raking run. SI units.
