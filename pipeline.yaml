@@ -35,6 +35,21 @@ contact:
 
 rayleigh_fraction: 0.2       # time step = 0.2 x the Rayleigh time of the smallest particle
 
+# The blade's compliant mount (src/scenario/rake.rs, BladeMount; `blade_mount: null` is a rigid
+# blade). With the reduced modulus a particle wedged under a rigid blade is squeezed ~1e4 times
+# deeper than the real one for the same force, until the 20 % overlap guard ends the run; a real
+# recoater resolves such a jam with micrometre deflections of its blade and gantry. Keeping the
+# ratio of mount to contact compliance, as the modulus reduction requires, the blade yields at a
+# small overlap and every lift is reported as a jam event in the job's result.
+blade_mount:
+  preload_overlap: 0.05      # -, lifts once pushed up harder than one smallest-particle blade
+                             # contact (Hertz) at 5 % overlap: a quarter of the guard, above the
+                             # ~1-2 % overlaps of ordinary raking at the blade's impact speeds
+  travel_diameters: 0.5      # -, one more preload of load lifts it half a smallest diameter
+  mass_particles: 10.0       # -, moving mass in largest-particle masses: stable at the particles'
+                             # step, period (~0.5 ms at 45-75 um) below the time to pass a particle
+  damping_ratio: 1.0         # -, of the mount's spring: critical, no ringing after a jam
+
 size_ranges:                 # m, the paper's sieve ranges; diameters uniform by number inside
   "45-75":   {min: 45.0e-6,  max: 75.0e-6}
   "75-106":  {min: 75.0e-6,  max: 106.0e-6}

@@ -193,13 +193,12 @@ pub fn pulloff_overlap(p: &PairParams, r_eff: f64) -> f64 {
 /// the slope is positive) its first step lands above, after which it decreases monotonically. So
 /// it converges from any `guess` on the stable branch or, without one, from an upper bound.
 ///
-/// From a guess (the last step's radius, off by the step's change of overlap) the first step is
-/// Chebyshev's, `s − Δ − (f''/2f')·Δ²` with the Newton step `Δ = f/f'`: cubic, and still one
-/// division. From a relative error ε it leaves about 1.25·ε³ where 4s³ ≫ c, and at most ~9·ε³
-/// on the well-conditioned part of the branch (4s³ > 2c; the constant grows as the slope
-/// 4s³ − c shrinks towards pull-off). A first step of less than 1e-5·s there therefore ends
-/// within ~1e-14·s of the root, and the solve stops: a contact at rest or changing slowly costs
-/// one division. Otherwise Newton steps follow until a step changes s by less than 1e-7 relative,
+/// From a guess (the last step's radius, off by the step's change of overlap) the first Newton
+/// step `Δ = f/f'` is computed; when it is below 1e-5·s on the well-conditioned part of the
+/// branch (4s³ > 2c) the solve ends with Chebyshev's correction `s − Δ − (f''/2f')·Δ²`, which is
+/// cubic: from a relative error ε it leaves about 1.25·ε³ where 4s³ ≫ c and at most ~9·ε³ there
+/// (the constant grows as the slope 4s³ − c shrinks towards pull-off), so within ~1e-14·s of
+/// the root. A contact at rest or changing slowly costs one division. Otherwise Newton steps follow until a step changes s by less than 1e-7 relative,
 /// after which the iterate is within ~1e-14·s of the root by quadratic convergence.
 /// Valid for δ above the pull-off overlap, where that root is the stable branch.
 #[inline]
@@ -223,12 +222,13 @@ pub fn jkr_sqrt_radius_from(delta: f64, r_eff: f64, jkr_c: f64, guess: f64) -> f
     let g3 = g * g * g;
     if g > 0.0 && 4.0 * g3 > 1.0001 * c {
         // Chebyshev's step, cubic with one division: s − Δ − (f''/2f')·Δ², Δ = f/f',
-        // f' = 4s³ − c, f'' = 12s².
+        // f' = 4s³ − c, f'' = 12s². Taken only when the step is small; otherwise the Newton
+        // step alone, which is safe from anywhere on the stable branch.
         let r = 1.0 / (4.0 * g3 - c);
         let d = (g3 * g - c * g - rd) * r;
-        let next = g - d - 6.0 * g * g * r * d * d;
+        let next = g - d;
         if d.abs() < 1e-5 * next && 4.0 * g3 > 2.0 * c {
-            return next;
+            return next - 6.0 * g * g * r * d * d;
         }
         // From below the root the next step overshoots above it; from above it descends.
         s = next;

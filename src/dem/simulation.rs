@@ -258,6 +258,8 @@ pub struct Simulation {
     wall_table: Vec<PairParams>,
     n_materials: usize,
     model: ContactModel,
+    /// Whether rolling history is stored: a rolling model and some pair with μ_r > 0.
+    rolling: bool,
     gravity: V3,
     domain: Domain,
     per: Periodicity,
@@ -578,11 +580,14 @@ impl Simulation {
             bodies.push(body);
         }
 
+        let rolling = spec.contact.has_rolling()
+            && pair_table.iter().chain(&wall_table).any(|p| p.mu_r > 0.0);
         let mut sim = Simulation {
             materials: spec.materials,
             pair_table,
             wall_table,
             n_materials: nm,
+            rolling,
             model: spec.contact,
             gravity: spec.gravity,
             domain: spec.domain,
@@ -920,7 +925,7 @@ impl Simulation {
             &self.alive,
         );
         let old = std::mem::take(&mut self.contacts);
-        let rolling = self.model.has_rolling();
+        let rolling = self.rolling;
         let (pos, radius, alive, per, skin, body_of) = (
             &self.pos,
             &self.radius,
@@ -1645,8 +1650,9 @@ impl Simulation {
         use std::mem::size_of;
         let n = self.len();
         let c = &self.contacts;
+        // pos, vel, omega, force, torque, ref_pos; radius, mass, inverse mass and inertia.
         let per_particle =
-            7 * size_of::<V3>() + 4 * size_of::<f64>() + size_of::<u16>() + size_of::<bool>();
+            6 * size_of::<V3>() + 4 * size_of::<f64>() + size_of::<u16>() + size_of::<bool>();
         let csr = |x: &Csr| (x.start.capacity() + x.partner.capacity()) * 4;
         n * per_particle
             + csr(&c.pairs)

@@ -21,12 +21,19 @@ pub struct PipelineFile {
     pub contact: ContactModel,
     /// Time step as a fraction of the smallest Rayleigh time.
     pub rayleigh_fraction: f64,
+    /// How the raking blade is held (`null`: rigid).
+    #[serde(default = "compliant_blade")]
+    pub blade_mount: Option<crate::scenario::rake::BladeMount>,
     /// Sieved size ranges by name [m].
     pub size_ranges: BTreeMap<String, SizeRange>,
     /// Work scaling: `ci`, `default`, `paper`.
     pub profiles: BTreeMap<String, Profile>,
     /// The stages by name.
     pub stages: BTreeMap<String, StageDef>,
+}
+
+fn compliant_blade() -> Option<crate::scenario::rake::BladeMount> {
+    Some(Default::default())
 }
 
 /// The two materials.

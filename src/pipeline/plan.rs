@@ -118,7 +118,7 @@ pub fn rake_spec(
         gap,
         blade_thickness: 2.0e-4,
         blade_edge_radius: None,
-        blade_mount: Some(Default::default()),
+        blade_mount: f.blade_mount.clone(),
         heap_height: (0.75 * profile.rake.height).min(1.5e-3),
         settle_time: 0.04,
         seed,
