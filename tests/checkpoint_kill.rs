@@ -46,15 +46,31 @@ fn files(dir: &Path, names: &[&str]) -> Vec<(String, Vec<u8>)> {
         .collect()
 }
 
-fn resume(scenario: &Path, out: &Path) {
-    let o = sim(scenario, out, &["--resume", "--checkpoint-every", "100ms"])
-        .output()
-        .unwrap();
+/// Resumes the killed run in `dir/killed`, runs the scenario uninterrupted into `dir/clean`, and
+/// compares the named outputs byte for byte.
+fn resume_matches_a_clean_run(scenario: &Path, dir: &Path, names: &[&str]) {
+    let killed = dir.join("killed");
+    let o = sim(
+        scenario,
+        &killed,
+        &["--resume", "--checkpoint-every", "100ms"],
+    )
+    .output()
+    .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert!(
-        !out.join("checkpoint.ckpt").exists(),
+        !killed.join("checkpoint.ckpt").exists(),
         "a finished run keeps no checkpoint"
     );
+    let clean = dir.join("clean");
+    assert!(
+        sim(scenario, &clean, &[])
+            .output()
+            .unwrap()
+            .status
+            .success()
+    );
+    assert_eq!(files(&killed, names), files(&clean, names));
 }
 
 #[test]
@@ -69,15 +85,6 @@ fn an_explicit_scenario_killed_mid_run_resumes_to_the_same_bytes() {
             .unwrap_or(false)
     });
     assert!(!killed.join("summary.json").exists(), "killed too late");
-    resume(&scenario, &killed);
-    let clean = dir.path().join("clean");
-    assert!(
-        sim(&scenario, &clean, &[])
-            .output()
-            .unwrap()
-            .status
-            .success()
-    );
     let names = [
         "trajectory.csv",
         "dump.lammpstrj",
@@ -85,7 +92,7 @@ fn an_explicit_scenario_killed_mid_run_resumes_to_the_same_bytes() {
         "final.csv",
         "summary.json",
     ];
-    assert_eq!(files(&killed, &names), files(&clean, &names));
+    resume_matches_a_clean_run(&scenario, dir.path(), &names);
 }
 
 #[test]
@@ -98,17 +105,8 @@ fn a_raking_run_killed_mid_run_resumes_to_the_same_measurements() {
         !killed.join("measurements.json").exists(),
         "killed too late"
     );
-    resume(&scenario, &killed);
-    let clean = dir.path().join("clean");
-    assert!(
-        sim(&scenario, &clean, &[])
-            .output()
-            .unwrap()
-            .status
-            .success()
-    );
     let names = ["measurements.json", "final.csv", "dump.lammpstrj"];
-    assert_eq!(files(&killed, &names), files(&clean, &names));
+    resume_matches_a_clean_run(&scenario, dir.path(), &names);
 }
 
 #[test]

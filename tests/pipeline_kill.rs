@@ -42,6 +42,22 @@ fn results_of(results: &Path) -> Vec<(String, Vec<u8>)> {
     out
 }
 
+/// The stage's results in `results` equal those of an uninterrupted run from an empty store.
+fn assert_same_as_a_clean_run(results: &Path) {
+    let clean = tempfile::tempdir().unwrap();
+    let out = replicate(clean.path(), &[]).output().unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert_eq!(
+        results_of(results),
+        results_of(clean.path()),
+        "resumed results differ from a clean run"
+    );
+}
+
 #[test]
 fn sigkill_then_rerun_resumes_and_matches_an_uninterrupted_run() {
     let killed = tempfile::tempdir().unwrap();
@@ -97,19 +113,7 @@ fn sigkill_then_rerun_resumes_and_matches_an_uninterrupted_run() {
     let left = std::fs::read_dir(&tmp).map(|r| r.count()).unwrap_or(0);
     assert_eq!(left, 0, "leftovers remain in {}", tmp.display());
 
-    let clean = tempfile::tempdir().unwrap();
-    assert!(
-        replicate(clean.path(), &[])
-            .output()
-            .unwrap()
-            .status
-            .success()
-    );
-    assert_eq!(
-        results_of(killed.path()),
-        results_of(clean.path()),
-        "resumed results differ from a clean run"
-    );
+    assert_same_as_a_clean_run(killed.path());
 }
 
 #[test]
@@ -145,17 +149,5 @@ fn a_job_killed_mid_run_continues_from_its_checkpoint_and_matches_an_uninterrupt
     let left = std::fs::read_dir(&ckpts).map(|r| r.count()).unwrap_or(0);
     assert_eq!(left, 0, "committed jobs keep no checkpoint");
 
-    let clean = tempfile::tempdir().unwrap();
-    assert!(
-        replicate(clean.path(), &[])
-            .output()
-            .unwrap()
-            .status
-            .success()
-    );
-    assert_eq!(
-        results_of(killed.path()),
-        results_of(clean.path()),
-        "results continued from a checkpoint differ from a clean run"
-    );
+    assert_same_as_a_clean_run(killed.path());
 }
