@@ -14,8 +14,12 @@ pub fn write_atomic(
     path: &Path,
     f: impl FnOnce(&mut BufWriter<File>) -> std::io::Result<()>,
 ) -> Result<()> {
+    // Unique per process and call, so concurrent writers of one file (a runner and its Slurm
+    // tasks) never share a temporary.
+    static CALLS: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+    let call = CALLS.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
     let mut name = path.file_name().unwrap_or_default().to_os_string();
-    name.push(".partial");
+    name.push(format!(".{}.{call}.partial", std::process::id()));
     let tmp = path.with_file_name(name);
     {
         let mut w = BufWriter::new(

@@ -3,7 +3,7 @@
 //! profile, the particle counts, the seeds and the engine fingerprint of the runs behind it, and
 //! the paper's numbers where it gives them.
 
-use anyhow::{Context, Result, anyhow};
+use anyhow::{Result, anyhow};
 use plotters::prelude::*;
 use polars::prelude::{Column, CsvWriter, DataFrame, SerWriter};
 use serde_json::Value;
@@ -29,14 +29,11 @@ pub fn write_csv(path: &Path, cols: Vec<Col>) -> Result<()> {
         })
         .collect();
     let mut df = DataFrame::new_infer_height(columns).map_err(|e| anyhow!("{e}"))?;
-    let tmp = path.with_extension("csv.partial");
-    let mut f =
-        std::fs::File::create(&tmp).with_context(|| format!("creating {}", tmp.display()))?;
-    CsvWriter::new(&mut f)
-        .finish(&mut df)
-        .map_err(|e| anyhow!("{e}"))?;
-    std::fs::rename(&tmp, path)?;
-    Ok(())
+    crate::atomic::write_atomic(path, |w| {
+        CsvWriter::new(w)
+            .finish(&mut df)
+            .map_err(std::io::Error::other)
+    })
 }
 
 fn caption(s: &Summary) -> String {

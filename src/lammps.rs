@@ -413,6 +413,17 @@ pub fn export_spec(
                 } else {
                     String::new()
                 };
+                if let Some(m) = w.mount {
+                    writeln!(
+                        deck,
+                        "# RIGID BLADE: rakedem's blade sits on a compliant mount (preload {:e} N, \
+                         stiffness {:e} N/m) that lifts when powder jams under it; a LAMMPS wall \
+                         region follows its prescribed path. The two agree while rakedem reports no \
+                         jam (its result's `jams` is empty); `blade_mount: null` makes rakedem's \
+                         blade rigid too.",
+                        m.preload, m.stiffness
+                    )?;
+                }
                 if edge_radius > 0.0 {
                     writeln!(
                         deck,

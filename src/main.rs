@@ -225,7 +225,7 @@ enum Command {
         no_dump: bool,
         /// Save the whole state into OUT/checkpoint.ckpt at this wall-clock interval (e.g. 30s,
         /// 10m), so that `--resume` can continue a killed run.
-        #[arg(long, value_parser = humantime::parse_duration)]
+        #[arg(long, value_parser = rakedem::pipeline::store::parse_checkpoint_interval)]
         checkpoint_every: Option<std::time::Duration>,
         /// Continue from OUT/checkpoint.ckpt (refused if it belongs to another scenario or
         /// engine); without one the run starts from the beginning.
@@ -450,13 +450,28 @@ fn run() -> Result<ExitCode> {
             if !resume && ck_path.exists() {
                 std::fs::remove_file(&ck_path)?;
             }
+            // A checkpoint belongs to this scenario text, the snapshots its `from` entries read
+            // and the outputs asked for.
+            let mut tagged = text.clone().into_bytes();
+            if let scenario::AnyScenario::Explicit(f) = &parsed {
+                let base = path.parent().unwrap_or(std::path::Path::new(""));
+                for from in f.particles.iter().filter_map(|p| p.from.as_ref()) {
+                    let file = base.join(&from.file);
+                    tagged.extend(
+                        std::fs::read(&file).with_context(|| {
+                            format!("reading {} (a `from` entry)", file.display())
+                        })?,
+                    );
+                }
+            }
+            tagged.extend(format!("trajectory={} dump={}", !no_trajectory, !no_dump).bytes());
             // Without --checkpoint-every a resumed run saves no new checkpoints.
             let mut ck = (checkpoint_every.is_some() || resume).then(|| {
                 scenario::Checkpointer::new(
                     &ck_path,
                     checkpoint_every.unwrap_or(std::time::Duration::MAX),
                 )
-                .with_tag(rakedem::pipeline::key::sha256_hex(text.as_bytes()))
+                .with_tag(rakedem::pipeline::key::sha256_hex(&tagged))
             });
             let file = match parsed {
                 scenario::AnyScenario::Explicit(f) => *f,

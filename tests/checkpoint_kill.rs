@@ -121,3 +121,18 @@ fn a_checkpoint_of_another_scenario_is_refused() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(err.contains("belongs to another run"), "{err}");
 }
+
+#[test]
+fn a_zero_checkpoint_interval_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let o = sim(
+        &fixture("snapshot/settle.yaml"),
+        &dir.path().join("out"),
+        &["--checkpoint-every", "0s"],
+    )
+    .output()
+    .unwrap();
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("too short"), "{err}");
+}

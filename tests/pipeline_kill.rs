@@ -128,7 +128,16 @@ fn a_job_killed_mid_run_continues_from_its_checkpoint_and_matches_an_uninterrupt
     // Kill it once the first job has saved a checkpoint, before any job is committed.
     let ckpts = killed.path().join(".checkpoints");
     let t0 = Instant::now();
-    while std::fs::read_dir(&ckpts).map(|r| r.count()).unwrap_or(0) == 0 {
+    let saved = |d: &Path| {
+        std::fs::read_dir(d)
+            .map(|r| {
+                r.flatten()
+                    .filter(|e| e.path().extension().is_some_and(|x| x == "ckpt"))
+                    .count()
+            })
+            .unwrap_or(0)
+    };
+    while saved(&ckpts) == 0 {
         assert!(
             child.try_wait().unwrap().is_none(),
             "finished before a checkpoint"
@@ -146,8 +155,7 @@ fn a_job_killed_mid_run_continues_from_its_checkpoint_and_matches_an_uninterrupt
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(out.status.success(), "{err}");
     assert!(err.contains("continuing from its checkpoint"), "{err}");
-    let left = std::fs::read_dir(&ckpts).map(|r| r.count()).unwrap_or(0);
-    assert_eq!(left, 0, "committed jobs keep no checkpoint");
+    assert_eq!(saved(&ckpts), 0, "committed jobs keep no checkpoint");
 
     assert_same_as_a_clean_run(killed.path());
 }

@@ -220,6 +220,14 @@ pub fn run_to_dir(
                 .append(true)
                 .open(&p)
                 .with_context(|| format!("reopening {} to continue it", p.display()))?;
+            let now = f.metadata()?.len();
+            if now < len {
+                anyhow::bail!(
+                    "{} is shorter ({now} bytes) than at the checkpoint ({len} bytes): it was \
+                     changed since; run again without --resume",
+                    p.display()
+                );
+            }
             f.set_len(len)
                 .with_context(|| format!("cutting {} back to the checkpoint", p.display()))?;
             f
@@ -277,6 +285,10 @@ pub fn run_to_dir(
         let mut lengths = Vec::with_capacity(files.len());
         for (name, w) in files.iter_mut() {
             w.flush()?;
+            if ck.is_some() {
+                // On disk before a checkpoint can record the length.
+                w.get_ref().sync_data()?;
+            }
             lengths.push((name.clone(), w.get_ref().metadata()?.len()));
         }
         let progress = DirProgress { frame: k, lengths };

@@ -176,10 +176,8 @@ pub fn submit(
             inputs: k.inputs.clone(),
         };
         let p = task_file_path(&results, profile, &k.key);
-        let tmp = p.with_extension("json.partial");
-        std::fs::write(&tmp, serde_json::to_vec_pretty(&t)?)
-            .with_context(|| format!("writing {}", tmp.display()))?;
-        std::fs::rename(&tmp, &p)?;
+        let bytes = serde_json::to_vec_pretty(&t)?;
+        crate::atomic::write_atomic(&p, |w| w.write_all(&bytes))?;
     }
     let stamp = std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)

@@ -60,11 +60,23 @@ pub const DEFAULT_CHECKPOINT_EVERY: Duration = Duration::from_secs(300);
 /// inherit it from the submitting environment), else [`DEFAULT_CHECKPOINT_EVERY`].
 pub fn checkpoint_every_from_env() -> Result<Duration> {
     match std::env::var("RAKEDEM_CHECKPOINT_EVERY") {
-        Ok(v) => humantime::parse_duration(&v).with_context(|| {
-            format!("RAKEDEM_CHECKPOINT_EVERY = `{v}` is not a duration: write e.g. 30s or 10m")
-        }),
+        Ok(v) => parse_checkpoint_interval(&v)
+            .map_err(|e| anyhow::anyhow!("RAKEDEM_CHECKPOINT_EVERY = `{v}`: {e}")),
         Err(_) => Ok(DEFAULT_CHECKPOINT_EVERY),
     }
+}
+
+/// A checkpoint interval (`30s`, `10m`, `250ms`): positive, since a run that saves at every
+/// chance would never take a step between two checkpoints.
+pub fn parse_checkpoint_interval(s: &str) -> Result<Duration, String> {
+    let d = humantime::parse_duration(s)
+        .map_err(|e| format!("not a duration ({e}): write e.g. 30s or 10m"))?;
+    if d < Duration::from_millis(1) {
+        return Err(format!(
+            "{s} is too short: checkpoints need an interval of at least 1ms"
+        ));
+    }
+    Ok(d)
 }
 
 /// Temporary directories of the process holding the lock (removed when a new one takes it).
@@ -134,10 +146,18 @@ impl Store {
             _lock: Some(f),
             checkpoint_every: checkpoint_every_from_env()?,
         };
-        // Leftovers of killed runs: never read, removed.
+        // Leftovers of killed runs: never read, removed (a checkpoint being written when the
+        // run was killed, too; the checkpoint before it is intact).
         let tmp = store.tmp.clone();
         if tmp.exists() {
             fs::remove_dir_all(&tmp).with_context(|| format!("removing {}", tmp.display()))?;
+        }
+        if let Ok(rd) = fs::read_dir(root.join(CHECKPOINTS)) {
+            for e in rd.flatten() {
+                if e.path().extension().is_some_and(|x| x == "partial") {
+                    fs::remove_file(e.path()).ok();
+                }
+            }
         }
         Ok(store)
     }
@@ -251,9 +271,7 @@ impl Store {
     pub fn write_summary(&self, profile: &str, stage: &str, bytes: &[u8]) -> Result<String> {
         let p = self.summary_path(profile, stage);
         fs::create_dir_all(p.parent().unwrap())?;
-        let tmp = p.with_extension(format!("json.{}.partial", std::process::id()));
-        fs::write(&tmp, bytes)?;
-        fs::rename(&tmp, &p)?;
+        crate::atomic::write_atomic(&p, |w| w.write_all(bytes))?;
         Ok(sha256_hex(bytes))
     }
 }
