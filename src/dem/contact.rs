@@ -188,18 +188,12 @@ pub fn pulloff_overlap(p: &PairParams, r_eff: f64) -> f64 {
 /// JKR contact radius a [m] for overlap δ: the largest root of `δ = a²/R* − 2·sqrt(πγa/E*)`.
 ///
 /// Written by hand (no crate solves it): with `s = sqrt(a)` it is the quartic
-/// `f(s) = s⁴ − c·s − R*δ = 0`, `c = 2R*·sqrt(πγ/E*)`, convex for s > 0. Newton's method started
-/// above the root decreases monotonically onto it; started below it (on the stable branch, where
-/// the slope is positive) its first step lands above, after which it decreases monotonically. So
-/// it converges from any `guess` on the stable branch or, without one, from an upper bound.
-///
-/// From a guess (the last step's radius, off by the step's change of overlap) the first Newton
-/// step `Δ = f/f'` is computed; when it is below 1e-5·s on the well-conditioned part of the
-/// branch (4s³ > 2c) the solve ends with Chebyshev's correction `s − Δ − (f''/2f')·Δ²`, which is
-/// cubic: from a relative error ε it leaves about 1.25·ε³ where 4s³ ≫ c and at most ~9·ε³ there
-/// (the constant grows as the slope 4s³ − c shrinks towards pull-off), so within ~1e-14·s of
-/// the root. A contact at rest or changing slowly costs one division. Otherwise Newton steps follow until a step changes s by less than 1e-7 relative,
-/// after which the iterate is within ~1e-14·s of the root by quadratic convergence.
+/// `s⁴ − c·s − R*δ = 0`, `c = 2R*·sqrt(πγ/E*)`, convex for s > 0. Newton's method started above
+/// the root decreases monotonically onto it; started below it (on the stable branch, where the
+/// slope is positive) its first step lands above, after which it decreases monotonically. So it
+/// converges from any `guess` on the stable branch (the last step's radius: one or two
+/// iterations) or, without one, from an upper bound. It stops once a step changes s by less than
+/// 1e-7 relative: by quadratic convergence the result is then within ~1e-13 of the root.
 /// Valid for δ above the pull-off overlap, where that root is the stable branch.
 #[inline]
 pub fn jkr_contact_radius(delta: f64, r_eff: f64, gamma: f64, e_eff: f64) -> f64 {
@@ -219,19 +213,9 @@ pub fn jkr_sqrt_radius_from(delta: f64, r_eff: f64, jkr_c: f64, guess: f64) -> f
     let mut s;
     // A guess must lie on the stable branch (4s³ > c) to be used.
     let g = guess;
-    let g3 = g * g * g;
-    if g > 0.0 && 4.0 * g3 > 1.0001 * c {
-        // Chebyshev's step, cubic with one division: s − Δ − (f''/2f')·Δ², Δ = f/f',
-        // f' = 4s³ − c, f'' = 12s². Taken only when the step is small; otherwise the Newton
-        // step alone, which is safe from anywhere on the stable branch.
-        let r = 1.0 / (4.0 * g3 - c);
-        let d = (g3 * g - c * g - rd) * r;
-        let next = g - d;
-        if d.abs() < 1e-5 * next && 4.0 * g3 > 2.0 * c {
-            return next - 6.0 * g * g * r * d * d;
-        }
-        // From below the root the next step overshoots above it; from above it descends.
-        s = next;
+    if g > 0.0 && 4.0 * g * g * g > 1.0001 * c {
+        // From below the root the first step overshoots above it; from above it descends.
+        s = g;
     } else {
         // Upper bound: if s³ ≥ 2c and s⁴ ≥ 2R*δ then s⁴ ≥ c·s + R*δ.
         s = (2.0 * c).cbrt().max((2.0 * rd.max(0.0)).sqrt().sqrt());
@@ -263,8 +247,8 @@ pub fn normal_elastic_from(delta: f64, r_eff: f64, p: &PairParams, guess: f64) -
     if p.gamma > 0.0 {
         let s = jkr_sqrt_radius_from(delta, r_eff, p.jkr_c, guess);
         let a = s * s;
-        // a³/R* = a·(δ + c'·sqrt(a)) by the overlap relation (c' = 2·sqrt(πγ/E*)): no division.
-        let f = p.k43 * a * (delta + p.jkr_c * s) - p.jkr_cohesion * a * s;
+        let a32 = a * s;
+        let f = p.k43 * a32 * a32 / r_eff - p.jkr_cohesion * a32;
         (f, a, s)
     } else {
         let a = (r_eff * delta).sqrt();

@@ -1136,14 +1136,11 @@ impl Simulation {
                                 continue;
                             }
                             let r = r2.sqrt();
-                            // R* = R_i R_j/(R_i + R_j) and m* = m_i m_j/(m_i + m_j) from one
-                            // division.
-                            let q = 1.0 / (radsum * (mi + mj));
                             let g = ContactGeometry {
                                 normal: dvec * (1.0 / r),
                                 delta: radsum - r,
-                                r_eff: ri * rj * (mi + mj) * q,
-                                m_eff: mi * mj * radsum * q,
+                                r_eff: ri * rj / radsum,
+                                m_eff: mi * mj / (mi + mj),
                             };
                             let kin = ContactKinematics {
                                 v_rel: vel[i] - vel[j],
