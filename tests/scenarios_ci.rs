@@ -39,6 +39,7 @@ fn rake(diameter: DiameterDistribution, count: usize, speed: f64, gap: f64) -> R
         gap,
         blade_thickness: 2.0e-4,
         blade_edge_radius: None,
+        blade_mount: Some(Default::default()),
         heap_height: 1.5e-3,
         settle_time: 0.04,
         seed: 3,
@@ -91,6 +92,9 @@ fn raking_sweeps_the_platform_and_accounts_for_every_particle() {
     }
     assert_eq!(r.cells, [10, 2]);
     assert!(r.mean_z_over_d.unwrap() >= 0.99);
+    // Ordinary raking never lifts the mounted blade: the heap's thrust and the friction on the
+    // blade's face stay below the preload (a jam is a wedged particle, not a pushed heap).
+    assert!(r.jams.is_empty(), "{:?}", r.jams);
 }
 
 #[test]
