@@ -92,8 +92,9 @@ fn raking_sweeps_the_platform_and_accounts_for_every_particle() {
     }
     assert_eq!(r.cells, [10, 2]);
     assert!(r.mean_z_over_d.unwrap() >= 0.99);
-    // Ordinary raking never lifts the mounted blade: the heap's thrust and the friction on the
-    // blade's face stay below the preload (a jam is a wedged particle, not a pushed heap).
+    // This bed does not lift the mounted blade: the heap's thrust and the friction on the
+    // blade's face stay below the preload. (The default profile's 150 mm/s jobs do lift it, by
+    // a few µm for 0.4 ms when the blade starts at full speed into the heap: reported as jams.)
     assert!(r.jams.is_empty(), "{:?}", r.jams);
 }
 
