@@ -238,6 +238,33 @@ fn assert_contacts_are_the_overlaps(sc: &Scenario, rows: &[SnapshotRow]) -> f64 
     delta_max
 }
 
+/// Copies the restart fixture beside the snapshot in `dir`, checks that its start is the
+/// snapshot (material 1) with exactly the overlapping pairs as contacts, and runs it: the output
+/// directory, the trajectory's frames and the largest start overlap.
+fn restart_from(
+    dir: &Path,
+    fixture_name: &str,
+    rows: &[SnapshotRow],
+    count: usize,
+) -> (PathBuf, Vec<Vec<SnapshotRow>>, f64) {
+    let restart = dir.join("restart.yaml");
+    std::fs::copy(fixture(fixture_name), &restart).unwrap();
+    let sc = load(&restart).unwrap();
+    assert!(sc.spec.allow_initial_overlap);
+    assert_spec_is_snapshot(&sc, rows, 1);
+    let delta_max = assert_contacts_are_the_overlaps(&sc, rows);
+    let out = dir.join("restart");
+    let opts = OutputOptions {
+        trajectory: true,
+        dump: false,
+        progress: false,
+    };
+    let (summary, _) = output::run_to_dir(sc, &out, opts, None).unwrap();
+    assert_eq!((summary.remaining, summary.lost), (count, 0));
+    let fr = frames(&out.join("trajectory.csv"));
+    (out, fr, delta_max)
+}
+
 #[test]
 fn a_settled_final_csv_restarts_with_its_contacts_kept_and_is_refused_by_default() {
     let dir = tempfile::tempdir().unwrap();
@@ -258,22 +285,8 @@ fn a_settled_final_csv_restarts_with_its_contacts_kept_and_is_refused_by_default
     assert!(v_snap < 1e-4, "the bed is not at rest: {v_snap} m/s");
 
     // keep: the restart file sits beside the settle directory and names `settle/final.csv`.
-    let restart = dir.path().join("restart.yaml");
-    std::fs::copy(fixture("snapshot/restart.yaml"), &restart).unwrap();
-    let sc = load(&restart).unwrap();
-    assert!(sc.spec.allow_initial_overlap);
     // Materials are indexed in name order: steel 0, ti64 1.
-    assert_spec_is_snapshot(&sc, &rows, 1);
-    let delta_max = assert_contacts_are_the_overlaps(&sc, &rows);
-    let out = dir.path().join("restart");
-    let opts = OutputOptions {
-        trajectory: true,
-        dump: false,
-        progress: false,
-    };
-    let (summary, _) = output::run_to_dir(sc, &out, opts, None).unwrap();
-    assert_eq!((summary.remaining, summary.lost), (400, 0));
-    let fr = frames(&out.join("trajectory.csv"));
+    let (out, fr, delta_max) = restart_from(dir.path(), "snapshot/restart.yaml", &rows, 400);
     assert_eq!(fr.len(), 11);
     assert_eq!(fr[0].len(), rows.len());
     for (a, b) in fr[0].iter().zip(&rows) {
@@ -282,6 +295,7 @@ fn a_settled_final_csv_restarts_with_its_contacts_kept_and_is_refused_by_default
     assert_stays_settled(&rows, &fr, &out.join("log.csv"), delta_max);
 
     // refuse (the default): the same file is an error that names the key and the file.
+    let restart = dir.path().join("restart.yaml");
     let text = std::fs::read_to_string(&restart).unwrap();
     let refused = dir.path().join("restart_refused.yaml");
     std::fs::write(&refused, text.replace("initial_overlap: keep\n", "")).unwrap();
@@ -415,21 +429,8 @@ fn a_bed_settled_by_lammps_restarts_with_its_contacts_kept() {
         "LAMMPS' bed is not at rest: {v_snap} m/s"
     );
 
-    let restart = dir.path().join("restart.yaml");
-    std::fs::copy(fixture("snapshot/lammps_restart.yaml"), &restart).unwrap();
-    let sc = load(&restart).unwrap();
     // Materials in name order: plate 0, ti64 1.
-    assert_spec_is_snapshot(&sc, &rows, 1);
-    let delta_max = assert_contacts_are_the_overlaps(&sc, &rows);
-    let out = dir.path().join("restart");
-    let opts = OutputOptions {
-        trajectory: true,
-        dump: false,
-        progress: false,
-    };
-    let (summary, _) = output::run_to_dir(sc, &out, opts, None).unwrap();
-    assert_eq!((summary.remaining, summary.lost), (324, 0));
-    let fr = frames(&out.join("trajectory.csv"));
+    let (out, fr, delta_max) = restart_from(dir.path(), "snapshot/lammps_restart.yaml", &rows, 324);
     for (a, b) in fr[0].iter().zip(&rows) {
         assert_eq!(row_bits(a), row_bits(b), "LAMMPS id {}", b.id);
     }
