@@ -292,6 +292,34 @@ fn a_checkpoint_from_another_engine_or_a_damaged_one_is_refused() {
     assert!(e.to_string().contains("another engine"), "{e}");
     // A state restored into a spec of another size.
     let (state, _) = dem::checkpoint::decode(&bytes).unwrap();
-    let e = Simulation::restore(wedge(None), state).err().unwrap();
+    let e = Simulation::restore(wedge(None), state.clone())
+        .err()
+        .unwrap();
     assert!(e.to_string().contains("does not fit"), "{e}");
+    // Rolling history is kept only where there is rolling friction: a state from the bed with
+    // μ_r = 0.1 does not fit the same bed without it, nor the other way round (it would run
+    // without the rolling history it needs).
+    let no_rolling = || {
+        let mut spec = clumped_bed();
+        spec.materials[0].rolling_friction = 0.0;
+        spec
+    };
+    // (States of the settled bed, which has contacts and so rolling history to hold.)
+    let settled = |spec: SimulationSpec| {
+        let mut sim = Simulation::new(spec).unwrap();
+        sim.run_until(4e-3).unwrap();
+        assert!(sim.contact_counts().0 > 0);
+        sim.state()
+    };
+    let rolling = settled(clumped_bed());
+    let e = Simulation::restore(no_rolling(), rolling.clone())
+        .err()
+        .unwrap();
+    assert!(e.to_string().contains("does not fit"), "{e}");
+    let e = Simulation::restore(clumped_bed(), settled(no_rolling()))
+        .err()
+        .unwrap();
+    assert!(e.to_string().contains("does not fit"), "{e}");
+    // And the state restores into its own spec.
+    assert!(Simulation::restore(clumped_bed(), rolling).is_ok());
 }
