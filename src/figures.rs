@@ -11,7 +11,7 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use crate::pipeline::key::ENGINE_FINGERPRINT;
-use crate::pipeline::stages::Summary;
+use crate::pipeline::summary::Summary;
 
 /// A column of a figure's data table.
 pub enum Col {

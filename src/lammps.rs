@@ -32,6 +32,7 @@
 
 use anyhow::{Context, Result, bail};
 use std::fmt::Write as _;
+use std::io::Write as _;
 use std::path::{Path, PathBuf};
 
 use crate::dem::{
@@ -229,7 +230,7 @@ pub fn export_spec(
         )?;
     }
     let data_path = out.join("rakedem.data");
-    std::fs::write(&data_path, data).with_context(|| format!("writing {}", data_path.display()))?;
+    crate::atomic::write_atomic(&data_path, |w| w.write_all(data.as_bytes()))?;
 
     // ---------------------------------------------------------------- deck
     let dmax = spec
@@ -461,7 +462,7 @@ pub fn export_spec(
          write_dump      all custom final.lammpstrj id type radius x y z vx vy vz omegax omegay omegaz modify format float %.17g"
     )?;
     let deck_path = out.join("in.rakedem");
-    std::fs::write(&deck_path, deck).with_context(|| format!("writing {}", deck_path.display()))?;
+    crate::atomic::write_atomic(&deck_path, |w| w.write_all(deck.as_bytes()))?;
     Ok(Export {
         deck: deck_path,
         data: data_path,

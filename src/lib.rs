@@ -2,10 +2,34 @@
 //! Fusion of Ti-6Al-4V Alloy Powder Analyzed by Discrete Element Method" (Materials
 //! Transactions, doi:10.2320/matertrans.MT-MLA2022010).
 //!
-//! - [`dem`]: the engine (spheres, Hertz–Mindlin + JKR contacts, walls, blade, funnel).
-//! - [`scenario`], [`analysis`]: the experiments in silico and their measurements.
-//! - [`pipeline`]: stages, cache keys, the store, local and Slurm executors.
-//! - [`lammps`]: a scenario as a LAMMPS deck, for single runs larger than one machine.
+//! # Layering
+//!
+//! Each module, bottom to top, with the modules of the crate it may use (`crate::…`). Nothing
+//! uses a module above it, so there are no import circles; `src/main.rs` (the command line) is
+//! above all of them.
+//!
+//! | module | what it is | may use |
+//! | --- | --- | --- |
+//! | [`atomic`] | the one atomic file write | — |
+//! | [`digest`] | SHA-256 as hex | — |
+//! | [`parallel`] | the core count and the worker pool | — |
+//! | [`yaml`] | YAML deserialising with the key path and line of an error | — |
+//! | [`dem`] | the engine: spheres, Hertz–Mindlin + JKR contacts, walls, blade, funnel | — |
+//! | [`snapshot`] | the snapshot row and its readers (CSV, LAMMPS dump) | — |
+//! | [`analysis`] | measurements of a snapshot | `dem`, `snapshot` |
+//! | [`scenario`] | the experiments in silico and the scenario files | `dem`, `analysis`, `snapshot`, `atomic`, `yaml` |
+//! | [`output`] | a run on disk: writers, the run loop, `replicate sim` | `dem`, `scenario`, `snapshot`, `atomic`, `digest` |
+//! | [`lammps`] | a scenario as a LAMMPS deck | `dem`, `scenario`, `atomic` |
+//! | [`bench`] | the engine benchmark | `dem`, `output` |
+//! | [`pipeline`] | stages, jobs, cache keys, the store, executors, bands | `dem`, `analysis`, `scenario`, `output`, `atomic`, `digest`, `parallel`, `yaml` |
+//! | [`figures`] | SVG + CSV of the stage summaries | `pipeline`, `atomic` |
+//! | [`discrepancy`] | recordings, concealment, discovery | `dem`, `scenario`, `output`, `pipeline`, `figures` |
+//! | [`commands`] | what the discovery commands print and parse | `discrepancy` |
+//!
+//! Inside [`pipeline`], each file and the files it may use: `config`, `job`, `summary` (none);
+//! `key` (`job`); `store` (`key`); `plan`, `stages` (`config`, `job`, `summary`); `check`
+//! (`summary`); `execute` (`config`, `job`, `key`, `store`, `summary`); `slurm` (`execute`, `job`,
+//! `key`, `store`); the runner `pipeline/mod.rs` (all of them).
 
 // `!(x > 0.0)` is deliberate throughout: unlike `x <= 0.0` it also rejects NaN.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
@@ -13,10 +37,15 @@
 pub mod analysis;
 pub mod atomic;
 pub mod bench;
+pub mod commands;
 pub mod dem;
+pub mod digest;
 pub mod discrepancy;
 pub mod figures;
 pub mod lammps;
 pub mod output;
+pub mod parallel;
 pub mod pipeline;
 pub mod scenario;
+pub mod snapshot;
+pub mod yaml;

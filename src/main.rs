@@ -6,7 +6,8 @@ use std::process::ExitCode;
 use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
 
-use rakedem::output::{self, OutputOptions};
+use rakedem::analysis::{Measurement, Region, ReposeOptions};
+use rakedem::output;
 use rakedem::pipeline;
 use rakedem::scenario;
 
@@ -112,22 +113,22 @@ impl ExecutorArgs {
     }
 }
 
-fn pair(s: &str) -> Result<[f64; 2], String> {
+/// `N` comma-separated numbers; `expected` says which in the error.
+fn numbers<const N: usize>(s: &str, expected: &str) -> Result<[f64; N], String> {
     let v: Vec<f64> = s
         .split(',')
         .map(|x| x.trim().parse::<f64>().map_err(|e| format!("`{x}`: {e}")))
         .collect::<Result<_, _>>()?;
     v.try_into()
-        .map_err(|_| format!("`{s}`: expected two comma-separated numbers"))
+        .map_err(|_| format!("`{s}`: expected {expected}"))
+}
+
+fn pair(s: &str) -> Result<[f64; 2], String> {
+    numbers(s, "two comma-separated numbers")
 }
 
 fn quad(s: &str) -> Result<[f64; 4], String> {
-    let v: Vec<f64> = s
-        .split(',')
-        .map(|x| x.trim().parse::<f64>().map_err(|e| format!("`{x}`: {e}")))
-        .collect::<Result<_, _>>()?;
-    v.try_into()
-        .map_err(|_| format!("`{s}`: expected XMIN,XMAX,YMIN,YMAX"))
+    numbers(s, "XMIN,XMAX,YMIN,YMAX")
 }
 
 /// The measurements of `replicate measure`.
@@ -206,6 +207,69 @@ enum MeasureKind {
         #[arg(long)]
         base_radius: Option<f64>,
     },
+}
+
+impl MeasureKind {
+    /// The snapshot file and the measurement the flags ask for.
+    fn measurement(self) -> Result<(PathBuf, Measurement)> {
+        Ok(match self {
+            MeasureKind::AreaRatio {
+                input,
+                region,
+                cell,
+                periodic_y,
+                resolution,
+            } => (
+                input,
+                Measurement::AreaRatio {
+                    region: Region::from_bounds(region),
+                    cell,
+                    periodic_y,
+                    resolution,
+                },
+            ),
+            MeasureKind::VolumeFraction {
+                input,
+                region,
+                height,
+                cell,
+                platform_z,
+                periodic_y,
+            } => (
+                input,
+                Measurement::VolumeFraction {
+                    region: Region::from_bounds(region),
+                    height,
+                    cell,
+                    platform_z,
+                    periodic_y,
+                },
+            ),
+            MeasureKind::MeanHeight { input, platform_z } => {
+                (input, Measurement::MeanHeight { platform_z })
+            }
+            MeasureKind::ContactAngles {
+                input,
+                window,
+                tolerance,
+            } => (input, Measurement::ContactAngles { window, tolerance }),
+            MeasureKind::Bed { input, scenario } => (input, scenario::bed_measurement(&scenario)?),
+            MeasureKind::Repose {
+                input,
+                center,
+                base_z,
+                base_radius,
+            } => (
+                input,
+                Measurement::Repose(ReposeOptions {
+                    center,
+                    base_z,
+                    base_radius,
+                    ..Default::default()
+                }),
+            ),
+        })
+    }
 }
 
 #[derive(Subcommand)]
@@ -441,87 +505,29 @@ fn run() -> Result<ExitCode> {
             checkpoint_every,
             resume,
         } => {
-            let text = std::fs::read_to_string(&path)
-                .with_context(|| format!("reading {}", path.display()))?;
-            let parsed =
-                scenario::parse_any(&text).with_context(|| format!("in {}", path.display()))?;
-            std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
-            let ck_path = out.join("checkpoint.ckpt");
-            if !resume && ck_path.exists() {
-                std::fs::remove_file(&ck_path)?;
-            }
-            // A checkpoint belongs to this scenario text, the snapshots its `from` entries read
-            // and the outputs asked for.
-            let mut tagged = text.clone().into_bytes();
-            if let scenario::AnyScenario::Explicit(f) = &parsed {
-                let base = path.parent().unwrap_or(std::path::Path::new(""));
-                for from in f.particles.iter().filter_map(|p| p.from.as_ref()) {
-                    let file = base.join(&from.file);
-                    tagged.extend(
-                        std::fs::read(&file).with_context(|| {
-                            format!("reading {} (a `from` entry)", file.display())
-                        })?,
-                    );
-                }
-            }
-            tagged.extend(format!("trajectory={} dump={}", !no_trajectory, !no_dump).bytes());
-            // Without --checkpoint-every a resumed run saves no new checkpoints.
-            let mut ck = (checkpoint_every.is_some() || resume).then(|| {
-                scenario::Checkpointer::new(
-                    &ck_path,
-                    checkpoint_every.unwrap_or(std::time::Duration::MAX),
-                )
-                .with_tag(rakedem::pipeline::key::sha256_hex(&tagged))
-            });
-            let file = match parsed {
-                scenario::AnyScenario::Explicit(f) => *f,
-                scenario::AnyScenario::Rake(spec) => {
-                    let (result, sim) = spec
-                        .run_checkpointed(ck.as_mut(), |_| {})
-                        .with_context(|| format!("running {}", path.display()))?;
-                    output::write_experiment(&out, &sim, &result)?;
-                    if let Some(ck) = &ck {
-                        ck.remove()?;
-                    }
-                    println!("{}", serde_json::to_string_pretty(&result)?);
-                    return Ok(ExitCode::SUCCESS);
-                }
-                scenario::AnyScenario::Drop(spec) => {
-                    let (result, sim) = spec
-                        .run_checkpointed(ck.as_mut(), |_| {})
-                        .with_context(|| format!("running {}", path.display()))?;
-                    output::write_experiment(&out, &sim, &result)?;
-                    if let Some(ck) = &ck {
-                        ck.remove()?;
-                    }
-                    println!("{}", serde_json::to_string_pretty(&result)?);
-                    return Ok(ExitCode::SUCCESS);
-                }
+            let o = output::SimOptions {
+                no_trajectory,
+                no_dump,
+                checkpoint_every,
+                resume,
             };
-            let sc = file
-                .to_spec_for(&path)
-                .with_context(|| format!("in {}", path.display()))?;
-            let opts = OutputOptions {
-                trajectory: !no_trajectory,
-                dump: !no_dump,
-                progress: true,
-            };
-            let (s, t) = output::run_to_dir(sc, &out, opts, ck.as_mut())
-                .with_context(|| format!("running {}", path.display()))?;
-            eprintln!(
-                "{} particles ({} remaining, {} removed, {} lost), {} steps of {:.3e} s in {:.1} s \
-                 ({:.3e} particle-steps/s on {} threads); outputs in {}",
-                s.particles,
-                s.remaining,
-                s.removed,
-                s.lost,
-                s.steps,
-                s.time_step,
-                t.wall_seconds,
-                t.particle_steps_per_second,
-                t.threads,
-                out.display()
-            );
+            match output::run_file(&path, &out, &o)? {
+                output::SimReport::Experiment(json) => println!("{json}"),
+                output::SimReport::Run(s, t) => eprintln!(
+                    "{} particles ({} remaining, {} removed, {} lost), {} steps of {:.3e} s in {:.1} s \
+                     ({:.3e} particle-steps/s on {} threads); outputs in {}",
+                    s.particles,
+                    s.remaining,
+                    s.removed,
+                    s.lost,
+                    s.steps,
+                    s.time_step,
+                    t.wall_seconds,
+                    t.particle_steps_per_second,
+                    t.threads,
+                    out.display()
+                ),
+            }
             Ok(ExitCode::SUCCESS)
         }
         Command::All {
@@ -626,125 +632,14 @@ fn run() -> Result<ExitCode> {
             ExitCode::FAILURE
         }),
         Command::Measure { kind } => {
-            use rakedem::analysis::{self, Region, Sphere};
-            let load = |p: &PathBuf| -> Result<Vec<Sphere>> {
-                Ok(output::read_particles(p)?
-                    .iter()
-                    .map(Sphere::from)
-                    .collect())
-            };
-            let json = match kind {
-                MeasureKind::AreaRatio {
-                    input,
-                    region,
-                    cell,
-                    periodic_y,
-                    resolution,
-                } => {
-                    let reg = Region {
-                        x0: region[0],
-                        x1: region[1],
-                        y0: region[2],
-                        y1: region[3],
-                    };
-                    let s = analysis::bed::with_periodic_images(
-                        &load(&input)?,
-                        periodic_y.then_some((reg.y0, reg.y1)),
-                    );
-                    let a = analysis::area_ratio(&s, &reg, cell, resolution)
-                        .map_err(anyhow::Error::msg)?;
-                    serde_json::json!({"mean": a.mean, "std": a.std, "cells": a.cells, "nx": a.nx, "ny": a.ny, "cell": cell, "resolution": resolution})
-                }
-                MeasureKind::VolumeFraction {
-                    input,
-                    region,
-                    height,
-                    cell,
-                    platform_z,
-                    periodic_y,
-                } => {
-                    let reg = Region {
-                        x0: region[0],
-                        x1: region[1],
-                        y0: region[2],
-                        y1: region[3],
-                    };
-                    let s = analysis::bed::with_periodic_images(
-                        &load(&input)?,
-                        periodic_y.then_some((reg.y0, reg.y1)),
-                    );
-                    let v = analysis::volume_fraction(&s, &reg, cell, platform_z, height)
-                        .map_err(anyhow::Error::msg)?;
-                    serde_json::json!({"mean": v.mean, "std": v.std, "cells": v.cells, "nx": v.nx, "ny": v.ny, "cell": cell, "height": height})
-                }
-                MeasureKind::MeanHeight { input, platform_z } => {
-                    serde_json::json!({"mean_z_over_d": analysis::mean_height_over_diameter(&load(&input)?, platform_z)})
-                }
-                MeasureKind::ContactAngles {
-                    input,
-                    window,
-                    tolerance,
-                } => {
-                    let a = analysis::contact_angles(
-                        &load(&input)?,
-                        window.map(|w| (w[0], w[1])),
-                        tolerance,
-                    );
-                    serde_json::json!({"histogram": a.histogram, "peak_deg": a.peak_deg(), "angles": a.angles, "vertices": a.vertices})
-                }
-                MeasureKind::Bed {
-                    input,
-                    scenario: scen,
-                } => {
-                    let text = std::fs::read_to_string(&scen)
-                        .with_context(|| format!("reading {}", scen.display()))?;
-                    let scenario::AnyScenario::Rake(spec) = scenario::parse_any(&text)
-                        .with_context(|| format!("in {}", scen.display()))?
-                    else {
-                        anyhow::bail!(
-                            "{}: `measure bed` needs a raking scenario (`kind: rake`)",
-                            scen.display()
-                        );
-                    };
-                    let reg = Region {
-                        x0: 0.0,
-                        x1: spec.length,
-                        y0: 0.0,
-                        y1: spec.width,
-                    };
-                    let all = load(&input)?;
-                    let b =
-                        scenario::measure_bed(&all, &reg, spec.gap).map_err(anyhow::Error::msg)?;
-                    serde_json::json!({
-                        "area_ratio_mean": b.area.mean, "area_ratio_std": b.area.std,
-                        "volume_fraction_mean": b.volume.mean, "volume_fraction_std": b.volume.std,
-                        "mean_z_over_d": b.mean_z_over_d, "in_bed": b.particles,
-                        "particles": all.len(), "cells": [b.area.nx, b.area.ny]
-                    })
-                }
-                MeasureKind::Repose {
-                    input,
-                    center,
-                    base_z,
-                    base_radius,
-                } => {
-                    let o = analysis::ReposeOptions {
-                        center,
-                        base_z,
-                        base_radius,
-                        ..Default::default()
-                    };
-                    let r = analysis::angle_of_repose(&load(&input)?, &o)
-                        .map_err(anyhow::Error::msg)?;
-                    serde_json::to_value(&r)?
-                }
-            };
+            let (input, m) = kind.measurement()?;
+            let json = rakedem::analysis::measure(&input, &m)?;
             println!("{}", serde_json::to_string_pretty(&json)?);
             Ok(ExitCode::SUCCESS)
         }
         Command::Scenarios { stage, common, out } => {
             let pipe = load_pipeline(&common)?;
-            let sums = summaries(&pipe, &common);
+            let sums = pipeline::summaries(&pipe, &common.results, &common.profile);
             let files = pipeline::write_scenarios(&pipe, &common.profile, &stage, &sums, &out)?;
             for f in &files {
                 println!("{}", f.display());
@@ -766,7 +661,7 @@ fn run() -> Result<ExitCode> {
             let ctx = model::Context::new(&pipe, &common.profile)?;
             let gamma = match gamma {
                 Some(g) => g,
-                None => calibrated_gamma(&pipe, &common)?,
+                None => pipeline::calibrated_gamma(&pipe, &common.results, &common.profile)?,
             };
             let design = match design {
                 Some(p) => conceal::load_design(&p)?,
@@ -781,7 +676,7 @@ fn run() -> Result<ExitCode> {
                     gamma,
                     design,
                     results: &common.results,
-                    workers: jobs.unwrap_or_else(cores),
+                    workers: jobs.unwrap_or_else(rakedem::parallel::cores),
                 },
                 &out,
             )?;
@@ -803,22 +698,15 @@ fn run() -> Result<ExitCode> {
             common,
             jobs,
         } => {
-            use rakedem::discrepancy::{catalog::Mechanism, discover, model};
+            use rakedem::discrepancy::{discover, model};
             let pipe = load_pipeline(&common)?;
             let ctx = model::Context::new(&pipe, &common.profile)?;
             let rec = rakedem::discrepancy::load(&recordings)?;
             let gamma = match gamma {
                 Some(g) => g,
-                None => calibrated_gamma(&pipe, &common)?,
+                None => pipeline::calibrated_gamma(&pipe, &common.results, &common.profile)?,
             };
-            let candidates = if candidates.is_empty() {
-                Mechanism::ALL.to_vec()
-            } else {
-                candidates
-                    .iter()
-                    .map(|c| Mechanism::from_name(c).map_err(anyhow::Error::msg))
-                    .collect::<Result<Vec<_>>>()?
-            };
+            let candidates = rakedem::commands::candidates(&candidates)?;
             let r = discover::discover(
                 &ctx,
                 &rec,
@@ -827,7 +715,7 @@ fn run() -> Result<ExitCode> {
                     replicates,
                     candidates,
                     results: &common.results,
-                    workers: jobs.unwrap_or_else(cores),
+                    workers: jobs.unwrap_or_else(rakedem::parallel::cores),
                 },
                 &out,
             )?;
@@ -843,25 +731,7 @@ fn run() -> Result<ExitCode> {
         }
         Command::Recordings { file } => {
             let r = rakedem::discrepancy::load(&file)?;
-            println!(
-                "{}: {} observations, valid\n| id | observable | conditions | value | unit |\n|---|---|---|---|---|",
-                file.display(),
-                r.observations.len()
-            );
-            for o in &r.observations {
-                let value = match (&o.value, &o.uncertainty, &o.curve) {
-                    (Some(v), Some(u), _) => format!("{v} ± {u}"),
-                    (_, _, Some(c)) => format!("curve of {} points", c.x.len()),
-                    _ => String::new(),
-                };
-                println!(
-                    "| {} | {} | {} | {value} | {} |",
-                    o.id,
-                    o.observable.name(),
-                    rakedem::discrepancy::residuals::conditions_in_words(&o.conditions),
-                    o.unit
-                );
-            }
+            println!("{}", rakedem::commands::recordings_table(&file, &r));
             Ok(ExitCode::SUCCESS)
         }
         Command::ExportLammps {
@@ -917,51 +787,8 @@ run: (cd {} && lmp -in in.rakedem -log log.lammps), or mpirun -np N lmp …; mea
     }
 }
 
-fn cores() -> usize {
-    std::thread::available_parallelism()
-        .map(|n| n.get())
-        .unwrap_or(1)
-}
-
-/// The calibrated surface energy of a profile, from its stored calibrate_gamma summary.
-fn calibrated_gamma(pipe: &pipeline::config::Pipeline, a: &PipelineArgs) -> Result<f64> {
-    let store = pipeline::store::Store::open_read(&a.results);
-    let stage = pipe
-        .topological_order()
-        .into_iter()
-        .find(|s| pipe.file.stages[s].kind() == "calibrate_gamma")
-        .ok_or_else(|| {
-            anyhow::anyhow!(
-                "{} has no calibrate_gamma stage; pass --gamma",
-                a.pipeline.display()
-            )
-        })?;
-    pipeline::load_summary(&store, &a.profile, &stage)
-        .and_then(|s| s.calibrated_gamma)
-        .ok_or_else(|| {
-            anyhow::anyhow!(
-                "no calibrated surface energy for profile {} in {}: run `replicate run {stage} --profile {}` first, or pass --gamma",
-                a.profile,
-                a.results.display(),
-                a.profile
-            )
-        })
-}
-
 fn load_pipeline(a: &PipelineArgs) -> Result<pipeline::config::Pipeline> {
     Ok(pipeline::config::Pipeline::load(&a.pipeline)?)
-}
-
-/// Stored summaries of a profile, by stage.
-fn summaries(
-    pipe: &pipeline::config::Pipeline,
-    a: &PipelineArgs,
-) -> std::collections::BTreeMap<String, pipeline::stages::Summary> {
-    let store = pipeline::store::Store::open_read(&a.results);
-    pipe.topological_order()
-        .into_iter()
-        .filter_map(|s| pipeline::load_summary(&store, &a.profile, &s).map(|x| (s, x)))
-        .collect()
 }
 
 fn run_pipeline(
@@ -974,12 +801,9 @@ fn run_pipeline(
     executor: pipeline::Executor,
 ) -> Result<bool> {
     let pipe = load_pipeline(a)?;
-    let cores = std::thread::available_parallelism()
-        .map(|n| n.get())
-        .unwrap_or(1);
     let opts = pipeline::RunOptions {
         profile: a.profile.clone(),
-        jobs: jobs.unwrap_or(cores),
+        jobs: jobs.unwrap_or_else(rakedem::parallel::cores),
         force,
         dry_run,
         stages,
@@ -989,15 +813,8 @@ fn run_pipeline(
     };
     let started = std::time::Instant::now();
     let reports = pipeline::run(&pipe, &opts)?;
-    println!("| stage | ran | reused | failed | job seconds | note |\n|---|---|---|---|---|---|");
-    let mut ok = true;
-    for r in &reports {
-        ok &= r.failed == 0 && r.note.is_empty();
-        println!(
-            "| {} | {} | {} | {} | {:.0} | {} |",
-            r.stage, r.ran, r.reused, r.failed, r.seconds, r.note
-        );
-    }
+    let (table, ok) = pipeline::report_table(&reports);
+    println!("{table}");
     eprintln!(
         "profile {}: {:.0} s wall time",
         a.profile,
@@ -1008,7 +825,7 @@ fn run_pipeline(
 
 fn draw_figures(a: &PipelineArgs) -> Result<()> {
     let pipe = load_pipeline(a)?;
-    let sums = summaries(&pipe, a);
+    let sums = pipeline::summaries(&pipe, &a.results, &a.profile);
     let files = rakedem::figures::write_all(&sums, &a.figures_dir())?;
     eprintln!(
         "wrote {} figure files into {}",
@@ -1020,7 +837,7 @@ fn draw_figures(a: &PipelineArgs) -> Result<()> {
 
 fn check(a: &PipelineArgs, bands: &std::path::Path) -> Result<bool> {
     let pipe = load_pipeline(a)?;
-    let sums = summaries(&pipe, a);
+    let sums = pipeline::summaries(&pipe, &a.results, &a.profile);
     let b = pipeline::check::load(bands)?;
     let out = pipeline::check::evaluate(&b, &a.profile, &sums);
     println!(
@@ -1029,11 +846,7 @@ fn check(a: &PipelineArgs, bands: &std::path::Path) -> Result<bool> {
         sums.len(),
         pipeline::check::table(&out)
     );
-    let failed: Vec<&str> = out
-        .iter()
-        .filter(|o| o.pass == Some(false))
-        .map(|o| o.id.as_str())
-        .collect();
+    let failed = pipeline::check::failed(&out);
     if !failed.is_empty() {
         eprintln!("bands failed: {}", failed.join(", "));
     }

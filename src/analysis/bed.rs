@@ -1,8 +1,8 @@
 //! Measurements of a powder bed seen from above and from the side: the area ratio and the
 //! volume fraction in cells, and the mean particle height over diameter.
 
-use super::Sphere;
 use super::geometry::sphere_box_volume;
+use super::{MeasureError, Sphere};
 
 /// An axis-aligned rectangle of the platform [m]: x from `x0` to `x1`, y from `y0` to `y1`.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -43,22 +43,21 @@ impl CellStats {
 }
 
 /// Splits a region into whole cells; a region that is not a whole number of cells is an error.
-fn cell_counts(region: &Region, cell: [f64; 2]) -> Result<(usize, usize), String> {
+fn cell_counts(region: &Region, cell: [f64; 2]) -> Result<(usize, usize), MeasureError> {
     let w = [region.x1 - region.x0, region.y1 - region.y0];
     let mut n = [0usize; 2];
     for k in 0..2 {
         if !(w[k] > 0.0 && cell[k] > 0.0) {
-            return Err(format!("region and cell sizes must be positive (axis {k})"));
+            return Err(MeasureError::NotPositive { axis: k });
         }
         let q = w[k] / cell[k];
         let r = q.round();
         if r < 1.0 || (q - r).abs() > 1e-6 * r {
-            return Err(format!(
-                "the region's {} extent {:.6e} m is not a whole number of {:.6e} m cells",
-                ["x", "y"][k],
-                w[k],
-                cell[k]
-            ));
+            return Err(MeasureError::NotWholeCells {
+                axis: ["x", "y"][k],
+                extent: w[k],
+                cell: cell[k],
+            });
         }
         n[k] = r as usize;
     }
@@ -105,10 +104,10 @@ pub fn area_ratio(
     region: &Region,
     cell: [f64; 2],
     resolution: f64,
-) -> Result<CellStats, String> {
+) -> Result<CellStats, MeasureError> {
     let (nx, ny) = cell_counts(region, cell)?;
     if !(resolution > 0.0) {
-        return Err("resolution must be positive".into());
+        return Err(MeasureError::Resolution);
     }
     let lines_per_cell = (cell[1] / resolution).ceil() as usize;
     let dy = cell[1] / lines_per_cell as f64;
@@ -195,10 +194,10 @@ pub fn volume_fraction(
     cell: [f64; 2],
     z0: f64,
     height: f64,
-) -> Result<CellStats, String> {
+) -> Result<CellStats, MeasureError> {
     let (nx, ny) = cell_counts(region, cell)?;
     if !(height > 0.0) {
-        return Err("height must be positive".into());
+        return Err(MeasureError::Height);
     }
     let mut vol = vec![0.0f64; nx * ny];
     for s in spheres {
@@ -445,6 +444,6 @@ mod tests {
             y1: 1.0e-3,
         };
         let e = area_ratio(&[], &reg, [3e-4, 5e-4], AREA_RESOLUTION).unwrap_err();
-        assert!(e.contains("whole number"));
+        assert!(e.to_string().contains("whole number"));
     }
 }

@@ -5,19 +5,25 @@
 //! - [`angles`]: three-particle contact angles;
 //! - [`repose`]: the angle of repose of a pile;
 //! - [`gap`]: cluster heights, critical diameters, the sweep's threshold;
-//! - [`geometry`]: exact clipped disk areas and sphere volumes.
+//! - [`geometry`]: exact clipped disk areas and sphere volumes;
+//! - [`measure`]: a snapshot file measured as `replicate measure` prints it, and the raking
+//!   experiment's bed measurement.
 
 pub mod angles;
 pub mod bed;
+pub mod error;
 pub mod gap;
 pub mod geometry;
+pub mod measure;
 pub mod repose;
 
 pub use angles::{ContactAngles, contact_angles};
+pub use error::MeasureError;
 pub use repose::{Repose, ReposeOptions, angle_of_repose};
 
 pub use bed::{CellStats, Region, area_ratio, mean_height_over_diameter, volume_fraction};
 pub use geometry::{slab_volume_fraction, sphere_slab_volume};
+pub use measure::{BED_CELL, BedMeasure, Measurement, measure, measure_bed};
 
 /// A sphere of a snapshot: centre [m] and radius [m].
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -26,8 +32,8 @@ pub struct Sphere {
     pub r: f64,
 }
 
-impl From<&crate::output::SnapshotRow> for Sphere {
-    fn from(r: &crate::output::SnapshotRow) -> Self {
+impl From<&crate::snapshot::SnapshotRow> for Sphere {
+    fn from(r: &crate::snapshot::SnapshotRow) -> Self {
         Sphere {
             c: r.position,
             r: r.radius,

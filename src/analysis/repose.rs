@@ -2,7 +2,7 @@
 
 use serde::Serialize;
 
-use super::Sphere;
+use super::{MeasureError, Sphere};
 
 /// Angle of repose of one pile.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -50,9 +50,9 @@ impl Default for ReposeOptions {
 /// of one mean diameter; a straight line h = h₀ − r·tan θ is fitted by least squares to the bins
 /// between `fit[0]` and `fit[1]` of the base radius (leaving out the rounded apex and the toe at
 /// the rim), and θ is that sector's angle. Reported: the mean and standard deviation over sectors.
-pub fn angle_of_repose(spheres: &[Sphere], o: &ReposeOptions) -> Result<Repose, String> {
+pub fn angle_of_repose(spheres: &[Sphere], o: &ReposeOptions) -> Result<Repose, MeasureError> {
     if spheres.is_empty() {
-        return Err("no particles".into());
+        return Err(MeasureError::NoParticles);
     }
     let d_mean = 2.0 * spheres.iter().map(|s| s.r).sum::<f64>() / spheres.len() as f64;
     let rho = |s: &Sphere| ((s.c[0] - o.center[0]).powi(2) + (s.c[1] - o.center[1]).powi(2)).sqrt();
@@ -65,9 +65,7 @@ pub fn angle_of_repose(spheres: &[Sphere], o: &ReposeOptions) -> Result<Repose, 
             .fold(0.0, f64::max),
     };
     if !(base > 4.0 * d_mean) {
-        return Err(format!(
-            "pile base radius {base:.3e} m is less than 4 particle diameters"
-        ));
+        return Err(MeasureError::SmallPile { base });
     }
     let (r0, r1) = (o.fit[0] * base, o.fit[1] * base);
     let nbins = ((r1 - r0) / d_mean).floor().max(3.0) as usize;
@@ -97,9 +95,7 @@ pub fn angle_of_repose(spheres: &[Sphere], o: &ReposeOptions) -> Result<Repose, 
             .map(|(b, h)| (r0 + (b as f64 + 0.5) * bw, *h))
             .collect();
         if pts.len() < 3 {
-            return Err(format!(
-                "sector {k} has fewer than 3 surface points in the fit range"
-            ));
+            return Err(MeasureError::SparseSector { sector: k });
         }
         let n = pts.len() as f64;
         let (mx, my) = (

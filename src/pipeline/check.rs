@@ -8,7 +8,7 @@ use serde_json::Value;
 use std::collections::BTreeMap;
 use std::path::Path;
 
-use super::stages::Summary;
+use super::summary::Summary;
 
 /// The bands file.
 #[derive(Debug, Clone, Deserialize)]
@@ -74,11 +74,8 @@ pub struct Outcome {
 pub fn load(path: &Path) -> Result<BandsFile> {
     let text =
         std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
-    let de = serde_yaml::Deserializer::from_str(&text);
-    serde_path_to_error::deserialize(de).map_err(|e| {
-        let key = e.path().to_string();
-        anyhow::anyhow!("{}: {key}: {}", path.display(), e.into_inner())
-    })
+    crate::yaml::from_str(&text)
+        .map_err(|e| anyhow::anyhow!("{}: {}: {}", path.display(), e.key, e.message))
 }
 
 fn rows<'a>(s: &'a BTreeMap<String, Summary>, stage: &str) -> &'a [BTreeMap<String, Value>] {
@@ -404,6 +401,15 @@ pub fn evaluate(bands: &BandsFile, profile: &str, s: &BTreeMap<String, Summary>)
     out
 }
 
+/// The ids of the bands that failed (comparisons never fail), in table order.
+pub fn failed(outcomes: &[Outcome]) -> Vec<&str> {
+    outcomes
+        .iter()
+        .filter(|o| o.pass == Some(false))
+        .map(|o| o.id.as_str())
+        .collect()
+}
+
 /// The table `replicate check` prints.
 pub fn table(outcomes: &[Outcome]) -> String {
     let mut t = String::from(
@@ -430,4 +436,29 @@ pub fn table(outcomes: &[Outcome]) -> String {
         );
     }
     t
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn only_failed_bands_are_listed() {
+        let o = |id: &str, kind: Kind, pass: Option<bool>| Outcome {
+            id: id.into(),
+            kind,
+            value: String::new(),
+            band: String::new(),
+            source: String::new(),
+            pass,
+            gap: String::new(),
+        };
+        let out = [
+            o("a", Kind::Band, Some(true)),
+            o("b", Kind::Band, Some(false)),
+            o("c", Kind::Comparison, None),
+            o("d", Kind::Band, Some(false)),
+        ];
+        assert_eq!(failed(&out), ["b", "d"]);
+    }
 }

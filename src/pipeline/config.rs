@@ -207,64 +207,7 @@ pub struct ConfigError {
     pub message: String,
 }
 
-/// The line of a dotted key path (`stages.rake_speed_gap.gaps[1]`) in block-style YAML text,
-/// found by walking the indentation (written here: YAML parsers keep no positions for values).
-pub fn line_of(text: &str, path: &str) -> Option<usize> {
-    let mut parts: Vec<(String, Option<usize>)> = Vec::new();
-    for seg in path.split('.') {
-        let (name, idx) = match seg.find('[') {
-            Some(i) => (seg[..i].to_string(), seg[i + 1..seg.len() - 1].parse().ok()),
-            None => (seg.to_string(), None),
-        };
-        parts.push((name, idx));
-    }
-    let lines: Vec<&str> = text.lines().collect();
-    let (mut from, mut indent_min, mut found) = (0usize, 0usize, None);
-    for (name, idx) in parts {
-        let mut hit = None;
-        for (k, l) in lines.iter().enumerate().skip(from) {
-            let t = l.trim_start();
-            if t.starts_with('#') || t.is_empty() {
-                continue;
-            }
-            let ind = l.len() - t.len();
-            if ind < indent_min && k > from {
-                break;
-            }
-            if ind >= indent_min
-                && (t.starts_with(&format!("{name}:"))
-                    || t.contains(&format!(" {name}:"))
-                    || t.contains(&format!("{{{name}:")))
-            {
-                hit = Some((k, ind));
-                break;
-            }
-        }
-        let (k, ind) = hit?;
-        found = Some(k);
-        from = k;
-        indent_min = ind + 1;
-        if let Some(i) = idx {
-            // Flow list on the same line, or the i-th `- ` item below.
-            if lines[k].contains('[') {
-                continue;
-            }
-            let mut seen = 0;
-            for (j, l) in lines.iter().enumerate().skip(k + 1) {
-                let t = l.trim_start();
-                if t.starts_with("- ") {
-                    if seen == i {
-                        found = Some(j);
-                        from = j;
-                        break;
-                    }
-                    seen += 1;
-                }
-            }
-        }
-    }
-    found.map(|k| k + 1)
-}
+pub use crate::yaml::line_of;
 
 /// The loaded file with its path and text (for error lines).
 #[derive(Debug, Clone)]
@@ -299,12 +242,14 @@ impl Pipeline {
             key: "(file)".into(),
             message: e.to_string(),
         })?;
-        let de = serde_yaml::Deserializer::from_str(&text);
-        let file: PipelineFile = serde_path_to_error::deserialize(de).map_err(|e| {
-            let key = e.path().to_string();
-            let inner = e.into_inner();
-            let msg = inner.to_string();
-            let msg = msg.split(" at line ").next().unwrap_or(&msg).to_string();
+        let file: PipelineFile = crate::yaml::from_str(&text).map_err(|e| {
+            let key = e.key;
+            let msg = e
+                .message
+                .split(" at line ")
+                .next()
+                .unwrap_or(&e.message)
+                .to_string();
             // An unknown key is found by name under its parent (positions inside tagged
             // enums are lost by the parser); otherwise the parser's own line.
             let unknown = msg
@@ -314,7 +259,7 @@ impl Pipeline {
                 .map(str::to_string);
             let line = unknown
                 .and_then(|u| line_of(&text, &format!("{key}.{u}")))
-                .or_else(|| inner.location().map(|l| l.line()))
+                .or(e.line)
                 .or_else(|| line_of(&text, &key))
                 .map(|l| l.to_string())
                 .unwrap_or_else(|| "-".into());
@@ -395,8 +340,8 @@ impl Pipeline {
         for (n, p) in &f.profiles {
             let k = format!("profiles.{n}");
             let cells = [
-                p.rake.length / crate::scenario::BED_CELL[0],
-                p.rake.width / crate::scenario::BED_CELL[1],
+                p.rake.length / crate::analysis::BED_CELL[0],
+                p.rake.width / crate::analysis::BED_CELL[1],
             ];
             for (axis, c) in ["length", "width"].iter().zip(cells) {
                 if !(c >= 1.0 && (c - c.round()).abs() < 1e-6 * c) {

@@ -6,9 +6,8 @@
 
 use serde::Serialize;
 use serde_json::{Value, json};
-use sha2::{Digest, Sha256};
 
-use super::plan::Job;
+use super::job::Job;
 
 /// Version of the key scheme.
 pub const KEY_SCHEME: u32 = 1;
@@ -16,13 +15,7 @@ pub const KEY_SCHEME: u32 = 1;
 /// The engine fingerprint: SHA-256 of the engine, scenario and measurement sources (build.rs).
 pub const ENGINE_FINGERPRINT: &str = env!("RAKEDEM_ENGINE_FINGERPRINT");
 
-/// SHA-256 of bytes, as lowercase hex.
-pub fn sha256_hex(bytes: &[u8]) -> String {
-    Sha256::digest(bytes)
-        .iter()
-        .map(|b| format!("{b:02x}"))
-        .collect()
-}
+pub use crate::digest::sha256_hex;
 
 /// The canonical JSON text of a value.
 pub fn canonical(v: &impl Serialize) -> String {

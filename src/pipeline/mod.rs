@@ -5,23 +5,28 @@
 
 pub mod check;
 pub mod config;
+pub mod execute;
+pub mod job;
 pub mod key;
 pub mod plan;
 pub mod slurm;
 pub mod stages;
 pub mod store;
+pub mod summary;
 
 use anyhow::{Context, Result, anyhow};
-use std::collections::{BTreeMap, VecDeque};
-use std::io::IsTerminal;
+use std::collections::BTreeMap;
+use std::io::{IsTerminal, Write};
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 use std::time::Instant;
 
 use config::Pipeline;
-use plan::{Job, JobSpec};
-use stages::{JobResult, Summary};
-use store::{Manifest, Store};
+use execute::summary_bytes;
+pub use execute::{Keyed, execute, keyed, load_result, load_summary};
+use job::JobSpec;
+use store::Store;
+use summary::Summary;
 
 /// Options of `replicate all` / `replicate run`.
 #[derive(Debug, Clone)]
@@ -50,14 +55,6 @@ pub enum Executor {
     Local,
     /// Tasks of Slurm job arrays ([`slurm`]).
     Slurm(slurm::SlurmOptions),
-}
-
-/// A planned job with its key.
-#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
-pub struct Keyed {
-    pub job: Job,
-    pub key: String,
-    pub inputs: serde_json::Value,
 }
 
 /// What happened to the jobs of one stage.
@@ -93,141 +90,6 @@ pub fn selection(pipe: &Pipeline, stages: &[String]) -> Result<Vec<String>> {
     Ok(order.into_iter().filter(|s| want.contains(s)).collect())
 }
 
-/// Keys the jobs of a stage.
-pub fn keyed(pipe: &Pipeline, profile: &str, jobs: Vec<Job>) -> Vec<Keyed> {
-    jobs.into_iter()
-        .map(|job| {
-            let kind = pipe.file.stages[&job.stage].kind();
-            let inputs = key::key_inputs(&job, kind, profile, key::ENGINE_FINGERPRINT);
-            let key = key::sha256_hex(key::canonical(&inputs).as_bytes());
-            Keyed { job, key, inputs }
-        })
-        .collect()
-}
-
-/// Runs one job into a temporary directory of the store and moves it into place.
-pub fn execute(
-    store: &Store,
-    profile: &str,
-    k: &Keyed,
-    threads: usize,
-) -> Result<(JobResult, PathBuf)> {
-    let tmp = store.temp_dir(&k.key)?;
-    let started = Instant::now();
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(threads)
-        .build()?;
-    // A job killed before it is committed continues from its checkpoint on the next run.
-    let mut ck = store.checkpoint(&k.key)?;
-    let resumed = ck.path().exists();
-    if resumed {
-        eprintln!(
-            "{}: continuing from its checkpoint {}",
-            k.job.label(),
-            ck.path().display()
-        );
-    }
-    let run = pool.install(|| -> Result<(JobResult, crate::dem::Simulation)> {
-        Ok(match &k.job.spec {
-            JobSpec::Drop(d) => {
-                let (r, s) = d.run_checkpointed(Some(&mut ck), |_| {})?;
-                (JobResult::Drop(r), s)
-            }
-            JobSpec::Rake(r) => {
-                let (x, s) = r.run_checkpointed(Some(&mut ck), |_| {})?;
-                (JobResult::Rake(x), s)
-            }
-        })
-    });
-    let (result, sim) = match run {
-        Ok(x) => x,
-        // A checkpoint that cannot be continued (damaged, another engine) is not this job's
-        // state: say so, drop it, and run the job from the start.
-        Err(e) if resumed && is_checkpoint_error(&e) => {
-            eprintln!("{}: {e:#}; running the job from the start", k.job.label());
-            ck.remove()?;
-            return execute(store, profile, k, threads);
-        }
-        Err(e) => return Err(e),
-    };
-    let seconds = started.elapsed().as_secs_f64();
-    let result_bytes = serde_json::to_vec_pretty(&result)?;
-    let mut outputs = BTreeMap::new();
-    outputs.insert(
-        "result.json".into(),
-        store::write_hashed(&tmp, "result.json", &result_bytes)?,
-    );
-    let mut snap = Vec::new();
-    snap.extend_from_slice(crate::output::SNAPSHOT_HEADER.as_bytes());
-    snap.push(b'\n');
-    crate::output::write_snapshot_rows(&sim, &mut snap)?;
-    let mut artifacts = BTreeMap::new();
-    artifacts.insert(
-        "final.csv".into(),
-        store::write_hashed(&tmp, "final.csv", &snap)?,
-    );
-    let spec_bytes = serde_json::to_vec_pretty(&k.inputs)?;
-    store::write_hashed(&tmp, "job.json", &spec_bytes)?;
-    let mut versions = BTreeMap::new();
-    versions.insert("rakedem".into(), env!("CARGO_PKG_VERSION").into());
-    versions.insert("engine".into(), key::ENGINE_FINGERPRINT.into());
-    versions.insert(
-        "target".into(),
-        format!("{}-{}", std::env::consts::ARCH, std::env::consts::OS),
-    );
-    let manifest = Manifest {
-        key: k.key.clone(),
-        stage: k.job.stage.clone(),
-        label: k.job.label(),
-        inputs: k.inputs.clone(),
-        outputs,
-        artifacts,
-        seconds,
-        threads,
-        versions,
-    };
-    // The manifest last: a directory with a manifest is complete.
-    store::write_hashed(
-        &tmp,
-        "manifest.json",
-        &serde_json::to_vec_pretty(&manifest)?,
-    )?;
-    let dest = store.commit(&tmp, profile, &k.job.stage, &k.key)?;
-    ck.remove()?;
-    Ok((result, dest))
-}
-
-/// Whether an error is a checkpoint that cannot be continued.
-fn is_checkpoint_error(e: &anyhow::Error) -> bool {
-    e.chain()
-        .any(|c| c.downcast_ref::<crate::dem::CheckpointError>().is_some())
-}
-
-/// Reads a stored job result.
-pub fn load_result(store: &Store, profile: &str, k: &Keyed) -> Result<JobResult> {
-    let p = store
-        .job_dir(profile, &k.job.stage, &k.key)
-        .join("result.json");
-    Ok(serde_json::from_slice(
-        &std::fs::read(&p).with_context(|| format!("reading {}", p.display()))?,
-    )?)
-}
-
-/// Reads a stored stage summary, if present, with its hash.
-pub fn load_summary(store: &Store, profile: &str, stage: &str) -> Option<Summary> {
-    let bytes = std::fs::read(store.summary_path(profile, stage)).ok()?;
-    let mut s: Summary = serde_json::from_slice(&bytes).ok()?;
-    s.hash = key::sha256_hex(&bytes);
-    Some(s)
-}
-
-fn summary_bytes(s: &Summary) -> Vec<u8> {
-    let mut b =
-        serde_json::to_vec_pretty(&serde_json::to_value(s).expect("summary")).expect("summary");
-    b.push(b'\n');
-    b
-}
-
 /// Runs (or, with `dry_run`, plans) the selected stages; returns a report per stage.
 pub fn run(pipe: &Pipeline, opts: &RunOptions) -> Result<Vec<StageReport>> {
     let profile = pipe.profile(&opts.profile)?.clone();
@@ -240,11 +102,8 @@ pub fn run(pipe: &Pipeline, opts: &RunOptions) -> Result<Vec<StageReport>> {
     let terminal = std::io::stderr().is_terminal();
     let mut summaries: BTreeMap<String, Summary> = BTreeMap::new();
     let mut reports: BTreeMap<String, StageReport> = BTreeMap::new();
-    let threads_total = std::thread::available_parallelism()
-        .map(|n| n.get())
-        .unwrap_or(1);
     let workers = opts.jobs.max(1);
-    let per_job_threads = (threads_total / workers).max(1);
+    let per_job_threads = crate::parallel::threads_per_worker(workers);
 
     let mut remaining = selected.clone();
     while !remaining.is_empty() {
@@ -375,63 +234,51 @@ pub fn run(pipe: &Pipeline, opts: &RunOptions) -> Result<Vec<StageReport>> {
             continue;
         }
         let total = todo.len();
-        let queue = Mutex::new(todo.into_iter().collect::<VecDeque<Keyed>>());
         let outcomes: Mutex<Vec<(Keyed, Result<f64, String>)>> = Mutex::new(Vec::new());
         let bar = progress_bar(
             terminal,
             total,
             "{bar:30} {pos}/{len} jobs  {elapsed} < {eta}  {msg}",
         );
-        std::thread::scope(|scope| {
-            for _ in 0..workers.min(total.max(1)) {
-                scope.spawn(|| {
-                    loop {
-                        let next = queue.lock().unwrap().pop_front();
-                        let Some(k) = next else { break };
-                        bar.set_message(format!("{} {}", k.job.stage, k.job.label()));
-                        let t0 = Instant::now();
-                        let out = execute(&store, &opts.profile, &k, per_job_threads)
-                            .map(|_| t0.elapsed().as_secs_f64())
-                            .map_err(|e| format!("{e:#}"));
-                        let mut o = outcomes.lock().unwrap();
-                        let done = o.len() + 1;
-                        match &out {
-                            Ok(sec) if !terminal => eprintln!(
-                                "[{done}/{total}] ran {} {} in {sec:.1} s",
-                                k.job.stage,
-                                k.job.label()
-                            ),
-                            Err(e) => {
-                                let log = store
-                                    .root
-                                    .join(&opts.profile)
-                                    .join(&k.job.stage)
-                                    .join(format!("failed-{}.log", &k.key[..16]));
-                                std::fs::create_dir_all(log.parent().unwrap()).ok();
-                                std::fs::write(
-                                    &log,
-                                    format!(
-                                        "{}\n{e}\n",
-                                        serde_json::to_string_pretty(&k.inputs).unwrap_or_default()
-                                    ),
-                                )
-                                .ok();
-                                bar.suspend(|| {
-                                    eprintln!(
-                                        "error: job {} {} failed: {e}\n  parameters and error: {}",
-                                        k.job.stage,
-                                        k.job.label(),
-                                        log.display()
-                                    )
-                                });
-                            }
-                            _ => {}
-                        }
-                        o.push((k, out));
-                        bar.inc(1);
-                    }
-                });
+        crate::parallel::for_each_queued(todo, workers, |k| {
+            bar.set_message(format!("{} {}", k.job.stage, k.job.label()));
+            let t0 = Instant::now();
+            let out = execute(&store, &opts.profile, &k, per_job_threads)
+                .map(|_| t0.elapsed().as_secs_f64())
+                .map_err(|e| format!("{e:#}"));
+            let mut o = outcomes.lock().unwrap();
+            let done = o.len() + 1;
+            match &out {
+                Ok(sec) if !terminal => eprintln!(
+                    "[{done}/{total}] ran {} {} in {sec:.1} s",
+                    k.job.stage,
+                    k.job.label()
+                ),
+                Err(e) => {
+                    let log = store
+                        .root
+                        .join(&opts.profile)
+                        .join(&k.job.stage)
+                        .join(format!("failed-{}.log", &k.key[..16]));
+                    std::fs::create_dir_all(log.parent().unwrap()).ok();
+                    let text = format!(
+                        "{}\n{e}\n",
+                        serde_json::to_string_pretty(&k.inputs).unwrap_or_default()
+                    );
+                    crate::atomic::write_atomic(&log, |w| w.write_all(text.as_bytes())).ok();
+                    bar.suspend(|| {
+                        eprintln!(
+                            "error: job {} {} failed: {e}\n  parameters and error: {}",
+                            k.job.stage,
+                            k.job.label(),
+                            log.display()
+                        )
+                    });
+                }
+                _ => {}
             }
+            o.push((k, out));
+            bar.inc(1);
         });
         bar.finish_and_clear();
         tally(&mut reports, outcomes.into_inner().unwrap());
@@ -693,7 +540,7 @@ pub fn write_scenarios(
             j.label(),
             serde_yaml::to_string(&value)?
         );
-        std::fs::write(&p, text).with_context(|| format!("writing {}", p.display()))?;
+        crate::atomic::write_atomic(&p, |w| w.write_all(text.as_bytes()))?;
         files.push(p);
     }
     Ok(files)
@@ -857,4 +704,84 @@ pub fn dag(pipe: &Pipeline) -> Vec<String> {
             )
         })
         .collect()
+}
+
+/// The stored summaries of a profile, by stage (stages without one are left out).
+pub fn summaries(pipe: &Pipeline, results: &Path, profile: &str) -> BTreeMap<String, Summary> {
+    let store = Store::open_read(results);
+    pipe.topological_order()
+        .into_iter()
+        .filter_map(|s| load_summary(&store, profile, &s).map(|x| (s, x)))
+        .collect()
+}
+
+/// The calibrated surface energy [J/m²] of a profile, from its stored `calibrate_gamma` summary;
+/// the error says what to run first (or to pass `--gamma`).
+pub fn calibrated_gamma(pipe: &Pipeline, results: &Path, profile: &str) -> Result<f64> {
+    let store = Store::open_read(results);
+    let stage = pipe
+        .topological_order()
+        .into_iter()
+        .find(|s| pipe.file.stages[s].kind() == "calibrate_gamma")
+        .ok_or_else(|| {
+            anyhow!(
+                "{} has no calibrate_gamma stage; pass --gamma",
+                pipe.path.display()
+            )
+        })?;
+    load_summary(&store, profile, &stage)
+        .and_then(|s| s.calibrated_gamma)
+        .ok_or_else(|| {
+            anyhow!(
+                "no calibrated surface energy for profile {profile} in {}: run `replicate run {stage} --profile {profile}` first, or pass --gamma",
+                results.display(),
+            )
+        })
+}
+
+/// The table `replicate all` / `run` prints (Markdown, one row per stage), and whether every
+/// stage ran without failures or notes.
+pub fn report_table(reports: &[StageReport]) -> (String, bool) {
+    let mut t = String::from(
+        "| stage | ran | reused | failed | job seconds | note |\n|---|---|---|---|---|---|",
+    );
+    let mut ok = true;
+    for r in reports {
+        ok &= r.failed == 0 && r.note.is_empty();
+        t.push_str(&format!(
+            "\n| {} | {} | {} | {} | {:.0} | {} |",
+            r.stage, r.ran, r.reused, r.failed, r.seconds, r.note
+        ));
+    }
+    (t, ok)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_report_table_fails_on_a_failed_job_or_a_note() {
+        let ok = StageReport {
+            stage: "a".into(),
+            ran: 2,
+            reused: 1,
+            seconds: 12.4,
+            ..Default::default()
+        };
+        let (t, pass) = report_table(std::slice::from_ref(&ok));
+        assert!(pass);
+        assert_eq!(
+            t,
+            "| stage | ran | reused | failed | job seconds | note |\n|---|---|---|---|---|---|\n\
+             | a | 2 | 1 | 0 | 12 |  |"
+        );
+        let noted = StageReport {
+            note: "skipped".into(),
+            ..ok.clone()
+        };
+        assert!(!report_table(&[ok.clone(), noted]).1);
+        let failed = StageReport { failed: 1, ..ok };
+        assert!(!report_table(&[failed]).1);
+    }
 }

@@ -1,63 +1,14 @@
 //! Expanding stages into jobs (one simulation each) for a profile, given the summaries of the
 //! stages they read.
 
-use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::f64::consts::PI;
 
 use super::config::{Gamma, PAPER_BOX, Pipeline, PipelineFile, Profile, StageDef};
-use super::stages::Summary;
+pub use super::job::{Job, JobSpec};
+use super::summary::Summary;
 use crate::dem::{DiameterDistribution, PairOverride};
 use crate::scenario::{DropSpec, PourMethod, RakeSpec};
-
-/// What one job simulates.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(tag = "type", rename_all = "snake_case")]
-pub enum JobSpec {
-    Drop(Box<DropSpec>),
-    Rake(Box<RakeSpec>),
-}
-
-impl JobSpec {
-    /// Rough cost in particle-steps, to run long jobs first.
-    pub fn cost(&self) -> f64 {
-        match self {
-            JobSpec::Drop(d) => d.count as f64 * d.max_time / 5e-7,
-            JobSpec::Rake(r) => r.count as f64 * r.duration() / (r.diameter.min_diameter() * 1e-2),
-        }
-    }
-}
-
-/// One job of a stage.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Job {
-    /// The stage it belongs to.
-    pub stage: String,
-    /// Its conditions, for tables and labels (e.g. `{"range": "45-75", "gamma": 1e-4}`).
-    pub params: BTreeMap<String, serde_json::Value>,
-    /// Replicate seed.
-    pub seed: u64,
-    /// The simulation.
-    pub spec: JobSpec,
-    /// Upstream summaries it read: stage → content hash.
-    pub reads: BTreeMap<String, String>,
-}
-
-impl Job {
-    /// A short human label: `45-75 gamma=0.0001 seed=1`.
-    pub fn label(&self) -> String {
-        let mut s: Vec<String> = self
-            .params
-            .iter()
-            .map(|(k, v)| match v {
-                serde_json::Value::String(t) => format!("{k}={t}"),
-                other => format!("{k}={other}"),
-            })
-            .collect();
-        s.push(format!("seed={}", self.seed));
-        s.join(" ")
-    }
-}
 
 /// Mean particle volume of diameters uniform by number in [a, b]: (π/6)(b⁴ − a⁴)/(4(b − a)) [m³].
 pub fn mean_volume_uniform(a: f64, b: f64) -> f64 {

@@ -31,9 +31,9 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use super::Keyed;
+use super::execute::Keyed;
+use super::job::Job;
 use super::key;
-use super::plan::Job;
 
 /// Options of `--executor slurm`.
 #[derive(Debug, Clone)]
@@ -185,23 +185,21 @@ pub fn submit(
         .unwrap_or(0);
     let list = dir.join("arrays").join(format!("{stamp}.keys"));
     let keys: String = jobs.iter().map(|k| format!("{}\n", k.key)).collect();
-    std::fs::write(&list, keys).with_context(|| format!("writing {}", list.display()))?;
+    crate::atomic::write_atomic(&list, |w| w.write_all(keys.as_bytes()))?;
     let binary = absolute(&opts.binary)?;
     let script = dir.join("arrays").join(format!("{stamp}.sh"));
-    std::fs::write(
-        &script,
-        format!(
-            "#!/bin/bash\n\
+    let script_text = format!(
+        "#!/bin/bash\n\
              # rakedem: one pipeline job per array task (written by `replicate all --executor slurm`).\n\
              set -euo pipefail\n\
              key=$(sed -n \"$((SLURM_ARRAY_TASK_ID + 1))p\" {list})\n\
              exec {bin} job \"$key\" --profile {profile} --results {results}\n",
-            list = sh_quote(&list),
-            bin = sh_quote(&binary),
-            profile = sh_quote(Path::new(profile)),
-            results = sh_quote(&results),
-        ),
-    )?;
+        list = sh_quote(&list),
+        bin = sh_quote(&binary),
+        profile = sh_quote(Path::new(profile)),
+        results = sh_quote(&results),
+    );
+    crate::atomic::write_atomic(&script, |w| w.write_all(script_text.as_bytes()))?;
     let logs = dir.join("logs");
     let mut cmd = Command::new("sbatch");
     cmd.arg("--parsable")
@@ -397,8 +395,7 @@ pub fn run_task(results: &Path, profile: Option<&str>, key: &str) -> Result<Path
     let threads = std::env::var("SLURM_CPUS_PER_TASK")
         .ok()
         .and_then(|v| v.parse::<usize>().ok())
-        .or_else(|| std::thread::available_parallelism().ok().map(|n| n.get()))
-        .unwrap_or(1);
+        .unwrap_or_else(crate::parallel::cores);
     let k = Keyed {
         job: t.job,
         key: t.key,
@@ -411,7 +408,7 @@ pub fn run_task(results: &Path, profile: Option<&str>, key: &str) -> Result<Path
         &k.key[..16],
         threads
     );
-    let (_, dest) = super::execute(&store, &t.profile, &k, threads)?;
+    let (_, dest) = super::execute::execute(&store, &t.profile, &k, threads)?;
     eprintln!("stored in {}", dest.display());
     Ok(dest)
 }

@@ -2,44 +2,15 @@
 //! Figs. 9–12 and of the gap analysis). Pure functions of the job results, so a summary is
 //! recomputed identically whenever its jobs are unchanged.
 
-use serde::{Deserialize, Serialize};
 use serde_json::{Value, json};
 use std::collections::BTreeMap;
 
 use super::config::{Pipeline, StageDef};
-use super::plan::Job;
+pub use super::job::JobResult;
+use super::job::{Job, JobSpec};
+pub use super::summary::Summary;
 use crate::analysis::gap;
 use crate::scenario::{DropResult, RakeResult};
-
-/// A job's result as stored in `result.json`.
-#[derive(Debug, Clone, Serialize, Deserialize)]
-#[serde(tag = "type", rename_all = "snake_case")]
-pub enum JobResult {
-    Drop(DropResult),
-    Rake(RakeResult),
-}
-
-/// A stage summary (`summary.json`).
-#[derive(Debug, Clone, Serialize, Deserialize)]
-pub struct Summary {
-    pub stage: String,
-    pub kind: String,
-    pub profile: String,
-    /// One row per condition (averaged over seeds), as JSON objects.
-    pub rows: Vec<BTreeMap<String, Value>>,
-    /// Stage-specific results.
-    pub extra: Value,
-    /// The calibrated surface energy [J/m²] (calibrate_gamma only).
-    pub calibrated_gamma: Option<f64>,
-    /// Particle counts and seeds of its jobs, for captions.
-    pub particles: Vec<usize>,
-    pub seeds: Vec<u64>,
-    /// The keys of its jobs.
-    pub job_keys: Vec<String>,
-    /// Content hash (not serialised; set when read or written).
-    #[serde(skip)]
-    pub hash: String,
-}
 
 fn mean_std(v: &[f64]) -> (f64, f64) {
     if v.is_empty() {
@@ -100,8 +71,8 @@ pub fn summarise(
     };
     for (j, _, _) in jobs {
         let n = match &j.spec {
-            super::plan::JobSpec::Drop(d) => d.count,
-            super::plan::JobSpec::Rake(r) => r.count,
+            JobSpec::Drop(d) => d.count,
+            JobSpec::Rake(r) => r.count,
         };
         if !s.particles.contains(&n) {
             s.particles.push(n);

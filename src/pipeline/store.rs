@@ -283,7 +283,9 @@ fn nonce() -> u128 {
         .unwrap_or(0)
 }
 
-/// Writes bytes to `dir/name` and returns their SHA-256.
+/// Writes bytes to `dir/name` and returns their SHA-256. Only into a job's temporary directory
+/// ([`Store::temp_dir`]), which [`Store::commit`] renames into place whole: the directory is the
+/// atomic unit, so the file itself needs no temporary name.
 pub fn write_hashed(dir: &Path, name: &str, bytes: &[u8]) -> Result<String> {
     let p = dir.join(name);
     let mut f = File::create(&p).with_context(|| format!("creating {}", p.display()))?;

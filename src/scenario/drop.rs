@@ -458,7 +458,7 @@ impl DropSpec {
             };
             match analysis::angle_of_repose(&on_dish, &o) {
                 Ok(r) => (Some(r.angle_deg), Some(r.spread_deg), None),
-                Err(e) => (None, None, Some(e)),
+                Err(e) => (None, None, Some(e.to_string())),
             }
         };
         Ok((

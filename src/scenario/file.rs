@@ -129,8 +129,8 @@ pub struct ParticleEntry {
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct FromSpec {
-    /// A CSV with the columns of `final.csv` ([`crate::output::SNAPSHOT_HEADER`]) or a LAMMPS
-    /// text dump (its last frame), read by [`crate::output::read_particles`]; SI units. A
+    /// A CSV with the columns of `final.csv` ([`crate::snapshot::SNAPSHOT_HEADER`]) or a LAMMPS
+    /// text dump (its last frame), read by [`crate::snapshot::read_particles`]; SI units. A
     /// relative path is resolved against the scenario file's directory.
     pub file: PathBuf,
     /// The material (a name of `materials`) of every particle read.
@@ -280,15 +280,13 @@ fn err(key: impl Into<String>, message: impl Into<String>) -> KeyError {
 
 /// Parses YAML text into a [`SimFile`], naming the key of any error.
 pub fn parse(text: &str) -> Result<SimFile, KeyError> {
-    let de = serde_yaml::Deserializer::from_str(text);
-    serde_path_to_error::deserialize(de).map_err(|e| {
-        let path = e.path().to_string();
-        let key = if path == "." {
+    crate::yaml::from_str(text).map_err(|e| {
+        let key = if e.key == "." {
             "(top level)".to_string()
         } else {
-            path
+            e.key
         };
-        let msg = e.into_inner().to_string();
+        let msg = e.message;
         // The YAML error may already start with the path; do not say it twice.
         let msg = msg
             .strip_prefix(&format!("{key}: "))
@@ -675,15 +673,10 @@ impl SimFile {
             "max_overlap_fraction",
             self.max_overlap_fraction.unwrap_or(0.2),
         )?;
-        check_start_overlaps(
-            &particles,
-            &clumps,
-            &domain,
-            &sources,
-            self.initial_overlap,
-            max_overlap_fraction,
-        )?;
-        Ok(Scenario {
+        if self.initial_overlap == InitialOverlap::Keep {
+            check_kept_overlaps(&particles, &clumps, &domain, &sources, max_overlap_fraction)?;
+        }
+        let scenario = Scenario {
             spec: SimulationSpec {
                 materials: self.materials.values().cloned().collect(),
                 overrides,
@@ -701,7 +694,11 @@ impl SimFile {
             },
             duration,
             output_interval,
-        })
+        };
+        if self.initial_overlap == InitialOverlap::Refuse {
+            refuse_start_overlaps(&scenario.spec, &sources, max_overlap_fraction)?;
+        }
+        Ok(scenario)
     }
 }
 
@@ -745,7 +742,7 @@ fn describe_pair(sources: &[Source], i: usize, j: usize) -> (&str, String) {
 }
 
 /// Reads the particles of a `from` block: resolves the path, reads it with
-/// [`crate::output::read_particles`], orders by id, and checks what the readers cannot (ids
+/// [`crate::snapshot::read_particles`], orders by id, and checks what the readers cannot (ids
 /// unique, numbers finite, radii positive, positions inside the non-periodic extent of the
 /// domain). Positions on periodic axes are wrapped into the box (LAMMPS `xu` columns are
 /// unwrapped); positions inside it are kept bit for bit.
@@ -754,7 +751,7 @@ fn read_from(
     file: &Path,
     base_dir: &Path,
     domain: &Domain,
-) -> Result<(PathBuf, Vec<crate::output::SnapshotRow>), KeyError> {
+) -> Result<(PathBuf, Vec<crate::snapshot::SnapshotRow>), KeyError> {
     let path = base_dir.join(file);
     // Where a relative path was looked for, when the file is not there.
     let whence = if file.is_absolute() || path.is_file() {
@@ -772,7 +769,7 @@ fn read_from(
         )
     };
     let mut rows =
-        crate::output::read_particles(&path).map_err(|e| err(key, format!("{e:#}{whence}")))?;
+        crate::snapshot::read_particles(&path).map_err(|e| err(key, format!("{e:#}{whence}")))?;
     let at = |id: usize, what: String| err(key, format!("{}: id {id}: {what}", path.display()));
     if rows.is_empty() {
         return Err(err(
@@ -830,18 +827,59 @@ fn read_from(
     Ok((path, rows))
 }
 
-/// The start check on particle pairs, with messages that name the sources and the key. With
-/// `refuse` it is the engine's check ([`dem::Simulation::new`]: same grid, same pairs, same
-/// order, so it reports the pair the engine would) and says how to keep the overlaps. With `keep`
-/// it refuses overlaps beyond `max_overlap_fraction` of the smaller radius, which the engine
-/// would report as a blow-up at step 0 with advice on the time step that does not apply: a
-/// settled bed overlaps far less, so such a file has the wrong units or sizes.
-fn check_start_overlaps(
+/// The engine's start check ([`dem::Simulation::new`] refuses overlapping pairs), asked at
+/// parse time so that its error ([`dem::EngineError::InitialOverlap`]) can name the sources and
+/// the key, and say how to keep the overlaps. Any other error of the engine is left to the run,
+/// which reports it as before.
+fn refuse_start_overlaps(
+    spec: &SimulationSpec,
+    sources: &[Source],
+    max_overlap_fraction: f64,
+) -> Result<(), KeyError> {
+    if spec.particles.is_empty() {
+        return Ok(());
+    }
+    let Err(dem::EngineError::InitialOverlap {
+        i,
+        j,
+        distance: r,
+        r_i,
+        r_j,
+    }) = dem::Simulation::new(spec.clone())
+    else {
+        return Ok(());
+    };
+    let (key, what) = describe_pair(sources, i, j);
+    let ratio = (r_i + r_j - r) / r_i.min(r_j);
+    let fix = if ratio > max_overlap_fraction {
+        format!(
+            "move them apart (an overlap of {ratio:.3} of the smaller radius is beyond \
+             `max_overlap_fraction` ({max_overlap_fraction}), so `initial_overlap: keep` \
+             cannot start it either)"
+        )
+    } else {
+        "move them apart, or, for a restart from a settled state, set `initial_overlap: \
+         keep` to start overlapping pairs as contacts"
+            .into()
+    };
+    Err(err(
+        key,
+        format!(
+            "particles {i} and {j} overlap at the start (centres {r:.4e} m apart, radii \
+             {r_i:.4e} + {r_j:.4e} m; {what}): {fix}"
+        ),
+    ))
+}
+
+/// With `initial_overlap: keep`, refuses overlaps beyond `max_overlap_fraction` of the smaller
+/// radius, which the engine would report as a blow-up at step 0 with advice on the time step
+/// that does not apply: a settled bed overlaps far less, so such a file has the wrong units or
+/// sizes. Same grid and pairs as the engine's start check.
+fn check_kept_overlaps(
     particles: &[ParticleInit],
     clumps: &[Vec<usize>],
     domain: &Domain,
     sources: &[Source],
-    mode: InitialOverlap,
     max_overlap_fraction: f64,
 ) -> Result<(), KeyError> {
     let n = particles.len();
@@ -870,50 +908,19 @@ fn check_start_overlaps(
         &pos,
         &vec![true; n],
     );
-    // (overlap over the smaller radius, i, j) of the worst pair, for `keep`.
+    // (overlap over the smaller radius, i, j) of the worst pair.
     let mut worst: Option<(f64, usize, usize)> = None;
     for i in 0..n {
-        let mut bad = None;
         grid.for_each_near(&pos[i], |j| {
-            if j > i && bad.is_none() && (body_of[i] == usize::MAX || body_of[i] != body_of[j]) {
+            if j > i && (body_of[i] == usize::MAX || body_of[i] != body_of[j]) {
                 let r = per.delta(&pos[i], &pos[j]).norm();
                 let delta = radius[i] + radius[j] - r;
-                match mode {
-                    InitialOverlap::Refuse if r < radius[i] + radius[j] => bad = Some(j),
-                    InitialOverlap::Keep => {
-                        let ratio = delta / radius[i].min(radius[j]);
-                        if ratio > max_overlap_fraction && worst.is_none_or(|w| ratio > w.0) {
-                            worst = Some((ratio, i, j));
-                        }
-                    }
-                    _ => {}
+                let ratio = delta / radius[i].min(radius[j]);
+                if ratio > max_overlap_fraction && worst.is_none_or(|w| ratio > w.0) {
+                    worst = Some((ratio, i, j));
                 }
             }
         });
-        if let Some(j) = bad {
-            let (key, what) = describe_pair(sources, i, j);
-            let r = per.delta(&pos[i], &pos[j]).norm();
-            let ratio = (radius[i] + radius[j] - r) / radius[i].min(radius[j]);
-            let fix = if ratio > max_overlap_fraction {
-                format!(
-                    "move them apart (an overlap of {ratio:.3} of the smaller radius is beyond \
-                     `max_overlap_fraction` ({max_overlap_fraction}), so `initial_overlap: keep` \
-                     cannot start it either)"
-                )
-            } else {
-                "move them apart, or, for a restart from a settled state, set `initial_overlap: \
-                 keep` to start overlapping pairs as contacts"
-                    .into()
-            };
-            return Err(err(
-                key,
-                format!(
-                    "particles {i} and {j} overlap at the start (centres {r:.4e} m apart, radii \
-                     {:.4e} + {:.4e} m; {what}): {fix}",
-                    radius[i], radius[j]
-                ),
-            ));
-        }
     }
     if let Some((ratio, i, j)) = worst {
         let (key, what) = describe_pair(sources, i, j);

@@ -17,43 +17,7 @@ pub use drop::{DropResult, DropSpec, PourMethod};
 pub use file::{KeyError, Scenario, SimFile, parse};
 pub use rake::{RakeResult, RakeSpec};
 
-use crate::analysis::{self, CellStats, Region, Sphere};
-
-/// Cells of the area-ratio and volume-fraction measurements: 400 µm (x) × 500 µm (y), the
-/// paper's §2.2 (its Fig. 11 caption writes 500 µm × 400 µm; the same cells are used for both).
-pub const BED_CELL: [f64; 2] = [400e-6, 500e-6];
-
-/// The bed measurements of one snapshot.
-#[derive(Debug, Clone)]
-pub struct BedMeasure {
-    pub area: CellStats,
-    pub volume: CellStats,
-    pub mean_z_over_d: Option<f64>,
-    /// Particles whose centre lies over the region.
-    pub particles: usize,
-}
-
-/// Measures a bed on a platform at z = 0, periodic across the region's y extent: area ratio,
-/// volume fraction in `cell × [0, layer_height]`, and the mean height over diameter of the
-/// particles whose centres lie over the region.
-pub fn measure_bed(
-    spheres: &[Sphere],
-    region: &Region,
-    layer_height: f64,
-) -> Result<BedMeasure, String> {
-    let over: Vec<Sphere> = spheres
-        .iter()
-        .filter(|s| s.c[0] >= region.x0 && s.c[0] <= region.x1)
-        .copied()
-        .collect();
-    let imaged = analysis::bed::with_periodic_images(spheres, Some((region.y0, region.y1)));
-    Ok(BedMeasure {
-        area: analysis::area_ratio(&imaged, region, BED_CELL, analysis::bed::AREA_RESOLUTION)?,
-        volume: analysis::volume_fraction(&imaged, region, BED_CELL, 0.0, layer_height)?,
-        mean_z_over_d: analysis::mean_height_over_diameter(&over, 0.0),
-        particles: over.len(),
-    })
-}
+pub use crate::analysis::measure::{BED_CELL, BedMeasure, measure_bed};
 
 /// A scenario file of any kind.
 pub enum AnyScenario {
@@ -63,13 +27,9 @@ pub enum AnyScenario {
 }
 
 fn typed<T: serde::de::DeserializeOwned>(text: &str) -> Result<T, KeyError> {
-    let de = serde_yaml::Deserializer::from_str(text);
-    serde_path_to_error::deserialize(de).map_err(|e| {
-        let key = e.path().to_string();
-        KeyError {
-            message: e.into_inner().to_string(),
-            key,
-        }
+    crate::yaml::from_str(text).map_err(|e| KeyError {
+        message: e.message,
+        key: e.key,
     })
 }
 
@@ -100,4 +60,24 @@ pub fn parse_any(text: &str) -> Result<AnyScenario, KeyError> {
             ),
         }),
     }
+}
+
+/// The bed measurement of a raking scenario file (`kind: rake`), as its run measures it: the
+/// platform `[0, length] × [0, width]` and the gap as layer height (`replicate measure bed`).
+pub fn bed_measurement(path: &std::path::Path) -> anyhow::Result<crate::analysis::Measurement> {
+    use anyhow::Context;
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    let AnyScenario::Rake(spec) =
+        parse_any(&text).with_context(|| format!("in {}", path.display()))?
+    else {
+        anyhow::bail!(
+            "{}: `measure bed` needs a raking scenario (`kind: rake`)",
+            path.display()
+        );
+    };
+    Ok(crate::analysis::Measurement::Bed {
+        region: crate::analysis::Region::from_bounds([0.0, spec.length, 0.0, spec.width]),
+        layer_height: spec.gap,
+    })
 }

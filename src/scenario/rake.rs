@@ -437,7 +437,7 @@ impl RakeSpec {
             y1: self.width,
         };
         let all = analysis::spheres_of(&sim);
-        let bed = measure_bed(&all, &region, self.gap).map_err(anyhow::Error::msg)?;
+        let bed = measure_bed(&all, &region, self.gap)?;
         let mean_d = 2.0 * all.iter().map(|s| s.r).sum::<f64>() / all.len().max(1) as f64;
         let lowest = all
             .iter()

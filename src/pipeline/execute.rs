@@ -1,0 +1,157 @@
+//! Keying and running one job: its cache key ([`keyed`]), the run into the store ([`execute`]),
+//! and reading back a stored result or stage summary. Below both executors: the local runner
+//! ([`super::run`]) and the Slurm task ([`super::slurm`]).
+
+use anyhow::{Context, Result};
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+use std::time::Instant;
+
+use super::config::Pipeline;
+use super::job::{Job, JobResult, JobSpec};
+use super::key;
+use super::store::{self, Manifest, Store};
+use super::summary::Summary;
+
+/// A planned job with its key.
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
+pub struct Keyed {
+    pub job: Job,
+    pub key: String,
+    pub inputs: serde_json::Value,
+}
+
+/// Keys the jobs of a stage.
+pub fn keyed(pipe: &Pipeline, profile: &str, jobs: Vec<Job>) -> Vec<Keyed> {
+    jobs.into_iter()
+        .map(|job| {
+            let kind = pipe.file.stages[&job.stage].kind();
+            let inputs = key::key_inputs(&job, kind, profile, key::ENGINE_FINGERPRINT);
+            let key = key::sha256_hex(key::canonical(&inputs).as_bytes());
+            Keyed { job, key, inputs }
+        })
+        .collect()
+}
+
+/// Runs one job into a temporary directory of the store and moves it into place.
+pub fn execute(
+    store: &Store,
+    profile: &str,
+    k: &Keyed,
+    threads: usize,
+) -> Result<(JobResult, PathBuf)> {
+    let tmp = store.temp_dir(&k.key)?;
+    let started = Instant::now();
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()?;
+    // A job killed before it is committed continues from its checkpoint on the next run.
+    let mut ck = store.checkpoint(&k.key)?;
+    let resumed = ck.path().exists();
+    if resumed {
+        eprintln!(
+            "{}: continuing from its checkpoint {}",
+            k.job.label(),
+            ck.path().display()
+        );
+    }
+    let run = pool.install(|| -> Result<(JobResult, crate::dem::Simulation)> {
+        Ok(match &k.job.spec {
+            JobSpec::Drop(d) => {
+                let (r, s) = d.run_checkpointed(Some(&mut ck), |_| {})?;
+                (JobResult::Drop(r), s)
+            }
+            JobSpec::Rake(r) => {
+                let (x, s) = r.run_checkpointed(Some(&mut ck), |_| {})?;
+                (JobResult::Rake(x), s)
+            }
+        })
+    });
+    let (result, sim) = match run {
+        Ok(x) => x,
+        // A checkpoint that cannot be continued (damaged, another engine) is not this job's
+        // state: say so, drop it, and run the job from the start.
+        Err(e) if resumed && is_checkpoint_error(&e) => {
+            eprintln!("{}: {e:#}; running the job from the start", k.job.label());
+            ck.remove()?;
+            return execute(store, profile, k, threads);
+        }
+        Err(e) => return Err(e),
+    };
+    let seconds = started.elapsed().as_secs_f64();
+    let result_bytes = serde_json::to_vec_pretty(&result)?;
+    let mut outputs = BTreeMap::new();
+    outputs.insert(
+        "result.json".into(),
+        store::write_hashed(&tmp, "result.json", &result_bytes)?,
+    );
+    let mut snap = Vec::new();
+    snap.extend_from_slice(crate::output::SNAPSHOT_HEADER.as_bytes());
+    snap.push(b'\n');
+    crate::output::write_snapshot_rows(&sim, &mut snap)?;
+    let mut artifacts = BTreeMap::new();
+    artifacts.insert(
+        "final.csv".into(),
+        store::write_hashed(&tmp, "final.csv", &snap)?,
+    );
+    let spec_bytes = serde_json::to_vec_pretty(&k.inputs)?;
+    store::write_hashed(&tmp, "job.json", &spec_bytes)?;
+    let mut versions = BTreeMap::new();
+    versions.insert("rakedem".into(), env!("CARGO_PKG_VERSION").into());
+    versions.insert("engine".into(), key::ENGINE_FINGERPRINT.into());
+    versions.insert(
+        "target".into(),
+        format!("{}-{}", std::env::consts::ARCH, std::env::consts::OS),
+    );
+    let manifest = Manifest {
+        key: k.key.clone(),
+        stage: k.job.stage.clone(),
+        label: k.job.label(),
+        inputs: k.inputs.clone(),
+        outputs,
+        artifacts,
+        seconds,
+        threads,
+        versions,
+    };
+    // The manifest last: a directory with a manifest is complete.
+    store::write_hashed(
+        &tmp,
+        "manifest.json",
+        &serde_json::to_vec_pretty(&manifest)?,
+    )?;
+    let dest = store.commit(&tmp, profile, &k.job.stage, &k.key)?;
+    ck.remove()?;
+    Ok((result, dest))
+}
+
+/// Whether an error is a checkpoint that cannot be continued.
+fn is_checkpoint_error(e: &anyhow::Error) -> bool {
+    e.chain()
+        .any(|c| c.downcast_ref::<crate::dem::CheckpointError>().is_some())
+}
+
+/// Reads a stored job result.
+pub fn load_result(store: &Store, profile: &str, k: &Keyed) -> Result<JobResult> {
+    let p = store
+        .job_dir(profile, &k.job.stage, &k.key)
+        .join("result.json");
+    Ok(serde_json::from_slice(
+        &std::fs::read(&p).with_context(|| format!("reading {}", p.display()))?,
+    )?)
+}
+
+/// Reads a stored stage summary, if present, with its hash.
+pub fn load_summary(store: &Store, profile: &str, stage: &str) -> Option<Summary> {
+    let bytes = std::fs::read(store.summary_path(profile, stage)).ok()?;
+    let mut s: Summary = serde_json::from_slice(&bytes).ok()?;
+    s.hash = key::sha256_hex(&bytes);
+    Some(s)
+}
+
+pub(super) fn summary_bytes(s: &Summary) -> Vec<u8> {
+    let mut b =
+        serde_json::to_vec_pretty(&serde_json::to_value(s).expect("summary")).expect("summary");
+    b.push(b'\n');
+    b
+}
