@@ -52,6 +52,88 @@ fn col(rows: &[BTreeMap<String, Value>], k: &str) -> Vec<Option<f64>> {
         .collect()
 }
 
+/// A CSV column read from a stage summary's rows: a number under `key` times `scale` (the unit
+/// change, e.g. 1e6 for m → µm), or the text under `key`.
+enum RowCol {
+    Num {
+        header: &'static str,
+        key: &'static str,
+        scale: f64,
+    },
+    Text {
+        header: &'static str,
+        key: &'static str,
+    },
+}
+
+const fn num(header: &'static str, key: &'static str) -> RowCol {
+    RowCol::Num {
+        header,
+        key,
+        scale: 1.0,
+    }
+}
+
+const fn scaled(header: &'static str, key: &'static str, scale: f64) -> RowCol {
+    RowCol::Num { header, key, scale }
+}
+
+/// The columns of the CSVs that are one row per summary row: Table 1 (without the paper's
+/// values, added by [`write_all`]), Fig. 9, Fig. 10 and Fig. 11.
+const TABLE1_CSV: &[RowCol] = &[
+    RowCol::Text {
+        header: "range",
+        key: "range",
+    },
+    num("surface_energy_J_m2", "gamma"),
+    num("angle_deg", "angle_deg"),
+    num("angle_seed_std_deg", "angle_seed_std"),
+    num("sector_spread_deg", "sector_spread_deg"),
+];
+const FIG09_CSV: &[RowCol] = &[
+    RowCol::Text {
+        header: "range",
+        key: "range",
+    },
+    scaled("mean_diameter_um", "mean_diameter", 1e6),
+    num("area_ratio", "area_ratio"),
+    num("area_ratio_cell_std", "area_ratio_cell_std"),
+    num("area_ratio_seed_std", "area_ratio_seed_std"),
+];
+const FIG10_CSV: &[RowCol] = &[
+    scaled("speed_mm_s", "speed", 1e3),
+    scaled("gap_um", "gap", 1e6),
+    num("area_ratio", "area_ratio"),
+    num("area_ratio_cell_std", "area_ratio_cell_std"),
+];
+const FIG11_CSV: &[RowCol] = &[
+    scaled("diameter_um", "diameter", 1e6),
+    num("volume_fraction", "volume_fraction"),
+    num("volume_fraction_cell_std", "volume_fraction_cell_std"),
+    num("mean_z_over_d", "mean_z_over_d"),
+];
+
+/// The columns `cols` of a summary's rows (a missing number is empty, a missing text "").
+fn row_cols(rows: &[BTreeMap<String, Value>], cols: &[RowCol]) -> Vec<Col> {
+    cols.iter()
+        .map(|c| match *c {
+            RowCol::Num { header, key, scale } => Col::Num(
+                header,
+                col(rows, key)
+                    .into_iter()
+                    .map(|x| x.map(|v| v * scale))
+                    .collect(),
+            ),
+            RowCol::Text { header, key } => Col::Text(
+                header,
+                rows.iter()
+                    .map(|r| r.get(key).and_then(|v| v.as_str()).unwrap_or("").into())
+                    .collect(),
+            ),
+        })
+        .collect()
+}
+
 type DrawResult = Result<(), Box<dyn std::error::Error>>;
 
 /// Points (x, y, error bar half-height) of one series.
@@ -226,20 +308,9 @@ pub fn write_all(summaries: &BTreeMap<String, Summary>, dir: &Path) -> Result<Ve
             })
             .collect();
         let csv = dir.join("table1_angle_of_repose.csv");
-        write_csv(
-            &csv,
-            vec![
-                Col::Text("range", ranges.clone()),
-                Col::Num(
-                    "surface_energy_J_m2",
-                    gammas.iter().map(|g| Some(*g)).collect(),
-                ),
-                Col::Num("angle_deg", col(rows, "angle_deg")),
-                Col::Num("angle_seed_std_deg", col(rows, "angle_seed_std")),
-                Col::Num("sector_spread_deg", col(rows, "sector_spread_deg")),
-                Col::Num("paper_deg", paper.clone()),
-            ],
-        )?;
+        let mut cols = row_cols(rows, TABLE1_CSV);
+        cols.push(Col::Num("paper_deg", paper));
+        write_csv(&csv, cols)?;
         written.push(csv);
         let svg = dir.join("table1_angle_of_repose.svg");
         draw_table1(s, &svg, &paper_t1).map_err(|e| anyhow!("drawing {}: {e}", svg.display()))?;
@@ -247,26 +318,8 @@ pub fn write_all(summaries: &BTreeMap<String, Summary>, dir: &Path) -> Result<Ve
     }
     if let Some(s) = summaries.get("rake_size_ranges") {
         let rows = &s.rows;
-        let d: Vec<Option<f64>> = col(rows, "mean_diameter")
-            .into_iter()
-            .map(|x| x.map(|v| v * 1e6))
-            .collect();
         let csv = dir.join("fig09_area_ratio_vs_size.csv");
-        write_csv(
-            &csv,
-            vec![
-                Col::Text(
-                    "range",
-                    rows.iter()
-                        .map(|r| r["range"].as_str().unwrap_or("").into())
-                        .collect(),
-                ),
-                Col::Num("mean_diameter_um", d.clone()),
-                Col::Num("area_ratio", col(rows, "area_ratio")),
-                Col::Num("area_ratio_cell_std", col(rows, "area_ratio_cell_std")),
-                Col::Num("area_ratio_seed_std", col(rows, "area_ratio_seed_std")),
-            ],
-        )?;
+        write_csv(&csv, row_cols(rows, FIG09_CSV))?;
         written.push(csv);
         let mut pts: Vec<(f64, f64, f64)> = rows
             .iter()
@@ -296,27 +349,7 @@ pub fn write_all(summaries: &BTreeMap<String, Summary>, dir: &Path) -> Result<Ve
     if let Some(s) = summaries.get("rake_speed_gap") {
         let rows = &s.rows;
         let csv = dir.join("fig10_speed_gap.csv");
-        write_csv(
-            &csv,
-            vec![
-                Col::Num(
-                    "speed_mm_s",
-                    col(rows, "speed")
-                        .into_iter()
-                        .map(|x| x.map(|v| v * 1e3))
-                        .collect(),
-                ),
-                Col::Num(
-                    "gap_um",
-                    col(rows, "gap")
-                        .into_iter()
-                        .map(|x| x.map(|v| v * 1e6))
-                        .collect(),
-                ),
-                Col::Num("area_ratio", col(rows, "area_ratio")),
-                Col::Num("area_ratio_cell_std", col(rows, "area_ratio_cell_std")),
-            ],
-        )?;
+        write_csv(&csv, row_cols(rows, FIG10_CSV))?;
         written.push(csv);
         let svg = dir.join("fig10_speed_gap.svg");
         draw_fig10(s, &svg).map_err(|e| anyhow!("drawing {}: {e}", svg.display()))?;
@@ -325,24 +358,7 @@ pub fn write_all(summaries: &BTreeMap<String, Summary>, dir: &Path) -> Result<Ve
     if let Some(s) = summaries.get("monodisperse_sweep") {
         let rows = &s.rows;
         let csv = dir.join("fig11_monodisperse_sweep.csv");
-        write_csv(
-            &csv,
-            vec![
-                Col::Num(
-                    "diameter_um",
-                    col(rows, "diameter")
-                        .into_iter()
-                        .map(|x| x.map(|v| v * 1e6))
-                        .collect(),
-                ),
-                Col::Num("volume_fraction", col(rows, "volume_fraction")),
-                Col::Num(
-                    "volume_fraction_cell_std",
-                    col(rows, "volume_fraction_cell_std"),
-                ),
-                Col::Num("mean_z_over_d", col(rows, "mean_z_over_d")),
-            ],
-        )?;
+        write_csv(&csv, row_cols(rows, FIG11_CSV))?;
         written.push(csv);
         let series = |k: &str| -> Vec<(f64, f64, f64)> {
             let mut v: Vec<(f64, f64, f64)> = rows
@@ -754,4 +770,45 @@ pub fn discovery_svg(path: &Path, rows: &[(String, f64, f64)], title: &str) -> R
         Ok(())
     };
     draw().map_err(|e| anyhow!("drawing {}: {e}", path.display()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn row_columns_scale_numbers_and_leave_missing_values_empty() {
+        let rows: Vec<BTreeMap<String, Value>> = vec![
+            [("speed".to_string(), serde_json::json!(0.04))]
+                .into_iter()
+                .collect(),
+            [("range".to_string(), serde_json::json!("45-75"))]
+                .into_iter()
+                .collect(),
+        ];
+        let cols = row_cols(
+            &rows,
+            &[
+                scaled("speed_mm_s", "speed", 1e3),
+                RowCol::Text {
+                    header: "range",
+                    key: "range",
+                },
+            ],
+        );
+        match &cols[0] {
+            Col::Num(h, v) => {
+                assert_eq!(*h, "speed_mm_s");
+                assert_eq!(v, &vec![Some(0.04 * 1e3), None]);
+            }
+            Col::Text(..) => panic!("a number column"),
+        }
+        match &cols[1] {
+            Col::Text(h, v) => {
+                assert_eq!(*h, "range");
+                assert_eq!(v, &vec!["".to_string(), "45-75".to_string()]);
+            }
+            Col::Num(..) => panic!("a text column"),
+        }
+    }
 }

@@ -4,11 +4,24 @@
 use std::collections::BTreeMap;
 use std::f64::consts::PI;
 
-use super::config::{Gamma, PAPER_BOX, Pipeline, PipelineFile, Profile, StageDef};
+use super::config::{ConfigError, Gamma, PAPER_BOX, Pipeline, PipelineFile, Profile, StageDef};
 pub use super::job::{Job, JobSpec};
 use super::summary::Summary;
 use crate::dem::{DiameterDistribution, PairOverride};
 use crate::scenario::{DropSpec, PourMethod, RakeSpec};
+
+/// Why a stage cannot be expanded into jobs.
+#[derive(Debug, thiserror::Error)]
+pub enum PlanError {
+    /// Its surface energy is not a valid choice (`pipeline.yaml`).
+    #[error(transparent)]
+    Config(#[from] ConfigError),
+    /// It uses the calibrated surface energy without needing a stage that calibrates it.
+    #[error(
+        "stage `{stage}` uses the calibrated surface energy but needs no calibrate_gamma stage"
+    )]
+    NoCalibration { stage: String },
+}
 
 /// Mean particle volume of diameters uniform by number in [a, b]: (π/6)(b⁴ − a⁴)/(4(b − a)) [m³].
 pub fn mean_volume_uniform(a: f64, b: f64) -> f64 {
@@ -115,7 +128,7 @@ pub fn expand(
     stage: &str,
     profile: &Profile,
     upstream: &BTreeMap<String, Summary>,
-) -> Result<Option<Vec<Job>>, String> {
+) -> Result<Option<Vec<Job>>, PlanError> {
     let f = &pipe.file;
     let def = &f.stages[stage];
     let mut reads = BTreeMap::new();
@@ -127,18 +140,17 @@ pub fn expand(
             None => return Ok(None),
         }
     }
-    let gamma = |v: &serde_yaml::Value| -> Result<f64, String> {
-        match pipe.gamma_of(stage, v).map_err(|e| e.to_string())? {
+    let gamma = |v: &serde_yaml::Value| -> Result<f64, PlanError> {
+        match pipe.gamma_of(stage, v)? {
             Gamma::Pinned(g) => Ok(g),
-            Gamma::Calibrated => {
-                let cal = def
-                    .needs()
-                    .iter()
-                    .filter_map(|n| upstream.get(n))
-                    .find_map(|s| s.calibrated_gamma)
-                    .ok_or_else(|| format!("stage `{stage}` uses the calibrated surface energy but needs no calibrate_gamma stage"))?;
-                Ok(cal)
-            }
+            Gamma::Calibrated => def
+                .needs()
+                .iter()
+                .filter_map(|n| upstream.get(n))
+                .find_map(|s| s.calibrated_gamma)
+                .ok_or_else(|| PlanError::NoCalibration {
+                    stage: stage.to_string(),
+                }),
         }
     };
     let rake = |d: DiameterDistribution, count: usize, speed: f64, gap: f64, g: f64, seed: u64| {
