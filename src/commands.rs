@@ -51,6 +51,27 @@ mod tests {
     use super::*;
 
     #[test]
+    fn the_recordings_table_has_a_row_per_observation() {
+        let file =
+            Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/recordings/paper-experiment.yaml");
+        let r = crate::discrepancy::load(&file).unwrap();
+        let t = recordings_table(&file, &r);
+        let lines: Vec<&str> = t.lines().collect();
+        assert_eq!(
+            lines[0],
+            format!("{}: 3 observations, valid", file.display())
+        );
+        assert_eq!(lines[1], "| id | observable | conditions | value | unit |");
+        assert_eq!(lines.len(), 3 + 3);
+        assert!(
+            lines[3].starts_with("| repose-45-75-exp | angle_of_repose | "),
+            "{}",
+            lines[3]
+        );
+        assert!(lines[3].ends_with(" | 25.6 ± 0.7 | deg |"), "{}", lines[3]);
+    }
+
+    #[test]
     fn no_candidates_named_means_the_whole_catalog() {
         assert_eq!(candidates(&[]).unwrap(), Mechanism::ALL.to_vec());
         let one = candidates(&["fines".to_string()]).unwrap();

@@ -761,6 +761,22 @@ mod tests {
     use super::*;
 
     #[test]
+    fn an_empty_store_has_no_summaries_and_says_what_to_run_for_gamma() {
+        let pipe =
+            Pipeline::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("pipeline.yaml")).unwrap();
+        let dir = tempfile::tempdir().unwrap();
+        assert!(summaries(&pipe, dir.path(), "ci").is_empty());
+        let e = calibrated_gamma(&pipe, dir.path(), "ci")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.starts_with("no calibrated surface energy for profile ci in ")
+                && e.contains("run `replicate run calibrate_gamma --profile ci` first"),
+            "{e}"
+        );
+    }
+
+    #[test]
     fn the_report_table_fails_on_a_failed_job_or_a_note() {
         let ok = StageReport {
             stage: "a".into(),
