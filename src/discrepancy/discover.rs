@@ -1066,7 +1066,7 @@ fn write_report(
             (improved - ob.recorded) / ob.sigma,
         ));
     }
-    crate::figures::discovery_svg(
+    super::plot::discovery_svg(
         &out.join("fit.svg"),
         &rows,
         &format!(

@@ -13,6 +13,7 @@ pub mod catalog;
 pub mod conceal;
 pub mod discover;
 pub mod model;
+pub mod plot;
 pub mod recordings;
 pub mod residuals;
 
