@@ -57,17 +57,14 @@
 
 use anyhow::{Result, bail};
 use serde::Serialize;
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
 use std::path::Path;
 
 use super::catalog::Mechanism;
-use super::model::{self, Context, Group, ModelPoint, Numerics, Run};
+use super::model::{self, Context, Group, ModelPoint, Numerics, Run, RunOutput};
 use super::recordings::{Observable, Recordings};
 use super::residuals::{self, Simulated};
-
-/// What a fit compares: (group, observable, point) — point 0 for a scalar, the index on the
-/// recorded x for a curve.
-type Key = (usize, Observable, usize);
+use super::surface::{self, Design, DesignPoint, ELL, Key, Obs, Scatter, Spread, Surface};
 
 /// Options of `replicate discover`.
 pub struct DiscoverOptions<'a> {
@@ -141,117 +138,6 @@ pub struct Report {
     pub replicates: u64,
 }
 
-/// Response surfaces of every observation (and every observable of every group) over the
-/// design box of one model family.
-struct Surface {
-    /// Per key (group index, observable): coefficients of [1, θ, ℓ, θ², ℓ², θℓ] (γ-only: θ
-    /// terms zero).
-    coef: BTreeMap<Key, [f64; 6]>,
-    theta: Option<(f64, f64)>,
-}
-
-const ELL: f64 = std::f64::consts::LN_2;
-
-/// A surrogate-bootstrap draw: the N(0, 1) stream and the candidate's design scatter factor
-/// per observable.
-type Jitter<'a> = (&'a mut dyn FnMut() -> f64, &'a BTreeMap<Observable, f64>);
-
-impl Surface {
-    fn eval(&self, key: &Key, theta: f64, ell: f64) -> f64 {
-        let c = &self.coef[key];
-        c[0] + c[1] * theta
-            + c[2] * ell
-            + c[3] * theta * theta
-            + c[4] * ell * ell
-            + c[5] * theta * ell
-    }
-}
-
-/// Least squares on the basis columns `used` (nalgebra's SVD; rank-deficient designs get the
-/// minimum-norm solution).
-fn lstsq(rows: &[[f64; 6]], y: &[f64], used: &[usize]) -> [f64; 6] {
-    let a = nalgebra::DMatrix::from_fn(rows.len(), used.len(), |i, j| rows[i][used[j]]);
-    let b = nalgebra::DVector::from_column_slice(y);
-    let x = a
-        .svd(true, true)
-        .solve(&b, 1e-12)
-        .unwrap_or_else(|_| nalgebra::DVector::zeros(used.len()));
-    let mut c = [0.0; 6];
-    for (i, &u) in used.iter().enumerate() {
-        c[u] = x[i];
-    }
-    c
-}
-
-fn basis(theta: f64, ell: f64) -> [f64; 6] {
-    [1.0, theta, ell, theta * theta, ell * ell, theta * ell]
-}
-
-/// What the fit needs about each recorded observation.
-struct Obs {
-    id: String,
-    key: Key,
-    recorded: f64,
-    sigma: f64,
-    /// γ is a setting of its group: ℓ does not act.
-    gamma_set: bool,
-}
-
-fn chi2(obs: &[Obs], s: &Surface, theta: f64, ell: f64, skip: Option<usize>) -> f64 {
-    obs.iter()
-        .filter(|o| Some(o.key.0) != skip)
-        .map(|o| {
-            let l = if o.gamma_set { 0.0 } else { ell };
-            ((o.recorded - s.eval(&o.key, theta, l)) / o.sigma).powi(2)
-        })
-        .sum()
-}
-
-/// The grid minimum of χ² over the design box: (χ², θ, ℓ).
-fn minimise(obs: &[Obs], s: &Surface, skip: Option<usize>) -> (f64, f64, f64) {
-    let n = 61;
-    let thetas: Vec<f64> = match s.theta {
-        Some((a, b)) => (0..n)
-            .map(|i| a + (b - a) * i as f64 / (n - 1) as f64)
-            .collect(),
-        None => vec![0.0],
-    };
-    let mut best = (f64::INFINITY, 0.0, 0.0);
-    for &t in &thetas {
-        for j in 0..n {
-            let ell = -ELL + 2.0 * ELL * j as f64 / (n - 1) as f64;
-            let c = chi2(obs, s, t, ell, skip);
-            if c < best.0 {
-                best = (c, t, ell);
-            }
-        }
-    }
-    best
-}
-
-/// Profile intervals of θ and ℓ where χ² ≤ min + scale.
-fn intervals(obs: &[Obs], s: &Surface, min: f64, scale: f64) -> ((f64, f64), (f64, f64)) {
-    let n = 61;
-    let (a, b) = s.theta.unwrap_or((0.0, 0.0));
-    let mut th = (f64::INFINITY, f64::NEG_INFINITY);
-    let mut el = (f64::INFINITY, f64::NEG_INFINITY);
-    for i in 0..n {
-        let t = if s.theta.is_some() {
-            a + (b - a) * i as f64 / (n - 1) as f64
-        } else {
-            0.0
-        };
-        for j in 0..n {
-            let ell = -ELL + 2.0 * ELL * j as f64 / (n - 1) as f64;
-            if chi2(obs, s, t, ell, None) <= min + scale {
-                th = (th.0.min(t), th.1.max(t));
-                el = (el.0.min(ell), el.1.max(ell));
-            }
-        }
-    }
-    (th, el)
-}
-
 /// Runs discovery on a recordings file; writes the report into `out`.
 pub fn discover(
     ctx: &Context,
@@ -272,14 +158,141 @@ pub fn discover(
         .copied()
         .filter(|m| m.entry().available)
         .collect();
-    // ---------------------------------------------------------------- the runs
+    let plan = plan_runs(&groups, &candidates, o.gamma, o.replicates);
+    let done = run(ctx, rec, &groups, &plan, &numerics, o.results, o.workers)?;
+    let base = baseline(rec, &groups, &done.values, o.replicates)?;
+    let design = Design {
+        points: &plan.points,
+        spread: &base.spread,
+        values: &done.values[plan.first_design_run..],
+        groups: groups.len(),
+    };
+    let design_results = &done.results[plan.first_design_run..];
+    let obs = fit_observations(rec, &groups, &base, o.replicates);
+    let mut fits = fit(&groups, &design, design_results, obs, &candidates, o.gamma)?;
+    let threshold = surface::threshold(
+        &fits.obs,
+        &fits.null,
+        &fits
+            .candidates
+            .iter()
+            .map(|c| &c.surface)
+            .collect::<Vec<_>>(),
+        THRESHOLD_DRAWS,
+        THRESHOLD_SEED,
+    );
+    surrogate_error(&mut fits, &design, o.gamma)?;
+    let decision = decide(rec, &groups, &base, &fits, threshold, o.gamma);
+    let report = Report {
+        verdict: decision.verdict.into(),
+        mechanism: decision.mechanism,
+        parameters: decision.parameters,
+        candidates: decision.ranked,
+        gamma_only: fits.gamma_only.clone(),
+        threshold_delta_chi2: threshold,
+        observations: fits.obs.len(),
+        pattern: base.pattern,
+        summary: decision.summary,
+        separating_measurement: decision.separating,
+        not_reproduced: base.not_reproduced,
+        simulations: done.simulations,
+        calibrated_gamma: o.gamma,
+        replicates: o.replicates,
+    };
+    write_report(&report, &fits, out)?;
+    Ok(report)
+}
+
+/// Data sets of the parametric bootstrap behind the threshold, and its N(0, 1) stream.
+const THRESHOLD_DRAWS: usize = 400;
+const THRESHOLD_SEED: u64 = 20261215;
+/// Refits of the surrogate bootstrap, and its N(0, 1) stream.
+const SURROGATE_DRAWS: usize = 200;
+const SURROGATE_SEED: u64 = 20261216;
+
+// ---------------------------------------------------------------- the runs
+
+/// The simulations of a discovery: the baseline's replicates of every group, then every
+/// design point on every group.
+pub struct RunPlan {
+    pub runs: Vec<Run>,
+    pub points: Vec<DesignPoint>,
+    /// Where the design runs start in `runs`: point `pi` on group `g` is run
+    /// `first_design_run + pi × groups + g`.
+    pub first_design_run: usize,
+}
+
+/// The 3 × 3 design in (θ, ℓ) of γ only and of each candidate: θ at off, the middle and the
+/// top of its range (γ only: 0), ℓ at −ln 2, 0 and ln 2.
+pub fn design_points(candidates: &[Mechanism]) -> Vec<DesignPoint> {
+    let ells = [-ELL, 0.0, ELL];
+    let mut points: Vec<DesignPoint> = ells
+        .iter()
+        .map(|&ell| DesignPoint {
+            family: None,
+            theta: 0.0,
+            ell,
+        })
+        .collect();
+    for &m in candidates {
+        let p = &m.entry().parameters[0];
+        for theta in [p.off, 0.5 * (p.off + p.max), p.max] {
+            for ell in ells {
+                points.push(DesignPoint {
+                    family: Some(m),
+                    theta,
+                    ell,
+                });
+            }
+        }
+    }
+    points
+}
+
+/// The model of a design point around the calibrated `gamma`.
+pub fn point_model(gamma: f64, p: &DesignPoint) -> ModelPoint {
+    ModelPoint {
+        gamma: gamma * p.ell.exp(),
+        // θ = off is the default model itself: no mechanism, the same job.
+        mechanism: p.family.filter(|_| p.is_on()).map(|m| (m, vec![p.theta])),
+    }
+}
+
+/// The seed of each design point. Seed 1 for every point of a family that keeps the particles
+/// (common random numbers). A family that draws other particles gains nothing from sharing
+/// seed 1 and would carry that one realisation's error into every point, so its points with
+/// the mechanism on get seeds of their own, 101, 102, …, and the surface averages their errors
+/// out.
+pub fn design_seeds(points: &[DesignPoint]) -> Vec<u64> {
+    let mut k = BTreeMap::<Mechanism, u64>::new();
+    points
+        .iter()
+        .map(|p| match p.family {
+            Some(m) if !m.keeps_particles() && p.is_on() => {
+                let n = k.entry(m).or_insert(100);
+                *n += 1;
+                *n
+            }
+            _ => 1,
+        })
+        .collect()
+}
+
+/// The baseline's `replicates` seeds of every group, then the 3 × 3 design of γ only and of
+/// each candidate on every group.
+pub fn plan_runs(
+    groups: &[Group],
+    candidates: &[Mechanism],
+    gamma: f64,
+    replicates: u64,
+) -> RunPlan {
     let base = ModelPoint {
-        gamma: o.gamma,
+        gamma,
         mechanism: None,
     };
     let mut runs: Vec<Run> = Vec::new();
     for g in 0..groups.len() {
-        for seed in 1..=o.replicates {
+        for seed in 1..=replicates {
             runs.push(Run {
                 group: g,
                 model: base.clone(),
@@ -287,66 +300,53 @@ pub fn discover(
             });
         }
     }
-    // Design points: (family, θ, ℓ). Family None = γ only.
-    let mut points: Vec<(Option<Mechanism>, f64, f64)> = vec![];
-    for l in [-ELL, 0.0, ELL] {
-        points.push((None, 0.0, l));
-    }
-    for &m in &candidates {
-        let p = &m.entry().parameters[0];
-        for t in [p.off, 0.5 * (p.off + p.max), p.max] {
-            for l in [-ELL, 0.0, ELL] {
-                points.push((Some(m), t, l));
-            }
-        }
-    }
-    let point_model = |m: Option<Mechanism>, t: f64, l: f64| ModelPoint {
-        gamma: o.gamma * l.exp(),
-        // θ = off is the default model itself: no mechanism, the same job.
-        mechanism: m
-            .filter(|mm| t != mm.entry().parameters[0].off)
-            .map(|mm| (mm, vec![t])),
-    };
-    // Seeds: 1 for every point of a family that keeps the particles (common random numbers).
-    // A family that draws other particles gains nothing from sharing seed 1 and would carry
-    // that one realisation's error into every point, so its points with the mechanism on get
-    // seeds of their own, 101, 102, …, and the surface averages their errors out.
-    let seeds: Vec<u64> = {
-        let mut k = BTreeMap::<Mechanism, u64>::new();
-        points
-            .iter()
-            .map(|&(m, t, _)| match m {
-                Some(mm) if !mm.keeps_particles() && t != mm.entry().parameters[0].off => {
-                    let n = k.entry(mm).or_insert(100);
-                    *n += 1;
-                    *n
-                }
-                _ => 1,
-            })
-            .collect()
-    };
+    let points = design_points(candidates);
     let first_design_run = runs.len();
-    for (&(m, t, l), &seed) in points.iter().zip(&seeds) {
+    for (p, seed) in points.iter().zip(design_seeds(&points)) {
         for g in 0..groups.len() {
             runs.push(Run {
                 group: g,
-                model: point_model(m, t, l),
+                model: point_model(gamma, p),
                 seed,
             });
         }
     }
-    let results = model::simulate(
-        ctx, "discover", &groups, &runs, &numerics, o.results, o.workers,
-    )?;
-    // What each run measures: scalars, and the height profile on its recorded x.
+    RunPlan {
+        runs,
+        points,
+        first_design_run,
+    }
+}
+
+/// What the runs of a plan gave.
+pub struct RunsDone {
+    /// Each run's output, `None` where it failed.
+    pub results: Vec<Option<RunOutput>>,
+    /// What each run measures: scalars, and the height profile on its recorded x.
+    pub values: Vec<BTreeMap<(Observable, usize), f64>>,
+    /// Distinct jobs among the runs.
+    pub simulations: usize,
+}
+
+/// Runs a plan through the store (`model::simulate`) and reads what each run measures.
+pub fn run(
+    ctx: &Context,
+    rec: &Recordings,
+    groups: &[Group],
+    plan: &RunPlan,
+    numerics: &Numerics,
+    results: &Path,
+    workers: usize,
+) -> Result<RunsDone> {
+    let runs = &plan.runs;
+    let results = model::simulate(ctx, "discover", groups, runs, numerics, results, workers)?;
     let values: Vec<BTreeMap<(Observable, usize), f64>> = runs
         .iter()
         .zip(&results)
         .map(|(r, out)| model::run_values(rec, &groups[r.group], out))
         .collect::<Result<_>>()?;
-    let rep_n = o.replicates as usize;
     // Distinct jobs: where a group sets γ, the model's γ does not enter its job.
-    let unique: std::collections::BTreeSet<String> = runs
+    let unique: BTreeSet<String> = runs
         .iter()
         .map(|r| {
             let gamma = if groups[r.group].gamma_is_set() {
@@ -357,19 +357,48 @@ pub fn discover(
             format!("{}|{gamma:e}|{:?}|{}", r.group, r.model.mechanism, r.seed)
         })
         .collect();
+    Ok(RunsDone {
+        results,
+        values,
+        simulations: unique.len(),
+    })
+}
 
-    // ---------------------------------------------------------------- baseline and locate
+// ---------------------------------------------------------------- baseline and locate
+
+/// The baseline: the replicate spread at every key, the recordings it cannot reproduce, and
+/// where it misses.
+pub struct Baseline {
+    pub spread: BTreeMap<Key, Spread>,
+    /// Recorded measurements the calibrated model cannot make, in words.
+    pub not_reproduced: Vec<String>,
+    /// Their ids (left out of the fit).
+    pub dropped: BTreeSet<String>,
+    /// The pattern of the residuals in words (`residuals::describe`).
+    pub pattern: Vec<String>,
+}
+
+/// The baseline's spread from its replicate runs (the first `replicates` values of each
+/// group), and the residuals of the recordings it reproduces.
+pub fn baseline(
+    rec: &Recordings,
+    groups: &[Group],
+    values: &[BTreeMap<(Observable, usize), f64>],
+    replicates: u64,
+) -> Result<Baseline> {
+    let rep_n = replicates as usize;
     let mut sims: BTreeMap<String, Simulated> = BTreeMap::new();
-    let mut spread: BTreeMap<Key, (f64, f64, f64)> = BTreeMap::new(); // mean, sd, seed-1 value
+    let mut spread: BTreeMap<Key, Spread> = BTreeMap::new();
     let mut not_reproduced: Vec<String> = Vec::new();
-    let mut dropped: std::collections::BTreeSet<String> = std::collections::BTreeSet::new();
+    let mut dropped: BTreeSet<String> = BTreeSet::new();
     for (gi, g) in groups.iter().enumerate() {
-        let measured: std::collections::BTreeSet<(Observable, usize)> = (0..rep_n)
-            .flat_map(|s| values[gi * rep_n + s].keys().copied())
+        let replicate = |s: usize| &values[gi * rep_n + s];
+        let measured: BTreeSet<(Observable, usize)> = (0..rep_n)
+            .flat_map(|s| replicate(s).keys().copied())
             .collect();
         for (obs, j) in measured {
             let vals: Vec<f64> = (0..rep_n)
-                .filter_map(|s| values[gi * rep_n + s].get(&(obs, j)).copied())
+                .filter_map(|s| replicate(s).get(&(obs, j)).copied())
                 .collect();
             if vals.len() < 2 {
                 continue;
@@ -377,14 +406,21 @@ pub fn discover(
             let m = vals.iter().sum::<f64>() / vals.len() as f64;
             let sd = (vals.iter().map(|v| (v - m).powi(2)).sum::<f64>() / (vals.len() - 1) as f64)
                 .sqrt();
-            spread.insert((gi, obs, j), (m, sd, vals[0]));
+            spread.insert(
+                (gi, obs, j),
+                Spread {
+                    mean: m,
+                    sd,
+                    seed1: vals[0],
+                },
+            );
         }
         for id in &g.observations {
             let ob = model::observation(rec, id);
             if let Some(c) = &ob.curve {
                 let curves: Vec<Vec<f64>> = (0..rep_n)
                     .filter_map(|s| {
-                        let v = &values[gi * rep_n + s];
+                        let v = replicate(s);
                         (0..c.x.len())
                             .map(|j| v.get(&(ob.observable, j)).copied())
                             .collect::<Option<Vec<f64>>>()
@@ -403,7 +439,7 @@ pub fn discover(
                 continue;
             }
             let vals: Vec<f64> = (0..rep_n)
-                .filter_map(|s| values[gi * rep_n + s].get(&(ob.observable, 0)).copied())
+                .filter_map(|s| replicate(s).get(&(ob.observable, 0)).copied())
                 .collect();
             if vals.len() < 2 {
                 // The model cannot make this measurement (e.g. the funnel arches and no pile
@@ -430,13 +466,32 @@ pub fn discover(
     let mut kept = rec.clone();
     kept.observations.retain(|x| !dropped.contains(&x.id));
     let analysis = residuals::analyse(&kept, &sims, &residuals::Options::default())?;
-    let pattern = residuals::describe(&analysis);
+    Ok(Baseline {
+        spread,
+        not_reproduced,
+        dropped,
+        pattern: residuals::describe(&analysis),
+    })
+}
 
-    // ---------------------------------------------------------------- surfaces
-    let n_rep = o.replicates as f64;
+// ---------------------------------------------------------------- fit
+
+/// The recordings the fit compares (every reproduced scalar, and every point of a curve),
+/// each with σ² = u² + s²(3 + 1/n).
+pub fn fit_observations(
+    rec: &Recordings,
+    groups: &[Group],
+    base: &Baseline,
+    replicates: u64,
+) -> Vec<Obs> {
+    let n_rep = replicates as f64;
     let mut obs: Vec<Obs> = Vec::new();
     for (gi, g) in groups.iter().enumerate() {
-        for id in g.observations.iter().filter(|id| !dropped.contains(*id)) {
+        for id in g
+            .observations
+            .iter()
+            .filter(|id| !base.dropped.contains(*id))
+        {
             let ob = model::observation(rec, id);
             // A scalar is one point; a curve is one point per recorded x.
             let points: Vec<(usize, String, f64, f64)> = match &ob.curve {
@@ -458,7 +513,7 @@ pub fn discover(
                 )],
             };
             for (j, pid, recorded, u) in points {
-                let (_, sd, _) = spread[&(gi, ob.observable, j)];
+                let sd = base.spread[&(gi, ob.observable, j)].sd;
                 // The recording's uncertainty, one realisation's spread and the replicate
                 // mean's, and the response surface's own error: a design point is one run,
                 // shifted by the baseline's seed-1 offset, so its error is the difference of
@@ -474,343 +529,247 @@ pub fn discover(
             }
         }
     }
-    let design_value = |pi: usize, key: &Key| -> Option<f64> {
-        values[first_design_run + pi * groups.len() + key.0]
-            .get(&(key.1, key.2))
-            .copied()
-    };
-    // Response surfaces. γ only: [1, ℓ, ℓ²] through its 3 points. A candidate: the γ-only
-    // surface plus [θ, θ², θℓ] fitted to what its points add, so that the families are nested
-    // (θ = off is exactly the γ-only model, and Δχ² ≥ 0).
-    let fit_surface = |family: Option<Mechanism>,
-                       null: Option<&Surface>,
-                       jitter: Option<Jitter>|
-     -> Result<(Surface, BTreeMap<Observable, f64>)> {
-        let mut jitter = jitter;
-        let idx: Vec<usize> = points
-            .iter()
-            .enumerate()
-            .filter(|(_, p)| p.0 == family)
-            .map(|(i, _)| i)
-            .collect();
-        let mut coef = BTreeMap::new();
-        // Per observable: Σ (residual / assumed error)² and the residual degrees of freedom of
-        // the candidate's points with the mechanism on (a θ = off point adds nothing to the θ
-        // terms).
-        let mut scatter: BTreeMap<Observable, (f64, usize)> = BTreeMap::new();
-        let crn = family.is_none_or(|m| m.keeps_particles());
-        for &key in spread.keys() {
-            let (mean, sd, seed1) = spread[&key];
-            let mut rows = Vec::new();
-            let mut ys = Vec::new();
-            let mut errs = Vec::new();
-            let mut ons = Vec::new();
-            // One draw per observation for a candidate that keeps the particles: its points
-            // share seed 1, so their errors against the baseline's seed-1 runs are one
-            // realisation's, common to all of them (independent draws would let the
-            // surface average out an error it cannot).
-            let common = match (&mut jitter, family) {
-                (Some((j, _)), Some(_)) if crn => j(),
-                _ => 0.0,
-            };
-            for &pi in &idx {
-                let (_, t, l) = points[pi];
-                if let Some(v) = design_value(pi, &key) {
-                    rows.push(basis(t, l));
-                    // Common random numbers: where the family draws the same particles for a
-                    // seed, shift onto the replicate mean at the baseline; the point's error is
-                    // then the difference of two realisations, √2·s. A family that draws other
-                    // particles (a fines tail resamples every diameter) is one independent
-                    // realisation per point (seeds 101, …), error s, and is not shifted: the
-                    // baseline's seed-1 offset would only add its own error to every point.
-                    // With `jitter`, a surrogate bootstrap replicate: the point's error drawn
-                    // as that, times the family's measured scatter factor, times N(0, 1) —
-                    // the common draw where the points share their particles, and none at
-                    // θ = off, which is the γ-only run itself.
-                    let (shift, err) = if crn {
-                        (mean - seed1, std::f64::consts::SQRT_2 * sd)
-                    } else {
-                        (0.0, sd)
-                    };
-                    let on = family.is_some_and(|m| t != m.entry().parameters[0].off);
-                    let e = match &mut jitter {
-                        None => 0.0,
-                        Some(_) if family.is_some() && !on => 0.0,
-                        Some((_, factor)) if family.is_some() && crn => {
-                            err * factor.get(&key.1).copied().unwrap_or(1.0) * common
-                        }
-                        Some((j, factor)) => err * factor.get(&key.1).copied().unwrap_or(1.0) * j(),
-                    };
-                    let y = v + shift + e;
-                    ys.push(match null {
-                        Some(n) => y - n.eval(&key, 0.0, l),
-                        None => y,
-                    });
-                    errs.push(err);
-                    ons.push(on);
-                }
-            }
-            let used: Vec<usize> = if null.is_some() {
-                vec![1, 3, 5]
-            } else {
-                vec![0, 2, 4]
-            };
-            if rows.len() < used.len() {
-                bail!(
-                    "{}: too few design runs gave {} for group {} (e.g. no pile formed)",
-                    family.map(|m| m.name()).unwrap_or("gamma only"),
-                    key.1.name(),
-                    key.0
-                );
-            }
-            let mut c = lstsq(&rows, &ys, &used);
-            if null.is_some() {
-                let on: Vec<usize> = (0..rows.len()).filter(|&i| ons[i]).collect();
-                if on.len() > used.len() {
-                    let e = scatter.entry(key.1).or_insert((0.0, 0));
-                    for &i in &on {
-                        let fit: f64 = used.iter().map(|&u| rows[i][u] * c[u]).sum();
-                        if errs[i] > 0.0 {
-                            e.0 += ((ys[i] - fit) / errs[i]).powi(2);
-                        }
-                    }
-                    e.1 += on.len() - used.len();
-                }
-            }
-            if let Some(n) = null {
-                for (ci, ni) in c.iter_mut().zip(&n.coef[&key]) {
-                    *ci += ni;
-                }
-            }
-            coef.insert(key, c);
-        }
-        // The scatter factor: the design points' RMS standardised residual about the surface,
-        // never below 1 (the assumed error is a floor: it holds when the mechanism leaves the
-        // run-to-run spread as the baseline's).
-        let factor = scatter
-            .into_iter()
-            .filter(|(_, (_, dof))| *dof > 0)
-            .map(|(o, (ss, dof))| (o, (ss / dof as f64).sqrt().max(1.0)))
-            .collect();
-        Ok((
-            Surface {
-                coef,
-                theta: family.map(|m| {
-                    let p = &m.entry().parameters[0];
-                    (p.off.min(p.min), p.max)
-                }),
-            },
-            factor,
-        ))
-    };
-    let (null_surface, _) = fit_surface(None, None, None)?;
-    // The baseline's misfit with the same σ as every fit (the γ-only surface at ℓ = 0 is the
-    // replicate mean).
-    let chi2_before = chi2(&obs, &null_surface, 0.0, 0.0, None);
-    let nobs = obs.len();
-    let fit_family = |fam: Option<Mechanism>, s: &Surface| -> CandidateReport {
-        // γ is a parameter only where some observation leaves it free (not a setting).
-        let gamma_free = obs.iter().any(|ob| !ob.gamma_set);
-        let k = usize::from(fam.is_some()) + usize::from(gamma_free);
-        let (c, t, l) = minimise(&obs, s, None);
-        let dof = nobs.saturating_sub(k).max(1);
-        let scale = (c / dof as f64).max(1.0);
-        let ((tlo, thi), (llo, lhi)) = intervals(&obs, s, c, scale);
-        // Held out: each group predicted by a fit without it.
-        let mut z2 = 0.0;
-        let mut nz = 0usize;
-        for gi in 0..groups.len() {
-            let (_, tt, ll) = minimise(&obs, s, Some(gi));
-            for ob in obs.iter().filter(|ob| ob.key.0 == gi) {
-                let l2 = if ob.gamma_set { 0.0 } else { ll };
-                z2 += ((ob.recorded - s.eval(&ob.key, tt, l2)) / ob.sigma).powi(2);
-                nz += 1;
-            }
-        }
-        let mut parameters = BTreeMap::new();
-        if gamma_free {
-            parameters.insert(
-                "surface_energy".to_string(),
-                Fitted {
-                    value: o.gamma * l.exp(),
-                    lo: o.gamma * llo.exp(),
-                    hi: o.gamma * lhi.exp(),
-                    unit: "J/m^2".into(),
-                },
-            );
-        }
-        if let Some(m) = fam {
-            let p = &m.entry().parameters[0];
-            parameters.insert(
-                p.name.to_string(),
-                Fitted {
-                    value: t,
-                    lo: tlo,
-                    hi: thi,
-                    unit: p.unit.into(),
-                },
-            );
-        }
-        CandidateReport {
-            name: fam
-                .map(|m| m.name().to_string())
-                .unwrap_or("gamma_only".into()),
-            misfit_before: chi2_before,
-            misfit_after: c,
-            delta_chi2: 0.0,
-            heldout_error: (z2 / nz.max(1) as f64).sqrt(),
-            criterion: c + 2.0 * k as f64,
-            bic: c + k as f64 * (nobs as f64).ln(),
-            parameters,
-            acceptable: residuals::wilson_hilferty(c, dof) <= 3.09,
-            failed_design_runs: Vec::new(),
-            untested_conditions: Vec::new(),
-            design_scatter: BTreeMap::new(),
-        }
-    };
-    let mut gamma_only = fit_family(None, &null_surface);
-    let mut cand_surfaces = Vec::new();
-    let mut factors = Vec::new();
-    let mut reports = Vec::new();
-    for &m in &candidates {
-        let (s, factor) = fit_surface(Some(m), Some(&null_surface), None)?;
-        let mut r = fit_family(Some(m), &s);
-        r.design_scatter = factor
+    obs
+}
+
+/// A candidate's fit.
+pub struct CandidateFit {
+    pub mechanism: Mechanism,
+    pub surface: Surface,
+    pub scatter: Scatter,
+    pub report: CandidateReport,
+}
+
+/// Every family fitted: the γ-only refit and each candidate, in the order given.
+pub struct Fits {
+    pub obs: Vec<Obs>,
+    /// The γ-only surfaces.
+    pub null: Surface,
+    /// χ² of the calibrated model (the γ-only surface at ℓ = 0 is the replicate mean).
+    pub chi2_before: f64,
+    pub gamma_only: CandidateReport,
+    pub candidates: Vec<CandidateFit>,
+}
+
+/// Fits the γ-only surfaces and each candidate's on the design, minimises χ² with its profile
+/// intervals (not yet widened by the surrogate error) and lists each candidate's failed design
+/// runs (`design_results`, the runs of the design's points in the plan's order).
+pub fn fit(
+    groups: &[Group],
+    design: &Design,
+    design_results: &[Option<RunOutput>],
+    obs: Vec<Obs>,
+    candidates: &[Mechanism],
+    gamma: f64,
+) -> Result<Fits> {
+    let (null, _) = design.fit_surface(None, None, None)?;
+    // The baseline's misfit with the same σ as every fit.
+    let chi2_before = surface::chi2(&obs, &null, 0.0, 0.0, None);
+    let gamma_only = fit_family(&obs, groups.len(), chi2_before, gamma, None, &null);
+    let mut fitted = Vec::new();
+    for &m in candidates {
+        let (s, scatter) = design.fit_surface(Some(m), Some(&null), None)?;
+        let mut r = fit_family(&obs, groups.len(), chi2_before, gamma, Some(m), &s);
+        r.design_scatter = scatter
             .iter()
             .map(|(o, f)| (o.name().to_string(), *f))
             .collect();
-        factors.push(factor);
         r.delta_chi2 = gamma_only.misfit_after - r.misfit_after;
-        let p = &m.entry().parameters[0];
-        for (gi, g) in groups.iter().enumerate() {
-            let mut on_ok = 0;
-            for (pi, &(fam, t, l)) in points.iter().enumerate() {
-                if fam != Some(m) {
-                    continue;
-                }
-                let ok = results[first_design_run + pi * groups.len() + gi].is_some();
-                if !ok {
-                    let gamma = if g.gamma_is_set() {
-                        String::new()
-                    } else {
-                        format!("γ = {:.3e} J/m², ", o.gamma * l.exp())
-                    };
-                    let line = format!(
-                        "{} = {t}, {gamma}{}",
-                        p.name,
-                        residuals::conditions_in_words(&g.conditions)
-                    );
-                    if !r.failed_design_runs.contains(&line) {
-                        r.failed_design_runs.push(line);
-                    }
-                } else if t != p.off {
-                    on_ok += 1;
-                }
-            }
-            if on_ok == 0 {
-                r.untested_conditions
-                    .push(residuals::conditions_in_words(&g.conditions));
-            }
-        }
-        reports.push(r);
-        cand_surfaces.push((m, s));
+        (r.failed_design_runs, r.untested_conditions) =
+            failed_runs(groups, design.points, design_results, m, gamma);
+        fitted.push(CandidateFit {
+            mechanism: m,
+            surface: s,
+            scatter,
+            report: r,
+        });
     }
-    gamma_only.delta_chi2 = 0.0;
+    Ok(Fits {
+        obs,
+        null,
+        chi2_before,
+        gamma_only,
+        candidates: fitted,
+    })
+}
 
-    // ---------------------------------------------------------------- threshold (bootstrap)
-    let (_, _, l0) = minimise(&obs, &null_surface, None);
-    let mut gauss = super::normal_stream(20261215);
-    let mut maxima = Vec::new();
-    let boots = 400;
-    for _ in 0..boots {
-        let fake: Vec<Obs> = obs
-            .iter()
-            .map(|ob| Obs {
-                id: ob.id.clone(),
-                key: ob.key,
-                recorded: null_surface.eval(&ob.key, 0.0, if ob.gamma_set { 0.0 } else { l0 })
-                    + ob.sigma * gauss(),
-                sigma: ob.sigma,
-                gamma_set: ob.gamma_set,
-            })
-            .collect();
-        let c0 = minimise(&fake, &null_surface, None).0;
-        let best = cand_surfaces
-            .iter()
-            .map(|(_, s)| c0 - minimise(&fake, s, None).0)
-            .fold(0.0, f64::max);
-        maxima.push(best);
-    }
-    maxima.sort_by(f64::total_cmp);
-    let threshold = maxima[(0.99 * (boots - 1) as f64).round() as usize].max(1.0);
-
-    // ---------------------------------------------------------------- surrogate error
-    // The response surfaces rest on one run per design point, so the fitted values carry the
-    // surfaces' own error besides the recordings'. Surrogate bootstrap: refit every surface
-    // with the design values moved by their error (see `fit_surface` and the module doc),
-    // re-minimise on the recordings,
-    // and widen each interval by the 16th–84th percentile spread of the refitted optimum
-    // (half-widths added in quadrature, clipped to the design box).
-    let mut normal = super::normal_stream(20261216);
-    let n_sur = 200;
-    let mut optima: Vec<Vec<(f64, f64)>> = vec![Vec::new(); candidates.len() + 1];
-    for _ in 0..n_sur {
-        let none = BTreeMap::new();
-        let (null_b, _) = fit_surface(None, None, Some((&mut normal, &none)))?;
-        let (_, _, l) = minimise(&obs, &null_b, None);
-        optima[0].push((0.0, l));
-        for (ci, &m) in candidates.iter().enumerate() {
-            let (s_b, _) = fit_surface(Some(m), Some(&null_b), Some((&mut normal, &factors[ci])))?;
-            let (_, t, l) = minimise(&obs, &s_b, None);
-            optima[ci + 1].push((t, l));
-        }
-    }
-    let widen = |r: &mut CandidateReport, fam: Option<Mechanism>, opt: &[(f64, f64)]| {
-        let pct = |mut v: Vec<f64>, q: f64| {
-            v.sort_by(f64::total_cmp);
-            v[(q * (v.len() - 1) as f64).round() as usize]
-        };
-        let mut apply = |name: &str, vals: Vec<f64>, to: &dyn Fn(f64) -> f64, box_: (f64, f64)| {
-            let Some(f) = r.parameters.get_mut(name) else {
-                return;
-            };
-            let (p16, p84) = (pct(vals.clone(), 0.16), pct(vals, 0.84));
-            let (v, lo, hi) = (to(f.value), to(f.lo), to(f.hi));
-            let wl = ((v - lo).powi(2) + (v - p16).max(0.0).powi(2)).sqrt();
-            let wh = ((hi - v).powi(2) + (p84 - v).max(0.0).powi(2)).sqrt();
-            let from = |x: f64| {
-                if name == "surface_energy" {
-                    o.gamma * x.exp()
-                } else {
-                    x
-                }
-            };
-            f.lo = from((v - wl).max(box_.0));
-            f.hi = from((v + wh).min(box_.1));
-        };
-        apply(
-            "surface_energy",
-            opt.iter().map(|x| x.1).collect(),
-            &|g: f64| (g / o.gamma).ln(),
-            (-ELL, ELL),
+/// One family's row: the χ² minimum, profile intervals at Δχ² = max(1, χ²/dof), held-out
+/// error and criteria.
+fn fit_family(
+    obs: &[Obs],
+    groups: usize,
+    chi2_before: f64,
+    gamma: f64,
+    fam: Option<Mechanism>,
+    s: &Surface,
+) -> CandidateReport {
+    let nobs = obs.len();
+    // γ is a parameter only where some observation leaves it free (not a setting).
+    let gamma_free = obs.iter().any(|ob| !ob.gamma_set);
+    let k = usize::from(fam.is_some()) + usize::from(gamma_free);
+    let (c, t, l) = surface::minimise(obs, s, None);
+    let dof = nobs.saturating_sub(k).max(1);
+    let scale = (c / dof as f64).max(1.0);
+    let ((tlo, thi), (llo, lhi)) = surface::intervals(obs, s, c, scale);
+    let mut parameters = BTreeMap::new();
+    if gamma_free {
+        parameters.insert(
+            "surface_energy".to_string(),
+            Fitted {
+                value: gamma * l.exp(),
+                lo: gamma * llo.exp(),
+                hi: gamma * lhi.exp(),
+                unit: "J/m^2".into(),
+            },
         );
-        if let Some(m) = fam {
-            let p = &m.entry().parameters[0];
-            apply(
-                p.name,
-                opt.iter().map(|x| x.0).collect(),
-                &|t: f64| t,
-                (p.off.min(p.min), p.max),
-            );
-        }
-    };
-    widen(&mut gamma_only, None, &optima[0]);
-    for r in reports.iter_mut() {
-        let ci = candidates.iter().position(|m| m.name() == r.name).unwrap();
-        widen(r, Some(candidates[ci]), &optima[ci + 1]);
     }
+    if let Some(m) = fam {
+        let p = &m.entry().parameters[0];
+        parameters.insert(
+            p.name.to_string(),
+            Fitted {
+                value: t,
+                lo: tlo,
+                hi: thi,
+                unit: p.unit.into(),
+            },
+        );
+    }
+    CandidateReport {
+        name: fam
+            .map(|m| m.name().to_string())
+            .unwrap_or("gamma_only".into()),
+        misfit_before: chi2_before,
+        misfit_after: c,
+        delta_chi2: 0.0,
+        // Held out: each group predicted by a fit without it.
+        heldout_error: surface::heldout_rms(obs, s, groups),
+        criterion: c + 2.0 * k as f64,
+        bic: c + k as f64 * (nobs as f64).ln(),
+        parameters,
+        acceptable: residuals::wilson_hilferty(c, dof) <= 3.09,
+        failed_design_runs: Vec::new(),
+        untested_conditions: Vec::new(),
+        design_scatter: BTreeMap::new(),
+    }
+}
 
-    // ---------------------------------------------------------------- decide
+/// A candidate's design runs that failed ("parameter, γ, conditions"), and the conditions
+/// where none of its runs with the mechanism on succeeded.
+fn failed_runs(
+    groups: &[Group],
+    points: &[DesignPoint],
+    design_results: &[Option<RunOutput>],
+    m: Mechanism,
+    gamma: f64,
+) -> (Vec<String>, Vec<String>) {
+    let p = &m.entry().parameters[0];
+    let mut failed = Vec::new();
+    let mut untested = Vec::new();
+    for (gi, g) in groups.iter().enumerate() {
+        let mut on_ok = 0;
+        for (pi, pt) in points.iter().enumerate() {
+            if pt.family != Some(m) {
+                continue;
+            }
+            let t = pt.theta;
+            if design_results[pi * groups.len() + gi].is_none() {
+                let gamma = if g.gamma_is_set() {
+                    String::new()
+                } else {
+                    format!("γ = {:.3e} J/m², ", gamma * pt.ell.exp())
+                };
+                let line = format!(
+                    "{} = {t}, {gamma}{}",
+                    p.name,
+                    residuals::conditions_in_words(&g.conditions)
+                );
+                if !failed.contains(&line) {
+                    failed.push(line);
+                }
+            } else if t != p.off {
+                on_ok += 1;
+            }
+        }
+        if on_ok == 0 {
+            untested.push(residuals::conditions_in_words(&g.conditions));
+        }
+    }
+    (failed, untested)
+}
+
+// ---------------------------------------------------------------- surrogate error
+
+/// The response surfaces rest on one run per design point, so the fitted values carry the
+/// surfaces' own error besides the recordings'. Surrogate bootstrap
+/// (`Design::surrogate_optima`): refit every surface with the design values moved by their
+/// error, re-minimise on the recordings, and widen each interval by the 16th–84th percentile
+/// spread of the refitted optimum (half-widths added in quadrature, clipped to the design box).
+pub fn surrogate_error(fits: &mut Fits, design: &Design, gamma: f64) -> Result<()> {
+    let families: Vec<(Mechanism, &Scatter)> = fits
+        .candidates
+        .iter()
+        .map(|c| (c.mechanism, &c.scatter))
+        .collect();
+    let optima = design.surrogate_optima(&fits.obs, &families, SURROGATE_DRAWS, SURROGATE_SEED)?;
+    widen_parameters(&mut fits.gamma_only, None, &optima[0], gamma);
+    for (c, opt) in fits.candidates.iter_mut().zip(&optima[1..]) {
+        widen_parameters(&mut c.report, Some(c.mechanism), opt, gamma);
+    }
+    Ok(())
+}
+
+/// Widens a row's intervals by its family's surrogate optima `opt` (θ, ℓ): γ in ℓ, θ as it is.
+fn widen_parameters(
+    r: &mut CandidateReport,
+    fam: Option<Mechanism>,
+    opt: &[(f64, f64)],
+    gamma: f64,
+) {
+    if let Some(f) = r.parameters.get_mut("surface_energy") {
+        let to = |g: f64| (g / gamma).ln();
+        let samples = opt.iter().map(|x| x.1).collect();
+        let (lo, hi) = surface::widen(to(f.value), (to(f.lo), to(f.hi)), samples, (-ELL, ELL));
+        (f.lo, f.hi) = (gamma * lo.exp(), gamma * hi.exp());
+    }
+    if let Some(m) = fam {
+        let p = &m.entry().parameters[0];
+        if let Some(f) = r.parameters.get_mut(p.name) {
+            let samples = opt.iter().map(|x| x.0).collect();
+            (f.lo, f.hi) =
+                surface::widen(f.value, (f.lo, f.hi), samples, (p.off.min(p.min), p.max));
+        }
+    }
+}
+
+// ---------------------------------------------------------------- decide
+
+/// The verdict and what it rests on.
+pub struct Decision {
+    pub verdict: &'static str,
+    pub mechanism: Option<String>,
+    pub parameters: BTreeMap<String, Fitted>,
+    pub separating: Option<String>,
+    pub summary: Vec<String>,
+    /// The candidates' rows, ranked by AIC.
+    pub ranked: Vec<CandidateReport>,
+}
+
+/// `found`, `nothing_missing` or `not_explained` (module doc, 5.), with the summary in words.
+pub fn decide(
+    rec: &Recordings,
+    groups: &[Group],
+    base: &Baseline,
+    fits: &Fits,
+    threshold: f64,
+    gamma: f64,
+) -> Decision {
+    let nobs = fits.obs.len();
+    let chi2_before = fits.chi2_before;
+    let gamma_only = &fits.gamma_only;
+    let not_reproduced = &base.not_reproduced;
+    let mut reports: Vec<CandidateReport> =
+        fits.candidates.iter().map(|c| c.report.clone()).collect();
     reports.sort_by(|a, b| a.criterion.total_cmp(&b.criterion));
     let above: Vec<&CandidateReport> = reports
         .iter()
@@ -824,7 +783,15 @@ pub fn discover(
                 .filter(|r| r.acceptable && r.criterion - best.criterion < 2.0)
                 .collect();
             let sep = rivals.first().map(|rival| {
-                separating_measurement(rec, &groups, &spread, &cand_surfaces, best, rival, o.gamma)
+                separating_measurement(
+                    rec,
+                    groups,
+                    &base.spread,
+                    &fits.candidates,
+                    best,
+                    rival,
+                    gamma,
+                )
             });
             if let Some(r) = rivals.first() {
                 summary.push(format!(
@@ -893,24 +860,14 @@ pub fn discover(
             ));
         }
     }
-    let report = Report {
-        verdict: verdict.into(),
+    Decision {
+        verdict,
         mechanism,
         parameters,
-        candidates: reports,
-        gamma_only,
-        threshold_delta_chi2: threshold,
-        observations: nobs,
-        pattern,
+        separating,
         summary,
-        separating_measurement: separating,
-        not_reproduced,
-        simulations: unique.len(),
-        calibrated_gamma: o.gamma,
-        replicates: o.replicates,
-    };
-    write_report(&report, &obs, &null_surface, &cand_surfaces, out)?;
-    Ok(report)
+        ranked: reports,
+    }
 }
 
 /// The observable and condition where two fitted candidates differ most, in units of the
@@ -918,25 +875,28 @@ pub fn discover(
 fn separating_measurement(
     rec: &Recordings,
     groups: &[Group],
-    spread: &BTreeMap<Key, (f64, f64, f64)>,
-    surfaces: &[(Mechanism, Surface)],
+    spread: &BTreeMap<Key, Spread>,
+    candidates: &[CandidateFit],
     a: &CandidateReport,
     b: &CandidateReport,
     g0: f64,
 ) -> String {
     let get = |r: &CandidateReport| {
-        let (m, s) = surfaces.iter().find(|(m, _)| m.name() == r.name).unwrap();
-        let p = m.entry().parameters[0].name;
+        let c = candidates
+            .iter()
+            .find(|c| c.mechanism.name() == r.name)
+            .unwrap();
+        let p = c.mechanism.entry().parameters[0].name;
         let t = r.parameters[p].value;
         let g = r.parameters.get("surface_energy").map_or(g0, |f| f.value);
-        (s, t, g)
+        (&c.surface, t, g)
     };
     let (sa, ta, ga) = get(a);
     let (sb, tb, gb) = get(b);
     let mut best: Option<(f64, String)> = None;
-    for (&(gi, obs, j), &(_, sd, _)) in spread {
+    for (&(gi, obs, j), sp) in spread {
         let floor = super::conceal::noise(obs);
-        let s = sd.max(floor);
+        let s = sp.sd.max(floor);
         let set = groups[gi].gamma_is_set();
         let la = if set { 0.0 } else { (ga / g0).ln() };
         let lb = if set { 0.0 } else { (gb / g0).ln() };
@@ -966,13 +926,10 @@ fn separating_measurement(
     best.map(|b| b.1).unwrap_or_default()
 }
 
-fn write_report(
-    r: &Report,
-    obs: &[Obs],
-    null: &Surface,
-    cands: &[(Mechanism, Surface)],
-    out: &Path,
-) -> Result<()> {
+// ---------------------------------------------------------------- report
+
+/// Writes `report.json`, `report.md` and the figure `fit.svg` into `out`.
+pub fn write_report(r: &Report, fits: &Fits, out: &Path) -> Result<()> {
     std::fs::create_dir_all(out)?;
     std::fs::write(out.join("report.json"), serde_json::to_vec_pretty(r)?)?;
     let mut md = String::new();
@@ -1034,7 +991,7 @@ fn write_report(
     let best = r
         .mechanism
         .as_ref()
-        .and_then(|n| cands.iter().find(|(m, _)| m.name() == n));
+        .and_then(|n| fits.candidates.iter().find(|c| c.mechanism.name() == n));
     let pred = |s: &Surface, c: &CandidateReport, mech: Option<Mechanism>, ob: &Obs| {
         let t = mech
             .map(|m| c.parameters[m.entry().parameters[0].name].value)
@@ -1051,14 +1008,18 @@ fn write_report(
         s.eval(&ob.key, t, l)
     };
     let mut rows = Vec::new();
-    for ob in obs {
-        let base = null.eval(&ob.key, 0.0, 0.0);
+    for ob in &fits.obs {
+        let base = fits.null.eval(&ob.key, 0.0, 0.0);
         let improved = match best {
-            Some((m, s)) => {
-                let c = r.candidates.iter().find(|c| c.name == m.name()).unwrap();
-                pred(s, c, Some(*m), ob)
+            Some(b) => {
+                let c = r
+                    .candidates
+                    .iter()
+                    .find(|c| c.name == b.mechanism.name())
+                    .unwrap();
+                pred(&b.surface, c, Some(b.mechanism), ob)
             }
-            None => pred(null, &r.gamma_only, None, ob),
+            None => pred(&fits.null, &r.gamma_only, None, ob),
         };
         rows.push((
             ob.id.clone(),
@@ -1075,57 +1036,4 @@ fn write_report(
             r.verdict
         ),
     )
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn least_squares_recovers_an_exact_quadratic_surface() {
-        let truth = [0.3, -1.2, 0.5, 2.0, -0.7, 0.25];
-        let mut rows = Vec::new();
-        let mut y = Vec::new();
-        for t in [0.0, 0.15, 0.3] {
-            for l in [-ELL, 0.0, ELL] {
-                let b = basis(t, l);
-                y.push(b.iter().zip(&truth).map(|(x, c)| x * c).sum());
-                rows.push(b);
-            }
-        }
-        let c = lstsq(&rows, &y, &[0, 1, 2, 3, 4, 5]);
-        for (a, b) in c.iter().zip(&truth) {
-            assert!((a - b).abs() < 1e-9, "{c:?}");
-        }
-        // Only the γ terms: the θ columns stay zero.
-        let c = lstsq(&rows[..3], &y[..3], &[0, 2, 4]);
-        assert_eq!((c[1], c[3], c[5]), (0.0, 0.0, 0.0));
-    }
-
-    #[test]
-    fn the_grid_minimum_and_interval_of_a_known_chi2() {
-        // One observation y = θ recorded at 0.1 with σ = 0.0101: minimum at θ = 0.1, and
-        // χ² ≤ 1 for |θ − 0.1| ≤ 0.0101, i.e. the grid points 0.09 … 0.11 (step 0.005).
-        let key = (0usize, Observable::AreaRatio, 0usize);
-        let mut coef = BTreeMap::new();
-        coef.insert(key, [0.0, 1.0, 0.0, 0.0, 0.0, 0.0]);
-        let s = Surface {
-            coef,
-            theta: Some((0.0, 0.3)),
-        };
-        let obs = vec![Obs {
-            id: "a".into(),
-            key,
-            recorded: 0.1,
-            sigma: 0.0101,
-            gamma_set: true,
-        }];
-        let (c, t, _) = minimise(&obs, &s, None);
-        assert!(c < 1e-20 && (t - 0.1).abs() < 1e-12);
-        let ((lo, hi), _) = intervals(&obs, &s, c, 1.0);
-        assert!(
-            (lo - 0.09).abs() < 1e-9 && (hi - 0.11).abs() < 1e-9,
-            "{lo} {hi}"
-        );
-    }
 }

@@ -7,7 +7,13 @@
 //!   the key;
 //! - [`residuals`]: pure functions from recordings and replicate simulations to standardised
 //!   residuals, flags, whole-curve statistics, trends with particle size, speed and gap, the total
-//!   misfit, and the pattern in words.
+//!   misfit, and the pattern in words;
+//! - [`model`]: recorded conditions as job specifications, run through the pipeline's store;
+//! - [`surface`]: the fit maths of discovery (response surfaces, χ², intervals, the bootstrap
+//!   threshold and the surrogate error);
+//! - [`discover`]: `replicate discover`, as its phases (runs, baseline and locate, fit,
+//!   threshold, surrogate error, decide, report); [`plot`]: its figure;
+//! - [`conceal`]: `replicate conceal`, recordings made from a truth model.
 
 pub mod catalog;
 pub mod conceal;
@@ -16,6 +22,7 @@ pub mod model;
 pub mod plot;
 pub mod recordings;
 pub mod residuals;
+pub mod surface;
 
 pub use recordings::{
     Conditions, Curve, CurveUncertainty, Observable, Observation, PileMethod, Recordings,

@@ -1,0 +1,702 @@
+//! The fit maths of discovery: response surfaces over a design in (θ, ℓ = ln γ/γ₀), χ², its grid
+//! minimum and profile intervals, the held-out error, the parametric-bootstrap threshold on
+//! Δχ² and the surrogate bootstrap of the surfaces' own error. Pure functions of the design
+//! values and the recordings; `discover` runs the simulations and calls these (its module doc
+//! has the formulas and why).
+
+use anyhow::{Result, bail};
+use std::collections::BTreeMap;
+
+use super::catalog::Mechanism;
+use super::recordings::Observable;
+
+/// What a fit compares: (group, observable, point) — point 0 for a scalar, the index on the
+/// recorded x for a curve.
+pub type Key = (usize, Observable, usize);
+
+/// Half-width of the design box in ℓ = ln(γ/γ₀): γ from ½ to 2 × the calibrated value.
+pub const ELL: f64 = std::f64::consts::LN_2;
+
+/// Points per axis of the grid that `minimise` and `intervals` search.
+const GRID: usize = 61;
+
+/// Response surfaces of every observation (and every observable of every group) over the
+/// design box of one model family.
+#[derive(Debug, Clone)]
+pub struct Surface {
+    /// Per key: coefficients of [1, θ, ℓ, θ², ℓ², θℓ] (γ-only: θ terms zero).
+    pub coef: BTreeMap<Key, [f64; 6]>,
+    /// The family's θ range; `None` for γ only.
+    pub theta: Option<(f64, f64)>,
+}
+
+impl Surface {
+    pub fn eval(&self, key: &Key, theta: f64, ell: f64) -> f64 {
+        let c = &self.coef[key];
+        c[0] + c[1] * theta
+            + c[2] * ell
+            + c[3] * theta * theta
+            + c[4] * ell * ell
+            + c[5] * theta * ell
+    }
+}
+
+/// The quadratic basis [1, θ, ℓ, θ², ℓ², θℓ].
+pub fn basis(theta: f64, ell: f64) -> [f64; 6] {
+    [1.0, theta, ell, theta * theta, ell * ell, theta * ell]
+}
+
+/// Least squares on the basis columns `used` (nalgebra's SVD; rank-deficient designs get the
+/// minimum-norm solution); the other coefficients are 0.
+pub fn lstsq(rows: &[[f64; 6]], y: &[f64], used: &[usize]) -> [f64; 6] {
+    let a = nalgebra::DMatrix::from_fn(rows.len(), used.len(), |i, j| rows[i][used[j]]);
+    let b = nalgebra::DVector::from_column_slice(y);
+    let x = a
+        .svd(true, true)
+        .solve(&b, 1e-12)
+        .unwrap_or_else(|_| nalgebra::DVector::zeros(used.len()));
+    let mut c = [0.0; 6];
+    for (i, &u) in used.iter().enumerate() {
+        c[u] = x[i];
+    }
+    c
+}
+
+/// What the fit needs about each recorded observation.
+#[derive(Debug, Clone)]
+pub struct Obs {
+    pub id: String,
+    pub key: Key,
+    pub recorded: f64,
+    pub sigma: f64,
+    /// γ is a setting of its group: ℓ does not act.
+    pub gamma_set: bool,
+}
+
+/// χ² of the recordings against surface `s` at (θ, ℓ), leaving out group `skip`.
+pub fn chi2(obs: &[Obs], s: &Surface, theta: f64, ell: f64, skip: Option<usize>) -> f64 {
+    obs.iter()
+        .filter(|o| Some(o.key.0) != skip)
+        .map(|o| {
+            let l = if o.gamma_set { 0.0 } else { ell };
+            ((o.recorded - s.eval(&o.key, theta, l)) / o.sigma).powi(2)
+        })
+        .sum()
+}
+
+/// The `i`th of `GRID` points from `a` to `b`.
+fn grid(a: f64, b: f64, i: usize) -> f64 {
+    a + (b - a) * i as f64 / (GRID - 1) as f64
+}
+
+/// The `j`th ℓ of the grid over [−ln 2, ln 2].
+fn grid_ell(j: usize) -> f64 {
+    -ELL + 2.0 * ELL * j as f64 / (GRID - 1) as f64
+}
+
+/// The grid minimum of χ² over the design box: (χ², θ, ℓ).
+pub fn minimise(obs: &[Obs], s: &Surface, skip: Option<usize>) -> (f64, f64, f64) {
+    let thetas: Vec<f64> = match s.theta {
+        Some((a, b)) => (0..GRID).map(|i| grid(a, b, i)).collect(),
+        None => vec![0.0],
+    };
+    let mut best = (f64::INFINITY, 0.0, 0.0);
+    for &t in &thetas {
+        for j in 0..GRID {
+            let ell = grid_ell(j);
+            let c = chi2(obs, s, t, ell, skip);
+            if c < best.0 {
+                best = (c, t, ell);
+            }
+        }
+    }
+    best
+}
+
+/// An interval (lo, hi).
+pub type Interval = (f64, f64);
+
+/// Profile intervals of θ and ℓ where χ² ≤ min + scale, on the grid.
+pub fn intervals(obs: &[Obs], s: &Surface, min: f64, scale: f64) -> (Interval, Interval) {
+    let (a, b) = s.theta.unwrap_or((0.0, 0.0));
+    let mut th = (f64::INFINITY, f64::NEG_INFINITY);
+    let mut el = (f64::INFINITY, f64::NEG_INFINITY);
+    for i in 0..GRID {
+        let t = if s.theta.is_some() {
+            grid(a, b, i)
+        } else {
+            0.0
+        };
+        for j in 0..GRID {
+            let ell = grid_ell(j);
+            if chi2(obs, s, t, ell, None) <= min + scale {
+                th = (th.0.min(t), th.1.max(t));
+                el = (el.0.min(ell), el.1.max(ell));
+            }
+        }
+    }
+    (th, el)
+}
+
+/// Held-out error: the RMS standardised residual of each of `groups` groups predicted by a fit
+/// without it.
+pub fn heldout_rms(obs: &[Obs], s: &Surface, groups: usize) -> f64 {
+    let mut z2 = 0.0;
+    let mut nz = 0usize;
+    for gi in 0..groups {
+        let (_, tt, ll) = minimise(obs, s, Some(gi));
+        for ob in obs.iter().filter(|ob| ob.key.0 == gi) {
+            let l2 = if ob.gamma_set { 0.0 } else { ll };
+            z2 += ((ob.recorded - s.eval(&ob.key, tt, l2)) / ob.sigma).powi(2);
+            nz += 1;
+        }
+    }
+    (z2 / nz.max(1) as f64).sqrt()
+}
+
+/// The q-quantile of `v` (the sorted value at index round(q (n − 1))).
+pub fn percentile(mut v: Vec<f64>, q: f64) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[(q * (v.len() - 1) as f64).round() as usize]
+}
+
+/// The threshold on the largest Δχ² over `candidates`: its 99th percentile (at least 1) in
+/// `draws` data sets drawn from the γ-only fit `null` with the recordings' σ (a parametric
+/// bootstrap on the N(0, 1) stream `seed`, which includes the look-elsewhere effect of trying
+/// every candidate).
+pub fn threshold(
+    obs: &[Obs],
+    null: &Surface,
+    candidates: &[&Surface],
+    draws: usize,
+    seed: u64,
+) -> f64 {
+    let (_, _, l0) = minimise(obs, null, None);
+    let mut gauss = super::normal_stream(seed);
+    let mut maxima = Vec::new();
+    for _ in 0..draws {
+        let fake: Vec<Obs> = obs
+            .iter()
+            .map(|ob| Obs {
+                id: ob.id.clone(),
+                key: ob.key,
+                recorded: null.eval(&ob.key, 0.0, if ob.gamma_set { 0.0 } else { l0 })
+                    + ob.sigma * gauss(),
+                sigma: ob.sigma,
+                gamma_set: ob.gamma_set,
+            })
+            .collect();
+        let c0 = minimise(&fake, null, None).0;
+        let best = candidates
+            .iter()
+            .map(|s| c0 - minimise(&fake, s, None).0)
+            .fold(0.0, f64::max);
+        maxima.push(best);
+    }
+    percentile(maxima, 0.99).max(1.0)
+}
+
+/// Widens the profile interval [lo, hi] about `v` by the 16th–84th percentile spread of the
+/// surrogate optima `samples` (half-widths added in quadrature), clipped to `bounds`.
+pub fn widen(v: f64, (lo, hi): Interval, samples: Vec<f64>, bounds: Interval) -> Interval {
+    let (p16, p84) = (percentile(samples.clone(), 0.16), percentile(samples, 0.84));
+    let wl = ((v - lo).powi(2) + (v - p16).max(0.0).powi(2)).sqrt();
+    let wh = ((hi - v).powi(2) + (p84 - v).max(0.0).powi(2)).sqrt();
+    ((v - wl).max(bounds.0), (v + wh).min(bounds.1))
+}
+
+/// The replicate spread of the baseline at one key.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Spread {
+    pub mean: f64,
+    /// Sample standard deviation over the replicate seeds.
+    pub sd: f64,
+    /// Seed 1's value (the design runs' common random numbers).
+    pub seed1: f64,
+}
+
+/// One design point: a family (`None` = γ only) at θ and ℓ.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DesignPoint {
+    pub family: Option<Mechanism>,
+    pub theta: f64,
+    pub ell: f64,
+}
+
+impl DesignPoint {
+    /// Whether the point has its family's mechanism on (θ ≠ off).
+    pub fn is_on(&self) -> bool {
+        self.family
+            .is_some_and(|m| self.theta != m.entry().parameters[0].off)
+    }
+}
+
+/// A design: its points, the baseline spread at every key, and what each design run measured.
+pub struct Design<'a> {
+    pub points: &'a [DesignPoint],
+    pub spread: &'a BTreeMap<Key, Spread>,
+    /// The design runs' values, point by point and group by group within a point (point `pi`
+    /// on group `g` at `pi × groups + g`).
+    pub values: &'a [BTreeMap<(Observable, usize), f64>],
+    pub groups: usize,
+}
+
+/// Per observable: the RMS residual of a family's design points about its surface in units of
+/// their assumed error, at least 1 (only where the residual has degrees of freedom).
+pub type Scatter = BTreeMap<Observable, f64>;
+
+/// A surrogate-bootstrap draw: the N(0, 1) stream and the family's design scatter.
+pub struct Jitter<'a> {
+    pub normal: &'a mut dyn FnMut() -> f64,
+    pub scatter: &'a Scatter,
+}
+
+impl Design<'_> {
+    fn value(&self, pi: usize, key: &Key) -> Option<f64> {
+        self.values[pi * self.groups + key.0]
+            .get(&(key.1, key.2))
+            .copied()
+    }
+
+    /// The response surfaces of `family` and its design scatter. γ only (`null` = None): [1, ℓ,
+    /// ℓ²] through its points. A candidate: the γ-only surface `null` plus [θ, θ², θℓ] fitted
+    /// to what its points add, so that the families are nested (θ = off is exactly the γ-only
+    /// model, and Δχ² ≥ 0). With `jitter`, a surrogate-bootstrap replicate: every design value
+    /// moved by its error.
+    pub fn fit_surface(
+        &self,
+        family: Option<Mechanism>,
+        null: Option<&Surface>,
+        jitter: Option<Jitter>,
+    ) -> Result<(Surface, Scatter)> {
+        let mut jitter = jitter;
+        let idx: Vec<usize> = self
+            .points
+            .iter()
+            .enumerate()
+            .filter(|(_, p)| p.family == family)
+            .map(|(i, _)| i)
+            .collect();
+        let mut coef = BTreeMap::new();
+        // Per observable: Σ (residual / assumed error)² and the residual degrees of freedom of
+        // the candidate's points with the mechanism on (a θ = off point adds nothing to the θ
+        // terms).
+        let mut scatter: BTreeMap<Observable, (f64, usize)> = BTreeMap::new();
+        let crn = family.is_none_or(|m| m.keeps_particles());
+        for (&key, sp) in self.spread {
+            let mut rows = Vec::new();
+            let mut ys = Vec::new();
+            let mut errs = Vec::new();
+            let mut ons = Vec::new();
+            // One draw per observation for a candidate that keeps the particles: its points
+            // share seed 1, so their errors against the baseline's seed-1 runs are one
+            // realisation's, common to all of them (independent draws would let the
+            // surface average out an error it cannot).
+            let common = match (&mut jitter, family) {
+                (Some(j), Some(_)) if crn => (j.normal)(),
+                _ => 0.0,
+            };
+            for &pi in &idx {
+                let p = self.points[pi];
+                if let Some(v) = self.value(pi, &key) {
+                    rows.push(basis(p.theta, p.ell));
+                    // Common random numbers: where the family draws the same particles for a
+                    // seed, shift onto the replicate mean at the baseline; the point's error is
+                    // then the difference of two realisations, √2·s. A family that draws other
+                    // particles (a fines tail resamples every diameter) is one independent
+                    // realisation per point (seeds 101, …), error s, and is not shifted: the
+                    // baseline's seed-1 offset would only add its own error to every point.
+                    // With `jitter`, a surrogate bootstrap replicate: the point's error drawn
+                    // as that, times the family's measured scatter factor, times N(0, 1) —
+                    // the common draw where the points share their particles, and none at
+                    // θ = off, which is the γ-only run itself.
+                    let (shift, err) = if crn {
+                        (sp.mean - sp.seed1, std::f64::consts::SQRT_2 * sp.sd)
+                    } else {
+                        (0.0, sp.sd)
+                    };
+                    let on = p.is_on();
+                    let e = match &mut jitter {
+                        None => 0.0,
+                        Some(_) if family.is_some() && !on => 0.0,
+                        Some(j) if family.is_some() && crn => {
+                            err * j.scatter.get(&key.1).copied().unwrap_or(1.0) * common
+                        }
+                        Some(j) => {
+                            err * j.scatter.get(&key.1).copied().unwrap_or(1.0) * (j.normal)()
+                        }
+                    };
+                    let y = v + shift + e;
+                    ys.push(match null {
+                        Some(n) => y - n.eval(&key, 0.0, p.ell),
+                        None => y,
+                    });
+                    errs.push(err);
+                    ons.push(on);
+                }
+            }
+            let used: Vec<usize> = if null.is_some() {
+                vec![1, 3, 5]
+            } else {
+                vec![0, 2, 4]
+            };
+            if rows.len() < used.len() {
+                bail!(
+                    "{}: too few design runs gave {} for group {} (e.g. no pile formed)",
+                    family.map(|m| m.name()).unwrap_or("gamma only"),
+                    key.1.name(),
+                    key.0
+                );
+            }
+            let mut c = lstsq(&rows, &ys, &used);
+            if null.is_some() {
+                let on: Vec<usize> = (0..rows.len()).filter(|&i| ons[i]).collect();
+                if on.len() > used.len() {
+                    let e = scatter.entry(key.1).or_insert((0.0, 0));
+                    for &i in &on {
+                        let fit: f64 = used.iter().map(|&u| rows[i][u] * c[u]).sum();
+                        if errs[i] > 0.0 {
+                            e.0 += ((ys[i] - fit) / errs[i]).powi(2);
+                        }
+                    }
+                    e.1 += on.len() - used.len();
+                }
+            }
+            if let Some(n) = null {
+                for (ci, ni) in c.iter_mut().zip(&n.coef[&key]) {
+                    *ci += ni;
+                }
+            }
+            coef.insert(key, c);
+        }
+        // The scatter factor: the design points' RMS standardised residual about the surface,
+        // never below 1 (the assumed error is a floor: it holds when the mechanism leaves the
+        // run-to-run spread as the baseline's).
+        let factor = scatter
+            .into_iter()
+            .filter(|(_, (_, dof))| *dof > 0)
+            .map(|(o, (ss, dof))| (o, (ss / dof as f64).sqrt().max(1.0)))
+            .collect();
+        Ok((
+            Surface {
+                coef,
+                theta: family.map(|m| {
+                    let p = &m.entry().parameters[0];
+                    (p.off.min(p.min), p.max)
+                }),
+            },
+            factor,
+        ))
+    }
+
+    /// The surrogate bootstrap: `draws` refits of every surface (γ only, then each of
+    /// `candidates` with its design scatter) with the design values moved by their error
+    /// (`fit_surface`), each re-minimised on the recordings `obs`. Returns the optima (θ, ℓ)
+    /// per family, γ only first.
+    pub fn surrogate_optima(
+        &self,
+        obs: &[Obs],
+        candidates: &[(Mechanism, &Scatter)],
+        draws: usize,
+        seed: u64,
+    ) -> Result<Vec<Vec<(f64, f64)>>> {
+        let mut normal = super::normal_stream(seed);
+        let mut optima: Vec<Vec<(f64, f64)>> = vec![Vec::new(); candidates.len() + 1];
+        let none = BTreeMap::new();
+        for _ in 0..draws {
+            let jitter = Jitter {
+                normal: &mut normal,
+                scatter: &none,
+            };
+            let (null_b, _) = self.fit_surface(None, None, Some(jitter))?;
+            let (_, _, l) = minimise(obs, &null_b, None);
+            optima[0].push((0.0, l));
+            for (ci, &(m, scatter)) in candidates.iter().enumerate() {
+                let jitter = Jitter {
+                    normal: &mut normal,
+                    scatter,
+                };
+                let (s_b, _) = self.fit_surface(Some(m), Some(&null_b), Some(jitter))?;
+                let (_, t, l) = minimise(obs, &s_b, None);
+                optima[ci + 1].push((t, l));
+            }
+        }
+        Ok(optima)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const K: Key = (0, Observable::AreaRatio, 0);
+
+    fn obs(key: Key, recorded: f64, sigma: f64, gamma_set: bool) -> Obs {
+        Obs {
+            id: format!("{key:?}"),
+            key,
+            recorded,
+            sigma,
+            gamma_set,
+        }
+    }
+
+    fn surface(coef: [(Key, [f64; 6]); 1], theta: Option<(f64, f64)>) -> Surface {
+        Surface {
+            coef: coef.into_iter().collect(),
+            theta,
+        }
+    }
+
+    /// The grid steps of θ over (a, b) and of ℓ.
+    fn steps(a: f64, b: f64) -> (f64, f64) {
+        ((b - a) / (GRID - 1) as f64, 2.0 * ELL / (GRID - 1) as f64)
+    }
+
+    #[test]
+    fn least_squares_recovers_an_exact_quadratic_surface() {
+        let truth = [0.3, -1.2, 0.5, 2.0, -0.7, 0.25];
+        let mut rows = Vec::new();
+        let mut y = Vec::new();
+        for t in [0.0, 0.15, 0.3] {
+            for l in [-ELL, 0.0, ELL] {
+                let b = basis(t, l);
+                y.push(b.iter().zip(&truth).map(|(x, c)| x * c).sum());
+                rows.push(b);
+            }
+        }
+        let c = lstsq(&rows, &y, &[0, 1, 2, 3, 4, 5]);
+        for (a, b) in c.iter().zip(&truth) {
+            assert!((a - b).abs() < 1e-9, "{c:?}");
+        }
+        // Only the γ terms: the θ columns stay zero.
+        let c = lstsq(&rows[..3], &y[..3], &[0, 2, 4]);
+        assert_eq!((c[1], c[3], c[5]), (0.0, 0.0, 0.0));
+    }
+
+    #[test]
+    fn a_quadratic_surface_with_a_known_minimum_is_recovered_and_minimised() {
+        // y(θ, ℓ) = 2 + 3(θ − 0.15)² + 5(ℓ − 0.2)² − (θ − 0.15)(ℓ − 0.2): positive definite
+        // (4·3·5 > 1), minimum 2 at θ = 0.15, ℓ = 0.2. Fitted through its 3 × 3 design, then
+        // recorded as one observation at 2 with σ = 1: χ² = (y − 2)², 0 at the minimum. θ = 0.15 is a grid point of (0, 0.3); ℓ = 0.2 is not, so the grid
+        // minimum lies within half an ℓ step of it.
+        let f = |t: f64, l: f64| {
+            let (dt, dl) = (t - 0.15, l - 0.2);
+            2.0 + 3.0 * dt * dt + 5.0 * dl * dl - dt * dl
+        };
+        let mut rows = Vec::new();
+        let mut y = Vec::new();
+        for t in [0.0, 0.15, 0.3] {
+            for l in [-ELL, 0.0, ELL] {
+                rows.push(basis(t, l));
+                y.push(f(t, l));
+            }
+        }
+        let c = lstsq(&rows, &y, &[0, 1, 2, 3, 4, 5]);
+        let s = surface([(K, c)], Some((0.0, 0.3)));
+        for (t, l) in [(0.07, -0.3), (0.15, 0.2), (0.29, 0.6)] {
+            assert!((s.eval(&K, t, l) - f(t, l)).abs() < 1e-10);
+        }
+        let o = [obs(K, 2.0, 1.0, false)];
+        let (_, dl) = steps(0.0, 0.3);
+        let (chi, t, l) = minimise(&o, &s, None);
+        assert!((t - 0.15).abs() < 1e-12, "θ = {t}");
+        assert!((l - 0.2).abs() <= 0.5 * dl + 1e-12, "ℓ = {l}");
+        // The grid minimum's χ² is the surface's rise there squared, (y − 2)², with y within
+        // the fit's rounding (1e-10, above) of f: at most (5 (dl/2)² + 1e-10)².
+        assert_eq!(chi, (s.eval(&K, t, l) - 2.0).powi(2));
+        assert!(chi <= (5.0 * (0.5 * dl).powi(2) + 1e-10).powi(2));
+    }
+
+    #[test]
+    fn chi2_of_exact_data_is_zero() {
+        // Recordings made from the surface itself at (θ, ℓ) = (0.4, 0), a grid point: χ² = 0
+        // there, and a shift of θ by δ on a surface linear in θ with slope 1 and σ = 0.5 costs
+        // (δ / 0.5)² per observation.
+        let s = surface([(K, [1.0, 1.0, 0.5, 0.0, 0.0, 0.0])], Some((0.0, 1.0)));
+        let keys: Vec<Key> = (0..3).map(|g| (g, Observable::AreaRatio, 0)).collect();
+        let coef = keys
+            .iter()
+            .map(|k| (*k, [1.0, 1.0, 0.5, 0.0, 0.0, 0.0]))
+            .collect();
+        let s3 = Surface { coef, ..s.clone() };
+        let o: Vec<Obs> = keys
+            .iter()
+            .map(|&k| obs(k, s3.eval(&k, 0.4, 0.0), 0.5, false))
+            .collect();
+        assert_eq!(chi2(&o, &s3, 0.4, 0.0, None), 0.0);
+        let shifted = chi2(&o, &s3, 0.5, 0.0, None);
+        assert!(
+            (shifted - 3.0 * (0.1f64 / 0.5).powi(2)).abs() < 1e-12,
+            "{shifted}"
+        );
+        // Leaving a group out drops its term.
+        assert!((chi2(&o, &s3, 0.5, 0.0, Some(1)) - 2.0 * 0.04).abs() < 1e-12);
+        // Where γ is a setting, ℓ does not act.
+        let set = [obs(K, s.eval(&K, 0.4, 0.0), 0.5, true)];
+        assert_eq!(chi2(&set, &s, 0.4, 0.6, None), 0.0);
+        // Exact data also predict each held-out group exactly: the others' grid minimum is the
+        // truth (on θ + ℓ/2 = 0.4, θ a multiple of 1/60 and ℓ of ln 2/30, only ℓ = 0 lies; the
+        // grid's ℓ = 0 is 0 to rounding).
+        assert!(heldout_rms(&o, &s3, 3) < 1e-12);
+    }
+
+    #[test]
+    fn the_grid_minimum_and_interval_of_a_known_chi2() {
+        // One observation y = θ recorded at 0.1 with σ = 0.0101: minimum at θ = 0.1, and
+        // χ² ≤ 1 for |θ − 0.1| ≤ 0.0101, i.e. the grid points 0.09 … 0.11 (step 0.005).
+        let s = surface([(K, [0.0, 1.0, 0.0, 0.0, 0.0, 0.0])], Some((0.0, 0.3)));
+        let o = [obs(K, 0.1, 0.0101, true)];
+        let (c, t, _) = minimise(&o, &s, None);
+        assert!(c < 1e-20 && (t - 0.1).abs() < 1e-12);
+        let ((lo, hi), _) = intervals(&o, &s, c, 1.0);
+        assert!(
+            (lo - 0.09).abs() < 1e-9 && (hi - 0.11).abs() < 1e-9,
+            "{lo} {hi}"
+        );
+    }
+
+    #[test]
+    fn intervals_of_a_parabola_at_delta_chi2_one_are_one_sigma() {
+        // y = ℓ recorded at 0 with σ: χ² = (ℓ/σ)², which rises by 1 at ℓ = ±σ. With σ a whole
+        // number of grid steps (10 steps of ln 2/30) the interval's ends are grid points, ±σ
+        // to rounding; a scale of 4 (Δχ² = 4) gives ±2σ.
+        let (_, dl) = steps(0.0, 1.0);
+        let sigma = 10.0 * dl * (1.0 + 1e-9);
+        let s = surface([(K, [0.0, 0.0, 1.0, 0.0, 0.0, 0.0])], None);
+        let o = [obs(K, 0.0, sigma, false)];
+        let (c, _, l) = minimise(&o, &s, None);
+        assert!(c < 1e-20 && l.abs() < 1e-12, "{c} {l}");
+        let ((tlo, thi), (lo, hi)) = intervals(&o, &s, c, 1.0);
+        assert_eq!((tlo, thi), (0.0, 0.0), "γ only: θ stays 0");
+        assert!((lo + sigma).abs() < 1e-6 * sigma && (hi - sigma).abs() < 1e-6 * sigma);
+        let (_, (lo, hi)) = intervals(&o, &s, c, 4.0);
+        assert!((lo + 2.0 * sigma).abs() < 1e-6 * sigma && (hi - 2.0 * sigma).abs() < 1e-6 * sigma);
+        // In θ on (−1, 1), with ℓ free and inactive (γ a setting): ±σ exactly on the grid.
+        let (dt, _) = steps(-1.0, 1.0);
+        let sigma = 6.0 * dt * (1.0 + 1e-9);
+        let s = surface([(K, [0.0, 1.0, 0.0, 0.0, 0.0, 0.0])], Some((-1.0, 1.0)));
+        let o = [obs(K, 0.0, sigma, true)];
+        let ((lo, hi), _) = intervals(&o, &s, 0.0, 1.0);
+        assert!((lo + sigma).abs() < 1e-6 * sigma && (hi - sigma).abs() < 1e-6 * sigma);
+    }
+
+    #[test]
+    fn percentile_and_widening_on_a_constructed_distribution() {
+        // 0, 1, …, 100 shuffled: the q-quantile is round(100 q).
+        let v: Vec<f64> = (0..=100).map(|i| ((i * 37) % 101) as f64).collect();
+        assert_eq!(percentile(v.clone(), 0.16), 16.0);
+        assert_eq!(percentile(v.clone(), 0.84), 84.0);
+        assert_eq!(percentile(v, 0.99), 99.0);
+        // Optima spread ±0.34 about v = 0.5 (16th and 84th percentiles), a profile interval
+        // [0.4, 0.7]: half-widths √(0.1² + 0.34²) and √(0.2² + 0.34²).
+        let samples: Vec<f64> = (0..=100).map(|i| 0.5 + 0.01 * (i as f64 - 50.0)).collect();
+        let (lo, hi) = widen(0.5, (0.4, 0.7), samples.clone(), (-10.0, 10.0));
+        assert!(
+            (lo - (0.5 - (0.01f64 + 0.34 * 0.34).sqrt())).abs() < 1e-12,
+            "{lo}"
+        );
+        assert!(
+            (hi - (0.5 + (0.04f64 + 0.34 * 0.34).sqrt())).abs() < 1e-12,
+            "{hi}"
+        );
+        // Clipped to the design box.
+        assert_eq!(widen(0.5, (0.4, 0.7), samples, (0.3, 0.8)), (0.3, 0.8));
+        // Optima all at v add nothing; optima all beyond the interval's side only widen it.
+        assert_eq!(widen(0.5, (0.4, 0.7), vec![0.5; 9], (0.0, 1.0)), (0.4, 0.7));
+        let (lo, hi) = widen(0.5, (0.4, 0.7), vec![0.6; 9], (0.0, 1.0));
+        assert!(lo == 0.4 && (hi - 0.5 - (0.04f64 + 0.01).sqrt()).abs() < 1e-12);
+    }
+
+    #[test]
+    fn the_bootstrap_threshold_is_the_99th_percentile_of_a_known_distribution() {
+        // One observation with σ = 1 and γ a setting; the γ-only surface predicts 0, so each
+        // bootstrap data set is one N(0, 1) draw g and its γ-only χ² is g². The one candidate
+        // is y = θ on θ ∈ [−5, 5]: its grid minimum lies within half a θ step (1/12) of g
+        // when |g| ≤ 5, so Δχ² ∈ [g² − 1/144, g²]. The threshold is the 99th percentile of
+        // Δχ² (at least 1): within 1/144 below that of g² on the same stream.
+        let null = surface([(K, [0.0; 6])], None);
+        let cand = surface([(K, [0.0, 1.0, 0.0, 0.0, 0.0, 0.0])], Some((-5.0, 5.0)));
+        let o = [obs(K, 0.3, 1.0, true)];
+        let (draws, seed) = (400, 7);
+        let mut gauss = crate::discrepancy::normal_stream(seed);
+        let g2: Vec<f64> = (0..draws).map(|_| gauss().powi(2)).collect();
+        assert!(g2.iter().all(|x| *x < 25.0));
+        let q = percentile(g2, 0.99).max(1.0);
+        let t = threshold(&o, &null, &[&cand], draws, seed);
+        assert!(t <= q + 1e-12 && t >= q - 1.0 / 144.0 - 1e-12, "{t} vs {q}");
+        // No candidate (or one that cannot improve on γ only): the floor of 1.
+        assert_eq!(threshold(&o, &null, &[], draws, seed), 1.0);
+        assert_eq!(threshold(&o, &null, &[&null], draws, seed), 1.0);
+    }
+
+    #[test]
+    fn nested_surfaces_through_an_exact_design() {
+        // Design values of a known surface on one group: γ only y = 1 + 2ℓ + ℓ², the candidate
+        // adds 0.5θ − θ² + 0.3θℓ. The baseline replicates agree exactly (sd 0, mean = seed 1),
+        // so nothing is shifted: the fitted surfaces are the truth. The candidate's 6 points
+        // with the mechanism on leave 3 degrees of freedom over its 3 θ terms, with zero
+        // error, so its scatter factor is the floor, 1.
+        let m = Mechanism::RollingResistance;
+        let p = m.entry().parameters[0].clone();
+        let null_f = |l: f64| 1.0 + 2.0 * l + l * l;
+        let cand_f = |t: f64, l: f64| null_f(l) + 0.5 * t - t * t + 0.3 * t * l;
+        let mut points = Vec::new();
+        for l in [-ELL, 0.0, ELL] {
+            points.push(DesignPoint {
+                family: None,
+                theta: 0.0,
+                ell: l,
+            });
+        }
+        for t in [p.off, 0.5 * (p.off + p.max), p.max] {
+            for l in [-ELL, 0.0, ELL] {
+                points.push(DesignPoint {
+                    family: Some(m),
+                    theta: t,
+                    ell: l,
+                });
+            }
+        }
+        let values: Vec<BTreeMap<(Observable, usize), f64>> = points
+            .iter()
+            .map(|pt| {
+                let y = match pt.family {
+                    None => null_f(pt.ell),
+                    Some(_) => cand_f(pt.theta, pt.ell),
+                };
+                [((K.1, K.2), y)].into_iter().collect()
+            })
+            .collect();
+        let spread: BTreeMap<Key, Spread> = [(
+            K,
+            Spread {
+                mean: 1.0,
+                sd: 0.0,
+                seed1: 1.0,
+            },
+        )]
+        .into_iter()
+        .collect();
+        let design = Design {
+            points: &points,
+            spread: &spread,
+            values: &values,
+            groups: 1,
+        };
+        let (null, _) = design.fit_surface(None, None, None).unwrap();
+        let (cand, scatter) = design.fit_surface(Some(m), Some(&null), None).unwrap();
+        assert_eq!(null.theta, None);
+        assert_eq!(cand.theta, Some((p.off.min(p.min), p.max)));
+        for (t, l) in [(0.0, 0.0), (0.1, -0.5), (p.max, ELL)] {
+            assert!((null.eval(&K, t, l) - null_f(l)).abs() < 1e-9);
+            assert!((cand.eval(&K, t, l) - cand_f(t, l)).abs() < 1e-9);
+        }
+        assert_eq!(scatter.get(&K.1), Some(&1.0));
+        // With sd = 0 the surrogate bootstrap moves nothing: every optimum is the fit's own.
+        let o = [obs(K, cand_f(0.1, 0.2), 0.05, false)];
+        let optima = design.surrogate_optima(&o, &[(m, &scatter)], 3, 1).unwrap();
+        let (_, t, l) = minimise(&o, &cand, None);
+        assert!(optima[1].iter().all(|&x| x == (t, l)));
+    }
+}
