@@ -41,6 +41,29 @@ pub enum Mechanism {
     Clumps,
 }
 
+/// The settings a mechanism changes, borrowed from a raking or an angle-of-repose job (both
+/// name them alike).
+struct Settings<'a> {
+    powder: &'a mut Material,
+    steel: &'a mut Material,
+    wall: &'a mut PairOverride,
+    diameter: &'a mut DiameterDistribution,
+    satellites: &'a mut Option<Satellites>,
+}
+
+/// The [`Settings`] of a `RakeSpec` or a `DropSpec`.
+macro_rules! settings {
+    ($spec:expr) => {
+        Settings {
+            powder: &mut $spec.powder,
+            steel: &mut $spec.steel,
+            wall: &mut $spec.wall_contact,
+            diameter: &mut $spec.diameter,
+            satellites: &mut $spec.satellites,
+        }
+    };
+}
+
 /// One fitted parameter of a mechanism.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Parameter {
@@ -214,38 +237,23 @@ impl Mechanism {
 
     /// Applies the mechanism with parameter values `values` to a raking job.
     pub fn apply_rake(self, values: &[f64], spec: &mut RakeSpec) -> Result<(), String> {
-        self.apply(
-            values,
-            &mut spec.powder,
-            &mut spec.steel,
-            &mut spec.wall_contact,
-            &mut spec.diameter,
-            &mut spec.satellites,
-        )
+        self.apply(values, settings!(spec))
     }
 
     /// Applies the mechanism with parameter values `values` to an angle-of-repose job.
     pub fn apply_drop(self, values: &[f64], spec: &mut DropSpec) -> Result<(), String> {
-        self.apply(
-            values,
-            &mut spec.powder,
-            &mut spec.steel,
-            &mut spec.wall_contact,
-            &mut spec.diameter,
-            &mut spec.satellites,
-        )
+        self.apply(values, settings!(spec))
     }
 
-    /// The settings a mechanism changes, common to both experiments.
-    fn apply(
-        self,
-        values: &[f64],
-        powder: &mut Material,
-        steel: &mut Material,
-        wall: &mut PairOverride,
-        diameter: &mut DiameterDistribution,
-        satellites: &mut Option<Satellites>,
-    ) -> Result<(), String> {
+    /// Applies the mechanism to the settings it changes, common to both experiments.
+    fn apply(self, values: &[f64], settings: Settings) -> Result<(), String> {
+        let Settings {
+            powder,
+            steel,
+            wall,
+            diameter,
+            satellites,
+        } = settings;
         self.check(values)?;
         match self {
             Mechanism::RollingResistance => {
