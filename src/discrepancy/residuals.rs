@@ -1148,31 +1148,26 @@ mod tests {
         // u = 0.01 ⇒ w = 1e4; Σw(d − d̄)² = 1e4 · 5e-10 = 5e-6; se = 1/sqrt(5e-6); no scatter.
         let mut obs = Vec::new();
         let mut sims = BTreeMap::new();
-        for (i, d) in [50.0, 60.0, 70.0, 80.0].iter().enumerate() {
-            let id = format!("ar{i}");
-            let y = 0.5 + 0.1 + 2000.0 * d * 1e-6;
-            obs.push(scalar(
-                &id,
-                Observable::AreaRatio,
-                rake(*d, 0.04, 150.0),
-                y,
-                0.01,
-            ));
-            sims.insert(id, Simulated::Scalar(vec![0.5, 0.5]));
-        }
-        // A second group (another gap) with another offset and the same slope, and a third
-        // condition (another speed) of one point, which says nothing about the size slope.
-        for (i, d) in [50.0, 80.0].iter().enumerate() {
-            let id = format!("g{i}");
-            let y = 0.5 - 0.3 + 2000.0 * d * 1e-6;
-            obs.push(scalar(
-                &id,
-                Observable::AreaRatio,
-                rake(*d, 0.04, 80.0),
-                y,
-                0.01,
-            ));
-            sims.insert(id, Simulated::Scalar(vec![0.5, 0.5]));
+        // Two groups: the one above, and a second (another gap) with another offset and the
+        // same slope; then a third condition (another speed) of one point, which says nothing
+        // about the size slope.
+        let groups: [(&str, &[f64], f64, f64); 2] = [
+            ("ar", &[50.0, 60.0, 70.0, 80.0], 0.1, 150.0),
+            ("g", &[50.0, 80.0], -0.3, 80.0),
+        ];
+        for (prefix, diameters, offset, gap) in groups {
+            for (i, d) in diameters.iter().enumerate() {
+                let id = format!("{prefix}{i}");
+                let y = 0.5 + offset + 2000.0 * d * 1e-6;
+                obs.push(scalar(
+                    &id,
+                    Observable::AreaRatio,
+                    rake(*d, 0.04, gap),
+                    y,
+                    0.01,
+                ));
+                sims.insert(id, Simulated::Scalar(vec![0.5, 0.5]));
+            }
         }
         obs.push(scalar(
             "v",
