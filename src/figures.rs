@@ -6,12 +6,12 @@
 use anyhow::{Result, anyhow};
 use plotters::prelude::*;
 use polars::prelude::{Column, CsvWriter, DataFrame, SerWriter};
-use serde_json::Value;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
+use crate::pipeline::check::PAPER_TABLE1;
 use crate::pipeline::key::ENGINE_FINGERPRINT;
-use crate::pipeline::summary::Summary;
+use crate::pipeline::summary::{ContactAngles, DropRow, RakeRow, Summary};
 
 /// A column of a figure's data table.
 pub enum Col {
@@ -46,89 +46,80 @@ fn caption(s: &Summary) -> String {
     )
 }
 
-fn col(rows: &[BTreeMap<String, Value>], k: &str) -> Vec<Option<f64>> {
-    rows.iter()
-        .map(|r| r.get(k).and_then(|v| v.as_f64()))
-        .collect()
-}
-
-/// A CSV column read from a stage summary's rows: a number under `key` times `scale` (the unit
-/// change, e.g. 1e6 for m → µm), or the text under `key`.
-enum RowCol {
+/// A CSV column read from a stage summary's typed rows `R`: a number times `scale` (the unit
+/// change, e.g. 1e6 for m → µm), or a text.
+enum RowCol<R> {
     Num {
         header: &'static str,
-        key: &'static str,
+        get: fn(&R) -> Option<f64>,
         scale: f64,
     },
     Text {
         header: &'static str,
-        key: &'static str,
+        get: fn(&R) -> Option<&str>,
     },
 }
 
-const fn num(header: &'static str, key: &'static str) -> RowCol {
+const fn num<R>(header: &'static str, get: fn(&R) -> Option<f64>) -> RowCol<R> {
     RowCol::Num {
         header,
-        key,
+        get,
         scale: 1.0,
     }
 }
 
-const fn scaled(header: &'static str, key: &'static str, scale: f64) -> RowCol {
-    RowCol::Num { header, key, scale }
+const fn scaled<R>(header: &'static str, get: fn(&R) -> Option<f64>, scale: f64) -> RowCol<R> {
+    RowCol::Num { header, get, scale }
 }
 
 /// The columns of the CSVs that are one row per summary row: Table 1 (without the paper's
 /// values, added by [`write_all`]), Fig. 9, Fig. 10 and Fig. 11.
-const TABLE1_CSV: &[RowCol] = &[
+const TABLE1_CSV: &[RowCol<DropRow>] = &[
     RowCol::Text {
         header: "range",
-        key: "range",
+        get: |r| r.at.range.as_deref(),
     },
-    num("surface_energy_J_m2", "gamma"),
-    num("angle_deg", "angle_deg"),
-    num("angle_seed_std_deg", "angle_seed_std"),
-    num("sector_spread_deg", "sector_spread_deg"),
+    num("surface_energy_J_m2", |r| r.at.gamma),
+    num("angle_deg", |r| r.stats.angle_deg),
+    num("angle_seed_std_deg", |r| r.stats.angle_seed_std),
+    num("sector_spread_deg", |r| r.stats.sector_spread_deg),
 ];
-const FIG09_CSV: &[RowCol] = &[
+const FIG09_CSV: &[RowCol<RakeRow>] = &[
     RowCol::Text {
         header: "range",
-        key: "range",
+        get: |r| r.at.range.as_deref(),
     },
-    scaled("mean_diameter_um", "mean_diameter", 1e6),
-    num("area_ratio", "area_ratio"),
-    num("area_ratio_cell_std", "area_ratio_cell_std"),
-    num("area_ratio_seed_std", "area_ratio_seed_std"),
+    scaled("mean_diameter_um", |r| r.stats.mean_diameter, 1e6),
+    num("area_ratio", |r| r.stats.area_ratio),
+    num("area_ratio_cell_std", |r| r.stats.area_ratio_cell_std),
+    num("area_ratio_seed_std", |r| r.stats.area_ratio_seed_std),
 ];
-const FIG10_CSV: &[RowCol] = &[
-    scaled("speed_mm_s", "speed", 1e3),
-    scaled("gap_um", "gap", 1e6),
-    num("area_ratio", "area_ratio"),
-    num("area_ratio_cell_std", "area_ratio_cell_std"),
+const FIG10_CSV: &[RowCol<RakeRow>] = &[
+    scaled("speed_mm_s", |r| r.at.speed, 1e3),
+    scaled("gap_um", |r| r.at.gap, 1e6),
+    num("area_ratio", |r| r.stats.area_ratio),
+    num("area_ratio_cell_std", |r| r.stats.area_ratio_cell_std),
 ];
-const FIG11_CSV: &[RowCol] = &[
-    scaled("diameter_um", "diameter", 1e6),
-    num("volume_fraction", "volume_fraction"),
-    num("volume_fraction_cell_std", "volume_fraction_cell_std"),
-    num("mean_z_over_d", "mean_z_over_d"),
+const FIG11_CSV: &[RowCol<RakeRow>] = &[
+    scaled("diameter_um", |r| r.at.diameter, 1e6),
+    num("volume_fraction", |r| r.stats.volume_fraction),
+    num("volume_fraction_cell_std", |r| {
+        r.stats.volume_fraction_cell_std
+    }),
+    num("mean_z_over_d", |r| r.stats.mean_z_over_d),
 ];
 
 /// The columns `cols` of a summary's rows (a missing number is empty, a missing text "").
-fn row_cols(rows: &[BTreeMap<String, Value>], cols: &[RowCol]) -> Vec<Col> {
+fn row_cols<R>(rows: &[R], cols: &[RowCol<R>]) -> Vec<Col> {
     cols.iter()
         .map(|c| match *c {
-            RowCol::Num { header, key, scale } => Col::Num(
+            RowCol::Num { header, get, scale } => Col::Num(
                 header,
-                col(rows, key)
-                    .into_iter()
-                    .map(|x| x.map(|v| v * scale))
-                    .collect(),
+                rows.iter().map(|r| get(r).map(|v| v * scale)).collect(),
             ),
-            RowCol::Text { header, key } => Col::Text(
+            RowCol::Text { header, get } => Col::Text(
                 header,
-                rows.iter()
-                    .map(|r| r.get(key).and_then(|v| v.as_str()).unwrap_or("").into())
-                    .collect(),
+                rows.iter().map(|r| get(r).unwrap_or("").into()).collect(),
             ),
         })
         .collect()
@@ -272,40 +263,19 @@ fn draw(xy: XY) -> Result<()> {
 pub fn write_all(summaries: &BTreeMap<String, Summary>, dir: &Path) -> Result<Vec<PathBuf>> {
     std::fs::create_dir_all(dir)?;
     let mut written = Vec::new();
-    let paper_t1: BTreeMap<(&str, &str), Option<f64>> = [
-        (("0", "45-75"), Some(20.5)),
-        (("0", "75-106"), Some(21.1)),
-        (("0", "106-150"), Some(19.7)),
-        (("0.0001", "45-75"), Some(25.4)),
-        (("0.0001", "75-106"), Some(25.3)),
-        (("0.0001", "106-150"), Some(24.5)),
-        (("0.001", "45-75"), Some(28.5)),
-        (("0.001", "75-106"), Some(28.4)),
-        (("0.001", "106-150"), Some(29.5)),
-        (("0.01", "45-75"), None),
-        (("0.01", "75-106"), Some(35.1)),
-        (("0.01", "106-150"), Some(36.1)),
-    ]
-    .into_iter()
-    .collect();
 
     if let Some(s) = summaries.get("calibrate_gamma") {
         // Table 1 as CSV and as an SVG table, the paper's values beside ours.
-        let rows = &s.rows;
-        let gammas: Vec<f64> = col(rows, "gamma").into_iter().flatten().collect();
+        let rows = &s.drop_rows();
+        let gammas: Vec<f64> = rows.iter().filter_map(|r| r.at.gamma).collect();
         let ranges: Vec<String> = rows
             .iter()
-            .map(|r| r["range"].as_str().unwrap_or("").to_string())
+            .map(|r| r.at.range.clone().unwrap_or_default())
             .collect();
         let paper: Vec<Option<f64>> = gammas
             .iter()
             .zip(&ranges)
-            .map(|(g, r)| {
-                paper_t1
-                    .get(&(format!("{g}").as_str(), r.as_str()))
-                    .copied()
-                    .flatten()
-            })
+            .map(|(g, r)| paper_angle(*g, r))
             .collect();
         let csv = dir.join("table1_angle_of_repose.csv");
         let mut cols = row_cols(rows, TABLE1_CSV);
@@ -313,11 +283,11 @@ pub fn write_all(summaries: &BTreeMap<String, Summary>, dir: &Path) -> Result<Ve
         write_csv(&csv, cols)?;
         written.push(csv);
         let svg = dir.join("table1_angle_of_repose.svg");
-        draw_table1(s, &svg, &paper_t1).map_err(|e| anyhow!("drawing {}: {e}", svg.display()))?;
+        draw_table1(s, &svg).map_err(|e| anyhow!("drawing {}: {e}", svg.display()))?;
         written.push(svg);
     }
     if let Some(s) = summaries.get("rake_size_ranges") {
-        let rows = &s.rows;
+        let rows = &s.rake_rows();
         let csv = dir.join("fig09_area_ratio_vs_size.csv");
         write_csv(&csv, row_cols(rows, FIG09_CSV))?;
         written.push(csv);
@@ -325,9 +295,9 @@ pub fn write_all(summaries: &BTreeMap<String, Summary>, dir: &Path) -> Result<Ve
             .iter()
             .filter_map(|r| {
                 Some((
-                    r.get("mean_diameter")?.as_f64()? * 1e6,
-                    r.get("area_ratio")?.as_f64()?,
-                    r.get("area_ratio_cell_std")?.as_f64()?,
+                    r.stats.mean_diameter? * 1e6,
+                    r.stats.area_ratio?,
+                    r.stats.area_ratio_cell_std?,
                 ))
             })
             .collect();
@@ -347,7 +317,7 @@ pub fn write_all(summaries: &BTreeMap<String, Summary>, dir: &Path) -> Result<Ve
         written.push(svg);
     }
     if let Some(s) = summaries.get("rake_speed_gap") {
-        let rows = &s.rows;
+        let rows = &s.rake_rows();
         let csv = dir.join("fig10_speed_gap.csv");
         write_csv(&csv, row_cols(rows, FIG10_CSV))?;
         written.push(csv);
@@ -356,16 +326,14 @@ pub fn write_all(summaries: &BTreeMap<String, Summary>, dir: &Path) -> Result<Ve
         written.push(svg);
     }
     if let Some(s) = summaries.get("monodisperse_sweep") {
-        let rows = &s.rows;
+        let rows = &s.rake_rows();
         let csv = dir.join("fig11_monodisperse_sweep.csv");
         write_csv(&csv, row_cols(rows, FIG11_CSV))?;
         written.push(csv);
-        let series = |k: &str| -> Vec<(f64, f64, f64)> {
+        let series = |k: fn(&RakeRow) -> Option<f64>| -> Vec<(f64, f64, f64)> {
             let mut v: Vec<(f64, f64, f64)> = rows
                 .iter()
-                .filter_map(|r| {
-                    Some((r.get("diameter")?.as_f64()? * 1e6, r.get(k)?.as_f64()?, 0.0))
-                })
+                .filter_map(|r| Some((r.at.diameter? * 1e6, k(r)?, 0.0)))
                 .collect();
             v.sort_by(|a, b| a.0.total_cmp(&b.0));
             v
@@ -379,21 +347,21 @@ pub fn write_all(summaries: &BTreeMap<String, Summary>, dir: &Path) -> Result<Ve
                 "fig11a_volume_fraction.svg",
                 "Fig. 11(a): volume fraction of the bed (layer = gap)",
                 "volume fraction [-]",
-                "volume_fraction",
+                (|r: &RakeRow| r.stats.volume_fraction) as fn(&RakeRow) -> Option<f64>,
                 None,
             ),
             (
                 "fig11b_volume_fraction_std.svg",
                 "Fig. 11(b): std of the volume fraction over cells",
                 "std over 400×500 µm cells [-]",
-                "volume_fraction_cell_std",
+                |r: &RakeRow| r.stats.volume_fraction_cell_std,
                 None,
             ),
             (
                 "fig11c_mean_height.svg",
                 "Fig. 11(c): mean height over diameter (1 = one layer)",
                 "mean z / d [-]",
-                "mean_z_over_d",
+                |r: &RakeRow| r.stats.mean_z_over_d,
                 None,
             ),
         ] {
@@ -413,7 +381,11 @@ pub fn write_all(summaries: &BTreeMap<String, Summary>, dir: &Path) -> Result<Ve
         }
     }
     if let Some(s) = summaries.get("contact_angles") {
-        let h: Vec<u64> = serde_json::from_value(s.extra["histogram"].clone()).unwrap_or_default();
+        let angles = s.contact_angles();
+        let h: Vec<u64> = angles
+            .as_ref()
+            .map(|a| a.histogram.clone())
+            .unwrap_or_default();
         let csv = dir.join("fig12_contact_angles.csv");
         write_csv(
             &csv,
@@ -427,15 +399,14 @@ pub fn write_all(summaries: &BTreeMap<String, Summary>, dir: &Path) -> Result<Ve
         )?;
         written.push(csv);
         let svg = dir.join("fig12_contact_angles.svg");
-        draw_fig12(s, &h, &svg).map_err(|e| anyhow!("drawing {}: {e}", svg.display()))?;
+        draw_fig12(s, angles.as_ref(), &h, &svg)
+            .map_err(|e| anyhow!("drawing {}: {e}", svg.display()))?;
         written.push(svg);
     }
     if let Some(s) = summaries.get("gap_analysis") {
-        let crit = s.extra["critical"].as_array().cloned().unwrap_or_default();
-        let g: Vec<Option<f64>> = crit
-            .iter()
-            .map(|c| c["gap"].as_f64().map(|v| v * 1e6))
-            .collect();
+        let ga = s.gap_analysis();
+        let crit = ga.as_ref().map(|g| g.critical.clone()).unwrap_or_default();
+        let g: Vec<Option<f64>> = crit.iter().map(|c| Some(c.gap * 1e6)).collect();
         let csv = dir.join("gap_analysis.csv");
         write_csv(
             &csv,
@@ -443,32 +414,22 @@ pub fn write_all(summaries: &BTreeMap<String, Summary>, dir: &Path) -> Result<Ve
                 Col::Num("gap_um", g.clone()),
                 Col::Num(
                     "tetrahedron_critical_um",
-                    crit.iter()
-                        .map(|c| c["tetrahedron"].as_f64().map(|v| v * 1e6))
-                        .collect(),
+                    crit.iter().map(|c| Some(c.tetrahedron * 1e6)).collect(),
                 ),
                 Col::Num(
                     "triangle_critical_um",
-                    crit.iter()
-                        .map(|c| c["triangle"].as_f64().map(|v| v * 1e6))
-                        .collect(),
+                    crit.iter().map(|c| Some(c.triangle * 1e6)).collect(),
                 ),
             ],
         )?;
         written.push(csv);
         let tet: Vec<(f64, f64, f64)> = crit
             .iter()
-            .filter_map(|c| {
-                Some((
-                    c["gap"].as_f64()? * 1e6,
-                    c["tetrahedron"].as_f64()? * 1e6,
-                    0.0,
-                ))
-            })
+            .map(|c| (c.gap * 1e6, c.tetrahedron * 1e6, 0.0))
             .collect();
         let tri: Vec<(f64, f64, f64)> = crit
             .iter()
-            .filter_map(|c| Some((c["gap"].as_f64()? * 1e6, c["triangle"].as_f64()? * 1e6, 0.0)))
+            .map(|c| (c.gap * 1e6, c.triangle * 1e6, 0.0))
             .collect();
         let mut series = vec![
             (
@@ -478,10 +439,8 @@ pub fn write_all(summaries: &BTreeMap<String, Summary>, dir: &Path) -> Result<Ve
             ),
             ("triangle H = (1 + √3/2)d (Eq. 5)", GREEN, tri),
         ];
-        let threshold = s.extra["threshold"]
-            .as_array()
-            .and_then(|a| Some((a.first()?.as_f64()?, a.get(1)?.as_f64()?)));
-        let sweep_gap = s.extra["sweep_gap"].as_f64().unwrap_or(150e-6) * 1e6;
+        let threshold = ga.as_ref().and_then(|g| g.threshold);
+        let sweep_gap = ga.as_ref().and_then(|g| g.sweep_gap).unwrap_or(150e-6) * 1e6;
         if let Some((lo, hi)) = threshold {
             series.push((
                 "sweep threshold (bar: the two diameters around it)",
@@ -506,11 +465,16 @@ pub fn write_all(summaries: &BTreeMap<String, Summary>, dir: &Path) -> Result<Ve
     Ok(written)
 }
 
-fn draw_table1(
-    s: &Summary,
-    path: &Path,
-    paper: &BTreeMap<(&str, &str), Option<f64>>,
-) -> DrawResult {
+/// The paper's Table 1 angle [°] at γ `g` (as printed) in size range `range`.
+fn paper_angle(g: f64, range: &str) -> Option<f64> {
+    let g = format!("{g}");
+    PAPER_TABLE1
+        .iter()
+        .find(|(r, pg, _)| *r == range && format!("{pg}") == g)
+        .and_then(|p| p.2)
+}
+
+fn draw_table1(s: &Summary, path: &Path) -> DrawResult {
     let root = SVGBackend::new(path, (860, 380)).into_drawing_area();
     root.fill(&WHITE)?;
     let font: TextStyle = ("sans-serif", 16).into_font().into();
@@ -522,11 +486,8 @@ fn draw_table1(
         (20, 15),
     )?;
     let ranges = ["45-75", "75-106", "106-150"];
-    let mut gammas: Vec<f64> = s
-        .rows
-        .iter()
-        .filter_map(|r| r.get("gamma")?.as_f64())
-        .collect();
+    let rows = s.drop_rows();
+    let mut gammas: Vec<f64> = rows.iter().filter_map(|r| r.at.gamma).collect();
     gammas.sort_by(f64::total_cmp);
     gammas.dedup();
     let x = [20, 260, 460, 660];
@@ -538,12 +499,11 @@ fn draw_table1(
         let y = 95 + 35 * i as i32;
         root.draw_text(&format!("{g:.1e}"), &font, (x[0], y))?;
         for (k, r) in ranges.iter().enumerate() {
-            let ours = s.rows.iter().find(|row| {
-                row.get("range").and_then(|v| v.as_str()) == Some(r)
-                    && row.get("gamma").and_then(|v| v.as_f64()) == Some(*g)
-            });
-            let a = ours.and_then(|row| row.get("angle_deg")?.as_f64());
-            let p = paper.get(&(format!("{g}").as_str(), *r)).copied().flatten();
+            let ours = rows
+                .iter()
+                .find(|row| row.at.range.as_deref() == Some(r) && row.at.gamma == Some(*g));
+            let a = ours.and_then(|row| row.stats.angle_deg);
+            let p = paper_angle(*g, r);
             let txt = format!(
                 "{} ({})",
                 a.map(|v| format!("{v:.1}"))
@@ -561,7 +521,7 @@ fn draw_table1(
     {
         root.draw_text(t, &font, (x[k + 1], y))?;
     }
-    let cal = match s.extra["calibrated_gamma"].as_f64() {
+    let cal = match s.calibration().and_then(|c| c.calibrated_gamma) {
         Some(g) => format!("{g:.3e} J/m²"),
         None => format!(
             "not bracketed by the grid (raking uses the fallback {:.1e})",
@@ -592,17 +552,13 @@ fn draw_fig10(s: &Summary, path: &Path) -> DrawResult {
         (10, 8),
     )?;
     let bars: Vec<(String, f64, f64)> = s
-        .rows
+        .rake_rows()
         .iter()
         .filter_map(|r| {
             Some((
-                format!(
-                    "{:.0} mm/s, {:.0} µm",
-                    r.get("speed")?.as_f64()? * 1e3,
-                    r.get("gap")?.as_f64()? * 1e6
-                ),
-                r.get("area_ratio")?.as_f64()?,
-                r.get("area_ratio_cell_std")?.as_f64()?,
+                format!("{:.0} mm/s, {:.0} µm", r.at.speed? * 1e3, r.at.gap? * 1e6),
+                r.stats.area_ratio?,
+                r.stats.area_ratio_cell_std?,
             ))
         })
         .collect();
@@ -652,7 +608,7 @@ fn draw_fig10(s: &Summary, path: &Path) -> DrawResult {
     Ok(())
 }
 
-fn draw_fig12(s: &Summary, h: &[u64], path: &Path) -> DrawResult {
+fn draw_fig12(s: &Summary, a: Option<&ContactAngles>, h: &[u64], path: &Path) -> DrawResult {
     let root = SVGBackend::new(path, (760, 520)).into_drawing_area();
     root.fill(&WHITE)?;
     let (upper, lower) = root.split_vertically(490);
@@ -662,10 +618,10 @@ fn draw_fig12(s: &Summary, h: &[u64], path: &Path) -> DrawResult {
         (10, 8),
     )?;
     let ymax = h.iter().copied().max().unwrap_or(1) as f64 * 1.15 + 1.0;
-    let peak = s.extra["peak_deg"].as_f64();
+    let peak = a.and_then(|a| a.peak_deg);
     let title = format!(
         "Fig. 12: contact angles near the blade, d = {:.0} µm (peak {})",
-        s.extra["diameter"].as_f64().unwrap_or(0.0) * 1e6,
+        a.map_or(0.0, |a| a.diameter) * 1e6,
         peak.map(|p| format!("{p:.1}°"))
             .unwrap_or_else(|| "–".into())
     );
@@ -708,21 +664,16 @@ mod tests {
 
     #[test]
     fn row_columns_scale_numbers_and_leave_missing_values_empty() {
-        let rows: Vec<BTreeMap<String, Value>> = vec![
-            [("speed".to_string(), serde_json::json!(0.04))]
-                .into_iter()
-                .collect(),
-            [("range".to_string(), serde_json::json!("45-75"))]
-                .into_iter()
-                .collect(),
-        ];
+        let mut rows = vec![RakeRow::default(), RakeRow::default()];
+        rows[0].at.speed = Some(0.04);
+        rows[1].at.range = Some("45-75".into());
         let cols = row_cols(
             &rows,
             &[
-                scaled("speed_mm_s", "speed", 1e3),
+                scaled("speed_mm_s", |r: &RakeRow| r.at.speed, 1e3),
                 RowCol::Text {
                     header: "range",
-                    key: "range",
+                    get: |r| r.at.range.as_deref(),
                 },
             ],
         );

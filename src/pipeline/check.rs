@@ -4,11 +4,29 @@
 
 use anyhow::{Context, Result};
 use serde::Deserialize;
-use serde_json::Value;
 use std::collections::BTreeMap;
 use std::path::Path;
 
-use super::summary::Summary;
+use super::summary::{DropRow, RakeRow, Summary};
+
+/// The paper's Table 1: its simulated angle of repose [°] per size range and surface energy γ
+/// [J/m²] (`None`: the table's dash, no pile). The one copy in the code: the figures draw it,
+/// and a test checks the `table1_angle` entries of `bands.yaml` and the recordings
+/// `examples/recordings/paper-table1.yaml` against it.
+pub const PAPER_TABLE1: &[(&str, f64, Option<f64>)] = &[
+    ("45-75", 0.0, Some(20.5)),
+    ("75-106", 0.0, Some(21.1)),
+    ("106-150", 0.0, Some(19.7)),
+    ("45-75", 1e-4, Some(25.4)),
+    ("75-106", 1e-4, Some(25.3)),
+    ("106-150", 1e-4, Some(24.5)),
+    ("45-75", 1e-3, Some(28.5)),
+    ("75-106", 1e-3, Some(28.4)),
+    ("106-150", 1e-3, Some(29.5)),
+    ("45-75", 1e-2, None),
+    ("75-106", 1e-2, Some(35.1)),
+    ("106-150", 1e-2, Some(36.1)),
+];
 
 /// The bands file.
 #[derive(Debug, Clone, Deserialize)]
@@ -78,12 +96,24 @@ pub fn load(path: &Path) -> Result<BandsFile> {
         .map_err(|e| anyhow::anyhow!("{}: {}: {}", path.display(), e.key, e.message))
 }
 
-fn rows<'a>(s: &'a BTreeMap<String, Summary>, stage: &str) -> &'a [BTreeMap<String, Value>] {
-    s.get(stage).map(|x| x.rows.as_slice()).unwrap_or(&[])
+/// The raking rows of `stage` (none if it has no summary).
+fn rake_rows(s: &BTreeMap<String, Summary>, stage: &str) -> Vec<RakeRow> {
+    s.get(stage).map(Summary::rake_rows).unwrap_or_default()
 }
 
-fn f(r: &BTreeMap<String, Value>, k: &str) -> Option<f64> {
-    r.get(k).and_then(|v| v.as_f64())
+/// The drop rows of calibrate_gamma.
+fn drop_rows(s: &BTreeMap<String, Summary>) -> Vec<DropRow> {
+    s.get("calibrate_gamma")
+        .map(Summary::drop_rows)
+        .unwrap_or_default()
+}
+
+/// The raking rows of every raking stage.
+fn all_rake_rows(s: &BTreeMap<String, Summary>) -> Vec<RakeRow> {
+    ["rake_size_ranges", "rake_speed_gap", "monodisperse_sweep"]
+        .iter()
+        .flat_map(|st| rake_rows(s, st))
+        .collect()
 }
 
 fn fmt_band(e: &Entry) -> String {
@@ -106,13 +136,9 @@ pub fn evaluate(bands: &BandsFile, profile: &str, s: &BTreeMap<String, Summary>)
         let (value, pass, gap): (String, Option<bool>, String) = match e.check.as_str() {
             // Physical invariants over every raking stage.
             "mass_accounted" => {
-                let all: Vec<bool> = ["rake_size_ranges", "rake_speed_gap", "monodisperse_sweep"]
+                let all: Vec<bool> = all_rake_rows(s)
                     .iter()
-                    .flat_map(|st| {
-                        rows(s, st)
-                            .iter()
-                            .filter_map(|r| r.get("mass_accounted")?.as_bool())
-                    })
+                    .map(|r| r.stats.mass_accounted)
                     .collect();
                 let ok = !all.is_empty() && all.iter().all(|b| *b);
                 (
@@ -126,13 +152,9 @@ pub fn evaluate(bands: &BandsFile, profile: &str, s: &BTreeMap<String, Summary>)
                 )
             }
             "lowest_bottom_over_d" => {
-                let v = ["rake_size_ranges", "rake_speed_gap", "monodisperse_sweep"]
+                let v = all_rake_rows(s)
                     .iter()
-                    .flat_map(|st| {
-                        rows(s, st)
-                            .iter()
-                            .filter_map(|r| f(r, "lowest_bottom_over_d"))
-                    })
+                    .filter_map(|r| r.stats.lowest_bottom_over_d)
                     .fold(f64::INFINITY, f64::min);
                 (
                     format!("{v:.4}"),
@@ -141,9 +163,9 @@ pub fn evaluate(bands: &BandsFile, profile: &str, s: &BTreeMap<String, Summary>)
                 )
             }
             "min_mean_z_over_d" => {
-                let v = ["rake_size_ranges", "rake_speed_gap", "monodisperse_sweep"]
+                let v = all_rake_rows(s)
                     .iter()
-                    .flat_map(|st| rows(s, st).iter().filter_map(|r| f(r, "mean_z_over_d")))
+                    .filter_map(|r| r.stats.mean_z_over_d)
                     .fold(f64::INFINITY, f64::min);
                 (
                     format!("{v:.4}"),
@@ -153,9 +175,9 @@ pub fn evaluate(bands: &BandsFile, profile: &str, s: &BTreeMap<String, Summary>)
             }
             // Fig. 9: area ratio falls as the mean particle size rises.
             "area_ratio_decreasing_with_size" => {
-                let mut pts: Vec<(f64, f64)> = rows(s, "rake_size_ranges")
+                let mut pts: Vec<(f64, f64)> = rake_rows(s, "rake_size_ranges")
                     .iter()
-                    .filter_map(|r| Some((f(r, "mean_diameter")?, f(r, "area_ratio")?)))
+                    .filter_map(|r| Some((r.stats.mean_diameter?, r.stats.area_ratio?)))
                     .collect();
                 pts.sort_by(|a, b| a.0.total_cmp(&b.0));
                 let ok = pts.len() >= 2 && pts.windows(2).all(|w| w[1].1 < w[0].1);
@@ -170,14 +192,14 @@ pub fn evaluate(bands: &BandsFile, profile: &str, s: &BTreeMap<String, Summary>)
             }
             // Fig. 10 ordering.
             "fig10_extremes" | "fig10_middle" => {
+                let rows = rake_rows(s, "rake_speed_gap");
                 let get = |v: f64, g: f64| {
-                    rows(s, "rake_speed_gap")
-                        .iter()
+                    rows.iter()
                         .find(|r| {
-                            f(r, "speed").is_some_and(|x| (x - v).abs() < 1e-9)
-                                && f(r, "gap").is_some_and(|x| (x - g).abs() < 1e-12)
+                            r.at.speed.is_some_and(|x| (x - v).abs() < 1e-9)
+                                && r.at.gap.is_some_and(|x| (x - g).abs() < 1e-12)
                         })
-                        .and_then(|r| f(r, "area_ratio"))
+                        .and_then(|r| r.stats.area_ratio)
                 };
                 match (
                     get(0.04, 150e-6),
@@ -209,9 +231,9 @@ pub fn evaluate(bands: &BandsFile, profile: &str, s: &BTreeMap<String, Summary>)
             }
             // Fig. 11(c): mean z/d over a range of diameters.
             "mean_z_over_d_in" => {
-                let sel: Vec<(f64, f64)> = rows(s, "monodisperse_sweep")
+                let sel: Vec<(f64, f64)> = rake_rows(s, "monodisperse_sweep")
                     .iter()
-                    .filter_map(|r| Some((f(r, "diameter")?, f(r, "mean_z_over_d")?)))
+                    .filter_map(|r| Some((r.at.diameter?, r.stats.mean_z_over_d?)))
                     .filter(|(d, _)| {
                         e.diameters_from.is_none_or(|a| *d >= a - 1e-12)
                             && e.diameters_to.is_none_or(|b| *d <= b + 1e-12)
@@ -230,8 +252,9 @@ pub fn evaluate(bands: &BandsFile, profile: &str, s: &BTreeMap<String, Summary>)
             "sweep_threshold" => {
                 let t = s
                     .get("gap_analysis")
-                    .and_then(|g| g.extra["threshold"].as_array().cloned());
-                match t.and_then(|a| Some((a.first()?.as_f64()?, a.get(1)?.as_f64()?))) {
+                    .and_then(Summary::gap_analysis)
+                    .and_then(|g| g.threshold);
+                match t {
                     Some((lo, hi)) => (
                         format!("between {:.0} and {:.0} µm", lo * 1e6, hi * 1e6),
                         Some(within(lo) && within(hi)),
@@ -248,7 +271,8 @@ pub fn evaluate(bands: &BandsFile, profile: &str, s: &BTreeMap<String, Summary>)
             "contact_angle_peak" => {
                 let p = s
                     .get("contact_angles")
-                    .and_then(|c| c.extra["peak_deg"].as_f64());
+                    .and_then(Summary::contact_angles)
+                    .and_then(|c| c.peak_deg);
                 match p {
                     Some(p) => (format!("{p:.1}°"), Some(within(p)), String::new()),
                     None => ("no angles".into(), Some(false), String::new()),
@@ -257,13 +281,11 @@ pub fn evaluate(bands: &BandsFile, profile: &str, s: &BTreeMap<String, Summary>)
             // Table 1: the angle rises with γ in every size range.
             "repose_rises_with_gamma" => {
                 let mut by: BTreeMap<String, Vec<(f64, f64)>> = BTreeMap::new();
-                for r in rows(s, "calibrate_gamma") {
-                    if let (Some(rg), Some(g), Some(a)) = (
-                        r.get("range").and_then(|v| v.as_str()),
-                        f(r, "gamma"),
-                        f(r, "angle_deg"),
-                    ) {
-                        by.entry(rg.into()).or_default().push((g, a));
+                for r in drop_rows(s) {
+                    if let (Some(rg), Some(g), Some(a)) =
+                        (r.at.range, r.at.gamma, r.stats.angle_deg)
+                    {
+                        by.entry(rg).or_default().push((g, a));
                     }
                 }
                 // Over the surface energies that formed a pile; at least two per range.
@@ -284,13 +306,15 @@ pub fn evaluate(bands: &BandsFile, profile: &str, s: &BTreeMap<String, Summary>)
             }
             // Comparisons with the paper's numbers.
             "table1_angle" => {
-                let v = rows(s, "calibrate_gamma").iter().find(|r| {
-                    r.get("range").and_then(|x| x.as_str()) == e.range.as_deref()
-                        && f(r, "gamma")
+                let rows = drop_rows(s);
+                let v = rows.iter().find(|r| {
+                    r.at.range.as_deref() == e.range.as_deref()
+                        && r.at
+                            .gamma
                             .zip(e.gamma)
                             .is_some_and(|(a, b)| (a - b).abs() <= 1e-12 * b.abs().max(1e-30))
                 });
-                match (v.and_then(|r| f(r, "angle_deg")), e.expected) {
+                match (v.and_then(|r| r.stats.angle_deg), e.expected) {
                     (Some(a), Some(x)) => (
                         format!("{a:.1}°"),
                         None,
@@ -302,8 +326,8 @@ pub fn evaluate(bands: &BandsFile, profile: &str, s: &BTreeMap<String, Summary>)
             }
             "table1_size_independence" => {
                 let mut by: BTreeMap<String, Vec<f64>> = BTreeMap::new();
-                for r in rows(s, "calibrate_gamma") {
-                    if let (Some(g), Some(a)) = (f(r, "gamma"), f(r, "angle_deg")) {
+                for r in drop_rows(s) {
+                    if let (Some(g), Some(a)) = (r.at.gamma, r.stats.angle_deg) {
                         by.entry(format!("{g:e}")).or_default().push(a);
                     }
                 }
@@ -322,7 +346,8 @@ pub fn evaluate(bands: &BandsFile, profile: &str, s: &BTreeMap<String, Summary>)
             "calibrated_gamma" => {
                 let c = s
                     .get("calibrate_gamma")
-                    .and_then(|c| c.extra["calibrated_gamma"].as_f64());
+                    .and_then(Summary::calibration)
+                    .and_then(|c| c.calibrated_gamma);
                 match c {
                     Some(g) => {
                         let meier = (2.5e-5..=4.0e-4).contains(&g);
@@ -345,11 +370,11 @@ pub fn evaluate(bands: &BandsFile, profile: &str, s: &BTreeMap<String, Summary>)
             }
             "experimental_angle" => {
                 // The angle at the calibrated γ, per range, against the experiment.
-                let cal = s.get("calibrate_gamma");
-                let per = cal
-                    .and_then(|c| c.extra["per_range"].get(e.range.as_deref().unwrap_or("")))
-                    .cloned();
-                match per.and_then(|p| p["gamma"].as_f64()) {
+                let per = s
+                    .get("calibrate_gamma")
+                    .and_then(Summary::calibration)
+                    .and_then(|c| c.per_range.get(e.range.as_deref().unwrap_or("")).cloned());
+                match per.and_then(|p| p.gamma) {
                     Some(g) => (
                         format!("γ = {g:.3e} J/m² reproduces it"),
                         None,
@@ -460,5 +485,52 @@ mod tests {
             o("d", Kind::Band, Some(false)),
         ];
         assert_eq!(failed(&out), ["b", "d"]);
+    }
+
+    #[test]
+    fn table1_of_the_bands_and_of_the_recordings_is_the_paper_table() {
+        let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+        let bands = load(&root.join("bands.yaml")).unwrap();
+        let mut from_bands: Vec<(String, f64, f64)> = bands
+            .entries
+            .iter()
+            .filter(|e| e.check == "table1_angle")
+            .map(|e| {
+                (
+                    e.range.clone().unwrap(),
+                    e.gamma.unwrap(),
+                    e.expected.unwrap(),
+                )
+            })
+            .collect();
+        let text =
+            std::fs::read_to_string(root.join("examples/recordings/paper-table1.yaml")).unwrap();
+        let rec: serde_yaml::Value = serde_yaml::from_str(&text).unwrap();
+        let mut from_recordings: Vec<(String, f64, f64)> = rec["observations"]
+            .as_sequence()
+            .unwrap()
+            .iter()
+            .map(|o| {
+                let r = &o["conditions"]["range"];
+                let um = |i: usize| (r[i].as_f64().unwrap() * 1e6).round();
+                (
+                    format!("{}-{}", um(0), um(1)),
+                    o["conditions"]["surface_energy"].as_f64().unwrap(),
+                    o["value"].as_f64().unwrap(),
+                )
+            })
+            .collect();
+        let mut paper: Vec<(String, f64, f64)> = PAPER_TABLE1
+            .iter()
+            .filter_map(|(r, g, a)| Some((r.to_string(), *g, (*a)?)))
+            .collect();
+        let order = |a: &(String, f64, f64), b: &(String, f64, f64)| {
+            a.0.cmp(&b.0).then(a.1.total_cmp(&b.1))
+        };
+        paper.sort_by(order);
+        from_bands.sort_by(order);
+        from_recordings.sort_by(order);
+        assert_eq!(from_bands, paper);
+        assert_eq!(from_recordings, paper);
     }
 }

@@ -2,13 +2,17 @@
 //! Figs. 9–12 and of the gap analysis). Pure functions of the job results, so a summary is
 //! recomputed identically whenever its jobs are unchanged.
 
-use serde_json::{Value, json};
+use serde_json::Value;
 use std::collections::BTreeMap;
 
 use super::config::{Pipeline, StageDef};
 pub use super::job::JobResult;
 use super::job::{Job, JobSpec};
 pub use super::summary::Summary;
+use super::summary::{
+    Calibration, ContactAngles, Critical, DropStats, GapAnalysis, RakeStats, RangeCalibration,
+    SweepHistograms, finite, into_row,
+};
 use crate::analysis::gap;
 use crate::scenario::{DropResult, RakeResult};
 
@@ -26,8 +30,9 @@ fn mean_std(v: &[f64]) -> (f64, f64) {
     (m, s)
 }
 
-fn num(x: f64) -> Value {
-    if x.is_finite() { json!(x) } else { Value::Null }
+/// A typed `extra` as the JSON object stored in the summary.
+fn to_extra(x: &impl serde::Serialize) -> Value {
+    serde_json::to_value(x).expect("a stage's extra serialises")
 }
 
 /// The γ [J/m²] at which the angle curve reaches `target` [°], interpolated in log γ between
@@ -108,47 +113,27 @@ pub fn summarise(
         let (vf_cell, _) = col(&|r| r.volume_fraction_std);
         let (z, z_sd) = col(&|r| r.mean_z_over_d.unwrap_or(f64::NAN));
         let (d, _) = col(&|r| r.mean_diameter);
-        let mut row = p.clone();
-        for (k, v) in [
-            ("area_ratio", ar),
-            ("area_ratio_seed_std", ar_sd),
-            ("area_ratio_cell_std", ar_cell),
-            ("volume_fraction", vf),
-            ("volume_fraction_seed_std", vf_sd),
-            ("volume_fraction_cell_std", vf_cell),
-            ("mean_z_over_d", z),
-            ("mean_z_over_d_seed_std", z_sd),
-            ("mean_diameter", d),
-            (
-                "lowest_bottom_over_d",
-                rr.iter()
-                    .map(|r| r.lowest_bottom_over_d)
-                    .fold(f64::INFINITY, f64::min),
-            ),
-            (
-                "blade_rear_final_min",
-                rr.iter()
-                    .map(|r| r.blade_rear_final)
-                    .fold(f64::INFINITY, f64::min),
-            ),
-        ] {
-            row.insert(k.into(), num(v));
-        }
-        let accounted = rr.iter().all(|r| r.in_bed + r.removed <= r.particles);
-        row.insert(
-            "particles".into(),
-            json!(rr.iter().map(|r| r.particles).sum::<usize>()),
-        );
-        row.insert(
-            "in_bed".into(),
-            json!(rr.iter().map(|r| r.in_bed).sum::<usize>()),
-        );
-        row.insert(
-            "removed".into(),
-            json!(rr.iter().map(|r| r.removed).sum::<usize>()),
-        );
-        row.insert("mass_accounted".into(), json!(accounted));
-        row
+        let min = |f: &dyn Fn(&RakeResult) -> f64| {
+            finite(rr.iter().map(|r| f(r)).fold(f64::INFINITY, f64::min))
+        };
+        let stats = RakeStats {
+            area_ratio: finite(ar),
+            area_ratio_seed_std: finite(ar_sd),
+            area_ratio_cell_std: finite(ar_cell),
+            volume_fraction: finite(vf),
+            volume_fraction_seed_std: finite(vf_sd),
+            volume_fraction_cell_std: finite(vf_cell),
+            mean_z_over_d: finite(z),
+            mean_z_over_d_seed_std: finite(z_sd),
+            mean_diameter: finite(d),
+            lowest_bottom_over_d: min(&|r| r.lowest_bottom_over_d),
+            blade_rear_final_min: min(&|r| r.blade_rear_final),
+            particles: rr.iter().map(|r| r.particles).sum(),
+            in_bed: rr.iter().map(|r| r.in_bed).sum(),
+            removed: rr.iter().map(|r| r.removed).sum(),
+            mass_accounted: rr.iter().all(|r| r.in_bed + r.removed <= r.particles),
+        };
+        into_row(p, &stats)
     };
     match def {
         StageDef::CalibrateGamma {
@@ -171,54 +156,40 @@ pub fn summarise(
                 let (m, sd) = mean_std(&angles);
                 let (spread, _) =
                     mean_std(&dr.iter().filter_map(|d| d.spread_deg).collect::<Vec<_>>());
-                let mut row = p.clone();
-                row.insert("angle_deg".into(), num(m));
-                row.insert("angle_seed_std".into(), num(sd));
-                row.insert("sector_spread_deg".into(), num(spread));
-                row.insert(
-                    "failures".into(),
-                    json!(
-                        dr.iter()
-                            .filter_map(|d| d.failure.clone())
-                            .collect::<Vec<_>>()
-                    ),
-                );
-                row.insert(
-                    "particles".into(),
-                    json!(dr.iter().map(|d| d.particles).sum::<usize>()),
-                );
-                row.insert(
-                    "removed".into(),
-                    json!(dr.iter().map(|d| d.removed).sum::<usize>()),
-                );
-                row.insert(
-                    "on_dish".into(),
-                    json!(dr.iter().map(|d| d.on_dish).sum::<usize>()),
-                );
-                row.insert(
-                    "in_funnel".into(),
-                    json!(dr.iter().map(|d| d.in_funnel).sum::<usize>()),
-                );
-                s.rows.push(row);
+                let stats = DropStats {
+                    angle_deg: finite(m),
+                    angle_seed_std: finite(sd),
+                    sector_spread_deg: finite(spread),
+                    failures: dr.iter().filter_map(|d| d.failure.clone()).collect(),
+                    particles: dr.iter().map(|d| d.particles).sum(),
+                    removed: dr.iter().map(|d| d.removed).sum(),
+                    on_dish: dr.iter().map(|d| d.on_dish).sum(),
+                    in_funnel: dr.iter().map(|d| d.in_funnel).sum(),
+                };
+                s.rows.push(into_row(p, &stats));
             }
             // Calibration per range, then the geometric mean over ranges.
-            let mut per = serde_json::Map::new();
+            let rows = s.drop_rows();
+            let mut per_range = BTreeMap::new();
             let mut found = Vec::new();
             for (range, target) in experiment_deg {
-                let mut pts: Vec<(f64, f64)> = s
-                    .rows
+                let mut pts: Vec<(f64, f64)> = rows
                     .iter()
-                    .filter(|r| r.get("range").and_then(|v| v.as_str()) == Some(range.as_str()))
-                    .filter_map(|r| Some((r["gamma"].as_f64()?, r["angle_deg"].as_f64()?)))
+                    .filter(|r| r.at.range.as_deref() == Some(range.as_str()))
+                    .filter_map(|r| Some((r.at.gamma?, r.stats.angle_deg?)))
                     .collect();
                 pts.sort_by(|a, b| a.0.total_cmp(&b.0));
                 let g = interpolate_gamma(&pts, target[0]);
                 if let Some(g) = g {
                     found.push(g);
                 }
-                per.insert(
+                per_range.insert(
                     range.clone(),
-                    json!({"target_deg": target[0], "gamma": g, "bracketed": g.is_some()}),
+                    RangeCalibration {
+                        target_deg: target[0],
+                        gamma: g,
+                        bracketed: g.is_some(),
+                    },
                 );
             }
             let overall = if found.is_empty() {
@@ -231,20 +202,18 @@ pub fn summarise(
             };
             // Downstream uses the calibration; when nothing is bracketed, the stated fallback.
             s.calibrated_gamma = Some(overall.unwrap_or(*fallback_gamma));
-            s.extra = json!({
-                "per_range": per,
-                "calibrated_gamma": overall,
-                "used_downstream": s.calibrated_gamma,
-                "fallback_used": overall.is_none(),
-                "ranges_bracketed": found.len(),
-                "paper_gamma": 1.0e-4,
-                "meier_range": [2.5e-5, 4.0e-4],
-            });
-            if overall.is_none() {
-                s.extra["note"] = json!(format!(
+            s.extra = to_extra(&Calibration {
+                per_range,
+                calibrated_gamma: overall,
+                used_downstream: s.calibrated_gamma,
+                fallback_used: overall.is_none(),
+                ranges_bracketed: found.len(),
+                paper_gamma: 1.0e-4,
+                meier_range: [2.5e-5, 4.0e-4],
+                note: overall.is_none().then(|| format!(
                     "no size range brackets its experimental angle within the grid: downstream stages use the fallback {fallback_gamma:e} J/m² (pipeline.yaml)"
-                ));
-            }
+                )),
+            });
         }
         StageDef::RakeSizeRanges { .. }
         | StageDef::RakeSpeedGap { .. }
@@ -253,7 +222,7 @@ pub fn summarise(
                 s.rows.push(rake_row(p, rs));
             }
             if let StageDef::MonodisperseSweep { .. } = def {
-                let mut hist = serde_json::Map::new();
+                let mut contact_angle_histograms = BTreeMap::new();
                 for (p, rs) in &groups {
                     let mut h = vec![0u64; 180];
                     for r in rs {
@@ -263,9 +232,11 @@ pub fn summarise(
                             }
                         }
                     }
-                    hist.insert(format!("{}", p["diameter"]), json!(h));
+                    contact_angle_histograms.insert(format!("{}", p["diameter"]), h);
                 }
-                s.extra = json!({ "contact_angle_histograms": hist });
+                s.extra = to_extra(&SweepHistograms {
+                    contact_angle_histograms,
+                });
             }
         }
         StageDef::ContactAngles { diameter, needs } => {
@@ -274,13 +245,14 @@ pub fn summarise(
                 .filter_map(|n| upstream.get(n))
                 .find(|u| u.kind == "monodisperse_sweep");
             let h: Vec<u64> = sweep
-                .and_then(|u| u.extra["contact_angle_histograms"].as_object())
-                .and_then(|m| {
-                    m.iter()
-                        .find(|(k, _)| k.parse::<f64>().is_ok_and(|d| (d - diameter).abs() < 1e-12))
-                        .map(|(_, v)| v.clone())
+                .and_then(|u| u.sweep_histograms())
+                .and_then(|x| {
+                    x.contact_angle_histograms.into_iter().find_map(|(k, v)| {
+                        k.parse::<f64>()
+                            .is_ok_and(|d| (d - diameter).abs() < 1e-12)
+                            .then_some(v)
+                    })
                 })
-                .and_then(|v| serde_json::from_value(v).ok())
                 .unwrap_or_else(|| vec![0; 180]);
             let total: u64 = h.iter().sum();
             // Peak: the modal 1° bin and its neighbours, weighted by bin centre.
@@ -297,7 +269,12 @@ pub fn summarise(
             } else {
                 f64::NAN
             };
-            s.extra = json!({"diameter": diameter, "histogram": h, "angles": total, "peak_deg": num(peak)});
+            s.extra = to_extra(&ContactAngles {
+                diameter: *diameter,
+                histogram: h,
+                angles: total,
+                peak_deg: finite(peak),
+            });
             s.particles = sweep.map(|u| u.particles.clone()).unwrap_or_default();
             s.seeds = sweep.map(|u| u.seeds.clone()).unwrap_or_default();
         }
@@ -310,33 +287,29 @@ pub fn summarise(
                 .iter()
                 .filter_map(|n| upstream.get(n))
                 .find(|u| u.kind == "monodisperse_sweep");
-            let pts: Vec<(f64, f64)> = sweep
-                .map(|u| {
-                    u.rows
-                        .iter()
-                        .filter_map(|r| {
-                            Some((
-                                r.get("diameter")?.as_f64()?,
-                                r.get("mean_z_over_d")?.as_f64()?,
-                            ))
-                        })
-                        .collect()
-                })
-                .unwrap_or_default();
+            let rows = sweep.map(|u| u.rake_rows()).unwrap_or_default();
+            let pts: Vec<(f64, f64)> = rows
+                .iter()
+                .filter_map(|r| Some((r.at.diameter?, r.stats.mean_z_over_d?)))
+                .collect();
             let threshold = gap::sweep_threshold(&pts, *tolerance);
-            let crit: Vec<Value> = gaps
+            let critical = gaps
                 .iter()
                 .map(|g| {
                     let c = gap::critical_diameters(*g);
-                    json!({"gap": g, "tetrahedron": c.tetrahedron, "triangle": c.triangle})
+                    Critical {
+                        gap: *g,
+                        tetrahedron: c.tetrahedron,
+                        triangle: c.triangle,
+                    }
                 })
                 .collect();
-            s.extra = json!({
-                "critical": crit,
-                "sweep_gap": sweep.and_then(|u| u.rows.first()).and_then(|r| r.get("gap")).cloned(),
-                "threshold": threshold.map(|(a, b)| json!([a, b])),
-                "tolerance": tolerance,
-                "sweep": pts,
+            s.extra = to_extra(&GapAnalysis {
+                critical,
+                sweep_gap: rows.first().and_then(|r| r.at.gap),
+                threshold,
+                tolerance: *tolerance,
+                sweep: pts,
             });
             s.particles = sweep.map(|u| u.particles.clone()).unwrap_or_default();
             s.seeds = sweep.map(|u| u.seeds.clone()).unwrap_or_default();

@@ -1,5 +1,11 @@
 //! The stage summary (`summary.json`): what a stage's jobs add up to. Written by
 //! [`super::stages::summarise`], read by planning (the calibrated γ), the figures and the bands.
+//!
+//! On disk a row is one JSON object (the job's conditions and the measurements, keys sorted) and
+//! `extra` is a stage-specific object. In code they are typed: a drop row is a [`DropRow`], a
+//! raking row a [`RakeRow`], and `extra` a [`Calibration`], [`SweepHistograms`],
+//! [`ContactAngles`] or [`GapAnalysis`]; the readers ([`Summary::drop_rows`], …) and
+//! [`into_row`] convert, so a reader uses fields and never a key string.
 
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
@@ -11,9 +17,11 @@ pub struct Summary {
     pub stage: String,
     pub kind: String,
     pub profile: String,
-    /// One row per condition (averaged over seeds), as JSON objects.
+    /// One row per condition (averaged over seeds), as JSON objects: see [`DropRow`],
+    /// [`RakeRow`].
     pub rows: Vec<BTreeMap<String, Value>>,
-    /// Stage-specific results.
+    /// Stage-specific results: see [`Calibration`], [`SweepHistograms`], [`ContactAngles`],
+    /// [`GapAnalysis`].
     pub extra: Value,
     /// The calibrated surface energy [J/m²] (calibrate_gamma only).
     pub calibrated_gamma: Option<f64>,
@@ -25,4 +33,250 @@ pub struct Summary {
     /// Content hash (not serialised; set when read or written).
     #[serde(skip)]
     pub hash: String,
+}
+
+/// A finite number, or `None` (written as `null`).
+pub fn finite(x: f64) -> Option<f64> {
+    x.is_finite().then_some(x)
+}
+
+/// The conditions of a row that readers use (the job's params; a stage has some of them).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct Conditions {
+    /// Size range, e.g. "45-75".
+    pub range: Option<String>,
+    /// Surface energy γ [J/m²].
+    pub gamma: Option<f64>,
+    /// Monodisperse diameter [m].
+    pub diameter: Option<f64>,
+    /// Blade gap [m].
+    pub gap: Option<f64>,
+    /// Blade speed [m/s].
+    pub speed: Option<f64>,
+}
+
+/// The measurements of a drop (angle of repose) condition, over its seeds.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct DropStats {
+    /// Mean angle of repose [°] over the seeds that formed a pile.
+    pub angle_deg: Option<f64>,
+    pub angle_seed_std: Option<f64>,
+    /// Mean spread of the angle over the sectors [°].
+    pub sector_spread_deg: Option<f64>,
+    /// Why seeds formed no pile.
+    pub failures: Vec<String>,
+    /// Sums over the seeds.
+    pub particles: usize,
+    pub removed: usize,
+    pub on_dish: usize,
+    pub in_funnel: usize,
+}
+
+/// The measurements of a raking condition, over its seeds.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct RakeStats {
+    pub area_ratio: Option<f64>,
+    pub area_ratio_seed_std: Option<f64>,
+    pub area_ratio_cell_std: Option<f64>,
+    pub volume_fraction: Option<f64>,
+    pub volume_fraction_seed_std: Option<f64>,
+    pub volume_fraction_cell_std: Option<f64>,
+    pub mean_z_over_d: Option<f64>,
+    pub mean_z_over_d_seed_std: Option<f64>,
+    /// Mean particle diameter [m].
+    pub mean_diameter: Option<f64>,
+    /// Minima over the seeds.
+    pub lowest_bottom_over_d: Option<f64>,
+    pub blade_rear_final_min: Option<f64>,
+    /// Sums over the seeds.
+    pub particles: usize,
+    pub in_bed: usize,
+    pub removed: usize,
+    /// Every seed's particles are in the bed, removed or still ahead of the blade.
+    pub mass_accounted: bool,
+}
+
+/// A calibrate_gamma row: its conditions and measurements.
+#[derive(Debug, Clone, Default, PartialEq, Deserialize)]
+pub struct DropRow {
+    #[serde(flatten)]
+    pub at: Conditions,
+    #[serde(flatten)]
+    pub stats: DropStats,
+}
+
+/// A raking row (rake_size_ranges, rake_speed_gap, monodisperse_sweep).
+#[derive(Debug, Clone, Default, PartialEq, Deserialize)]
+pub struct RakeRow {
+    #[serde(flatten)]
+    pub at: Conditions,
+    #[serde(flatten)]
+    pub stats: RakeStats,
+}
+
+/// A summary row: the job's params with the measurements `stats` added (a measurement wins over
+/// a param of the same name).
+pub fn into_row(
+    params: &BTreeMap<String, Value>,
+    stats: &impl Serialize,
+) -> BTreeMap<String, Value> {
+    let mut row = params.clone();
+    if let Ok(Value::Object(m)) = serde_json::to_value(stats) {
+        row.extend(m);
+    }
+    row
+}
+
+/// The calibration of one size range.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RangeCalibration {
+    /// The experimental angle [°].
+    pub target_deg: f64,
+    /// The γ [J/m²] reaching it, if the grid brackets it.
+    pub gamma: Option<f64>,
+    pub bracketed: bool,
+}
+
+/// `extra` of calibrate_gamma.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Calibration {
+    pub per_range: BTreeMap<String, RangeCalibration>,
+    /// Geometric mean over the bracketed ranges.
+    pub calibrated_gamma: Option<f64>,
+    /// What downstream stages use (the calibration or the fallback).
+    pub used_downstream: Option<f64>,
+    pub fallback_used: bool,
+    pub ranges_bracketed: usize,
+    pub paper_gamma: f64,
+    pub meier_range: [f64; 2],
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub note: Option<String>,
+}
+
+/// `extra` of monodisperse_sweep: the contact-angle histogram (1° bins) per diameter, keyed by
+/// the diameter as written in the params.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SweepHistograms {
+    pub contact_angle_histograms: BTreeMap<String, Vec<u64>>,
+}
+
+/// `extra` of contact_angles.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ContactAngles {
+    /// The diameter [m] whose histogram this is.
+    pub diameter: f64,
+    /// 1° bins.
+    pub histogram: Vec<u64>,
+    pub angles: u64,
+    pub peak_deg: Option<f64>,
+}
+
+/// The critical diameters [m] at one gap.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Critical {
+    pub gap: f64,
+    pub tetrahedron: f64,
+    pub triangle: f64,
+}
+
+/// `extra` of gap_analysis.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct GapAnalysis {
+    pub critical: Vec<Critical>,
+    /// The gap [m] of the sweep.
+    pub sweep_gap: Option<f64>,
+    /// The two diameters [m] around the sweep's step from piled to single layer.
+    pub threshold: Option<(f64, f64)>,
+    pub tolerance: f64,
+    /// (diameter [m], mean z/d) of the sweep.
+    pub sweep: Vec<(f64, f64)>,
+}
+
+fn rows_as<T: serde::de::DeserializeOwned>(s: &Summary) -> Vec<T> {
+    s.rows
+        .iter()
+        .filter_map(|r| serde_json::from_value(Value::Object(r.clone().into_iter().collect())).ok())
+        .collect()
+}
+
+fn extra_as<T: serde::de::DeserializeOwned>(s: &Summary) -> Option<T> {
+    serde_json::from_value(s.extra.clone()).ok()
+}
+
+impl Summary {
+    /// The rows as drop rows (calibrate_gamma).
+    pub fn drop_rows(&self) -> Vec<DropRow> {
+        rows_as(self)
+    }
+
+    /// The rows as raking rows.
+    pub fn rake_rows(&self) -> Vec<RakeRow> {
+        rows_as(self)
+    }
+
+    /// `extra` of calibrate_gamma.
+    pub fn calibration(&self) -> Option<Calibration> {
+        extra_as(self)
+    }
+
+    /// `extra` of monodisperse_sweep.
+    pub fn sweep_histograms(&self) -> Option<SweepHistograms> {
+        extra_as(self)
+    }
+
+    /// `extra` of contact_angles.
+    pub fn contact_angles(&self) -> Option<ContactAngles> {
+        extra_as(self)
+    }
+
+    /// `extra` of gap_analysis.
+    pub fn gap_analysis(&self) -> Option<GapAnalysis> {
+        extra_as(self)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use serde_json::json;
+
+    #[test]
+    fn a_row_is_its_params_and_stats_and_reads_back_typed() {
+        let params: BTreeMap<String, Value> = [
+            ("range".to_string(), json!("45-75")),
+            ("gamma".to_string(), json!(1e-4)),
+        ]
+        .into_iter()
+        .collect();
+        let stats = DropStats {
+            angle_deg: Some(25.5),
+            angle_seed_std: finite(f64::NAN),
+            failures: vec!["no pile".into()],
+            particles: 10,
+            ..Default::default()
+        };
+        let row = into_row(&params, &stats);
+        assert_eq!(row["angle_seed_std"], Value::Null);
+        assert_eq!(row["range"], json!("45-75"));
+        let s = Summary {
+            stage: "calibrate_gamma".into(),
+            kind: "calibrate_gamma".into(),
+            profile: "ci".into(),
+            rows: vec![row],
+            extra: Value::Null,
+            calibrated_gamma: None,
+            particles: vec![],
+            seeds: vec![],
+            job_keys: vec![],
+            hash: String::new(),
+        };
+        let r = &s.drop_rows()[0];
+        assert_eq!(r.at.range.as_deref(), Some("45-75"));
+        assert_eq!(r.at.gamma, Some(1e-4));
+        assert_eq!(r.stats, stats);
+        assert_eq!(s.calibration(), None);
+    }
 }
