@@ -23,7 +23,7 @@
 //! | [`bench`] | the engine benchmark | `dem`, `output` |
 //! | [`pipeline`] | stages, jobs, cache keys, the store, executors, bands | `dem`, `analysis`, `scenario`, `output`, `atomic`, `digest`, `parallel`, `yaml` |
 //! | [`figures`] | SVG + CSV of the stage summaries | `pipeline`, `atomic` |
-//! | [`discrepancy`] | recordings, concealment, discovery | `dem`, `scenario`, `output`, `pipeline`, `figures` |
+//! | [`discrepancy`] | recordings, concealment, discovery | `dem`, `scenario`, `output`, `parallel`, `yaml`, `pipeline`, `figures` |
 //! | [`commands`] | what the discovery commands print and parse | `discrepancy` |
 //!
 //! Inside [`pipeline`], each file and the files it may use: `config`, `job`, `summary` (none);

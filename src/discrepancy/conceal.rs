@@ -127,9 +127,8 @@ pub fn default_design() -> Design {
 pub fn load_design(path: &Path) -> Result<Design> {
     let text =
         std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
-    let de = serde_yaml::Deserializer::from_str(&text);
-    serde_path_to_error::deserialize(de)
-        .map_err(|e| anyhow::anyhow!("{}: {}: {}", path.display(), e.path(), e.inner()))
+    crate::yaml::from_str(&text)
+        .map_err(|e| anyhow::anyhow!("{}: {}: {}", path.display(), e.key, e.message))
 }
 
 /// What `truth.yaml` holds.

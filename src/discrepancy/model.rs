@@ -25,7 +25,7 @@ use crate::pipeline::config::{Pipeline, Profile, StageDef};
 use crate::pipeline::plan::{Job, JobSpec, area_scale, drop_spec, mean_volume_uniform, rake_spec};
 use crate::pipeline::stages::JobResult;
 use crate::pipeline::store::Store;
-use crate::pipeline::{self, Keyed, key};
+use crate::pipeline::{self, Keyed, keyed_as};
 use crate::scenario::PourMethod;
 
 /// The experiment a group of observations comes from.
@@ -298,15 +298,7 @@ pub fn simulate(
     // Keyed like pipeline jobs, with the command (`conceal`, `discover`) as the stage kind.
     let keyed: Vec<Keyed> = keyed
         .into_iter()
-        .map(|job| {
-            let inputs = key::key_inputs(&job, stage, &ctx.profile_name, key::ENGINE_FINGERPRINT);
-            let k = key::sha256_hex(key::canonical(&inputs).as_bytes());
-            Keyed {
-                job,
-                key: k,
-                inputs,
-            }
-        })
+        .map(|job| keyed_as(stage, &ctx.profile_name, job))
         .collect();
     run_keyed(&ctx.profile_name, &keyed, results, workers)
 }
@@ -339,33 +331,21 @@ fn run_keyed(
             distinct.len()
         );
     }
-    let queue = std::sync::Mutex::new(todo.into_iter().collect::<std::collections::VecDeque<_>>());
     let errors = std::sync::Mutex::new(Vec::<String>::new());
     let done = std::sync::atomic::AtomicUsize::new(0);
-    let cores = std::thread::available_parallelism()
-        .map(|n| n.get())
-        .unwrap_or(1);
-    let workers = workers.max(1);
-    let threads = (cores / workers).max(1);
-    std::thread::scope(|s| {
-        for _ in 0..workers.min(total.max(1)) {
-            s.spawn(|| {
-                loop {
-                    let next = queue.lock().unwrap().pop_front();
-                    let Some(k) = next else { break };
-                    match pipeline::execute(&store, profile, k, threads) {
-                        Ok(_) => {
-                            let n = done.fetch_add(1, std::sync::atomic::Ordering::SeqCst) + 1;
-                            eprintln!("[{n}/{total}] {} {}", k.job.stage, k.job.label());
-                        }
-                        Err(e) => errors.lock().unwrap().push(format!(
-                            "{} {}: {e:#}",
-                            k.job.stage,
-                            k.job.label()
-                        )),
-                    }
-                }
-            });
+    let threads = crate::parallel::threads_per_worker(workers);
+    crate::parallel::for_each_queued(todo, workers, |k| {
+        match pipeline::execute(&store, profile, k, threads) {
+            Ok(_) => {
+                let n = done.fetch_add(1, std::sync::atomic::Ordering::SeqCst) + 1;
+                eprintln!("[{n}/{total}] {} {}", k.job.stage, k.job.label());
+            }
+            Err(e) => {
+                errors
+                    .lock()
+                    .unwrap()
+                    .push(format!("{} {}: {e:#}", k.job.stage, k.job.label()))
+            }
         }
     });
     let errors = errors.into_inner().unwrap();

@@ -26,11 +26,17 @@ pub fn keyed(pipe: &Pipeline, profile: &str, jobs: Vec<Job>) -> Vec<Keyed> {
     jobs.into_iter()
         .map(|job| {
             let kind = pipe.file.stages[&job.stage].kind();
-            let inputs = key::key_inputs(&job, kind, profile, key::ENGINE_FINGERPRINT);
-            let key = key::sha256_hex(key::canonical(&inputs).as_bytes());
-            Keyed { job, key, inputs }
+            keyed_as(kind, profile, job)
         })
         .collect()
+}
+
+/// Keys a job under the stage kind `kind` (a pipeline stage's kind, or a command such as
+/// `conceal` or `discover` for the jobs of discovery).
+pub fn keyed_as(kind: &str, profile: &str, job: Job) -> Keyed {
+    let inputs = key::key_inputs(&job, kind, profile, key::ENGINE_FINGERPRINT);
+    let key = key::sha256_hex(key::canonical(&inputs).as_bytes());
+    Keyed { job, key, inputs }
 }
 
 /// Runs one job into a temporary directory of the store and moves it into place.

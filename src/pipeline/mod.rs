@@ -23,7 +23,7 @@ use std::time::Instant;
 
 use config::Pipeline;
 use execute::summary_bytes;
-pub use execute::{Keyed, execute, keyed, load_result, load_summary};
+pub use execute::{Keyed, execute, keyed, keyed_as, load_result, load_summary};
 use job::JobSpec;
 use store::Store;
 use summary::Summary;
