@@ -125,6 +125,17 @@ fn row_cols<R>(rows: &[R], cols: &[RowCol<R>]) -> Vec<Col> {
         .collect()
 }
 
+/// The label of a category axis at x: category i's label at its centre i + 0.5, nothing at the
+/// ticks between (bar charts and the discovery figure draw one category per unit).
+pub fn category_label(labels: &[String], x: f64) -> String {
+    let i = (x - 0.5).round();
+    if (x - 0.5 - i).abs() < 1e-6 && i >= 0.0 {
+        labels.get(i as usize).cloned().unwrap_or_default()
+    } else {
+        String::new()
+    }
+}
+
 type DrawResult = Result<(), Box<dyn std::error::Error>>;
 
 /// Points (x, y, error bar half-height) of one series.
@@ -576,14 +587,7 @@ fn draw_fig10(s: &Summary, path: &Path) -> DrawResult {
     chart
         .configure_mesh()
         .x_labels(bars.len() * 2 + 1)
-        .x_label_formatter(&|x| {
-            let i = (*x - 0.5).round();
-            if (x - 0.5 - i).abs() < 1e-6 && i >= 0.0 {
-                labels.get(i as usize).cloned().unwrap_or_default()
-            } else {
-                String::new()
-            }
-        })
+        .x_label_formatter(&|x| category_label(&labels, *x))
         .x_desc("condition (speed, gap)")
         .y_desc("area ratio [-] (bars: std over cells)")
         .disable_x_mesh()

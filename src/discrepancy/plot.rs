@@ -29,14 +29,7 @@ pub fn discovery_svg(path: &Path, rows: &[(String, f64, f64)], title: &str) -> R
         chart
             .configure_mesh()
             .x_labels(2 * n + 1)
-            .x_label_formatter(&|x| {
-                let i = (*x - 0.5).round();
-                if (x - 0.5 - i).abs() < 1e-6 && i >= 0.0 {
-                    labels.get(i as usize).cloned().unwrap_or_default()
-                } else {
-                    String::new()
-                }
-            })
+            .x_label_formatter(&|x| crate::figures::category_label(&labels, *x))
             .x_label_style(
                 ("sans-serif", 11)
                     .into_font()
