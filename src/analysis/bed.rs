@@ -42,6 +42,50 @@ impl CellStats {
     }
 }
 
+impl CellStats {
+    /// The mean over the cells of each column (cells of the same x), in x order.
+    pub fn column_means(&self) -> Vec<f64> {
+        (0..self.nx)
+            .map(|i| {
+                (0..self.ny)
+                    .map(|j| self.cells[j * self.nx + i])
+                    .sum::<f64>()
+                    / self.ny as f64
+            })
+            .collect()
+    }
+
+    /// The statistics of the first `columns` columns alone (x from the region's start); `None`
+    /// when `columns` is 0 or more than there are.
+    pub fn first_columns(&self, columns: usize) -> Option<CellStats> {
+        if columns == 0 || columns > self.nx {
+            return None;
+        }
+        let cells = (0..self.ny)
+            .flat_map(|j| (0..columns).map(move |i| (j, i)))
+            .map(|(j, i)| self.cells[j * self.nx + i])
+            .collect();
+        Some(CellStats::from_cells(columns, self.ny, cells))
+    }
+}
+
+/// Coverage above which a cell column counts as deposited: 10 % of its area. One particle of
+/// the paper's largest size (150 µm) covers 4.4 % of a 400 µm × 1 mm column and one of 45 µm
+/// 0.4 %, so a column above it holds a layer's beginnings, not a few particles rolled ahead.
+pub const DEPOSIT_COVERAGE: f64 = 0.1;
+
+/// **The deposited region**: the columns from the platform's start (the region's x0, where the
+/// blade starts) to the last column whose area ratio (mean over its cells across y) is at least
+/// `threshold`. Columns below it inside that length are gaps of the layer and belong to it; the
+/// bare platform beyond the powder's reach does not. Returns the number of columns (0 when no
+/// column reaches the threshold).
+pub fn deposited_columns(area: &CellStats, threshold: f64) -> usize {
+    area.column_means()
+        .iter()
+        .rposition(|&c| c >= threshold)
+        .map_or(0, |k| k + 1)
+}
+
 /// Splits a region into whole cells; a region that is not a whole number of cells is an error.
 fn cell_counts(region: &Region, cell: [f64; 2]) -> Result<(usize, usize), MeasureError> {
     let w = [region.x1 - region.x0, region.y1 - region.y0];
@@ -433,6 +477,50 @@ mod tests {
             r: 0.3,
         });
         assert!(mean_height_over_diameter(&two, 0.0).unwrap() > 1.0);
+    }
+
+    #[test]
+    fn the_deposited_region_ends_at_the_last_covered_column() {
+        // A square monolayer (π/4 covered) over columns 0-3 and 5 of 10, column 4 bare (a gap of
+        // the layer), one lone particle in column 8 (below the threshold): 6 columns deposited.
+        let d = 50e-6;
+        let cell = [8.0 * d, 10.0 * d];
+        let mut s = Vec::new();
+        for col in [0usize, 1, 2, 3, 5] {
+            for i in 0..8 {
+                for j in 0..10 {
+                    s.push(Sphere {
+                        c: [
+                            (col * 8 + i) as f64 * d + 0.5 * d,
+                            (j as f64 + 0.5) * d,
+                            0.5 * d,
+                        ],
+                        r: 0.5 * d,
+                    });
+                }
+            }
+        }
+        s.push(Sphere {
+            c: [8.5 * cell[0], 0.5 * cell[1], 0.5 * d],
+            r: 0.5 * d,
+        });
+        let reg = Region {
+            x0: 0.0,
+            x1: 10.0 * cell[0],
+            y0: 0.0,
+            y1: cell[1],
+        };
+        let a = area_ratio(&s, &reg, cell, AREA_RESOLUTION).unwrap();
+        assert_eq!(deposited_columns(&a, DEPOSIT_COVERAGE), 6);
+        let dep = a.first_columns(6).unwrap();
+        // Five of six columns at π/4, one bare: mean 5π/24, population std over the cells.
+        let expect = 5.0 * PI / 24.0;
+        assert!((dep.mean - expect).abs() < 2e-4, "{} vs {expect}", dep.mean);
+        let sd = ((5.0 * (PI / 4.0 - expect).powi(2) + expect * expect) / 6.0).sqrt();
+        assert!((dep.std - sd).abs() < 2e-4, "{} vs {sd}", dep.std);
+        assert_eq!(deposited_columns(&a, 0.9), 0);
+        assert_eq!(a.first_columns(0), None);
+        assert_eq!(a.first_columns(11), None);
     }
 
     #[test]

@@ -21,6 +21,22 @@ pub struct BedMeasure {
     pub mean_z_over_d: Option<f64>,
     /// Particles whose centre lies over the region.
     pub particles: usize,
+    /// The same over the deposited region ([`super::bed::deposited_columns`]); `None` when no
+    /// column is covered to [`super::bed::DEPOSIT_COVERAGE`].
+    pub deposited: Option<DepositedBed>,
+}
+
+/// The bed over its deposited region: x from the region's start over `columns` cell columns.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct DepositedBed {
+    /// Cell columns and their length along x [m].
+    pub columns: usize,
+    pub length: f64,
+    /// Area ratio and volume fraction over its cells: mean and standard deviation [-].
+    pub area_ratio_mean: f64,
+    pub area_ratio_std: f64,
+    pub volume_fraction_mean: f64,
+    pub volume_fraction_std: f64,
 }
 
 /// Measures a bed on a platform at z = 0, periodic across the region's y extent: area ratio,
@@ -37,11 +53,26 @@ pub fn measure_bed(
         .copied()
         .collect();
     let imaged = super::bed::with_periodic_images(spheres, Some((region.y0, region.y1)));
+    let area = super::area_ratio(&imaged, region, BED_CELL, super::bed::AREA_RESOLUTION)?;
+    let volume = super::volume_fraction(&imaged, region, BED_CELL, 0.0, layer_height)?;
+    let columns = super::bed::deposited_columns(&area, super::bed::DEPOSIT_COVERAGE);
+    let deposited = area
+        .first_columns(columns)
+        .zip(volume.first_columns(columns))
+        .map(|(a, v)| DepositedBed {
+            columns,
+            length: columns as f64 * BED_CELL[0],
+            area_ratio_mean: a.mean,
+            area_ratio_std: a.std,
+            volume_fraction_mean: v.mean,
+            volume_fraction_std: v.std,
+        });
     Ok(BedMeasure {
-        area: super::area_ratio(&imaged, region, BED_CELL, super::bed::AREA_RESOLUTION)?,
-        volume: super::volume_fraction(&imaged, region, BED_CELL, 0.0, layer_height)?,
+        area,
+        volume,
         mean_z_over_d: super::mean_height_over_diameter(&over, 0.0),
         particles: over.len(),
+        deposited,
     })
 }
 
@@ -141,7 +172,8 @@ pub fn measure_spheres(all: &[Sphere], m: &Measurement) -> Result<Value> {
                 "area_ratio_mean": b.area.mean, "area_ratio_std": b.area.std,
                 "volume_fraction_mean": b.volume.mean, "volume_fraction_std": b.volume.std,
                 "mean_z_over_d": b.mean_z_over_d, "in_bed": b.particles,
-                "particles": all.len(), "cells": [b.area.nx, b.area.ny]
+                "particles": all.len(), "cells": [b.area.nx, b.area.ny],
+                "deposited": b.deposited
             })
         }
         Measurement::Repose(ref o) => {

@@ -23,7 +23,7 @@ pub use repose::{Repose, ReposeOptions, angle_of_repose};
 
 pub use bed::{CellStats, Region, area_ratio, mean_height_over_diameter, volume_fraction};
 pub use geometry::{slab_volume_fraction, sphere_slab_volume};
-pub use measure::{BED_CELL, BedMeasure, Measurement, measure, measure_bed};
+pub use measure::{BED_CELL, BedMeasure, DepositedBed, Measurement, measure, measure_bed};
 
 /// A sphere of a snapshot: centre [m] and radius [m].
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -22,7 +22,10 @@
 //!   off the dish are removed at a floor one dish radius below it and counted. With more than
 //!   1 % of the powder left in the funnel the pile is incomplete and no angle is reported.
 //! - **cylinder method**: a cylinder of `cylinder_radius` standing on the dish, filled the same
-//!   way, lifted at `lift_speed` from `fill_time`.
+//!   way, lifted at `lift_speed` from `fill_time`; it has left the pile when its bottom edge is
+//!   above every particle that rests on the dish directly or through contacts (powder adhering
+//!   to the wall is carried up and is not part of the pile), and the run ends when it has and
+//!   the pile is at rest.
 
 use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;
@@ -381,11 +384,15 @@ impl DropSpec {
                 .filter(|&i| s.alive()[i] && s.positions()[i].z > g.outlet_z - s.radii()[i])
                 .count(),
             PourMethod::Cylinder { lift_speed, .. } => {
-                // The cylinder has left the pile once its bottom is above the highest particle.
+                // The cylinder has left the pile once its bottom is above the pile: the
+                // particles that rest on the dish directly or through contacts
+                // (`analysis::repose::supported`). Powder adhering to the wall is carried up
+                // and touches nothing on the dish; counting it kept every cohesive pile
+                // running to `max_time` after it had formed.
                 let bottom = lift_speed * (s.time() - self.fill_time).max(0.0);
-                let top = (0..s.len())
-                    .filter(|&i| s.alive()[i])
-                    .map(|i| s.positions()[i].z + s.radii()[i])
+                let top = analysis::repose::supported(&analysis::spheres_of(s), 0.0)
+                    .iter()
+                    .map(|p| p.c[2] + p.r)
                     .fold(0.0, f64::max);
                 usize::from(bottom < top)
             }

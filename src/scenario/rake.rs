@@ -224,6 +224,11 @@ pub struct RakeResult {
     pub mean_z_over_d: Option<f64>,
     /// Number of cells (x, y).
     pub cells: [usize; 2],
+    /// Area ratio and volume fraction over the deposited region alone (from the platform's
+    /// start to the last cell column covered to 10 %: `analysis::bed::deposited_columns`);
+    /// `None` when no column is.
+    #[serde(default)]
+    pub deposited: Option<analysis::DepositedBed>,
     /// Particles generated, left on the platform in the measured region, pushed off the end.
     pub particles: usize,
     pub in_bed: usize,
@@ -461,6 +466,7 @@ impl RakeSpec {
                 volume_fraction_std: bed.volume.std,
                 mean_z_over_d: bed.mean_z_over_d,
                 cells: [bed.area.nx, bed.area.ny],
+                deposited: bed.deposited,
                 particles: sim.len(),
                 in_bed: bed.particles,
                 removed: sim.removed() + sim.lost(),
