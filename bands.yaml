@@ -19,6 +19,12 @@ entries:
      source: "paper-facts raking.claims[0]: area ratio decreases as the particle size increases (Fig. 9)"}
   - {id: fig10_densest_and_sparsest, kind: comparison, check: fig10_extremes,
      source: "paper-facts raking.claims[3]: (40 mm/s, 150 um) densest, (150 mm/s, 80 um) sparsest (Fig. 10)"}
+  # The same claims over the deposited region alone (from the platform's start to the last cell
+  # column covered to 10 %): how dense the layer is where the powder reached, not how far it went.
+  - {id: fig9_deposited_area_ratio_falls_with_size, kind: comparison, check: area_ratio_decreasing_with_size, region: deposited,
+     source: "paper-facts raking.claims[0], over the deposited region"}
+  - {id: fig10_deposited_densest_and_sparsest, kind: comparison, check: fig10_extremes, region: deposited,
+     source: "paper-facts raking.claims[3], over the deposited region"}
   - {id: fig11c_single_layer_from_100um, kind: band, check: mean_z_over_d_in, diameters_from: 100.0e-6, min: 0.99, max: 1.02, profiles: [default, paper],
      source: "paper-facts monodisperse_sweep.claims[1]: mean z/d = 1 for d >= 90 um (checked from 100 um, above the threshold band)"}
   - {id: fig11c_piled_to_70um, kind: band, check: mean_z_over_d_in, diameters_to: 70.0e-6, min: 1.02, profiles: [default, paper],
@@ -31,6 +37,7 @@ entries:
      source: "paper-facts angle_of_repose.claims[0]: larger surface energy gives a larger angle of repose"}
   # --- comparisons with the paper's numbers (reported, never failing) ---
   - {id: fig10_middle_order, kind: comparison, check: fig10_middle, source: "paper-facts raking.claims[3]: (40, 80) > (150, 150)"}
+  - {id: fig10_deposited_middle_order, kind: comparison, check: fig10_middle, region: deposited, source: "paper-facts raking.claims[3], over the deposited region"}
   - {id: calibrated_gamma, kind: comparison, check: calibrated_gamma, expected: 1.0e-4,
      source: "paper: 0.1 mJ/m^2; Meier et al.: 0.025-0.4 mJ/m^2"}
   - {id: experimental_angle_45_75, kind: comparison, check: experimental_angle, range: "45-75", expected: 25.6, source: "paper: 25.6 +- 0.7 deg"}

@@ -75,7 +75,7 @@ profiles:
       heap and the end weigh more) and width (2 cells across instead of 4).
     rake: {length: 16.0e-3, width: 1.0e-3, height: 3.0e-3}
     drop: {count_scale: 0.25, max_time: 0.45}
-    seeds: [1]
+    seeds: [1, 2, 3]         # every number is a mean over 3 seeds with its standard error
   paper:
     description: >-
       The paper's own sizes and counts: 60 x 2 x 4 mm raking box (150 x 4 cells), 10,000 / 4,000 /
@@ -134,6 +134,22 @@ stages:
     kind: contact_angles
     needs: [monodisperse_sweep]
     diameter: 80.0e-6                                        # m, the paper's Fig. 12 case
+
+  timestep_convergence:
+    kind: timestep_convergence
+    # One representative job of every stage that simulates, rerun at half and a quarter of the
+    # pipeline's step with every seed; figure tsc_timestep_convergence shows each observable's
+    # change against its seed error. The cheapest job of each stage where its physics is
+    # fastest: the coarse range (fewest particles), the blade's 150 mm/s, a diameter at the
+    # sweep's threshold.
+    needs: [calibrate_gamma, rake_size_ranges, rake_speed_gap, monodisperse_sweep]
+    profiles: [default]      # at ci scale the seed error hides everything; paper scale: days
+    fractions: [0.1, 0.05]   # -, of the Rayleigh time, besides rayleigh_fraction (0.2)
+    jobs:
+      - {stage: calibrate_gamma, params: {range: "106-150", gamma: 1.0e-4}}
+      - {stage: rake_size_ranges, params: {range: "106-150"}}
+      - {stage: rake_speed_gap, params: {speed: 0.15, gap: 1.5e-4}}
+      - {stage: monodisperse_sweep, params: {diameter: 100.0e-6}}
 
   gap_analysis:
     kind: gap_analysis

@@ -72,6 +72,10 @@ pub struct Entry {
     pub diameters_from: Option<f64>,
     #[serde(default)]
     pub diameters_to: Option<f64>,
+    /// Which area ratio a raking claim reads: `whole` (the platform, the paper's definition;
+    /// default) or `deposited` (the deposited region alone).
+    #[serde(default)]
+    pub region: Option<String>,
 }
 
 /// The outcome of one entry.
@@ -86,6 +90,60 @@ pub struct Outcome {
     pub pass: Option<bool>,
     /// The gap of a comparison, in words (degrees, factor, σ).
     pub gap: String,
+    /// The gap in units of the combined uncertainty (for a claim of an order: its least
+    /// margin, negative when reversed); `None` without an uncertainty (one seed).
+    pub sigma: Option<f64>,
+}
+
+/// Margin [σ] from which a difference counts as significant: 2σ (about 95 % for a normal
+/// error; with 3 seeds a t-distribution would ask for more, so "significant" is generous).
+pub const SIGNIFICANT_SIGMA: f64 = 2.0;
+
+/// A value with its standard error (`None`: unknown, e.g. one seed).
+#[derive(Debug, Clone, Copy)]
+pub struct Measured {
+    pub value: f64,
+    pub se: Option<f64>,
+}
+
+/// `a − b` in units of their combined standard error.
+pub fn margin_sigma(a: Measured, b: Measured) -> Option<f64> {
+    let s = (a.se? * a.se? + b.se? * b.se?).sqrt();
+    (s > 0.0).then(|| (a.value - b.value) / s)
+}
+
+/// The verdict on a claim made of inequalities `a > b`: whether all hold on the means, the
+/// least margin in σ (`None` when an uncertainty is missing), and the words: "holds" only when
+/// every step is at least [`SIGNIFICANT_SIGMA`], "does not hold" (significantly) only when a
+/// reversal is, and "within noise" otherwise.
+pub fn order_verdict(steps: &[(Measured, Measured)]) -> (bool, Option<f64>, String) {
+    let holds = !steps.is_empty() && steps.iter().all(|(a, b)| a.value > b.value);
+    let margins: Option<Vec<f64>> = steps.iter().map(|(a, b)| margin_sigma(*a, *b)).collect();
+    let least = margins
+        .as_ref()
+        .filter(|m| !m.is_empty())
+        .map(|m| m.iter().cloned().fold(f64::INFINITY, f64::min));
+    let words = match (holds, least) {
+        (_, None) => format!(
+            "{} (no seed uncertainty: one seed)",
+            if holds { "holds" } else { "does not hold" }
+        ),
+        (true, Some(m)) if m >= SIGNIFICANT_SIGMA => {
+            format!("holds: every step significant (least {m:.1}σ)")
+        }
+        (true, Some(m)) => {
+            format!(
+                "holds on the means, within noise only (least step {m:.1}σ < {SIGNIFICANT_SIGMA}σ)"
+            )
+        }
+        (false, Some(m)) if m <= -SIGNIFICANT_SIGMA => {
+            format!("does not hold: reversed by {:.1}σ", -m)
+        }
+        (false, Some(m)) => format!(
+            "does not hold on the means, but within noise (worst step {m:+.1}σ, |·| < {SIGNIFICANT_SIGMA}σ)"
+        ),
+    };
+    (holds, least, words)
 }
 
 /// Loads `bands.yaml`.
@@ -116,6 +174,18 @@ fn all_rake_rows(s: &BTreeMap<String, Summary>) -> Vec<RakeRow> {
         .collect()
 }
 
+/// The area ratio of a raking row that an entry reads (its `region`), with its seed error.
+fn area_of(e: &Entry, r: &RakeRow) -> Option<Measured> {
+    let (v, se) = match e.region.as_deref() {
+        Some("deposited") => (
+            r.stats.deposited_area_ratio,
+            r.stats.deposited_area_ratio_seed_se,
+        ),
+        _ => (r.stats.area_ratio, r.stats.area_ratio_seed_se),
+    };
+    Some(Measured { value: v?, se })
+}
+
 fn fmt_band(e: &Entry) -> String {
     match (e.min, e.max) {
         (Some(a), Some(b)) => format!("[{a}, {b}]"),
@@ -133,6 +203,7 @@ pub fn evaluate(bands: &BandsFile, profile: &str, s: &BTreeMap<String, Summary>)
             continue;
         }
         let within = |x: f64| e.min.is_none_or(|a| x >= a) && e.max.is_none_or(|b| x <= b);
+        let mut sigma: Option<f64> = None;
         let (value, pass, gap): (String, Option<bool>, String) = match e.check.as_str() {
             // Physical invariants over every raking stage.
             "mass_accounted" => {
@@ -175,19 +246,26 @@ pub fn evaluate(bands: &BandsFile, profile: &str, s: &BTreeMap<String, Summary>)
             }
             // Fig. 9: area ratio falls as the mean particle size rises.
             "area_ratio_decreasing_with_size" => {
-                let mut pts: Vec<(f64, f64)> = rake_rows(s, "rake_size_ranges")
+                let mut pts: Vec<(f64, Measured)> = rake_rows(s, "rake_size_ranges")
                     .iter()
-                    .filter_map(|r| Some((r.stats.mean_diameter?, r.stats.area_ratio?)))
+                    .filter_map(|r| Some((r.stats.mean_diameter?, area_of(e, r)?)))
                     .collect();
                 pts.sort_by(|a, b| a.0.total_cmp(&b.0));
-                let ok = pts.len() >= 2 && pts.windows(2).all(|w| w[1].1 < w[0].1);
+                let steps: Vec<(Measured, Measured)> =
+                    pts.windows(2).map(|w| (w[0].1, w[1].1)).collect();
+                let (ok, m, words) = order_verdict(&steps);
+                sigma = m;
                 (
                     pts.iter()
-                        .map(|p| format!("{:.3}", p.1))
+                        .map(|p| fmt_measured(p.1, 3))
                         .collect::<Vec<_>>()
                         .join(" > "),
-                    Some(ok),
-                    String::new(),
+                    Some(ok && pts.len() >= 2),
+                    if e.kind == Kind::Comparison {
+                        words
+                    } else {
+                        String::new()
+                    },
                 )
             }
             // Fig. 10 ordering.
@@ -199,7 +277,7 @@ pub fn evaluate(bands: &BandsFile, profile: &str, s: &BTreeMap<String, Summary>)
                             r.at.speed.is_some_and(|x| (x - v).abs() < 1e-9)
                                 && r.at.gap.is_some_and(|x| (x - g).abs() < 1e-12)
                         })
-                        .and_then(|r| r.stats.area_ratio)
+                        .and_then(|r| area_of(e, r))
                 };
                 match (
                     get(0.04, 150e-6),
@@ -209,22 +287,21 @@ pub fn evaluate(bands: &BandsFile, profile: &str, s: &BTreeMap<String, Summary>)
                 ) {
                     (Some(a), Some(b), Some(c), Some(d)) => {
                         let v = format!(
-                            "(40,150) {a:.3}, (40,80) {b:.3}, (150,150) {c:.3}, (150,80) {d:.3}"
+                            "(40,150) {}, (40,80) {}, (150,150) {}, (150,80) {}",
+                            fmt_measured(a, 3),
+                            fmt_measured(b, 3),
+                            fmt_measured(c, 3),
+                            fmt_measured(d, 3)
                         );
-                        if e.check == "fig10_extremes" {
-                            (
-                                v,
-                                Some(a > b && a > c && a > d && d < b && d < c),
-                                String::new(),
-                            )
+                        // (40,150) densest, (150,80) sparsest; or (40,80) > (150,150).
+                        let steps = if e.check == "fig10_extremes" {
+                            vec![(a, b), (a, c), (a, d), (b, d), (c, d)]
                         } else {
-                            let gap = if b > c {
-                                "same order as the paper".into()
-                            } else {
-                                format!("reversed: (40,80) − (150,150) = {:.3}", b - c)
-                            };
-                            (v, None, gap)
-                        }
+                            vec![(b, c)]
+                        };
+                        let (ok, m, words) = order_verdict(&steps);
+                        sigma = m;
+                        (v, Some(ok), words)
                     }
                     _ => ("missing".into(), Some(false), String::new()),
                 }
@@ -315,11 +392,27 @@ pub fn evaluate(bands: &BandsFile, profile: &str, s: &BTreeMap<String, Summary>)
                             .is_some_and(|(a, b)| (a - b).abs() <= 1e-12 * b.abs().max(1e-30))
                 });
                 match (v.and_then(|r| r.stats.angle_deg), e.expected) {
-                    (Some(a), Some(x)) => (
-                        format!("{a:.1}°"),
-                        None,
-                        format!("{:+.1}° vs paper {x}°", a - x),
-                    ),
+                    (Some(a), Some(x)) => {
+                        // The paper's Table 1 is one simulation per cell with no stated
+                        // uncertainty: σ is our seed standard error alone.
+                        let se = v.and_then(|r| r.stats.angle_seed_se);
+                        sigma = margin_sigma(
+                            Measured { value: a, se },
+                            Measured {
+                                value: x,
+                                se: Some(0.0),
+                            },
+                        );
+                        (
+                            format!("{}°", fmt_measured(Measured { value: a, se }, 1)),
+                            None,
+                            format!(
+                                "{:+.1}° vs paper {x}°{}",
+                                a - x,
+                                sigma.map_or(String::new(), |z| format!(" ({z:+.1}σ)"))
+                            ),
+                        )
+                    }
                     (None, _) => ("no pile".into(), None, "not measured".into()),
                     _ => ("?".into(), None, String::new()),
                 }
@@ -344,18 +437,32 @@ pub fn evaluate(bands: &BandsFile, profile: &str, s: &BTreeMap<String, Summary>)
                 ("max − min over ranges".into(), None, spread.join(", "))
             }
             "calibrated_gamma" => {
-                let c = s
-                    .get("calibrate_gamma")
-                    .and_then(Summary::calibration)
-                    .and_then(|c| c.calibrated_gamma);
+                let cal = s.get("calibrate_gamma").and_then(Summary::calibration);
+                let c = cal.as_ref().and_then(|c| c.calibrated_gamma);
                 match c {
                     Some(g) => {
                         let meier = (2.5e-5..=4.0e-4).contains(&g);
+                        let (lo, hi) = cal.as_ref().map_or((None, None), |c| {
+                            (c.calibrated_gamma_low, c.calibrated_gamma_high)
+                        });
+                        let fmt_end = |x: Option<f64>| {
+                            x.map_or("off the grid".to_string(), |x| format!("{x:.2e}"))
+                        };
+                        let paper_inside = match (lo, hi) {
+                            (Some(l), Some(h)) => {
+                                if (l.min(h)..=l.max(h)).contains(&1e-4) {
+                                    "the paper's 1e-4 inside it"
+                                } else {
+                                    "the paper's 1e-4 outside it"
+                                }
+                            }
+                            _ => "open-ended",
+                        };
                         (
-                            format!("{g:.3e} J/m²"),
+                            format!("{g:.3e} J/m² (1σ: {} – {})", fmt_end(lo), fmt_end(hi)),
                             None,
                             format!(
-                                "{:.2}× the paper's 1e-4; {} Meier's 2.5e-5–4e-4",
+                                "{:.2}× the paper's 1e-4, {paper_inside}; {} Meier's 2.5e-5–4e-4",
                                 g / 1e-4,
                                 if meier { "inside" } else { "outside" }
                             ),
@@ -374,9 +481,14 @@ pub fn evaluate(bands: &BandsFile, profile: &str, s: &BTreeMap<String, Summary>)
                     .get("calibrate_gamma")
                     .and_then(Summary::calibration)
                     .and_then(|c| c.per_range.get(e.range.as_deref().unwrap_or("")).cloned());
-                match per.and_then(|p| p.gamma) {
+                match per.as_ref().and_then(|p| p.gamma) {
                     Some(g) => (
-                        format!("γ = {g:.3e} J/m² reproduces it"),
+                        format!(
+                            "γ = {g:.3e} J/m² reproduces it{}",
+                            per.as_ref()
+                                .and_then(|p| p.sigma_deg)
+                                .map_or(String::new(), |sg| format!(" (match σ {sg:.2}°)"))
+                        ),
                         None,
                         format!("{:.2}× the paper's 1e-4", g / 1e-4),
                     ),
@@ -421,9 +533,18 @@ pub fn evaluate(bands: &BandsFile, profile: &str, s: &BTreeMap<String, Summary>)
                 None
             },
             gap,
+            sigma,
         });
     }
     out
+}
+
+/// A value with its standard error: `0.175 ± 0.021` (the value alone without one).
+pub fn fmt_measured(m: Measured, decimals: usize) -> String {
+    match m.se {
+        Some(se) => format!("{:.*} ± {:.*}", decimals, m.value, decimals, se),
+        None => format!("{:.*}", decimals, m.value),
+    }
 }
 
 /// The ids of the bands that failed (comparisons never fail), in table order.
@@ -477,6 +598,7 @@ mod tests {
             source: String::new(),
             pass,
             gap: String::new(),
+            sigma: None,
         };
         let out = [
             o("a", Kind::Band, Some(true)),
@@ -485,6 +607,48 @@ mod tests {
             o("d", Kind::Band, Some(false)),
         ];
         assert_eq!(failed(&out), ["b", "d"]);
+    }
+
+    #[test]
+    fn an_order_holds_only_when_every_step_is_significant() {
+        let m = |value: f64, se: f64| Measured {
+            value,
+            se: Some(se),
+        };
+        // Steps of 3σ and 4.2σ (σ of a step: the two errors in quadrature, √2·0.1).
+        let s = 0.1 * 2f64.sqrt();
+        let (ok, least, w) = order_verdict(&[
+            (m(1.0, 0.1), m(1.0 - 3.0 * s, 0.1)),
+            (m(2.0, 0.1), m(2.0 - 4.2 * s, 0.1)),
+        ]);
+        assert!(ok && w.starts_with("holds: every step significant"), "{w}");
+        assert!((least.unwrap() - 3.0).abs() < 1e-9);
+        // One step of 1σ: holds on the means only.
+        let (ok, _, w) = order_verdict(&[(m(1.0, 0.1), m(1.0 - s, 0.1))]);
+        assert!(ok && w.contains("within noise"), "{w}");
+        // Reversed by 1σ: not significantly; by 3σ: significantly.
+        let (ok, least, w) = order_verdict(&[(m(1.0, 0.1), m(1.0 + s, 0.1))]);
+        assert!(!ok && w.contains("within noise"), "{w}");
+        assert!((least.unwrap() + 1.0).abs() < 1e-9);
+        let (ok, _, w) = order_verdict(&[(m(1.0, 0.1), m(1.0 + 3.0 * s, 0.1))]);
+        assert!(
+            !ok && w.starts_with("does not hold: reversed by 3.0σ"),
+            "{w}"
+        );
+        // Without an uncertainty it says so.
+        let one = Measured {
+            value: 1.0,
+            se: None,
+        };
+        let (ok, least, w) = order_verdict(&[(
+            one,
+            Measured {
+                value: 0.5,
+                se: None,
+            },
+        )]);
+        assert!(ok && least.is_none() && w.contains("one seed"), "{w}");
+        assert_eq!(fmt_measured(m(0.17512, 0.0213), 3), "0.175 ± 0.021");
     }
 
     #[test]

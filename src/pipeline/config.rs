@@ -65,6 +65,9 @@ pub struct Profile {
     pub drop: DropScale,
     /// Replicate seeds of every job.
     pub seeds: Vec<u64>,
+    /// Its name (the key in `profiles`; set when the file is loaded).
+    #[serde(skip)]
+    pub name: String,
 }
 
 /// Raking box of a profile [m].
@@ -144,6 +147,21 @@ pub enum StageDef {
         needs: Vec<String>,
         diameter: f64,
     },
+    /// Time-step convergence: representative jobs of other stages rerun at smaller time steps
+    /// (fractions of the Rayleigh time), with every seed of the profile; the pipeline's own
+    /// step comes from the referenced stage's summary.
+    TimestepConvergence {
+        #[serde(default)]
+        needs: Vec<String>,
+        /// Rayleigh fractions to run besides the pipeline's `rayleigh_fraction` [-].
+        fractions: Vec<f64>,
+        /// The profiles it runs in (all when empty); in the others it has no jobs.
+        #[serde(default)]
+        profiles: Vec<String>,
+        /// The representative jobs: a stage this one needs, and the conditions of one of its
+        /// jobs (its params, e.g. `{range: "106-150", gamma: 1.0e-4}`).
+        jobs: Vec<ConvergenceJob>,
+    },
     /// Critical diameters vs gap, with the sweep's threshold.
     GapAnalysis {
         #[serde(default)]
@@ -152,6 +170,14 @@ pub enum StageDef {
         /// Tolerance on mean z/d above 1 that counts as particles on others.
         tolerance: f64,
     },
+}
+
+/// A job of another stage, by its conditions (`timestep_convergence`).
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ConvergenceJob {
+    pub stage: String,
+    pub params: BTreeMap<String, serde_json::Value>,
 }
 
 /// A reference powder volume.
@@ -171,6 +197,7 @@ impl StageDef {
             | StageDef::RakeSpeedGap { needs, .. }
             | StageDef::MonodisperseSweep { needs, .. }
             | StageDef::ContactAngles { needs, .. }
+            | StageDef::TimestepConvergence { needs, .. }
             | StageDef::GapAnalysis { needs, .. } => needs,
         }
     }
@@ -184,6 +211,7 @@ impl StageDef {
             StageDef::MonodisperseSweep { .. } => "monodisperse_sweep",
             StageDef::ContactAngles { .. } => "contact_angles",
             StageDef::GapAnalysis { .. } => "gap_analysis",
+            StageDef::TimestepConvergence { .. } => "timestep_convergence",
         }
     }
 }
@@ -274,6 +302,10 @@ impl Pipeline {
                 message: msg,
             }
         })?;
+        let mut file = file;
+        for (name, p) in file.profiles.iter_mut() {
+            p.name = name.clone();
+        }
         let p = Pipeline {
             path: path.to_path_buf(),
             text,
@@ -515,6 +547,55 @@ impl Pipeline {
                             &format!("{k}.diameter"),
                             "must be one of the diameters of a monodisperse_sweep stage it needs",
                         )),
+                    }
+                }
+                StageDef::TimestepConvergence {
+                    fractions,
+                    jobs,
+                    needs,
+                    profiles,
+                } => {
+                    for (i, p) in profiles.iter().enumerate() {
+                        if !f.profiles.contains_key(p) {
+                            return Err(self.error(
+                                &format!("{k}.profiles[{i}]"),
+                                format!("unknown profile `{p}`"),
+                            ));
+                        }
+                    }
+                    for (i, fr) in fractions.iter().enumerate() {
+                        if !(*fr > 0.0 && *fr <= crate::dem::simulation::MAX_RAYLEIGH_FRACTION) {
+                            return Err(
+                                self.error(&format!("{k}.fractions[{i}]"), "must lie in (0, 0.5]")
+                            );
+                        }
+                    }
+                    for (i, j) in jobs.iter().enumerate() {
+                        let runs_jobs = matches!(
+                            f.stages.get(&j.stage),
+                            Some(
+                                StageDef::CalibrateGamma { .. }
+                                    | StageDef::RakeSizeRanges { .. }
+                                    | StageDef::RakeSpeedGap { .. }
+                                    | StageDef::MonodisperseSweep { .. }
+                            )
+                        );
+                        if !runs_jobs || !needs.contains(&j.stage) {
+                            return Err(self.error(
+                                &format!("{k}.jobs[{i}].stage"),
+                                format!(
+                                    "`{}` must be a stage that runs simulations and is listed in `needs`",
+                                    j.stage
+                                ),
+                            ));
+                        }
+                        let theirs = f.stages[&j.stage].needs();
+                        if let Some(n) = theirs.iter().find(|n| !needs.contains(n)) {
+                            return Err(self.error(
+                                &format!("{k}.needs"),
+                                format!("must also list `{n}`, which `{}` needs", j.stage),
+                            ));
+                        }
                     }
                 }
                 StageDef::GapAnalysis { gaps, .. } => {

@@ -21,6 +21,31 @@ pub enum PlanError {
         "stage `{stage}` uses the calibrated surface energy but needs no calibrate_gamma stage"
     )]
     NoCalibration { stage: String },
+    /// A representative job of `timestep_convergence` matches no job of its stage.
+    #[error(
+        "stages.{stage}.jobs[{index}]: no job of `{of}` has the params {params} (see `replicate status` for its jobs' conditions)"
+    )]
+    NoSuchJob {
+        stage: String,
+        index: usize,
+        of: String,
+        params: String,
+    },
+}
+
+/// Whether a job's params include every one of `want` (numbers equal to 1e-9 relative).
+pub fn params_match(
+    have: &BTreeMap<String, serde_json::Value>,
+    want: &BTreeMap<String, serde_json::Value>,
+) -> bool {
+    want.iter().all(|(k, w)| match (have.get(k), w) {
+        (Some(h), w) if h == w => true,
+        (Some(h), w) => match (h.as_f64(), w.as_f64()) {
+            (Some(a), Some(b)) => (a - b).abs() <= 1e-9 * a.abs().max(b.abs()),
+            _ => false,
+        },
+        (None, _) => false,
+    })
 }
 
 /// Mean particle volume of diameters uniform by number in [a, b]: (π/6)(b⁴ − a⁴)/(4(b − a)) [m³].
@@ -294,6 +319,52 @@ pub fn expand(
                         seed,
                         JobSpec::Rake(Box::new(spec)),
                     );
+                }
+            }
+        }
+        StageDef::TimestepConvergence {
+            fractions,
+            jobs: refs,
+            profiles,
+            ..
+        } => {
+            let here = profiles.is_empty() || profiles.contains(&profile.name);
+            for (index, r) in refs.iter().enumerate().filter(|_| here) {
+                let Some(theirs) = expand(pipe, &r.stage, profile, upstream)? else {
+                    return Ok(None);
+                };
+                let chosen: Vec<Job> = theirs
+                    .into_iter()
+                    .filter(|j| params_match(&j.params, &r.params))
+                    .collect();
+                if chosen.is_empty() {
+                    return Err(PlanError::NoSuchJob {
+                        stage: stage.to_string(),
+                        index,
+                        of: r.stage.clone(),
+                        params: serde_json::to_string(&r.params).unwrap_or_default(),
+                    });
+                }
+                for j in &chosen {
+                    for &fr in fractions {
+                        let mut spec = j.spec.clone();
+                        match &mut spec {
+                            JobSpec::Drop(d) => d.rayleigh_fraction = fr,
+                            JobSpec::Rake(k) => k.rayleigh_fraction = fr,
+                        }
+                        let mut params = j.params.clone();
+                        params.insert("of".into(), r.stage.as_str().into());
+                        params.insert("rayleigh_fraction".into(), fr.into());
+                        jobs.push(Job {
+                            stage: stage.to_string(),
+                            params,
+                            seed: j.seed,
+                            spec,
+                            // What the job depends on is what the job it repeats reads (the
+                            // calibration), not the summaries this stage compares with.
+                            reads: j.reads.clone(),
+                        });
+                    }
                 }
             }
         }

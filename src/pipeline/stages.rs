@@ -10,10 +10,10 @@ pub use super::job::JobResult;
 use super::job::{Job, JobSpec};
 pub use super::summary::Summary;
 use super::summary::{
-    Calibration, ContactAngles, Critical, DropStats, GapAnalysis, RakeStats, RangeCalibration,
-    SweepHistograms, finite, into_row,
+    Calibration, ContactAngles, Convergence, ConvergencePoint, Critical, DropStats, GapAnalysis,
+    RakeStats, RangeCalibration, SweepHistograms, finite, into_row,
 };
-use crate::analysis::gap;
+use crate::analysis::{self, gap};
 use crate::scenario::{DropResult, RakeResult};
 
 fn mean_std(v: &[f64]) -> (f64, f64) {
@@ -28,6 +28,17 @@ fn mean_std(v: &[f64]) -> (f64, f64) {
         0.0
     };
     (m, s)
+}
+
+/// Mean, standard deviation and standard error of the mean (std/√n, NaN below two values).
+fn mean_std_se(v: &[f64]) -> (f64, f64, f64) {
+    let (m, sd) = mean_std(v);
+    let se = if v.len() > 1 {
+        sd / (v.len() as f64).sqrt()
+    } else {
+        f64::NAN
+    };
+    (m, sd, se)
 }
 
 /// A typed `extra` as the JSON object stored in the summary.
@@ -105,26 +116,52 @@ pub fn summarise(
                 }
             })
             .collect();
-        let col =
-            |f: &dyn Fn(&RakeResult) -> f64| mean_std(&rr.iter().map(|r| f(r)).collect::<Vec<_>>());
-        let (ar, ar_sd) = col(&|r| r.area_ratio_mean);
-        let (ar_cell, _) = col(&|r| r.area_ratio_std);
-        let (vf, vf_sd) = col(&|r| r.volume_fraction_mean);
-        let (vf_cell, _) = col(&|r| r.volume_fraction_std);
-        let (z, z_sd) = col(&|r| r.mean_z_over_d.unwrap_or(f64::NAN));
-        let (d, _) = col(&|r| r.mean_diameter);
+        let col = |f: &dyn Fn(&RakeResult) -> f64| {
+            mean_std_se(&rr.iter().map(|r| f(r)).collect::<Vec<_>>())
+        };
+        // Over the seeds that have a deposited region.
+        let dep = |f: &dyn Fn(&analysis::DepositedBed) -> f64| {
+            mean_std_se(
+                &rr.iter()
+                    .filter_map(|r| r.deposited.as_ref().map(f))
+                    .collect::<Vec<_>>(),
+            )
+        };
+        let (ar, ar_sd, ar_se) = col(&|r| r.area_ratio_mean);
+        let (ar_cell, _, _) = col(&|r| r.area_ratio_std);
+        let (vf, vf_sd, vf_se) = col(&|r| r.volume_fraction_mean);
+        let (vf_cell, _, _) = col(&|r| r.volume_fraction_std);
+        let (z, z_sd, z_se) = col(&|r| r.mean_z_over_d.unwrap_or(f64::NAN));
+        let (d, _, _) = col(&|r| r.mean_diameter);
+        let (dl, _, dl_se) = dep(&|b| b.length);
+        let (dar, _, dar_se) = dep(&|b| b.area_ratio_mean);
+        let (dar_cell, _, _) = dep(&|b| b.area_ratio_std);
+        let (dvf, _, dvf_se) = dep(&|b| b.volume_fraction_mean);
+        let (dvf_cell, _, _) = dep(&|b| b.volume_fraction_std);
         let min = |f: &dyn Fn(&RakeResult) -> f64| {
             finite(rr.iter().map(|r| f(r)).fold(f64::INFINITY, f64::min))
         };
         let stats = RakeStats {
+            seeds: rr.len(),
             area_ratio: finite(ar),
             area_ratio_seed_std: finite(ar_sd),
+            area_ratio_seed_se: finite(ar_se),
             area_ratio_cell_std: finite(ar_cell),
             volume_fraction: finite(vf),
             volume_fraction_seed_std: finite(vf_sd),
+            volume_fraction_seed_se: finite(vf_se),
             volume_fraction_cell_std: finite(vf_cell),
             mean_z_over_d: finite(z),
             mean_z_over_d_seed_std: finite(z_sd),
+            mean_z_over_d_seed_se: finite(z_se),
+            deposited_length: finite(dl),
+            deposited_length_seed_se: finite(dl_se),
+            deposited_area_ratio: finite(dar),
+            deposited_area_ratio_seed_se: finite(dar_se),
+            deposited_area_ratio_cell_std: finite(dar_cell),
+            deposited_volume_fraction: finite(dvf),
+            deposited_volume_fraction_seed_se: finite(dvf_se),
+            deposited_volume_fraction_cell_std: finite(dvf_cell),
             mean_diameter: finite(d),
             lowest_bottom_over_d: min(&|r| r.lowest_bottom_over_d),
             blade_rear_final_min: min(&|r| r.blade_rear_final),
@@ -135,6 +172,35 @@ pub fn summarise(
         };
         into_row(p, &stats)
     };
+    let drop_row = |p: &BTreeMap<String, Value>, rs: &[&JobResult]| {
+        let dr: Vec<&DropResult> = rs
+            .iter()
+            .filter_map(|r| {
+                if let JobResult::Drop(x) = r {
+                    Some(x)
+                } else {
+                    None
+                }
+            })
+            .collect();
+        let angles: Vec<f64> = dr.iter().filter_map(|d| d.angle_deg).collect();
+        let (m, sd, se) = mean_std_se(&angles);
+        let (spread, _) = mean_std(&dr.iter().filter_map(|d| d.spread_deg).collect::<Vec<_>>());
+        let stats = DropStats {
+            angle_deg: finite(m),
+            angle_seed_std: finite(sd),
+            angle_seed_se: finite(se),
+            seeds: dr.len(),
+            piles: angles.len(),
+            sector_spread_deg: finite(spread),
+            failures: dr.iter().filter_map(|d| d.failure.clone()).collect(),
+            particles: dr.iter().map(|d| d.particles).sum(),
+            removed: dr.iter().map(|d| d.removed).sum(),
+            on_dish: dr.iter().map(|d| d.on_dish).sum(),
+            in_funnel: dr.iter().map(|d| d.in_funnel).sum(),
+        };
+        into_row(p, &stats)
+    };
     match def {
         StageDef::CalibrateGamma {
             experiment_deg,
@@ -142,46 +208,43 @@ pub fn summarise(
             ..
         } => {
             for (p, rs) in &groups {
-                let dr: Vec<&DropResult> = rs
-                    .iter()
-                    .filter_map(|r| {
-                        if let JobResult::Drop(x) = r {
-                            Some(x)
-                        } else {
-                            None
-                        }
-                    })
-                    .collect();
-                let angles: Vec<f64> = dr.iter().filter_map(|d| d.angle_deg).collect();
-                let (m, sd) = mean_std(&angles);
-                let (spread, _) =
-                    mean_std(&dr.iter().filter_map(|d| d.spread_deg).collect::<Vec<_>>());
-                let stats = DropStats {
-                    angle_deg: finite(m),
-                    angle_seed_std: finite(sd),
-                    sector_spread_deg: finite(spread),
-                    failures: dr.iter().filter_map(|d| d.failure.clone()).collect(),
-                    particles: dr.iter().map(|d| d.particles).sum(),
-                    removed: dr.iter().map(|d| d.removed).sum(),
-                    on_dish: dr.iter().map(|d| d.on_dish).sum(),
-                    in_funnel: dr.iter().map(|d| d.in_funnel).sum(),
-                };
-                s.rows.push(into_row(p, &stats));
+                s.rows.push(drop_row(p, rs));
             }
             // Calibration per range, then the geometric mean over ranges.
             let rows = s.drop_rows();
             let mut per_range = BTreeMap::new();
             let mut found = Vec::new();
+            let mut ends: Vec<(Option<f64>, Option<f64>)> = Vec::new();
             for (range, target) in experiment_deg {
-                let mut pts: Vec<(f64, f64)> = rows
+                let mut pts: Vec<(f64, f64, Option<f64>)> = rows
                     .iter()
                     .filter(|r| r.at.range.as_deref() == Some(range.as_str()))
-                    .filter_map(|r| Some((r.at.gamma?, r.stats.angle_deg?)))
+                    .filter_map(|r| Some((r.at.gamma?, r.stats.angle_deg?, r.stats.angle_seed_se)))
                     .collect();
                 pts.sort_by(|a, b| a.0.total_cmp(&b.0));
-                let g = interpolate_gamma(&pts, target[0]);
+                let curve: Vec<(f64, f64)> = pts.iter().map(|p| (p.0, p.1)).collect();
+                let g = interpolate_gamma(&curve, target[0]);
+                // σ of the match: the experiment's standard error (3 repeats, paper) and the
+                // seed standard error of the simulated angles next to the target.
+                let sigma = g.map(|_| {
+                    let sim_se = pts
+                        .windows(2)
+                        .find(|w| (w[0].1 - target[0]) * (w[1].1 - target[0]) <= 0.0)
+                        .map_or(0.0, |w| {
+                            0.5 * (w[0].2.unwrap_or(0.0) + w[1].2.unwrap_or(0.0))
+                        });
+                    (target[1].powi(2) / 3.0 + sim_se.powi(2)).sqrt()
+                });
+                let (lo, hi) = match sigma {
+                    Some(sg) => (
+                        interpolate_gamma(&curve, target[0] - sg),
+                        interpolate_gamma(&curve, target[0] + sg),
+                    ),
+                    None => (None, None),
+                };
                 if let Some(g) = g {
                     found.push(g);
+                    ends.push((lo, hi));
                 }
                 per_range.insert(
                     range.clone(),
@@ -189,22 +252,28 @@ pub fn summarise(
                         target_deg: target[0],
                         gamma: g,
                         bracketed: g.is_some(),
+                        sigma_deg: sigma,
+                        gamma_low: lo,
+                        gamma_high: hi,
                     },
                 );
             }
-            let overall = if found.is_empty() {
-                None
-            } else {
-                Some(
-                    (found.iter().map(|g| g.max(1e-12).ln()).sum::<f64>() / found.len() as f64)
-                        .exp(),
-                )
+            let geo_mean = |v: &[f64]| {
+                (v.iter().map(|g| g.max(1e-12).ln()).sum::<f64>() / v.len() as f64).exp()
             };
+            let overall = (!found.is_empty()).then(|| geo_mean(&found));
+            let end = |f: fn(&(Option<f64>, Option<f64>)) -> Option<f64>| {
+                let v: Option<Vec<f64>> = ends.iter().map(f).collect();
+                v.filter(|v| !v.is_empty()).map(|v| geo_mean(&v))
+            };
+            let (overall_lo, overall_hi) = (end(|e| e.0), end(|e| e.1));
             // Downstream uses the calibration; when nothing is bracketed, the stated fallback.
             s.calibrated_gamma = Some(overall.unwrap_or(*fallback_gamma));
             s.extra = to_extra(&Calibration {
                 per_range,
                 calibrated_gamma: overall,
+                calibrated_gamma_low: overall_lo,
+                calibrated_gamma_high: overall_hi,
                 used_downstream: s.calibrated_gamma,
                 fallback_used: overall.is_none(),
                 ranges_bracketed: found.len(),
@@ -278,6 +347,33 @@ pub fn summarise(
             s.particles = sweep.map(|u| u.particles.clone()).unwrap_or_default();
             s.seeds = sweep.map(|u| u.seeds.clone()).unwrap_or_default();
         }
+        StageDef::TimestepConvergence { jobs: refs, .. } => {
+            for (p, rs) in &groups {
+                let row = if matches!(rs.first(), Some(JobResult::Drop(_))) {
+                    drop_row(p, rs)
+                } else {
+                    rake_row(p, rs)
+                };
+                s.rows.push(row);
+            }
+            // The pipeline's own step: the referenced stage's rows.
+            let fraction = pipe.file.rayleigh_fraction;
+            // (Nothing to compare with in a profile it does not run in.)
+            for r in refs.iter().filter(|_| !jobs.is_empty()) {
+                let Some(u) = upstream.get(&r.stage) else {
+                    continue;
+                };
+                for row in &u.rows {
+                    if super::plan::params_match(row, &r.params) {
+                        let mut row = row.clone();
+                        row.insert("of".into(), r.stage.as_str().into());
+                        row.insert("rayleigh_fraction".into(), fraction.into());
+                        s.rows.push(row);
+                    }
+                }
+            }
+            s.extra = to_extra(&convergence_points(&s.rows, refs, fraction));
+        }
         StageDef::GapAnalysis {
             gaps,
             tolerance,
@@ -316,6 +412,86 @@ pub fn summarise(
         }
     }
     s
+}
+
+/// The observables of a convergence row: (field, its seed standard error's field).
+const CONVERGED: &[(&str, &str)] = &[
+    ("angle_deg", "angle_seed_se"),
+    ("area_ratio", "area_ratio_seed_se"),
+    ("volume_fraction", "volume_fraction_seed_se"),
+    ("mean_z_over_d", "mean_z_over_d_seed_se"),
+    ("deposited_area_ratio", "deposited_area_ratio_seed_se"),
+];
+
+/// Each representative job's observables against the time step (rows of timestep_convergence:
+/// one per job and fraction, with `of` and `rayleigh_fraction` among their params).
+fn convergence_points(
+    rows: &[BTreeMap<String, Value>],
+    refs: &[super::config::ConvergenceJob],
+    pipeline_fraction: f64,
+) -> Convergence {
+    let num = |r: &BTreeMap<String, Value>, k: &str| r.get(k).and_then(Value::as_f64);
+    let mut points = Vec::new();
+    for r in refs {
+        let mut mine: Vec<&BTreeMap<String, Value>> = rows
+            .iter()
+            .filter(|row| {
+                row.get("of").and_then(Value::as_str) == Some(r.stage.as_str())
+                    && super::plan::params_match(row, &r.params)
+            })
+            .collect();
+        mine.sort_by(|a, b| {
+            num(b, "rayleigh_fraction")
+                .unwrap_or(0.0)
+                .total_cmp(&num(a, "rayleigh_fraction").unwrap_or(0.0))
+        });
+        let conditions = r
+            .params
+            .iter()
+            .map(|(k, v)| format!("{k}={}", v.as_str().map_or(v.to_string(), str::to_string)))
+            .collect::<Vec<_>>()
+            .join(" ");
+        for (obs, se) in CONVERGED {
+            if !mine.iter().any(|row| num(row, obs).is_some()) {
+                continue;
+            }
+            let values: Vec<(f64, Option<f64>, Option<f64>)> = mine
+                .iter()
+                .filter_map(|row| {
+                    Some((num(row, "rayleigh_fraction")?, num(row, obs), num(row, se)))
+                })
+                .collect();
+            let at = |f: f64| values.iter().find(|v| (v.0 - f).abs() < 1e-12);
+            let finest = values.last().filter(|v| v.0 < pipeline_fraction);
+            let (mut change, mut sigma, mut in_sigma, mut exceeds) = (None, None, None, None);
+            if let (Some(a), Some(b)) = (at(pipeline_fraction), finest) {
+                if let (Some(va), Some(vb)) = (a.1, b.1) {
+                    let d = va - vb;
+                    change = Some(d);
+                    if let (Some(sa), Some(sb)) = (a.2, b.2) {
+                        let sg = (sa * sa + sb * sb).sqrt();
+                        sigma = Some(sg);
+                        in_sigma = (sg > 0.0).then(|| d / sg);
+                        exceeds = Some(d.abs() > sa);
+                    }
+                }
+            }
+            points.push(ConvergencePoint {
+                of: r.stage.clone(),
+                conditions: conditions.clone(),
+                observable: obs.to_string(),
+                values,
+                change,
+                change_sigma: sigma,
+                change_in_sigma: in_sigma,
+                exceeds_seed_error: exceeds,
+            });
+        }
+    }
+    Convergence {
+        pipeline_fraction,
+        points,
+    }
 }
 
 #[cfg(test)]

@@ -60,9 +60,14 @@ pub struct Conditions {
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
 pub struct DropStats {
-    /// Mean angle of repose [°] over the seeds that formed a pile.
+    /// Mean angle of repose [°] over the seeds that formed a pile, their standard deviation and
+    /// the standard error of the mean (std/√piles; `None` below two piles).
     pub angle_deg: Option<f64>,
     pub angle_seed_std: Option<f64>,
+    pub angle_seed_se: Option<f64>,
+    /// Seeds run, and how many formed a pile.
+    pub seeds: usize,
+    pub piles: usize,
     /// Mean spread of the angle over the sectors [°].
     pub sector_spread_deg: Option<f64>,
     /// Why seeds formed no pile.
@@ -78,14 +83,33 @@ pub struct DropStats {
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
 pub struct RakeStats {
+    /// Seeds run. Each measurement: the mean over the seeds, their standard deviation
+    /// (`_seed_std`), the standard error of the mean (`_seed_se` = std/√seeds, `None` below two
+    /// seeds) and, for the cell measurements, the mean over seeds of the spread over the cells
+    /// (`_cell_std`: how uneven one bed is, not an uncertainty).
+    pub seeds: usize,
     pub area_ratio: Option<f64>,
     pub area_ratio_seed_std: Option<f64>,
+    pub area_ratio_seed_se: Option<f64>,
     pub area_ratio_cell_std: Option<f64>,
     pub volume_fraction: Option<f64>,
     pub volume_fraction_seed_std: Option<f64>,
+    pub volume_fraction_seed_se: Option<f64>,
     pub volume_fraction_cell_std: Option<f64>,
     pub mean_z_over_d: Option<f64>,
     pub mean_z_over_d_seed_std: Option<f64>,
+    pub mean_z_over_d_seed_se: Option<f64>,
+    /// The same over the deposited region (from the platform's start to the last cell column
+    /// covered to 10 %: `analysis::bed::deposited_columns`), and its length [m]; over the seeds
+    /// that have one.
+    pub deposited_length: Option<f64>,
+    pub deposited_length_seed_se: Option<f64>,
+    pub deposited_area_ratio: Option<f64>,
+    pub deposited_area_ratio_seed_se: Option<f64>,
+    pub deposited_area_ratio_cell_std: Option<f64>,
+    pub deposited_volume_fraction: Option<f64>,
+    pub deposited_volume_fraction_seed_se: Option<f64>,
+    pub deposited_volume_fraction_cell_std: Option<f64>,
     /// Mean particle diameter [m].
     pub mean_diameter: Option<f64>,
     /// Minima over the seeds.
@@ -138,6 +162,17 @@ pub struct RangeCalibration {
     /// The γ [J/m²] reaching it, if the grid brackets it.
     pub gamma: Option<f64>,
     pub bracketed: bool,
+    /// The combined uncertainty of the match [°]: the experiment's standard error (std of its
+    /// repeats / √3) and the simulated angles' seed standard error at the bracketing grid points,
+    /// in quadrature.
+    #[serde(default)]
+    pub sigma_deg: Option<f64>,
+    /// The γ [J/m²] at which the curve reaches target − σ and target + σ (the 1σ interval of
+    /// the calibrated γ); `None` where that angle lies outside the grid's curve.
+    #[serde(default)]
+    pub gamma_low: Option<f64>,
+    #[serde(default)]
+    pub gamma_high: Option<f64>,
 }
 
 /// `extra` of calibrate_gamma.
@@ -146,6 +181,12 @@ pub struct Calibration {
     pub per_range: BTreeMap<String, RangeCalibration>,
     /// Geometric mean over the bracketed ranges.
     pub calibrated_gamma: Option<f64>,
+    /// Its 1σ interval: the geometric means of the ranges' interval ends (`None` when a
+    /// bracketed range's end lies outside the grid).
+    #[serde(default)]
+    pub calibrated_gamma_low: Option<f64>,
+    #[serde(default)]
+    pub calibrated_gamma_high: Option<f64>,
     /// What downstream stages use (the calibration or the fallback).
     pub used_downstream: Option<f64>,
     pub fallback_used: bool,
@@ -195,6 +236,33 @@ pub struct GapAnalysis {
     pub sweep: Vec<(f64, f64)>,
 }
 
+/// One observable of a representative job at each time step (`timestep_convergence`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ConvergencePoint {
+    /// The stage the job belongs to, and its conditions as a label.
+    pub of: String,
+    pub conditions: String,
+    /// The summary field, e.g. `angle_deg`, `area_ratio`.
+    pub observable: String,
+    /// (Rayleigh fraction, seed mean, seed standard error), largest step first.
+    pub values: Vec<(f64, Option<f64>, Option<f64>)>,
+    /// The pipeline's step minus the smallest: the change, its σ (the two standard errors in
+    /// quadrature), the change in units of that σ, and whether it exceeds the seed standard
+    /// error at the pipeline's step (the criterion for lowering it).
+    pub change: Option<f64>,
+    pub change_sigma: Option<f64>,
+    pub change_in_sigma: Option<f64>,
+    pub exceeds_seed_error: Option<bool>,
+}
+
+/// `extra` of timestep_convergence.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Convergence {
+    /// The pipeline's `rayleigh_fraction`.
+    pub pipeline_fraction: f64,
+    pub points: Vec<ConvergencePoint>,
+}
+
 fn rows_as<T: serde::de::DeserializeOwned>(s: &Summary) -> Vec<T> {
     s.rows
         .iter()
@@ -234,6 +302,11 @@ impl Summary {
 
     /// `extra` of gap_analysis.
     pub fn gap_analysis(&self) -> Option<GapAnalysis> {
+        extra_as(self)
+    }
+
+    /// `extra` of timestep_convergence.
+    pub fn convergence(&self) -> Option<Convergence> {
         extra_as(self)
     }
 }
