@@ -7,6 +7,43 @@ use serde::{Deserialize, Serialize};
 
 use super::V3;
 
+/// Why particles cannot be generated: a bad distribution or satellite parameter, or a region
+/// that cannot hold the particles.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum GenerateError {
+    /// The smallest diameter [m] is not positive and finite (or the largest is not finite).
+    #[error("min diameter {min} m must be positive and finite")]
+    MinDiameter { min: f64 },
+    /// The largest diameter [m] is below the smallest.
+    #[error("max diameter {max} m is below min diameter {min} m")]
+    MaxBelowMin { max: f64, min: f64 },
+    /// A log-normal's median [m] or log-standard deviation is not positive.
+    #[error("median {median} and sigma {sigma} must be positive")]
+    Lognormal { median: f64, sigma: f64 },
+    /// A satellite fraction outside [0, 1].
+    #[error("satellites.fraction = {0} must lie in [0, 1]")]
+    SatelliteFraction(f64),
+    /// A satellite radius ratio outside (0, 1].
+    #[error("satellites.ratio = {0} must lie in (0, 1]")]
+    SatelliteRatio(f64),
+    /// A region [m] smaller than one particle's reach `dmax` [m] along some axis.
+    #[error("region {size:?} m is smaller than one particle ({dmax} m)")]
+    RegionTooSmall { size: V3, dmax: f64 },
+    /// A region with fewer lattice sites (of spacing `spacing` [m]) than particles.
+    #[error("region holds {sites} lattice sites of {spacing:.3e} m, fewer than {count} particles")]
+    TooFewSites {
+        sites: usize,
+        spacing: f64,
+        count: usize,
+    },
+    /// Random sequential addition found no free place for particle `particle` (1-based).
+    #[error(
+        "could not place particle {particle} of {count} without overlap: enlarge the region \
+         or use placement: lattice"
+    )]
+    NoFreePlace { particle: usize, count: usize },
+}
+
 /// Distribution of particle diameters [m].
 ///
 /// For a sieved size range the default is `uniform_number`: diameters uniform in [min, max] by
@@ -65,20 +102,18 @@ impl DiameterDistribution {
     }
 
     /// Checks the parameters; the error names the bad one.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), GenerateError> {
         let (lo, hi) = (self.min_diameter(), self.max_diameter());
         if !(lo > 0.0 && lo.is_finite() && hi.is_finite()) {
-            return Err(format!("min diameter {lo} m must be positive and finite"));
+            return Err(GenerateError::MinDiameter { min: lo });
         }
         if hi < lo {
-            return Err(format!("max diameter {hi} m is below min diameter {lo} m"));
+            return Err(GenerateError::MaxBelowMin { max: hi, min: lo });
         }
         if let Self::Lognormal { median, sigma, .. } = *self
             && !(median > 0.0 && sigma > 0.0)
         {
-            return Err(format!(
-                "median {median} and sigma {sigma} must be positive"
-            ));
+            return Err(GenerateError::Lognormal { median, sigma });
         }
         Ok(())
     }
@@ -139,18 +174,12 @@ impl Satellites {
         1.0 + self.ratio
     }
 
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), GenerateError> {
         if !(0.0..=1.0).contains(&self.fraction) {
-            return Err(format!(
-                "satellites.fraction = {} must lie in [0, 1]",
-                self.fraction
-            ));
+            return Err(GenerateError::SatelliteFraction(self.fraction));
         }
         if !(self.ratio > 0.0 && self.ratio <= 1.0) {
-            return Err(format!(
-                "satellites.ratio = {} must lie in (0, 1]",
-                self.ratio
-            ));
+            return Err(GenerateError::SatelliteRatio(self.ratio));
         }
         Ok(())
     }
@@ -170,7 +199,7 @@ pub fn generate_block(
     hi: V3,
     placement: Placement,
     seed: u64,
-) -> Result<Vec<(V3, f64)>, String> {
+) -> Result<Vec<(V3, f64)>, GenerateError> {
     Ok(generate_clumped_block(count, dist, lo, hi, placement, seed, None)?.0)
 }
 
@@ -190,7 +219,7 @@ pub fn generate_clumped_block(
     placement: Placement,
     seed: u64,
     satellites: Option<&Satellites>,
-) -> Result<ClumpedBlock, String> {
+) -> Result<ClumpedBlock, GenerateError> {
     if let Some(s) = satellites {
         s.validate()?;
     }
@@ -227,16 +256,14 @@ fn place(
     placement: Placement,
     seed: u64,
     ext: f64,
-) -> Result<Vec<(V3, f64)>, String> {
+) -> Result<Vec<(V3, f64)>, GenerateError> {
     dist.validate()?;
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let diameters: Vec<f64> = (0..count).map(|_| dist.sample(&mut rng)).collect();
     let dmax = dist.max_diameter() * ext;
     let size = hi - lo;
     if size.iter().any(|s| *s < dmax) {
-        return Err(format!(
-            "region {size:?} m is smaller than one particle ({dmax} m)"
-        ));
+        return Err(GenerateError::RegionTooSmall { size, dmax });
     }
     match placement {
         Placement::Lattice => {
@@ -244,9 +271,11 @@ fn place(
             let n = [0, 1, 2].map(|k| (size[k] / a).floor() as usize);
             let sites = n[0] * n[1] * n[2];
             if sites < count {
-                return Err(format!(
-                    "region holds {sites} lattice sites of {a:.3e} m, fewer than {count} particles"
-                ));
+                return Err(GenerateError::TooFewSites {
+                    sites,
+                    spacing: a,
+                    count,
+                });
             }
             Ok(diameters
                 .iter()
@@ -309,11 +338,10 @@ fn place(
                     }
                 }
                 if !placed {
-                    return Err(format!(
-                        "could not place particle {} of {count} without overlap: enlarge the region \
-                         or use placement: lattice",
-                        out.len() + 1
-                    ));
+                    return Err(GenerateError::NoFreePlace {
+                        particle: out.len() + 1,
+                        count,
+                    });
                 }
             }
             Ok(out)

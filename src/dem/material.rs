@@ -11,6 +11,18 @@
 
 use serde::{Deserialize, Serialize};
 
+/// A material property that is not physically possible: the property (`poisson_ratio`), its
+/// value and the range it must lie in.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{key} = {value}: {why}")]
+pub struct MaterialError {
+    /// The property's key in a material (`density`, `youngs_modulus`, …).
+    pub key: &'static str,
+    pub value: f64,
+    /// What it must be (`must lie in [0, 0.5)`).
+    pub why: &'static str,
+}
+
 /// Bulk and surface properties of one material. SI units.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -40,7 +52,7 @@ impl Material {
     }
 
     /// Checks that every property is physically possible; the error names the property.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), MaterialError> {
         let checks: [(&str, f64, bool, &str); 7] = [
             (
                 "density",
@@ -87,7 +99,7 @@ impl Material {
         ];
         for (key, value, ok, why) in checks {
             if !ok || !value.is_finite() {
-                return Err(format!("{key} = {value}: {why}"));
+                return Err(MaterialError { key, value, why });
             }
         }
         Ok(())
@@ -239,9 +251,14 @@ mod tests {
     fn validation_names_the_property() {
         let mut m = ti();
         m.poisson_ratio = 0.6;
-        assert!(m.validate().unwrap_err().contains("poisson_ratio"));
+        assert_eq!(m.validate().unwrap_err().key, "poisson_ratio");
         let mut m = ti();
         m.density = -1.0;
-        assert!(m.validate().unwrap_err().contains("density"));
+        let e = m.validate().unwrap_err();
+        assert_eq!(e.key, "density");
+        assert!(
+            e.to_string().starts_with("density = -1: must be > 0"),
+            "{e}"
+        );
     }
 }

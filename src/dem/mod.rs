@@ -23,14 +23,15 @@ pub mod walls;
 pub use checkpoint::{CheckpointError, EngineState};
 pub use contact::{ContactModel, DampingModel, RollingModel, TangentialModel};
 pub use generate::{
-    DiameterDistribution, Placement, Satellites, generate_block, generate_clumped_block,
+    DiameterDistribution, GenerateError, Placement, Satellites, generate_block,
+    generate_clumped_block,
 };
-pub use material::{Material, PairOverride, PairParams};
+pub use material::{Material, MaterialError, PairOverride, PairParams};
 pub use simulation::{
     Domain, Energies, EngineError, ParticleInit, Simulation, SimulationSpec, TimeStep,
     rayleigh_time,
 };
-pub use walls::{JamEvent, Mount, MountState, Wall, WallShape};
+pub use walls::{JamEvent, Mount, MountError, MountState, Wall, WallShape};
 
 /// The engine's 3-vector.
 pub type V3 = nalgebra::Vector3<f64>;

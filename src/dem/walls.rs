@@ -163,23 +163,31 @@ pub struct Mount {
     pub damping_ratio: f64,
 }
 
+/// A mount that is not physical: the parameter and its value.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum MountError {
+    /// `preload`, `stiffness` or `mass` is not positive and finite.
+    #[error("mount {key} = {value} must be positive")]
+    NotPositive { key: &'static str, value: f64 },
+    /// The damping ratio is negative or not finite.
+    #[error("mount damping_ratio = {0} must be >= 0")]
+    Damping(f64),
+}
+
 impl Mount {
     /// Checks that the mount is physical.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), MountError> {
         for (k, v) in [
             ("preload", self.preload),
             ("stiffness", self.stiffness),
             ("mass", self.mass),
         ] {
             if !(v > 0.0 && v.is_finite()) {
-                return Err(format!("mount {k} = {v} must be positive"));
+                return Err(MountError::NotPositive { key: k, value: v });
             }
         }
         if !(self.damping_ratio >= 0.0 && self.damping_ratio.is_finite()) {
-            return Err(format!(
-                "mount damping_ratio = {} must be >= 0",
-                self.damping_ratio
-            ));
+            return Err(MountError::Damping(self.damping_ratio));
         }
         Ok(())
     }

@@ -320,8 +320,10 @@ impl Pipeline {
             ("steel", &f.materials.steel),
         ] {
             m.validate().map_err(|e| {
-                let (k, rest) = e.split_once(" = ").unwrap_or(("", &e));
-                self.error(&format!("materials.{name}.{k}"), format!("= {rest}"))
+                self.error(
+                    &format!("materials.{name}.{}", e.key),
+                    format!("= {}: {}", e.value, e.why),
+                )
             })?;
         }
         if !(f.rayleigh_fraction > 0.0

@@ -221,22 +221,23 @@ impl DropSpec {
     }
 
     /// The engine specification (materials 0 = powder, 1 = steel).
-    pub fn simulation_spec(&self) -> Result<SimulationSpec, String> {
-        self.powder.validate().map_err(|e| format!("powder.{e}"))?;
-        self.steel.validate().map_err(|e| format!("steel.{e}"))?;
+    pub fn simulation_spec(&self) -> Result<SimulationSpec, super::SpecError> {
+        self.powder
+            .validate()
+            .map_err(super::SpecError::material("powder"))?;
+        self.steel
+            .validate()
+            .map_err(super::SpecError::material("steel"))?;
         self.diameter
             .validate()
-            .map_err(|e| format!("diameter: {e}"))?;
+            .map_err(super::SpecError::Diameter)?;
         if self.count == 0 {
-            return Err("count must be positive".into());
+            return Err(super::SpecError::NoParticles);
         }
         let g = self.geometry();
         let dmax = self.diameter.max_diameter();
         if g.dish_r < 5.0 * dmax {
-            return Err(format!(
-                "dish radius {:.3e} m is less than 5 largest diameters: more particles needed",
-                g.dish_r
-            ));
+            return Err(super::SpecError::SmallDish { radius: g.dish_r });
         }
         let (block, clumps) = dem::generate_clumped_block(
             self.count,

@@ -333,8 +333,10 @@ impl SimFile {
         }
         for (name, m) in &self.materials {
             m.validate().map_err(|e| {
-                let (k, rest) = e.split_once(" = ").unwrap_or(("", &e));
-                err(format!("materials.{name}.{k}"), format!("= {rest}"))
+                err(
+                    format!("materials.{name}.{}", e.key),
+                    format!("= {}: {}", e.value, e.why),
+                )
             })?;
         }
         let mat = |key: &str, name: &str| {
@@ -413,10 +415,10 @@ impl SimFile {
                 let m = mat(&format!("{gk}.material"), &g.material)?;
                 g.diameter
                     .validate()
-                    .map_err(|e| err(format!("{gk}.diameter"), e))?;
+                    .map_err(|e| err(format!("{gk}.diameter"), e.to_string()))?;
                 if let Some(sat) = &g.satellites {
                     sat.validate()
-                        .map_err(|e| err(format!("{gk}.satellites"), e))?;
+                        .map_err(|e| err(format!("{gk}.satellites"), e.to_string()))?;
                 }
                 let (block, members) = dem::generate_clumped_block(
                     g.count,
@@ -427,7 +429,7 @@ impl SimFile {
                     g.seed,
                     g.satellites.as_ref(),
                 )
-                .map_err(|e| err(format!("{gk}.region"), e))?;
+                .map_err(|e| err(format!("{gk}.region"), e.to_string()))?;
                 clumps.extend(
                     members
                         .into_iter()

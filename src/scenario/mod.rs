@@ -9,11 +9,13 @@
 
 pub mod checkpoint;
 pub mod drop;
+pub mod error;
 pub mod file;
 pub mod rake;
 
 pub use checkpoint::Checkpointer;
 pub use drop::{DropResult, DropSpec, PourMethod};
+pub use error::SpecError;
 pub use file::{KeyError, Scenario, SimFile, parse};
 pub use rake::{RakeResult, RakeSpec};
 

@@ -163,21 +163,18 @@ impl BladeMount {
         }
     }
 
-    fn check(&self) -> Result<(), String> {
+    fn check(&self) -> Result<(), super::SpecError> {
         for (k, v) in [
             ("preload_overlap", self.preload_overlap),
             ("travel_diameters", self.travel_diameters),
             ("mass_particles", self.mass_particles),
         ] {
             if !(v > 0.0 && v.is_finite()) {
-                return Err(format!("blade_mount.{k} = {v} must be positive"));
+                return Err(super::SpecError::MountNotPositive { key: k, value: v });
             }
         }
         if !(self.damping_ratio >= 0.0 && self.damping_ratio.is_finite()) {
-            return Err(format!(
-                "blade_mount.damping_ratio = {} must be >= 0",
-                self.damping_ratio
-            ));
+            return Err(super::SpecError::MountDamping(self.damping_ratio));
         }
         Ok(())
     }
@@ -248,12 +245,16 @@ pub struct RakeResult {
 }
 
 impl RakeSpec {
-    fn check(&self) -> Result<(), String> {
-        self.powder.validate().map_err(|e| format!("powder.{e}"))?;
-        self.steel.validate().map_err(|e| format!("steel.{e}"))?;
+    fn check(&self) -> Result<(), super::SpecError> {
+        self.powder
+            .validate()
+            .map_err(super::SpecError::material("powder"))?;
+        self.steel
+            .validate()
+            .map_err(super::SpecError::material("steel"))?;
         self.diameter
             .validate()
-            .map_err(|e| format!("diameter: {e}"))?;
+            .map_err(super::SpecError::Diameter)?;
         for (k, v) in [
             ("length", self.length),
             ("width", self.width),
@@ -265,24 +266,22 @@ impl RakeSpec {
             ("sample_interval", self.sample_interval),
         ] {
             if !(v > 0.0 && v.is_finite()) {
-                return Err(format!("{k} = {v} must be positive"));
+                return Err(super::SpecError::NotPositive { key: k, value: v });
             }
         }
         if !(self.gap >= 0.0) {
-            return Err(format!(
-                "gap = {} puts the blade below the platform; it must be >= 0",
-                self.gap
-            ));
+            return Err(super::SpecError::NegativeGap(self.gap));
         }
         let dmax = self.diameter.max_diameter();
         if dmax > self.width / 2.0 || dmax > self.height / 2.0 {
-            return Err(format!(
-                "largest diameter {dmax:.3e} m is too large for the box (width {:.3e} m, height {:.3e} m)",
-                self.width, self.height
-            ));
+            return Err(super::SpecError::TooLarge {
+                dmax,
+                width: self.width,
+                height: self.height,
+            });
         }
         if self.count == 0 {
-            return Err("count must be positive".into());
+            return Err(super::SpecError::NoParticles);
         }
         if let Some(m) = &self.blade_mount {
             m.check()?;
@@ -299,7 +298,7 @@ impl RakeSpec {
     }
 
     /// The engine specification (materials 0 = powder, 1 = steel).
-    pub fn simulation_spec(&self) -> Result<SimulationSpec, String> {
+    pub fn simulation_spec(&self) -> Result<SimulationSpec, super::SpecError> {
         self.check()?;
         let dmax = self.diameter.max_diameter();
         let t = self.blade_thickness;
