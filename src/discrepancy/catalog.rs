@@ -31,6 +31,58 @@ pub const WALL_MU_R_SPAN: f64 = 0.1;
 /// most clumped runs of 106–150 µm jammed under the blade at the 150 µm gap.
 pub const SATELLITE_RATIO: f64 = 0.3;
 
+/// Why a mechanism cannot be named or applied: an unknown name, parameter values it does not
+/// take, or a diameter distribution a size tail cannot be put on.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum CatalogError {
+    /// A name that is not in the catalog.
+    #[error("`{name}` is not in the catalog; names: {}", Mechanism::ALL.map(|m| m.name()).join(", "))]
+    UnknownName { name: String },
+    /// A catalog mechanism the engine cannot simulate.
+    #[error("`{name}` is in the catalog but the engine cannot simulate it yet: {description}")]
+    Unavailable {
+        name: &'static str,
+        description: &'static str,
+    },
+    /// The wrong number of parameter values (`parameters`: their names, comma-separated).
+    #[error("`{name}` takes {expected} parameter(s) ({parameters}), got {got}")]
+    ParameterCount {
+        name: &'static str,
+        expected: usize,
+        parameters: String,
+        got: usize,
+    },
+    /// A parameter value outside its range.
+    #[error("`{name}`: {parameter} = {value} is outside [{min}, {max}]")]
+    OutOfRange {
+        name: &'static str,
+        parameter: &'static str,
+        value: f64,
+        min: f64,
+        max: f64,
+    },
+    /// A size tail (`fines` or `oversize`) on a distribution that is not a sieve range.
+    #[error(
+        "a {tail} tail is defined for a sieve range (uniform_number or uniform_volume), not \
+         {distribution:?}"
+    )]
+    NotSieveRange {
+        tail: &'static str,
+        distribution: DiameterDistribution,
+    },
+    /// A tail fraction beyond `limit`, 0.95 × what the tail can hold on the range [a, b] [m].
+    #[error(
+        "{tail} fraction {fraction} must lie in (0, {limit:.3}) for the range [{a:e}, {b:e}] m"
+    )]
+    TailFraction {
+        tail: &'static str,
+        fraction: f64,
+        limit: f64,
+        a: f64,
+        b: f64,
+    },
+}
+
 /// A catalog mechanism.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, PartialOrd, Ord)]
 #[serde(rename_all = "snake_case")]
@@ -108,17 +160,12 @@ impl Mechanism {
     }
 
     /// Looks a mechanism up by catalog name; the error lists the names.
-    pub fn from_name(s: &str) -> Result<Mechanism, String> {
+    pub fn from_name(s: &str) -> Result<Mechanism, CatalogError> {
         Mechanism::ALL
             .iter()
             .copied()
             .find(|m| m.name() == s)
-            .ok_or_else(|| {
-                format!(
-                    "`{s}` is not in the catalog; names: {}",
-                    Mechanism::ALL.map(|m| m.name()).join(", ")
-                )
-            })
+            .ok_or_else(|| CatalogError::UnknownName { name: s.into() })
     }
 
     /// Whether a seed draws the same particles with the mechanism on as without it, so that
@@ -203,50 +250,53 @@ impl Mechanism {
         }
     }
 
-    fn check(self, values: &[f64]) -> Result<(), String> {
+    fn check(self, values: &[f64]) -> Result<(), CatalogError> {
         let e = self.entry();
         if !e.available {
-            return Err(format!(
-                "`{}` is in the catalog but the engine cannot simulate it yet: {}",
-                e.name, e.description
-            ));
+            return Err(CatalogError::Unavailable {
+                name: e.name,
+                description: e.description,
+            });
         }
         if values.len() != e.parameters.len() {
-            return Err(format!(
-                "`{}` takes {} parameter(s) ({}), got {}",
-                e.name,
-                e.parameters.len(),
-                e.parameters
+            return Err(CatalogError::ParameterCount {
+                name: e.name,
+                expected: e.parameters.len(),
+                parameters: e
+                    .parameters
                     .iter()
                     .map(|p| p.name)
                     .collect::<Vec<_>>()
                     .join(", "),
-                values.len()
-            ));
+                got: values.len(),
+            });
         }
-        for (p, v) in e.parameters.iter().zip(values) {
-            if !(v.is_finite() && *v >= p.min.min(p.off) && *v <= p.max) {
-                return Err(format!(
-                    "`{}`: {} = {v} is outside [{}, {}]",
-                    e.name, p.name, p.min, p.max
-                ));
+        for (p, &v) in e.parameters.iter().zip(values) {
+            if !(v.is_finite() && v >= p.min.min(p.off) && v <= p.max) {
+                return Err(CatalogError::OutOfRange {
+                    name: e.name,
+                    parameter: p.name,
+                    value: v,
+                    min: p.min,
+                    max: p.max,
+                });
             }
         }
         Ok(())
     }
 
     /// Applies the mechanism with parameter values `values` to a raking job.
-    pub fn apply_rake(self, values: &[f64], spec: &mut RakeSpec) -> Result<(), String> {
+    pub fn apply_rake(self, values: &[f64], spec: &mut RakeSpec) -> Result<(), CatalogError> {
         self.apply(values, settings!(spec))
     }
 
     /// Applies the mechanism with parameter values `values` to an angle-of-repose job.
-    pub fn apply_drop(self, values: &[f64], spec: &mut DropSpec) -> Result<(), String> {
+    pub fn apply_drop(self, values: &[f64], spec: &mut DropSpec) -> Result<(), CatalogError> {
         self.apply(values, settings!(spec))
     }
 
     /// Applies the mechanism to the settings it changes, common to both experiments.
-    fn apply(self, values: &[f64], settings: Settings) -> Result<(), String> {
+    fn apply(self, values: &[f64], settings: Settings) -> Result<(), CatalogError> {
         let Settings {
             powder,
             steel,
@@ -290,20 +340,21 @@ pub fn fraction_below(a: f64, m: f64, sigma: f64, lo: f64, hi: f64) -> f64 {
     (c(a) - c(lo)) / (c(hi) - c(lo))
 }
 
-/// The sieve bounds (a, b) of a sieve-range distribution.
-fn sieve_bounds(d: &DiameterDistribution, what: &str) -> Result<(f64, f64), String> {
+/// The sieve bounds (a, b) of a sieve-range distribution, for a `tail` (`fines`, `oversize`).
+fn sieve_bounds(d: &DiameterDistribution, tail: &'static str) -> Result<(f64, f64), CatalogError> {
     match *d {
         DiameterDistribution::UniformNumber { min, max }
         | DiameterDistribution::UniformVolume { min, max } => Ok((min, max)),
-        ref other => Err(format!(
-            "{what} is defined for a sieve range (uniform_number or uniform_volume), not {other:?}"
-        )),
+        ref other => Err(CatalogError::NotSieveRange {
+            tail,
+            distribution: other.clone(),
+        }),
     }
 }
 
 /// The sieve range of `d` with a fines tail holding number fraction `f` below its lower bound
 /// (see the module doc). `f = 0` returns the range unchanged.
-pub fn with_fines(d: &DiameterDistribution, f: f64) -> Result<DiameterDistribution, String> {
+pub fn with_fines(d: &DiameterDistribution, f: f64) -> Result<DiameterDistribution, CatalogError> {
     with_tail(d, f, false)
 }
 
@@ -315,7 +366,10 @@ pub const OVERSIZE_SPAN: f64 = 1.4;
 /// bound b, up to 1.4 b (torn sieve, agglomerates): the mirror of [`with_fines`], median √(ab),
 /// lower bound a. Not a catalog mechanism: `replicate conceal --mechanism oversize` plants it
 /// as an effect outside the catalog (the fines tail can only shrink the particles).
-pub fn with_oversize(d: &DiameterDistribution, f: f64) -> Result<DiameterDistribution, String> {
+pub fn with_oversize(
+    d: &DiameterDistribution,
+    f: f64,
+) -> Result<DiameterDistribution, CatalogError> {
     with_tail(d, f, true)
 }
 
@@ -325,9 +379,9 @@ fn with_tail(
     d: &DiameterDistribution,
     f: f64,
     above: bool,
-) -> Result<DiameterDistribution, String> {
+) -> Result<DiameterDistribution, CatalogError> {
     let name = if above { "oversize" } else { "fines" };
-    let (a, b) = sieve_bounds(d, &format!("a {name} tail"))?;
+    let (a, b) = sieve_bounds(d, name)?;
     if f == 0.0 {
         return Ok(d.clone());
     }
@@ -340,10 +394,13 @@ fn with_tail(
         (0.5 * a, b, 2f64.ln() / (2.0 * b / a).ln())
     };
     if !(f > 0.0 && f < 0.95 * limit) {
-        return Err(format!(
-            "{name} fraction {f} must lie in (0, {:.3}) for the range [{a:e}, {b:e}] m",
-            0.95 * limit
-        ));
+        return Err(CatalogError::TailFraction {
+            tail: name,
+            fraction: f,
+            limit: 0.95 * limit,
+            a,
+            b,
+        });
     }
     // The tail's fraction rises monotonically with σ: bisection.
     let frac = |s: f64| {
@@ -379,7 +436,7 @@ mod tests {
         for m in Mechanism::ALL {
             assert_eq!(Mechanism::from_name(m.name()), Ok(m));
         }
-        let e = Mechanism::from_name("magic").unwrap_err();
+        let e = Mechanism::from_name("magic").unwrap_err().to_string();
         assert!(
             e.contains("rolling_resistance") && e.contains("clumps"),
             "{e}"
@@ -396,7 +453,7 @@ mod tests {
             min: 45e-6,
             max: 75e-6,
         };
-        type Tail = fn(&DiameterDistribution, f64) -> Result<DiameterDistribution, String>;
+        type Tail = fn(&DiameterDistribution, f64) -> Result<DiameterDistribution, CatalogError>;
         let cases: [(Tail, [f64; 2], f64, bool); 2] = [
             (with_fines, [22.5e-6, 75e-6], 0.7, false),
             (with_oversize, [45e-6, 105e-6], 0.39, true),
@@ -421,7 +478,8 @@ mod tests {
                 assert!((min - bounds[0]).abs() < 1e-18 && (max - bounds[1]).abs() < 1e-18);
             }
             assert_eq!(tail(&d, 0.0).unwrap(), d);
-            assert!(tail(&d, too_much).unwrap_err().contains("must lie in"));
+            let e = tail(&d, too_much).unwrap_err().to_string();
+            assert!(e.contains("must lie in"), "{e}");
         }
     }
 
@@ -435,9 +493,12 @@ mod tests {
     #[test]
     fn clumps_take_one_fraction_in_range() {
         assert!(Mechanism::Clumps.check(&[0.3]).is_ok());
-        let e = Mechanism::Clumps.check(&[0.1, 0.3]).unwrap_err();
+        let e = Mechanism::Clumps
+            .check(&[0.1, 0.3])
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("takes 1 parameter"), "{e}");
-        let e = Mechanism::Clumps.check(&[0.9]).unwrap_err();
+        let e = Mechanism::Clumps.check(&[0.9]).unwrap_err().to_string();
         assert!(e.contains("outside [0, 0.6]"), "{e}");
     }
 }

@@ -184,7 +184,7 @@ impl<'a> Context<'a> {
         let n = self.paper_count(g)?;
         let mut diameter = self.diameter(&g.conditions);
         if let Some(f) = self.oversize {
-            diameter = super::catalog::with_oversize(&diameter, f).map_err(anyhow::Error::msg)?;
+            diameter = super::catalog::with_oversize(&diameter, f)?;
         }
         let mut spec = if g.experiment == "repose" {
             let default_method = f
@@ -239,8 +239,7 @@ impl<'a> Context<'a> {
             match &mut spec {
                 JobSpec::Drop(d) => m.apply_drop(values, d),
                 JobSpec::Rake(r) => m.apply_rake(values, r),
-            }
-            .map_err(anyhow::Error::msg)?;
+            }?;
         }
         Ok(spec)
     }
@@ -440,9 +439,7 @@ pub fn profile_of(
 /// pile observable needs them).
 fn clumps_of(spec: &JobSpec) -> Result<Vec<Vec<usize>>> {
     Ok(match spec {
-        JobSpec::Rake(r) if r.satellites.is_some() => {
-            r.simulation_spec().map_err(anyhow::Error::msg)?.clumps
-        }
+        JobSpec::Rake(r) if r.satellites.is_some() => r.simulation_spec()?.clumps,
         _ => Vec::new(),
     })
 }
