@@ -245,7 +245,11 @@ fn half_written_and_corrupted_entries_are_never_used() {
     let f = s.job_dir("p", "st", &key).join("result.json");
     std::fs::write(&f, b"{\"x\": 2}").unwrap();
     let e = s.verify("p", "st", &key).unwrap_err();
-    assert!(e.contains("no longer matches"), "{e}");
+    assert!(
+        matches!(&e, store::StoreError::Changed { name, .. } if name == "result.json"),
+        "{e}"
+    );
+    assert!(e.to_string().contains("no longer matches"), "{e}");
 }
 
 #[test]

@@ -26,6 +26,7 @@ use execute::summary_bytes;
 pub use execute::{Keyed, execute, keyed, keyed_as, load_result, load_summary};
 use job::JobSpec;
 use store::Store;
+pub use store::{IntervalError, StoreError};
 use summary::Summary;
 
 /// Options of `replicate all` / `replicate run`.
@@ -234,7 +235,7 @@ pub fn run(pipe: &Pipeline, opts: &RunOptions) -> Result<Vec<StageReport>> {
             continue;
         }
         let total = todo.len();
-        let outcomes: Mutex<Vec<(Keyed, Result<f64, String>)>> = Mutex::new(Vec::new());
+        let outcomes: Mutex<Vec<Outcome>> = Mutex::new(Vec::new());
         let bar = progress_bar(
             terminal,
             total,
@@ -245,7 +246,7 @@ pub fn run(pipe: &Pipeline, opts: &RunOptions) -> Result<Vec<StageReport>> {
             let t0 = Instant::now();
             let out = execute(&store, &opts.profile, &k, per_job_threads)
                 .map(|_| t0.elapsed().as_secs_f64())
-                .map_err(|e| format!("{e:#}"));
+                .map_err(JobFailure::Failed);
             let mut o = outcomes.lock().unwrap();
             let done = o.len() + 1;
             match &out {
@@ -300,8 +301,23 @@ fn progress_bar(terminal: bool, total: usize, template: &str) -> indicatif::Prog
     b
 }
 
-/// A job and how it ended: its run time [s] or the error.
-type Outcome = (Keyed, Result<f64, String>);
+/// Why a job of a wave left no output.
+#[derive(Debug, thiserror::Error)]
+enum JobFailure {
+    /// The job's error, printed with its chain of causes (as its failure log keeps it).
+    #[error("{0:#}")]
+    Failed(anyhow::Error),
+    /// A Slurm task that ended (`state`: how) without committing the job's output.
+    #[error("Slurm task {task} {state}; log: {}", .log.display())]
+    SlurmTask {
+        task: String,
+        state: String,
+        log: PathBuf,
+    },
+}
+
+/// A job and how it ended: its run time [s] or why it failed.
+type Outcome = (Keyed, Result<f64, JobFailure>);
 
 /// Counts the outcomes of a wave's jobs into the stage reports.
 fn tally(reports: &mut BTreeMap<String, StageReport>, outcomes: Vec<Outcome>) {
@@ -436,17 +452,17 @@ fn slurm_wave(
                     let k = &by_key[&s.key];
                     let out = match stored(k) {
                         Some(sec) => Ok(sec),
-                        None => Err(format!(
-                            "Slurm task {} {}; log: {}",
-                            s.task_id(),
-                            match ended {
-                                TaskState::Ended { state, ok: true } =>
-                                    format!("{state} without writing its output"),
+                        None => Err(JobFailure::SlurmTask {
+                            task: s.task_id(),
+                            state: match ended {
+                                TaskState::Ended { state, ok: true } => {
+                                    format!("{state} without writing its output")
+                                }
                                 TaskState::Ended { state, .. } => state.clone(),
                                 _ => "is no longer known to Slurm and left no output".into(),
                             },
-                            s.log.display()
-                        )),
+                            log: s.log.clone(),
+                        }),
                     };
                     done.push((s.key.clone(), out));
                 }

@@ -47,6 +47,39 @@ pub struct Store {
     pub checkpoint_every: Duration,
 }
 
+/// A stored job that cannot be used: its directory exists but its manifest or outputs do not
+/// check out (the job is rerun with a warning).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum StoreError {
+    /// No readable `manifest.json` in the job's directory.
+    #[error("{} has no readable manifest", .dir.display())]
+    NoManifest { dir: PathBuf },
+    /// The manifest records another cache key than the directory's name.
+    #[error("{}: manifest key {found} is not the directory's key {key}", .dir.display())]
+    KeyMismatch {
+        dir: PathBuf,
+        found: String,
+        key: String,
+    },
+    /// An output whose bytes no longer match the SHA-256 in the manifest.
+    #[error("{}: {name} no longer matches its recorded hash", .dir.display())]
+    Changed { dir: PathBuf, name: String },
+    /// An output named in the manifest that is not there.
+    #[error("{}: {name} is missing", .dir.display())]
+    Missing { dir: PathBuf, name: String },
+}
+
+/// A checkpoint interval that cannot be used (`RAKEDEM_CHECKPOINT_EVERY`, `--checkpoint-every`).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum IntervalError {
+    /// Not a duration (humantime's reason).
+    #[error("not a duration ({0}): write e.g. 30s or 10m")]
+    NotADuration(String),
+    /// Shorter than 1 ms (the text as given).
+    #[error("{0} is too short: checkpoints need an interval of at least 1ms")]
+    TooShort(String),
+}
+
 /// Where running jobs keep their checkpoints: never cleaned by a runner (a killed job continues
 /// from its checkpoint on the next run, under the local or the Slurm executor), and each removed
 /// when its job is committed.
@@ -68,13 +101,10 @@ pub fn checkpoint_every_from_env() -> Result<Duration> {
 
 /// A checkpoint interval (`30s`, `10m`, `250ms`): positive, since a run that saves at every
 /// chance would never take a step between two checkpoints.
-pub fn parse_checkpoint_interval(s: &str) -> Result<Duration, String> {
-    let d = humantime::parse_duration(s)
-        .map_err(|e| format!("not a duration ({e}): write e.g. 30s or 10m"))?;
+pub fn parse_checkpoint_interval(s: &str) -> Result<Duration, IntervalError> {
+    let d = humantime::parse_duration(s).map_err(|e| IntervalError::NotADuration(e.to_string()))?;
     if d < Duration::from_millis(1) {
-        return Err(format!(
-            "{s} is too short: checkpoints need an interval of at least 1ms"
-        ));
+        return Err(IntervalError::TooShort(s.into()));
     }
     Ok(d)
 }
@@ -219,31 +249,36 @@ impl Store {
 
     /// Whether a job's stored outputs match their manifest: `Ok(true)` fresh, `Ok(false)` not
     /// stored, `Err(reason)` stored but corrupt (to be rerun with a warning).
-    pub fn verify(&self, profile: &str, stage: &str, key: &str) -> Result<bool, String> {
+    pub fn verify(&self, profile: &str, stage: &str, key: &str) -> Result<bool, StoreError> {
         let dir = self.job_dir(profile, stage, key);
         if !dir.exists() {
             return Ok(false);
         }
         let Some(m) = self.manifest(profile, stage, key) else {
-            return Err(format!("{} has no readable manifest", dir.display()));
+            return Err(StoreError::NoManifest { dir });
         };
         if m.key != key {
-            return Err(format!(
-                "{}: manifest key {} is not the directory's key {key}",
-                dir.display(),
-                m.key
-            ));
+            return Err(StoreError::KeyMismatch {
+                dir,
+                found: m.key,
+                key: key.into(),
+            });
         }
         for (name, hash) in &m.outputs {
             match fs::read(dir.join(name)) {
                 Ok(b) if sha256_hex(&b) == *hash => {}
                 Ok(_) => {
-                    return Err(format!(
-                        "{}: {name} no longer matches its recorded hash",
-                        dir.display()
-                    ));
+                    return Err(StoreError::Changed {
+                        dir,
+                        name: name.clone(),
+                    });
                 }
-                Err(_) => return Err(format!("{}: {name} is missing", dir.display())),
+                Err(_) => {
+                    return Err(StoreError::Missing {
+                        dir,
+                        name: name.clone(),
+                    });
+                }
             }
         }
         Ok(true)
