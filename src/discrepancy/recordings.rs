@@ -27,8 +27,8 @@
 //!     source: "paper Sect. 3.1"           # required
 //! ```
 //!
-//! Parsing goes through `serde_path_to_error`, so an unknown key, an unknown observable or a
-//! wrong type is reported with its path; every rule serde cannot express (units, exactly one of
+//! Parsing goes through [`crate::yaml::from_str`], so an unknown key, an unknown observable or a
+//! wrong type is reported with its path and line; every rule serde cannot express (units, exactly one of
 //! `range`/`diameter`, raking conditions on raking observables only, positive uncertainties, ...)
 //! is checked in [`Recordings::validate`]. Every error names the file, the observation (by id and
 //! index, or by index where the id is missing), the key, and says how to fix it
@@ -307,11 +307,18 @@ pub struct RecordingsError {
     pub key: String,
     /// What is wrong and how to fix it.
     pub message: String,
+    /// The line of the error, when the YAML parser knows it (an entry that does not fit the
+    /// format; the rules checked after parsing name the key only). 1-based, so `NonZeroUsize`
+    /// (which also keeps the error within clippy's size limit for an `Err`).
+    pub line: Option<std::num::NonZeroUsize>,
 }
 
 impl fmt::Display for RecordingsError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "{}: ", self.file)?;
+        match self.line {
+            Some(l) => write!(f, "{}:{l}: ", self.file)?,
+            None => write!(f, "{}: ", self.file)?,
+        }
         match (&self.index, &self.id) {
             (Some(i), Some(id)) => write!(f, "observation `{id}` (observations[{i}]): ")?,
             (Some(i), None) => write!(f, "observations[{i}]: ")?,
@@ -330,9 +337,8 @@ pub fn load(path: &Path) -> anyhow::Result<Recordings> {
 
 /// Parses and checks recordings from YAML text; `name` (the file) is used in error messages.
 pub fn parse(text: &str, name: &str) -> Result<Recordings, RecordingsError> {
-    let de = serde_yaml::Deserializer::from_str(text);
     let recordings: Recordings =
-        serde_path_to_error::deserialize(de).map_err(|e| serde_error(e, text, name))?;
+        crate::yaml::from_str(text).map_err(|e| yaml_error(e, text, name))?;
     recordings.validate(name)?;
     Ok(recordings)
 }
@@ -343,44 +349,32 @@ pub fn to_yaml(recordings: &Recordings) -> String {
     serde_yaml::to_string(recordings).expect("recordings serialise to YAML")
 }
 
-/// Turns a serde error into a [`RecordingsError`]: splits the path into the observation and the
-/// key, looks the observation's id up in the raw YAML, and adds how to fix it.
-fn serde_error(
-    e: serde_path_to_error::Error<serde_yaml::Error>,
-    text: &str,
-    name: &str,
-) -> RecordingsError {
-    use serde_path_to_error::Segment;
-    let segments: Vec<&Segment> = e.path().iter().collect();
-    let full_path = e.path().to_string();
-    let mut index = None;
-    let mut rest: &[&Segment] = &segments;
-    if let [Segment::Map { key }, Segment::Seq { index: i }, tail @ ..] = segments.as_slice()
-        && key == "observations"
+/// Turns a YAML error into a [`RecordingsError`]: splits its key path into the observation
+/// (`observations[2]`) and the key inside it (`conditions.speed`), looks the observation's id up
+/// in the raw YAML, and adds how to fix it.
+fn yaml_error(e: crate::yaml::YamlError, text: &str, name: &str) -> RecordingsError {
+    let crate::yaml::YamlError {
+        key: full_path,
+        mut message,
+        line,
+    } = e;
+    let line = line.and_then(std::num::NonZeroUsize::new);
+    let observation = full_path
+        .strip_prefix("observations[")
+        .and_then(|r| r.split_once(']'))
+        .and_then(|(i, rest)| Some((i.parse::<usize>().ok()?, rest)));
+    let (index, mut key) = match observation {
+        Some((i, rest)) => (Some(i), rest.strip_prefix('.').unwrap_or(rest).to_string()),
+        // The top level itself.
+        None if full_path == "." => (None, String::new()),
+        None => (None, full_path.clone()),
+    };
+    // The line goes before the message (as in `pipeline.yaml` errors), not after it.
+    if let Some(i) = message.find(" at line ")
+        && line.is_some()
     {
-        index = Some(*i);
-        rest = tail;
+        message.truncate(i);
     }
-    let mut key = String::new();
-    for s in rest {
-        match s {
-            Segment::Seq { index } => key.push_str(&format!("[{index}]")),
-            Segment::Map { key: k } => {
-                if !key.is_empty() {
-                    key.push('.');
-                }
-                key.push_str(k);
-            }
-            Segment::Enum { variant } => {
-                if !key.is_empty() {
-                    key.push('.');
-                }
-                key.push_str(variant);
-            }
-            Segment::Unknown => key.push_str(".?"),
-        }
-    }
-    let mut message = e.into_inner().to_string();
     // yaml_serde may start its message with the path, or with its parent's for an unknown key;
     // do not say it twice.
     if let Some((head, tail)) = message.split_once(": ")
@@ -420,6 +414,7 @@ fn serde_error(
         id,
         key,
         message,
+        line,
     }
 }
 
@@ -456,6 +451,7 @@ impl Recordings {
             id: None,
             key: key.to_string(),
             message,
+            line: None,
         };
         if self.version != VERSION {
             return Err(top(
@@ -480,6 +476,7 @@ impl Recordings {
                 id: (!obs.id.is_empty()).then(|| obs.id.clone()),
                 key,
                 message,
+                line: None,
             })?;
             if let Some(j) = self.observations[..i].iter().position(|o| o.id == obs.id) {
                 return Err(RecordingsError {
@@ -491,6 +488,7 @@ impl Recordings {
                         "duplicate id: observations[{j}] has the same id; give each observation \
                          its own id"
                     ),
+                    line: None,
                 });
             }
         }
@@ -938,6 +936,32 @@ mod tests {
                 "{file}: `{e}` does not name key `{key}`"
             );
         }
+    }
+
+    /// An entry that does not fit the format is located by its line as well as its key.
+    #[test]
+    fn a_parse_error_names_its_line() {
+        let text = "version: 1\nobservations:\n  - id: r1\n    observable: angle_of_repose\n    \
+                    value: high\n";
+        let e = parse(text, "r.yaml").unwrap_err();
+        assert_eq!(
+            (
+                e.index,
+                e.id.as_deref(),
+                e.key.as_str(),
+                e.line.map(|l| l.get())
+            ),
+            (Some(0), Some("r1"), "value", Some(5))
+        );
+        let shown = e.to_string();
+        assert!(
+            shown.starts_with("r.yaml:5: observation `r1` (observations[0]): value: "),
+            "{shown}"
+        );
+        assert!(
+            shown.ends_with("; give a value of the expected type"),
+            "{shown}"
+        );
     }
 
     #[test]
