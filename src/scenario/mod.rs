@@ -2,7 +2,8 @@
 //!
 //! - [`file`]: the explicit scenario file (materials, particles, walls, run control);
 //! - [`rake`]: the raking experiment (Figs. 9–12);
-//! - [`drop`]: the angle-of-repose experiment (Table 1), by funnel or lifted cylinder.
+//! - [`drop`]: the angle-of-repose experiment (Table 1), by funnel or lifted cylinder;
+//! - [`error`]: why a raking or angle-of-repose specification cannot be simulated ([`SpecError`]).
 //!
 //! A scenario file with `kind: rake` or `kind: drop` holds a [`rake::RakeSpec`] or
 //! [`drop::DropSpec`] (besides `kind`); without `kind` it is an explicit [`file::SimFile`].
