@@ -2,18 +2,21 @@
 //!
 //! - [`file`]: the explicit scenario file (materials, particles, walls, run control);
 //! - [`rake`]: the raking experiment (Figs. 9–12);
-//! - [`drop`]: the angle-of-repose experiment (Table 1), by funnel or lifted cylinder.
+//! - [`drop`]: the angle-of-repose experiment (Table 1), by funnel or lifted cylinder;
+//! - [`error`]: why a raking or angle-of-repose specification cannot be simulated ([`SpecError`]).
 //!
 //! A scenario file with `kind: rake` or `kind: drop` holds a [`rake::RakeSpec`] or
 //! [`drop::DropSpec`] (besides `kind`); without `kind` it is an explicit [`file::SimFile`].
 
 pub mod checkpoint;
 pub mod drop;
+pub mod error;
 pub mod file;
 pub mod rake;
 
 pub use checkpoint::Checkpointer;
 pub use drop::{DropResult, DropSpec, PourMethod};
+pub use error::SpecError;
 pub use file::{KeyError, Scenario, SimFile, parse};
 pub use rake::{RakeResult, RakeSpec};
 
