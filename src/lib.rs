@@ -21,7 +21,7 @@
 //! | [`output`] | a run on disk: writers, the run loop, `replicate sim` | `dem`, `scenario`, `snapshot`, `atomic`, `digest` |
 //! | [`lammps`] | a scenario as a LAMMPS deck | `dem`, `scenario`, `atomic` |
 //! | [`bench`] | the engine benchmark | `dem`, `output` |
-//! | [`pipeline`] | stages, jobs, cache keys, the store, executors, bands | `dem`, `analysis`, `scenario`, `output`, `atomic`, `digest`, `parallel`, `yaml` |
+//! | [`pipeline`] | stages, jobs, cache keys, the store, executors, bands, run costs | `dem`, `analysis`, `scenario`, `output`, `bench`, `atomic`, `digest`, `parallel`, `yaml` |
 //! | [`figures`] | SVG + CSV of the stage summaries | `pipeline`, `atomic` |
 //! | [`discrepancy`] | recordings, concealment, discovery | `dem`, `scenario`, `output`, `parallel`, `yaml`, `pipeline`, `figures` |
 //! | [`commands`] | what the discovery commands print and parse | `discrepancy` |
@@ -29,7 +29,7 @@
 //! Inside [`pipeline`], each file and the files it may use: `config`, `job`, `summary` (none);
 //! `key` (`job`); `store` (`key`); `plan`, `stages` (`config`, `job`, `summary`); `check`
 //! (`summary`); `execute` (`config`, `job`, `key`, `store`, `summary`); `slurm` (`execute`, `job`,
-//! `key`, `store`); the runner `pipeline/mod.rs` (all of them).
+//! `key`, `store`); `cost` (`execute`, `job`, `store`); the runner `pipeline/mod.rs` (all of them).
 
 // `!(x > 0.0)` is deliberate throughout: unlike `x <= 0.0` it also rejects NaN.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]

@@ -405,7 +405,7 @@ enum Command {
         /// Rerun jobs even when their outputs are stored.
         #[arg(long)]
         force: bool,
-        /// Only list what would run.
+        /// Only list what would run, with each job's particle-steps and estimated time.
         #[arg(long)]
         dry_run: bool,
         /// Fail if any job would have to run (every result must come from the store).
@@ -811,6 +811,11 @@ fn run_pipeline(
         require_cached,
         executor,
     };
+    if dry_run {
+        // Each job to run with its particles, steps and estimated time; the total.
+        println!("{}", pipeline::dry_run(&pipe, &opts)?.render());
+        return Ok(true);
+    }
     let started = std::time::Instant::now();
     let reports = pipeline::run(&pipe, &opts)?;
     let (table, ok) = pipeline::report_table(&reports);

@@ -5,6 +5,7 @@
 
 pub mod check;
 pub mod config;
+pub mod cost;
 pub mod execute;
 pub mod job;
 pub mod key;
@@ -90,15 +91,119 @@ pub fn selection(pipe: &Pipeline, stages: &[String]) -> Result<Vec<String>> {
     Ok(order.into_iter().filter(|s| want.contains(s)).collect())
 }
 
-/// Runs (or, with `dry_run`, plans) the selected stages; returns a report per stage.
-pub fn run(pipe: &Pipeline, opts: &RunOptions) -> Result<Vec<StageReport>> {
+/// Surface energy [J/m²] that stands in for a calibration not yet run, so that the stages that
+/// read it can be planned and costed (their particles and steps do not depend on it; their keys
+/// do, and are not used).
+const PENDING_GAMMA: f64 = 1e-4;
+
+/// The summary of a stage that has not run yet, as far as planning what follows needs it: the
+/// calibrated γ is [`PENDING_GAMMA`].
+fn pending_summary(pipe: &Pipeline, stage: &str, profile: &str) -> Summary {
+    Summary {
+        stage: stage.to_string(),
+        kind: pipe.file.stages[stage].kind().to_string(),
+        profile: profile.to_string(),
+        rows: Vec::new(),
+        extra: serde_json::Value::Null,
+        calibrated_gamma: Some(PENDING_GAMMA),
+        particles: Vec::new(),
+        seeds: Vec::new(),
+        job_keys: Vec::new(),
+        hash: "pending".to_string(),
+    }
+}
+
+/// What `run` would do, and its cost (`--dry-run`): every job of the selected stages, cached
+/// (in the store, and the stages it reads are all cached too) or to run, with its particles,
+/// steps and estimated wall time on `opts.jobs` workers ([`cost`]). A stage whose jobs are all
+/// cached gets the summary the run would write, from the stored results, so the keys of what
+/// follows are exact; the jobs after a stage that still has to run wait for it and are costed
+/// with [`PENDING_GAMMA`].
+pub fn dry_run(pipe: &Pipeline, opts: &RunOptions) -> Result<cost::Estimate> {
     let profile = pipe.profile(&opts.profile)?.clone();
     let selected = selection(pipe, &opts.stages)?;
-    let store = if opts.dry_run {
-        Store::open_read(&opts.results)
-    } else {
-        Store::open_write(&opts.results)?
-    };
+    let store = Store::open_read(&opts.results);
+    let mut known: BTreeMap<String, Summary> = BTreeMap::new();
+    let mut wave: BTreeMap<String, usize> = BTreeMap::new();
+    let mut planned = Vec::new();
+    for s in &selected {
+        let needs = pipe.file.stages[s].needs();
+        let w = needs.iter().map(|n| wave[n] + 1).max().unwrap_or(0);
+        wave.insert(s.clone(), w);
+        let mut upstream = BTreeMap::new();
+        let mut waits_for = Vec::new();
+        for n in needs {
+            let sum = known.get(n).cloned().unwrap_or_else(|| {
+                waits_for.push(n.clone());
+                pending_summary(pipe, n, &opts.profile)
+            });
+            upstream.insert(n.clone(), sum);
+        }
+        let jobs = plan::expand(pipe, s, &profile, &upstream)
+            .map_err(|e| anyhow!("stage {s}: {e}"))?
+            .unwrap_or_default();
+        let mut results = Vec::new();
+        for k in keyed(pipe, &opts.profile, jobs) {
+            let cached = waits_for.is_empty()
+                && !opts.force
+                && match store.verify(&opts.profile, s, &k.key) {
+                    Ok(fresh) => fresh,
+                    Err(why) => {
+                        eprintln!("warning: {why}; {s} {} would rerun", k.job.label());
+                        false
+                    }
+                };
+            if cached {
+                results.push((
+                    k.job.clone(),
+                    k.key.clone(),
+                    load_result(&store, &opts.profile, &k)?,
+                ));
+            }
+            planned.push(cost::Planned {
+                keyed: k,
+                cached,
+                waits_for: waits_for.clone(),
+                wave: w,
+            });
+        }
+        let stage_jobs = planned.iter().filter(|p| p.keyed.job.stage == *s).count();
+        if waits_for.is_empty() && results.len() == stage_jobs {
+            let mut sum = stages::summarise(pipe, s, &opts.profile, &results, &known);
+            sum.hash = key::sha256_hex(&summary_bytes(&sum));
+            known.insert(s.clone(), sum);
+        }
+    }
+    cost::estimate(
+        &opts.results,
+        &opts.profile,
+        &pipe.topological_order(),
+        opts.jobs,
+        &planned,
+    )
+}
+
+/// Runs the selected stages; returns a report per stage. With `dry_run`, runs nothing: the
+/// report counts what [`dry_run`] would run and reuse.
+pub fn run(pipe: &Pipeline, opts: &RunOptions) -> Result<Vec<StageReport>> {
+    if opts.dry_run {
+        let est = dry_run(pipe, opts)?;
+        return Ok(selection(pipe, &opts.stages)?
+            .into_iter()
+            .map(|s| {
+                let of = || est.jobs.iter().filter(|j| j.stage == s);
+                StageReport {
+                    ran: of().filter(|j| !j.cached).count(),
+                    reused: of().filter(|j| j.cached).count(),
+                    stage: s,
+                    ..Default::default()
+                }
+            })
+            .collect());
+    }
+    let profile = pipe.profile(&opts.profile)?.clone();
+    let selected = selection(pipe, &opts.stages)?;
+    let store = Store::open_write(&opts.results)?;
     let terminal = std::io::stderr().is_terminal();
     let mut summaries: BTreeMap<String, Summary> = BTreeMap::new();
     let mut reports: BTreeMap<String, StageReport> = BTreeMap::new();
@@ -177,24 +282,6 @@ pub fn run(pipe: &Pipeline, opts: &RunOptions) -> Result<Vec<StageReport>> {
                 names.len(),
                 names.join("; ")
             ));
-        }
-        if opts.dry_run {
-            for k in &todo {
-                println!(
-                    "would run {} {} (key {})",
-                    k.job.stage,
-                    k.job.label(),
-                    &k.key[..16]
-                );
-                reports.get_mut(&k.job.stage).unwrap().ran += 1;
-            }
-            // Downstream planning needs summaries: use stored ones where they exist.
-            for (s, _) in &planned {
-                if let Some(sum) = load_summary(&store, &opts.profile, s) {
-                    summaries.insert(s.clone(), sum);
-                }
-            }
-            continue;
         }
         // Longest first, then run with `workers` threads pulling from a queue.
         todo.sort_by(|a, b| {

@@ -1,0 +1,653 @@
+//! What a run will cost, before it starts (`replicate all|run --dry-run`): each job's particles
+//! and steps, its particle-steps, and the wall time they take at the engine's rate on this
+//! machine, scheduled over the `--jobs` workers.
+//!
+//! - **Steps.** The time step is the engine's: `fraction` × the Rayleigh time of the smallest
+//!   generated particle ([`time_step`], the rule of `Simulation::new`). A raking job runs exactly
+//!   to [`RakeSpec::duration`] (settling plus the blade's travel), so its count is exact; a drop
+//!   ends when its pile settles or its funnel arches, at the latest at `max_time` (or the end of
+//!   its fill, if later), so its count is an upper bound. Neither depends on the surface energy γ (it enters only the contact law), so
+//!   the jobs downstream of `calibrate_gamma` are costed before γ is known.
+//! - **Rate.** Particle-steps per second per worker, for drops and for rakes apart (a pouring
+//!   pile and a raked bed cost differently per step): the median over the jobs already stored for
+//!   the profile that ran with the same threads per job (`manifest.json` records the wall time
+//!   and threads, `result.json` the particles and steps; the median, because a job run beside
+//!   other work is slower and the store does not record the load); for a kind with no stored
+//!   job, a short measurement on the benchmark's bed ([`measure_rate`]).
+//! - **Schedule.** The local runner runs the stages in waves (a stage starts when the stages it
+//!   needs are done), each wave's jobs longest first on `--jobs` workers: the estimate is the sum
+//!   over waves of a longest-processing-time schedule ([`lpt_makespan`]).
+
+use anyhow::{Result, anyhow};
+use std::path::Path;
+use std::time::{Duration, Instant};
+
+use super::execute::Keyed;
+use super::job::{JobResult, JobSpec};
+use super::store::Store;
+use crate::dem::{self, DiameterDistribution, Placement, SimulationSpec, TimeStep, V3};
+use crate::scenario::RakeSpec;
+
+/// A job's size in the engine's terms.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Steps {
+    /// Spheres the engine moves.
+    pub particles: usize,
+    /// Time step [s].
+    pub dt: f64,
+    /// Steps to the end of the run.
+    pub steps: u64,
+    /// Whether `steps` is an upper bound (a drop may end earlier) rather than exact.
+    pub upper_bound: bool,
+}
+
+impl Steps {
+    /// Particles × steps.
+    pub fn particle_steps(&self) -> f64 {
+        self.particles as f64 * self.steps as f64
+    }
+}
+
+/// The engine's time step for a specification [s]: `Auto { fraction }` × the Rayleigh time of
+/// the smallest particle (with its own material), or the fixed step.
+pub fn time_step(spec: &SimulationSpec) -> Result<f64> {
+    match spec.time_step {
+        TimeStep::Fixed(dt) => Ok(dt),
+        TimeStep::Auto { fraction } => {
+            let mut t_r = f64::INFINITY;
+            for p in &spec.particles {
+                let m = spec
+                    .materials
+                    .get(p.material)
+                    .ok_or_else(|| anyhow!("particle material {} undefined", p.material))?;
+                t_r = t_r.min(dem::rayleigh_time(p.radius, m));
+            }
+            if !t_r.is_finite() {
+                return Err(anyhow!("no particles, so no Rayleigh time"));
+            }
+            Ok(fraction * t_r)
+        }
+    }
+}
+
+/// The steps a simulation at step `dt` takes from t = 0 to reach `t` [s]: the first n with
+/// n·dt + dt/2 ≥ t, in the engine's own floating-point arithmetic (`Simulation::run_until`).
+pub fn steps_to(t: f64, dt: f64) -> u64 {
+    let reached = |n: u64| n as f64 * dt + 0.5 * dt >= t;
+    let mut n = (t / dt - 0.5).ceil().max(0.0) as u64;
+    while !reached(n) {
+        n += 1;
+    }
+    while n > 0 && reached(n - 1) {
+        n -= 1;
+    }
+    n
+}
+
+/// The particles and steps of a job (builds its simulation specification, which generates its
+/// particles).
+pub fn steps_of(spec: &JobSpec) -> Result<Steps> {
+    let (sim, end, upper_bound) = match spec {
+        JobSpec::Rake(r) => (r.simulation_spec(), RakeSpec::duration(r), false),
+        // The fill runs to its end whatever max_time says.
+        JobSpec::Drop(d) => (d.simulation_spec(), d.max_time.max(d.fill_time), true),
+    };
+    let sim = sim.map_err(anyhow::Error::msg)?;
+    let dt = time_step(&sim)?;
+    Ok(Steps {
+        particles: sim.particles.len(),
+        dt,
+        steps: steps_to(end, dt),
+        upper_bound,
+    })
+}
+
+/// The two kinds of job, whose cost per particle-step differs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+pub enum Kind {
+    Drop,
+    Rake,
+}
+
+impl Kind {
+    pub fn of(spec: &JobSpec) -> Kind {
+        match spec {
+            JobSpec::Drop(_) => Kind::Drop,
+            JobSpec::Rake(_) => Kind::Rake,
+        }
+    }
+    fn plural(self) -> &'static str {
+        match self {
+            Kind::Drop => "drops",
+            Kind::Rake => "rakes",
+        }
+    }
+}
+
+/// Where a rate comes from.
+#[derive(Debug, Clone, PartialEq)]
+pub enum RateSource {
+    /// The median over this many stored jobs of the profile.
+    Stored { jobs: usize },
+    /// Measured now on the benchmark's bed for this long [s].
+    Measured { seconds: f64 },
+}
+
+/// Particle-steps per second of one worker.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Rate {
+    pub per_second: f64,
+    pub source: RateSource,
+}
+
+/// The median of the rates of the stored jobs of `kind` in a profile that ran with `threads`
+/// threads (`None` if there are none).
+pub fn stored_rate(
+    store: &Store,
+    stages: &[String],
+    profile: &str,
+    kind: Kind,
+    threads: usize,
+) -> Option<Rate> {
+    let mut rates = Vec::new();
+    for s in stages {
+        for m in store.manifests_of(profile, s) {
+            if m.threads != threads || !(m.seconds > 0.0) || m.key.len() < 16 {
+                continue;
+            }
+            let path = store.job_dir(profile, s, &m.key).join("result.json");
+            let Some(r) = std::fs::read(&path)
+                .ok()
+                .and_then(|b| serde_json::from_slice::<JobResult>(&b).ok())
+            else {
+                continue;
+            };
+            let (k, particles, steps) = match r {
+                JobResult::Drop(d) => (Kind::Drop, d.particles, d.steps),
+                JobResult::Rake(x) => (Kind::Rake, x.particles, x.steps),
+            };
+            if k == kind && particles > 0 && steps > 0 {
+                rates.push(particles as f64 * steps as f64 / m.seconds);
+            }
+        }
+    }
+    let jobs = rates.len();
+    median(rates).map(|per_second| Rate {
+        per_second,
+        source: RateSource::Stored { jobs },
+    })
+}
+
+fn median(mut v: Vec<f64>) -> Option<f64> {
+    if v.is_empty() {
+        return None;
+    }
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    Some(if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        0.5 * (v[n / 2 - 1] + v[n / 2])
+    })
+}
+
+/// Particles of the measured bed.
+const MEASURE_PARTICLES: usize = 300;
+/// Simulated time the bed is poured for before the blade moves and the clock starts [s].
+const MEASURE_POUR: f64 = 2.5e-3;
+/// Steps timed, as the benchmark times them.
+const MEASURE_STEPS: u64 = 2000;
+
+/// Measures the engine's rate per worker in about `budget`: `workers` copies at once (as the
+/// local executor runs its jobs), each with `threads` threads, of the benchmark's scene
+/// ([`crate::bench::pushed_bed_spec`]: 45–75 µm Ti-6Al-4V, JKR + Mindlin, a blade pushing the
+/// bed at 0.1 m/s). The benchmark settles its bed for 20–60 ms of simulated time, far longer
+/// than a dry run may take, so here the lattice is poured onto the floor at 0.3 m/s for
+/// 2.5 ms (when it has landed; at most 40 % of the budget), then the blade starts and
+/// [`MEASURE_STEPS`] steps are timed (at most 60 % of the budget).
+pub fn measure_rate(workers: usize, threads: usize, budget: Duration) -> Result<Rate> {
+    let n = MEASURE_PARTICLES;
+    let dist = DiameterDistribution::UniformNumber {
+        min: 45e-6,
+        max: 75e-6,
+    };
+    let top = crate::bench::domain(n).max;
+    let block = dem::generate_block(n, &dist, V3::zeros(), top, Placement::Lattice, 1)
+        .map_err(anyhow::Error::msg)?;
+    let bed: Vec<dem::ParticleInit> = block
+        .into_iter()
+        .map(|(p, r)| dem::ParticleInit {
+            material: 0,
+            radius: r,
+            position: p,
+            velocity: V3::new(0.0, 0.0, -0.3),
+            angular_velocity: V3::zeros(),
+        })
+        .collect();
+    let pour = budget.mul_f64(0.4);
+    let timed = budget.mul_f64(0.6);
+    let one = || -> Result<(f64, f64)> {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads.max(1))
+            .build()?;
+        pool.install(|| {
+            let mut spec = crate::bench::pushed_bed_spec(n, bed.clone());
+            for w in &mut spec.walls {
+                w.move_from = MEASURE_POUR;
+            }
+            let mut sim = dem::Simulation::new(spec)?;
+            let t0 = Instant::now();
+            sim.run_while(|s| s.time() < MEASURE_POUR && t0.elapsed() < pour)?;
+            let (t1, s1) = (Instant::now(), sim.steps());
+            sim.run_while(|s| s.steps() < s1 + MEASURE_STEPS && t1.elapsed() < timed)?;
+            let secs = t1.elapsed().as_secs_f64();
+            Ok((n as f64 * (sim.steps() - s1) as f64, secs))
+        })
+    };
+    let outcomes: Vec<Result<(f64, f64)>> = std::thread::scope(|scope| {
+        let handles: Vec<_> = (0..workers.max(1)).map(|_| scope.spawn(one)).collect();
+        handles
+            .into_iter()
+            .map(|h| {
+                h.join()
+                    .unwrap_or_else(|_| Err(anyhow!("measurement panicked")))
+            })
+            .collect()
+    });
+    let mut rates = Vec::new();
+    let mut longest = 0.0f64;
+    for o in outcomes {
+        let (ps, secs) = o?;
+        rates.push(ps / secs);
+        longest = longest.max(secs);
+    }
+    let per_second = rates.iter().sum::<f64>() / rates.len() as f64;
+    if !(per_second > 0.0 && per_second.is_finite()) {
+        return Err(anyhow!("the rate measurement took no steps"));
+    }
+    Ok(Rate {
+        per_second,
+        source: RateSource::Measured { seconds: longest },
+    })
+}
+
+/// The makespan of a longest-processing-time schedule: jobs of the given durations, longest
+/// first, each to the worker that is free first [s].
+pub fn lpt_makespan(durations: &[f64], workers: usize) -> f64 {
+    let mut d = durations.to_vec();
+    d.sort_by(|a, b| b.total_cmp(a));
+    let mut load = vec![0.0f64; workers.max(1)];
+    for x in d {
+        let w = (0..load.len())
+            .min_by(|&a, &b| load[a].total_cmp(&load[b]))
+            .expect("at least one worker");
+        load[w] += x;
+    }
+    load.into_iter().fold(0.0, f64::max)
+}
+
+/// A job of a dry run: keyed as the run would key it, whether the store holds it, the stages
+/// whose results it waits for, and the wave of the local runner it runs in.
+#[derive(Debug, Clone)]
+pub struct Planned {
+    pub keyed: Keyed,
+    pub cached: bool,
+    /// Upstream stages whose summaries are not known before they run: the job's γ, and so its
+    /// key, are not known yet (its particles and steps are).
+    pub waits_for: Vec<String>,
+    /// 0 for the stages that need none, else one more than the latest stage they need.
+    pub wave: usize,
+}
+
+/// One job of the estimate.
+#[derive(Debug, Clone)]
+pub struct JobCost {
+    pub stage: String,
+    pub label: String,
+    pub kind: Kind,
+    pub steps: Steps,
+    pub cached: bool,
+    /// Upstream stages it waits for (its γ is not known before they run).
+    pub waits_for: Vec<String>,
+    /// Wave of the local runner.
+    pub wave: usize,
+    /// Estimated wall time [s] (0 when cached).
+    pub seconds: f64,
+}
+
+/// The cost of a run.
+#[derive(Debug, Clone)]
+pub struct Estimate {
+    pub jobs: Vec<JobCost>,
+    /// Workers running at once and threads per job.
+    pub workers: usize,
+    pub threads: usize,
+    /// The rates used, by kind of job (only the kinds that have jobs to run).
+    pub rates: Vec<(Kind, Rate)>,
+    /// Estimated wall time of the run [s] (sum over waves of the LPT makespan).
+    pub seconds: f64,
+}
+
+/// Seconds a rate measurement may take.
+pub const MEASURE_BUDGET: Duration = Duration::from_millis(1500);
+
+/// Costs the planned jobs of a dry run ([`super::dry_run`]) for `workers` workers, with the
+/// rates of the jobs stored for `profile` under `results` (`stages`: where to look).
+pub fn estimate(
+    results: &Path,
+    profile: &str,
+    stages: &[String],
+    workers: usize,
+    planned: &[Planned],
+) -> Result<Estimate> {
+    let workers = workers.max(1);
+    let threads = crate::parallel::threads_per_worker(workers);
+    let mut jobs = Vec::with_capacity(planned.len());
+    for p in planned {
+        let k = &p.keyed.job;
+        let steps =
+            steps_of(&k.spec).map_err(|e| anyhow!("costing {} {}: {e:#}", k.stage, k.label()))?;
+        jobs.push(JobCost {
+            stage: k.stage.clone(),
+            label: k.label(),
+            kind: Kind::of(&k.spec),
+            steps,
+            cached: p.cached,
+            waits_for: p.waits_for.clone(),
+            wave: p.wave,
+            seconds: 0.0,
+        });
+    }
+    let store = Store::open_read(results);
+    let mut rates: Vec<(Kind, Rate)> = Vec::new();
+    let mut measured: Option<Rate> = None;
+    for kind in [Kind::Drop, Kind::Rake] {
+        if !jobs.iter().any(|j| j.kind == kind && !j.cached) {
+            continue;
+        }
+        let rate = match stored_rate(&store, stages, profile, kind, threads) {
+            Some(r) => r,
+            None => match &measured {
+                Some(r) => r.clone(),
+                None => {
+                    let r = measure_rate(workers, threads, MEASURE_BUDGET)?;
+                    measured = Some(r.clone());
+                    r
+                }
+            },
+        };
+        rates.push((kind, rate));
+    }
+    for j in jobs.iter_mut().filter(|j| !j.cached) {
+        let r = &rates.iter().find(|(k, _)| *k == j.kind).expect("rate").1;
+        j.seconds = j.steps.particle_steps() / r.per_second;
+    }
+    let last_wave = jobs.iter().map(|j| j.wave).max().unwrap_or(0);
+    let seconds = (0..=last_wave)
+        .map(|w| {
+            let d: Vec<f64> = jobs
+                .iter()
+                .filter(|j| j.wave == w && !j.cached)
+                .map(|j| j.seconds)
+                .collect();
+            lpt_makespan(&d, workers)
+        })
+        .sum();
+    Ok(Estimate {
+        jobs,
+        workers,
+        threads,
+        rates,
+        seconds,
+    })
+}
+
+/// A duration for people: seconds, minutes or hours.
+pub fn human(seconds: f64) -> String {
+    if seconds < 90.0 {
+        format!("{seconds:.0} s")
+    } else if seconds < 90.0 * 60.0 {
+        format!("{:.1} min", seconds / 60.0)
+    } else {
+        format!("{:.1} h", seconds / 3600.0)
+    }
+}
+
+impl Estimate {
+    /// The table of jobs (Markdown), its legend and the total line.
+    pub fn render(&self) -> String {
+        let mut t = String::from(
+            "| stage | job | particles | steps | particle-steps | est. time | note |\n\
+             |---|---|---|---|---|---|---|",
+        );
+        let le = |j: &JobCost| if j.steps.upper_bound { "≤ " } else { "" };
+        for j in &self.jobs {
+            let mut notes = Vec::new();
+            if j.steps.upper_bound {
+                notes.push("drop: upper bound".to_string());
+            }
+            if !j.waits_for.is_empty() {
+                notes.push(format!("waits for {}", j.waits_for.join(", ")));
+            }
+            t.push_str(&format!(
+                "\n| {} | {} | {} | {}{} | {} | {} | {} |",
+                j.stage,
+                j.label,
+                j.particles_text(),
+                le(j),
+                j.steps.steps,
+                if j.cached {
+                    "0".to_string()
+                } else {
+                    format!("{}{:.2e}", le(j), j.steps.particle_steps())
+                },
+                if j.cached {
+                    "cached".to_string()
+                } else {
+                    format!("{}{}", le(j), human(j.seconds))
+                },
+                notes.join("; ")
+            ));
+        }
+        let todo: Vec<&JobCost> = self.jobs.iter().filter(|j| !j.cached).collect();
+        let cached = self.jobs.len() - todo.len();
+        if todo.iter().any(|j| j.steps.upper_bound) {
+            t.push_str(
+                "\n\n≤: a drop ends when its pile has settled (or its funnel has arched), at the \
+                 latest at max_time; its steps, and so the total, are upper bounds.",
+            );
+        }
+        if todo.iter().any(|j| !j.waits_for.is_empty()) {
+            t.push_str(
+                "\nwaits for: the job's γ (and so its key) comes from a stage that has not run; \
+                 its particles and steps do not depend on γ.",
+            );
+        }
+        let ps: f64 = todo.iter().map(|j| j.steps.particle_steps()).sum();
+        // One rate for every kind when they are the same measurement.
+        let shared = self.rates.len() > 1 && self.rates.iter().all(|(_, r)| *r == self.rates[0].1);
+        let rates: Vec<String> = self
+            .rates
+            .iter()
+            .take(if shared { 1 } else { self.rates.len() })
+            .map(|(k, r)| {
+                format!(
+                    "{:.1} M{} ({})",
+                    r.per_second / 1e6,
+                    if shared {
+                        String::new()
+                    } else {
+                        format!(" for {}", k.plural())
+                    },
+                    match r.source {
+                        RateSource::Stored { jobs } => format!(
+                            "median of {jobs} stored jobs of this profile, {} thread{} each",
+                            self.threads,
+                            if self.threads == 1 { "" } else { "s" }
+                        ),
+                        RateSource::Measured { seconds } => format!(
+                            "measured {seconds:.1} s on this machine, {} worker{} at once",
+                            self.workers,
+                            if self.workers == 1 { "" } else { "s" }
+                        ),
+                    }
+                )
+            })
+            .collect();
+        let bound = todo.iter().any(|j| j.steps.upper_bound);
+        t.push_str(&format!(
+            "\n\ntotal: {} jobs to run ({cached} cached), {}{ps:.2e} particle-steps, about {}{} on {} worker{}",
+            todo.len(),
+            if bound { "≤ " } else { "" },
+            human(self.seconds),
+            if bound { " at most" } else { "" },
+            self.workers,
+            if self.workers == 1 { "" } else { "s" },
+        ));
+        if !rates.is_empty() {
+            t.push_str(&format!(
+                " at {} particle-steps/s per worker",
+                rates.join(" and ")
+            ));
+        }
+        t
+    }
+}
+
+impl JobCost {
+    fn particles_text(&self) -> String {
+        self.steps.particles.to_string()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::pipeline::config::Pipeline;
+    use crate::pipeline::plan;
+    use std::collections::BTreeMap;
+    use std::path::Path;
+
+    fn pipe() -> Pipeline {
+        Pipeline::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("pipeline.yaml")).unwrap()
+    }
+
+    /// The jobs of a stage of the `ci` profile, its upstream summaries at γ = `gamma`.
+    fn ci_jobs(p: &Pipeline, stage: &str, gamma: f64) -> Vec<plan::Job> {
+        let profile = p.profile("ci").unwrap();
+        let mut up = BTreeMap::new();
+        for n in p.file.stages[stage].needs() {
+            let mut s = super::super::pending_summary(p, n, "ci");
+            s.calibrated_gamma = Some(gamma);
+            up.insert(n.clone(), s);
+        }
+        plan::expand(p, stage, profile, &up).unwrap().unwrap()
+    }
+
+    #[test]
+    fn steps_to_is_the_engines_stopping_rule() {
+        assert_eq!(steps_to(0.0, 1e-6), 0);
+        assert_eq!(steps_to(1e-6, 1e-6), 1);
+        assert_eq!(steps_to(10.4e-6, 1e-6), 10);
+        assert_eq!(steps_to(10.6e-6, 1e-6), 11);
+        // The stored default job rake_size_ranges 45-75: 0.45375 s at dt = 5.230372380284896e-7.
+        assert_eq!(steps_to(0.45375, 5.230372380284896e-7), 867_529);
+    }
+
+    #[test]
+    fn a_rake_jobs_steps_are_those_the_engine_takes() {
+        let p = pipe();
+        // The smallest raking job of the ci profile (d = 150 µm), its settling and travel
+        // shortened so that it runs in a moment.
+        let job = ci_jobs(&p, "monodisperse_sweep", 1e-4)
+            .into_iter()
+            .min_by_key(|j| match &j.spec {
+                JobSpec::Rake(r) => r.count,
+                JobSpec::Drop(_) => usize::MAX,
+            })
+            .unwrap();
+        let JobSpec::Rake(mut r) = job.spec else {
+            panic!("not a rake job")
+        };
+        r.settle_time = 0.01;
+        let spec = JobSpec::Rake(r.clone());
+        let est = steps_of(&spec).unwrap();
+        assert!(!est.upper_bound);
+        let sim = dem::Simulation::new(r.simulation_spec().unwrap()).unwrap();
+        assert_eq!(est.dt, sim.dt());
+        assert_eq!(est.particles, sim.len());
+        let (res, sim) = r.run(|_| {}).unwrap();
+        assert!(est.steps > 5000, "{} steps", est.steps);
+        assert_eq!(est.steps, res.steps, "estimated vs run");
+        assert_eq!(est.steps, sim.steps());
+    }
+
+    #[test]
+    fn a_drop_jobs_steps_are_max_time_over_dt_and_bound_a_real_run() {
+        let p = pipe();
+        let jobs = ci_jobs(&p, "calibrate_gamma", 0.0);
+        let JobSpec::Drop(d) = &jobs[0].spec else {
+            panic!("not a drop job")
+        };
+        let est = steps_of(&jobs[0].spec).unwrap();
+        assert!(est.upper_bound);
+        let sim = dem::Simulation::new(d.simulation_spec().unwrap()).unwrap();
+        assert_eq!(est.dt, sim.dt());
+        assert_eq!(est.steps, (d.max_time / sim.dt()).round() as u64);
+        // A short drop (the pile cannot settle in 3 ms) runs exactly to its max_time.
+        let mut short = d.as_ref().clone();
+        short.fill_time = 1e-3;
+        short.max_time = 3e-3;
+        let bound = steps_of(&JobSpec::Drop(Box::new(short.clone()))).unwrap();
+        let (res, _) = short.run(|_| {}).unwrap();
+        assert_eq!(bound.steps, res.steps);
+    }
+
+    #[test]
+    fn particles_and_steps_do_not_depend_on_the_calibrated_gamma() {
+        let p = pipe();
+        for stage in ["rake_size_ranges", "rake_speed_gap", "monodisperse_sweep"] {
+            let a = ci_jobs(&p, stage, 0.0);
+            let b = ci_jobs(&p, stage, 1e-2);
+            assert!(!a.is_empty());
+            assert_eq!(a.len(), b.len());
+            for (x, y) in a.iter().zip(&b) {
+                assert_ne!(x.spec, y.spec, "{stage}: γ is not in the spec");
+                assert_eq!(
+                    steps_of(&x.spec).unwrap(),
+                    steps_of(&y.spec).unwrap(),
+                    "{stage} {}",
+                    x.label()
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn lpt_assigns_longest_first_to_the_freest_worker() {
+        assert_eq!(lpt_makespan(&[], 2), 0.0);
+        assert_eq!(lpt_makespan(&[3.0, 1.0, 2.0], 1), 6.0);
+        assert_eq!(lpt_makespan(&[3.0, 1.0, 2.0], 8), 3.0);
+        // 7 | 5, then 4 → B (9), 3 → A (10), 3 → B (12), 2 → A (12).
+        assert_eq!(lpt_makespan(&[2.0, 3.0, 7.0, 3.0, 5.0, 4.0], 2), 12.0);
+        // LPT is not optimal: {3, 3, 2, 2, 2} on 2 workers gives 7 (optimum 3+3 | 2+2+2 = 6).
+        assert_eq!(lpt_makespan(&[2.0, 2.0, 3.0, 2.0, 3.0], 2), 7.0);
+    }
+
+    #[test]
+    fn the_median_rate_ignores_a_slow_outlier() {
+        assert_eq!(median(vec![]), None);
+        assert_eq!(median(vec![4.0, 1.0, 5.0]), Some(4.0));
+        assert_eq!(median(vec![4.0, 1.0, 5.0, 6.0]), Some(4.5));
+    }
+
+    #[test]
+    fn the_measured_rate_is_positive_and_said_to_be_measured() {
+        let r = measure_rate(1, 1, Duration::from_millis(300)).unwrap();
+        assert!(r.per_second > 1e4, "{r:?}");
+        let RateSource::Measured { seconds } = r.source else {
+            panic!("{r:?}")
+        };
+        assert!(seconds > 0.1 && seconds < 2.0, "{seconds}");
+    }
+}
