@@ -641,6 +641,72 @@ mod tests {
         assert_eq!(median(vec![4.0, 1.0, 5.0, 6.0]), Some(4.5));
     }
 
+    /// Stores a drop job's manifest and result (no other outputs) under `root`.
+    fn store_drop(
+        root: &Path,
+        key: &str,
+        particles: usize,
+        steps: u64,
+        seconds: f64,
+        threads: usize,
+    ) {
+        let dir = root.join("ci").join("calibrate_gamma").join(&key[..16]);
+        std::fs::create_dir_all(&dir).unwrap();
+        let result = JobResult::Drop(crate::scenario::DropResult {
+            angle_deg: None,
+            spread_deg: None,
+            failure: None,
+            particles,
+            on_dish: 0,
+            removed: 0,
+            in_funnel: 0,
+            dish_radius: 1e-3,
+            simulated_time: 0.1,
+            steps,
+            time_step: 1e-6,
+        });
+        std::fs::write(
+            dir.join("result.json"),
+            serde_json::to_vec(&result).unwrap(),
+        )
+        .unwrap();
+        let m = super::super::store::Manifest {
+            key: key.to_string(),
+            stage: "calibrate_gamma".into(),
+            label: key.to_string(),
+            inputs: serde_json::Value::Null,
+            outputs: BTreeMap::new(),
+            artifacts: BTreeMap::new(),
+            seconds,
+            threads,
+            versions: BTreeMap::new(),
+        };
+        std::fs::write(dir.join("manifest.json"), serde_json::to_vec(&m).unwrap()).unwrap();
+    }
+
+    #[test]
+    fn the_stored_rate_is_the_median_of_the_jobs_at_the_same_threads() {
+        let dir = tempfile::tempdir().unwrap();
+        // 1000 × 1000 particle-steps in 1, 2 and 4 s at 1 thread: 1e6, 5e5, 2.5e5 per s.
+        store_drop(dir.path(), &"a".repeat(64), 1000, 1000, 1.0, 1);
+        store_drop(dir.path(), &"b".repeat(64), 1000, 1000, 2.0, 1);
+        store_drop(dir.path(), &"c".repeat(64), 1000, 1000, 4.0, 1);
+        // At 2 threads: not comparable, left out.
+        store_drop(dir.path(), &"d".repeat(64), 1000, 1000, 0.01, 2);
+        let store = Store::open_read(dir.path());
+        let stages = vec![
+            "calibrate_gamma".to_string(),
+            "rake_size_ranges".to_string(),
+        ];
+        let r = stored_rate(&store, &stages, "ci", Kind::Drop, 1).unwrap();
+        assert_eq!(r.per_second, 5e5);
+        assert_eq!(r.source, RateSource::Stored { jobs: 3 });
+        let r2 = stored_rate(&store, &stages, "ci", Kind::Drop, 2).unwrap();
+        assert_eq!(r2.source, RateSource::Stored { jobs: 1 });
+        assert_eq!(stored_rate(&store, &stages, "ci", Kind::Rake, 1), None);
+        assert_eq!(stored_rate(&store, &stages, "default", Kind::Drop, 1), None);
+    }
+
     #[test]
     fn the_measured_rate_is_positive_and_said_to_be_measured() {
         let r = measure_rate(1, 1, Duration::from_millis(300)).unwrap();

@@ -864,6 +864,75 @@ mod tests {
     }
 
     #[test]
+    fn a_dry_run_on_an_empty_store_costs_every_job_and_what_follows_the_calibration_waits() {
+        let pipe =
+            Pipeline::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("pipeline.yaml")).unwrap();
+        let dir = tempfile::tempdir().unwrap();
+        let opts = RunOptions {
+            profile: "ci".into(),
+            jobs: 2,
+            force: false,
+            dry_run: true,
+            stages: vec!["rake_speed_gap".into()],
+            results: dir.path().to_path_buf(),
+            require_cached: false,
+            executor: Executor::Local,
+        };
+        let est = dry_run(&pipe, &opts).unwrap();
+        let of = |s: &str| est.jobs.iter().filter(|j| j.stage == s).collect::<Vec<_>>();
+        let (cal, rake) = (of("calibrate_gamma"), of("rake_speed_gap"));
+        assert_eq!(cal.len() + rake.len(), est.jobs.len(), "only the selection");
+        assert_eq!(rake.len(), 4);
+        assert!(!cal.is_empty());
+        for j in &cal {
+            assert!(!j.cached && j.waits_for.is_empty() && j.wave == 0, "{j:?}");
+            assert!(j.steps.upper_bound && j.seconds > 0.0, "{j:?}");
+        }
+        for j in &rake {
+            assert!(!j.cached && j.wave == 1, "{j:?}");
+            assert_eq!(j.waits_for, vec!["calibrate_gamma".to_string()]);
+            assert!(!j.steps.upper_bound && j.steps.steps > 0 && j.seconds > 0.0);
+        }
+        // Nothing stored: the rate is measured, once for both kinds.
+        assert_eq!(est.rates.len(), 2);
+        assert!(matches!(
+            est.rates[0].1.source,
+            cost::RateSource::Measured { .. }
+        ));
+        assert_eq!(est.rates[0].1, est.rates[1].1);
+        // The two waves one after the other, each between its lower bounds and its sum.
+        let wave = |w: usize| {
+            est.jobs
+                .iter()
+                .filter(move |j| j.wave == w)
+                .map(|j| j.seconds)
+        };
+        let (lo, hi): (f64, f64) = (0..2)
+            .map(|w| {
+                let sum: f64 = wave(w).sum();
+                let max = wave(w).fold(0.0, f64::max);
+                (max.max(sum / 2.0), sum)
+            })
+            .fold((0.0, 0.0), |(a, b), (c, d)| (a + c, b + d));
+        assert!(
+            est.seconds >= lo - 1e-9 && est.seconds <= hi + 1e-9,
+            "{lo} {} {hi}",
+            est.seconds
+        );
+        let text = est.render();
+        assert!(
+            text.contains("| rake_speed_gap | gap=0.00008 speed=0.04 seed=1 |"),
+            "{text}"
+        );
+        let total = format!("total: {} jobs to run (0 cached)", est.jobs.len());
+        assert!(text.contains(&total), "{text}");
+        assert!(
+            text.contains("measured") && text.contains("on 2 workers"),
+            "{text}"
+        );
+    }
+
+    #[test]
     fn the_report_table_fails_on_a_failed_job_or_a_note() {
         let ok = StageReport {
             stage: "a".into(),
