@@ -24,6 +24,7 @@
 //! | [`pipeline`] | stages, jobs, cache keys, the store, executors, bands | `dem`, `analysis`, `scenario`, `output`, `atomic`, `digest`, `parallel`, `yaml` |
 //! | [`figures`] | SVG + CSV of the stage summaries | `pipeline`, `atomic` |
 //! | [`discrepancy`] | recordings, concealment, discovery | `dem`, `scenario`, `output`, `parallel`, `yaml`, `pipeline`, `figures` |
+//! | [`report`] | the report page `figures/<profile>/index.html` | `pipeline`, `figures`, `atomic` |
 //! | [`commands`] | what the discovery commands print and parse | `discrepancy` |
 //!
 //! Inside [`pipeline`], each file and the files it may use: `config`, `job`, `summary` (none);
@@ -46,6 +47,7 @@ pub mod lammps;
 pub mod output;
 pub mod parallel;
 pub mod pipeline;
+pub mod report;
 pub mod scenario;
 pub mod snapshot;
 pub mod yaml;

@@ -474,6 +474,15 @@ enum Command {
         #[arg(long, default_value = "bands.yaml")]
         bands: PathBuf,
     },
+    /// Write the report page <figures>/index.html: profile and scale, Table 1, the band table
+    /// and every figure with its caption and CSV.
+    Report {
+        #[command(flatten)]
+        common: PipelineArgs,
+        /// The bands file.
+        #[arg(long, default_value = "bands.yaml")]
+        bands: PathBuf,
+    },
     /// Measure a snapshot (the columns of final.csv) and print JSON. SI units in and out.
     Measure {
         #[command(subcommand)]
@@ -631,6 +640,19 @@ fn run() -> Result<ExitCode> {
         } else {
             ExitCode::FAILURE
         }),
+        Command::Report { common, bands } => {
+            let page = rakedem::report::write_report(
+                &common.profile,
+                &rakedem::report::ReportPaths {
+                    pipeline: &common.pipeline,
+                    results: &common.results,
+                    figures: &common.figures_dir(),
+                    bands: &bands,
+                },
+            )?;
+            eprintln!("wrote {}", page.display());
+            Ok(ExitCode::SUCCESS)
+        }
         Command::Measure { kind } => {
             let (input, m) = kind.measurement()?;
             let json = rakedem::analysis::measure(&input, &m)?;
