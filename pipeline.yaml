@@ -33,7 +33,11 @@ contact:
   tangential: {model: mindlin, damping_ratio: 1.0}
   rolling: {model: sds, stiffness_ratio: 1.0, damping_ratio: 1.0}   # inactive: rolling_friction = 0
 
-rayleigh_fraction: 0.2       # time step = 0.2 x the Rayleigh time of the smallest particle
+rayleigh_fraction: 0.2       # time step = 0.2 x the Rayleigh time of the smallest particle.
+                             # Rule: stage timestep_convergence reruns one job per stage at 0.1
+                             # and 0.05; where 0.2 moves an observable from the 0.05 value by more
+                             # than its seed standard error, that stage's step must be lowered
+                             # (figure tsc_timestep_convergence, summary `exceeds_seed_error`).
 
 # The blade's compliant mount (src/scenario/rake.rs, BladeMount; `blade_mount: null` is a rigid
 # blade). With the reduced modulus a particle wedged under a rigid blade is squeezed ~1e4 times

@@ -81,7 +81,10 @@ const TABLE1_CSV: &[RowCol<DropRow>] = &[
     },
     num("surface_energy_J_m2", |r| r.at.gamma),
     num("angle_deg", |r| r.stats.angle_deg),
+    num("angle_seed_se_deg", |r| r.stats.angle_seed_se),
     num("angle_seed_std_deg", |r| r.stats.angle_seed_std),
+    num("seeds", |r| Some(r.stats.seeds as f64)),
+    num("piles", |r| Some(r.stats.piles as f64)),
     num("sector_spread_deg", |r| r.stats.sector_spread_deg),
 ];
 const FIG09_CSV: &[RowCol<RakeRow>] = &[
@@ -90,24 +93,77 @@ const FIG09_CSV: &[RowCol<RakeRow>] = &[
         get: |r| r.at.range.as_deref(),
     },
     scaled("mean_diameter_um", |r| r.stats.mean_diameter, 1e6),
+    num("seeds", |r| Some(r.stats.seeds as f64)),
     num("area_ratio", |r| r.stats.area_ratio),
-    num("area_ratio_cell_std", |r| r.stats.area_ratio_cell_std),
+    num("area_ratio_seed_se", |r| r.stats.area_ratio_seed_se),
     num("area_ratio_seed_std", |r| r.stats.area_ratio_seed_std),
+    num("area_ratio_cell_std", |r| r.stats.area_ratio_cell_std),
+    scaled("deposited_length_mm", |r| r.stats.deposited_length, 1e3),
+    scaled(
+        "deposited_length_seed_se_mm",
+        |r| r.stats.deposited_length_seed_se,
+        1e3,
+    ),
+    num("deposited_area_ratio", |r| r.stats.deposited_area_ratio),
+    num("deposited_area_ratio_seed_se", |r| {
+        r.stats.deposited_area_ratio_seed_se
+    }),
+    num("deposited_area_ratio_cell_std", |r| {
+        r.stats.deposited_area_ratio_cell_std
+    }),
+    num("deposited_volume_fraction", |r| {
+        r.stats.deposited_volume_fraction
+    }),
+    num("deposited_volume_fraction_seed_se", |r| {
+        r.stats.deposited_volume_fraction_seed_se
+    }),
 ];
 const FIG10_CSV: &[RowCol<RakeRow>] = &[
     scaled("speed_mm_s", |r| r.at.speed, 1e3),
     scaled("gap_um", |r| r.at.gap, 1e6),
+    num("seeds", |r| Some(r.stats.seeds as f64)),
     num("area_ratio", |r| r.stats.area_ratio),
+    num("area_ratio_seed_se", |r| r.stats.area_ratio_seed_se),
     num("area_ratio_cell_std", |r| r.stats.area_ratio_cell_std),
+    scaled("deposited_length_mm", |r| r.stats.deposited_length, 1e3),
+    num("deposited_area_ratio", |r| r.stats.deposited_area_ratio),
+    num("deposited_area_ratio_seed_se", |r| {
+        r.stats.deposited_area_ratio_seed_se
+    }),
+    num("deposited_area_ratio_cell_std", |r| {
+        r.stats.deposited_area_ratio_cell_std
+    }),
 ];
 const FIG11_CSV: &[RowCol<RakeRow>] = &[
     scaled("diameter_um", |r| r.at.diameter, 1e6),
+    num("seeds", |r| Some(r.stats.seeds as f64)),
     num("volume_fraction", |r| r.stats.volume_fraction),
+    num("volume_fraction_seed_se", |r| {
+        r.stats.volume_fraction_seed_se
+    }),
     num("volume_fraction_cell_std", |r| {
         r.stats.volume_fraction_cell_std
     }),
     num("mean_z_over_d", |r| r.stats.mean_z_over_d),
+    num("mean_z_over_d_seed_se", |r| r.stats.mean_z_over_d_seed_se),
 ];
+
+/// A seed mean with its standard error as an error bar (0: none), and the spread over cells
+/// around it as a band clipped to [0, 1] (a fraction cannot leave it; the spread is how uneven
+/// one bed is, not the uncertainty of the mean).
+fn mean_se_band(
+    x: f64,
+    mean: Option<f64>,
+    se: Option<f64>,
+    cell: Option<f64>,
+) -> Option<((f64, f64, f64), (f64, f64, f64))> {
+    let m = mean?;
+    let c = cell.unwrap_or(0.0);
+    Some((
+        (x, m, se.unwrap_or(0.0)),
+        (x, (m - c).max(0.0), (m + c).min(1.0)),
+    ))
+}
 
 /// The columns `cols` of a summary's rows (a missing number is empty, a missing text "").
 fn row_cols<R>(rows: &[R], cols: &[RowCol<R>]) -> Vec<Col> {
@@ -149,6 +205,8 @@ struct XY<'a> {
     ylabel: &'a str,
     caption: String,
     series: Vec<(&'a str, RGBColor, Points)>,
+    /// Shaded bands (x, low, high) behind the series, e.g. the spread over cells.
+    bands: Vec<(String, RGBColor, Vec<(f64, f64, f64)>)>,
     reference: Vec<(String, f64, f64)>,
     vlines: Vec<(String, f64)>,
     y_range: Option<(f64, f64)>,
@@ -182,6 +240,11 @@ impl XY<'_> {
                 .series
                 .iter()
                 .flat_map(|s| s.2.iter().map(|p| (p.1 - p.2, p.1 + p.2)))
+                .chain(
+                    self.bands
+                        .iter()
+                        .flat_map(|b| b.2.iter().map(|p| (p.1, p.2))),
+                )
                 .collect();
             let lo = err
                 .iter()
@@ -208,6 +271,22 @@ impl XY<'_> {
             .x_desc(self.xlabel)
             .y_desc(self.ylabel)
             .draw()?;
+        for (name, c, band) in &self.bands {
+            let c = c.mix(0.18);
+            if band.len() > 1 {
+                let poly: Vec<(f64, f64)> = band
+                    .iter()
+                    .map(|p| (p.0, p.2))
+                    .chain(band.iter().rev().map(|p| (p.0, p.1)))
+                    .collect();
+                chart
+                    .draw_series(std::iter::once(Polygon::new(poly, c.filled())))?
+                    .label(name.clone())
+                    .legend(move |(x, y)| {
+                        Rectangle::new([(x, y - 5), (x + 18, y + 5)], c.filled())
+                    });
+            }
+        }
         for (name, c, pts) in &self.series {
             let c = *c;
             chart
@@ -302,28 +381,54 @@ pub fn write_all(summaries: &BTreeMap<String, Summary>, dir: &Path) -> Result<Ve
         let csv = dir.join("fig09_area_ratio_vs_size.csv");
         write_csv(&csv, row_cols(rows, FIG09_CSV))?;
         written.push(csv);
-        let mut pts: Vec<(f64, f64, f64)> = rows
+        let mut rows_by_d: Vec<&RakeRow> = rows
+            .iter()
+            .filter(|r| r.stats.mean_diameter.is_some())
+            .collect();
+        rows_by_d.sort_by(|a, b| {
+            let d = |r: &RakeRow| r.stats.mean_diameter.unwrap_or(0.0);
+            d(a).total_cmp(&d(b))
+        });
+        let (whole, whole_band): (Points, Points) = rows_by_d
             .iter()
             .filter_map(|r| {
-                Some((
+                mean_se_band(
                     r.stats.mean_diameter? * 1e6,
-                    r.stats.area_ratio?,
-                    r.stats.area_ratio_cell_std?,
-                ))
+                    r.stats.area_ratio,
+                    r.stats.area_ratio_seed_se,
+                    r.stats.area_ratio_cell_std,
+                )
             })
-            .collect();
-        pts.sort_by(|a, b| a.0.total_cmp(&b.0));
+            .unzip();
+        let (dep, dep_band): (Points, Points) = rows_by_d
+            .iter()
+            .filter_map(|r| {
+                mean_se_band(
+                    r.stats.mean_diameter? * 1e6,
+                    r.stats.deposited_area_ratio,
+                    r.stats.deposited_area_ratio_seed_se,
+                    r.stats.deposited_area_ratio_cell_std,
+                )
+            })
+            .unzip();
         let svg = dir.join("fig09_area_ratio_vs_size.svg");
         draw(XY {
             path: svg.clone(),
             title: "Fig. 9: area ratio vs mean particle size (v = 40 mm/s, gap 150 µm)",
             xlabel: "mean particle diameter [µm]",
-            ylabel: "area ratio [-] (bars: std over 400×500 µm cells)",
+            ylabel: "area ratio [-] (bars: seed std. error; bands: std over cells)",
             caption: caption(s),
-            series: vec![("rakedem", BLUE, pts)],
+            series: vec![
+                ("whole platform (the paper's definition)", BLUE, whole),
+                ("deposited region", GREEN, dep),
+            ],
+            bands: vec![
+                ("whole: std over 400×500 µm cells".into(), BLUE, whole_band),
+                ("deposited: std over cells".into(), GREEN, dep_band),
+            ],
             reference: vec![],
             vlines: vec![],
-            y_range: None,
+            y_range: Some((0.0, 1.0)),
         })?;
         written.push(svg);
     }
@@ -341,10 +446,15 @@ pub fn write_all(summaries: &BTreeMap<String, Summary>, dir: &Path) -> Result<Ve
         let csv = dir.join("fig11_monodisperse_sweep.csv");
         write_csv(&csv, row_cols(rows, FIG11_CSV))?;
         written.push(csv);
-        let series = |k: fn(&RakeRow) -> Option<f64>| -> Vec<(f64, f64, f64)> {
+        // (value, its seed standard error) of a row.
+        type Get = fn(&RakeRow) -> (Option<f64>, Option<f64>);
+        let series = |k: Get| -> Vec<(f64, f64, f64)> {
             let mut v: Vec<(f64, f64, f64)> = rows
                 .iter()
-                .filter_map(|r| Some((r.at.diameter? * 1e6, k(r)?, 0.0)))
+                .filter_map(|r| {
+                    let (m, se) = k(r);
+                    Some((r.at.diameter? * 1e6, m?, se.unwrap_or(0.0)))
+                })
                 .collect();
             v.sort_by(|a, b| a.0.total_cmp(&b.0));
             v
@@ -357,22 +467,22 @@ pub fn write_all(summaries: &BTreeMap<String, Summary>, dir: &Path) -> Result<Ve
             (
                 "fig11a_volume_fraction.svg",
                 "Fig. 11(a): volume fraction of the bed (layer = gap)",
-                "volume fraction [-]",
-                (|r: &RakeRow| r.stats.volume_fraction) as fn(&RakeRow) -> Option<f64>,
+                "volume fraction [-] (bars: seed std. error)",
+                (|r: &RakeRow| (r.stats.volume_fraction, r.stats.volume_fraction_seed_se)) as Get,
                 None,
             ),
             (
                 "fig11b_volume_fraction_std.svg",
                 "Fig. 11(b): std of the volume fraction over cells",
-                "std over 400×500 µm cells [-]",
-                |r: &RakeRow| r.stats.volume_fraction_cell_std,
+                "std over 400×500 µm cells [-] (seed mean)",
+                |r: &RakeRow| (r.stats.volume_fraction_cell_std, None),
                 None,
             ),
             (
                 "fig11c_mean_height.svg",
                 "Fig. 11(c): mean height over diameter (1 = one layer)",
-                "mean z / d [-]",
-                |r: &RakeRow| r.stats.mean_z_over_d,
+                "mean z / d [-] (bars: seed std. error)",
+                |r: &RakeRow| (r.stats.mean_z_over_d, r.stats.mean_z_over_d_seed_se),
                 None,
             ),
         ] {
@@ -384,6 +494,7 @@ pub fn write_all(summaries: &BTreeMap<String, Summary>, dir: &Path) -> Result<Ve
                 ylabel,
                 caption: caption(s),
                 series: vec![("rakedem", BLUE, series(k))],
+                bands: vec![],
                 reference: vec![],
                 vlines: crit.clone(),
                 y_range: yr,
@@ -467,7 +578,97 @@ pub fn write_all(summaries: &BTreeMap<String, Summary>, dir: &Path) -> Result<Ve
             ylabel: "critical diameter [µm]",
             caption: caption(s),
             series,
+            bands: vec![],
             reference: vec![("82.6".into(), 150.0, 82.6), ("80.4".into(), 150.0, 80.4)],
+            vlines: vec![],
+            y_range: None,
+        })?;
+        written.push(svg);
+    }
+    if let Some((s, c)) = summaries
+        .get("timestep_convergence")
+        .and_then(|s| Some((s, s.convergence()?)))
+        .filter(|(_, c)| !c.points.is_empty())
+    {
+        // One row per job, observable and step: the value, its seed error, and its change from
+        // the smallest step in units of the seed error at the pipeline's step.
+        let mut cols: [Vec<String>; 3] = Default::default();
+        let mut nums: [Vec<Option<f64>>; 5] = Default::default();
+        let mut series = Vec::new();
+        for p in &c.points {
+            let finest = p.values.last().and_then(|v| v.1);
+            let unit = p
+                .values
+                .iter()
+                .find(|v| (v.0 - c.pipeline_fraction).abs() < 1e-12)
+                .and_then(|v| v.2)
+                .filter(|u| *u > 0.0);
+            let mut pts = Vec::new();
+            for &(f, m, se) in &p.values {
+                let z = m.zip(finest).zip(unit).map(|((m, fi), u)| (m - fi) / u);
+                cols[0].push(p.of.clone());
+                cols[1].push(p.conditions.clone());
+                cols[2].push(p.observable.clone());
+                nums[0].push(Some(f));
+                nums[1].push(m);
+                nums[2].push(se);
+                nums[3].push(m.zip(finest).map(|(m, fi)| m - fi));
+                nums[4].push(z);
+                if let (Some(z), Some(u)) = (z, unit) {
+                    pts.push((f, z, se.unwrap_or(0.0) / u));
+                }
+            }
+            if !pts.is_empty() {
+                series.push((format!("{}: {}", p.of, p.observable), pts));
+            }
+        }
+        let csv = dir.join("tsc_timestep_convergence.csv");
+        let [of, cond, obs] = cols;
+        let [f, m, se, d, z] = nums;
+        write_csv(
+            &csv,
+            vec![
+                Col::Text("stage", of),
+                Col::Text("conditions", cond),
+                Col::Text("observable", obs),
+                Col::Num("rayleigh_fraction", f),
+                Col::Num("seed_mean", m),
+                Col::Num("seed_se", se),
+                Col::Num("change_from_smallest_step", d),
+                Col::Num("change_in_seed_se_at_pipeline_step", z),
+            ],
+        )?;
+        written.push(csv);
+        let svg = dir.join("tsc_timestep_convergence.svg");
+        let names: Vec<String> = series.iter().map(|s| s.0.clone()).collect();
+        draw(XY {
+            path: svg.clone(),
+            title: "Time-step convergence: change from the smallest step",
+            xlabel: "time step [Rayleigh times]",
+            ylabel: "change / seed std. error at the pipeline's step",
+            caption: format!(
+                "{}; pipeline step {} Rayleigh times; band: ±1 seed std. error",
+                caption(s),
+                c.pipeline_fraction
+            ),
+            series: series
+                .into_iter()
+                .zip(&names)
+                .enumerate()
+                .map(|(i, ((_, pts), n))| {
+                    let c = Palette99::pick(i).to_rgba();
+                    (n.as_str(), RGBColor(c.0, c.1, c.2), pts)
+                })
+                .collect(),
+            bands: vec![(
+                "±1 seed std. error".into(),
+                BLACK,
+                c.points
+                    .first()
+                    .map(|p| p.values.iter().map(|v| (v.0, -1.0, 1.0)).collect())
+                    .unwrap_or_default(),
+            )],
+            reference: vec![],
             vlines: vec![],
             y_range: None,
         })?;
@@ -492,7 +693,7 @@ fn draw_table1(s: &Summary, path: &Path) -> DrawResult {
     let bold: TextStyle = ("sans-serif", 16).into_font().style(FontStyle::Bold).into();
     let title: TextStyle = ("sans-serif", 19).into_font().into();
     root.draw_text(
-        "Table 1: angle of repose [°], rakedem (paper's LAMMPS value in brackets)",
+        "Table 1: angle of repose [°], rakedem seed mean ± std. error (paper's value in brackets)",
         &title,
         (20, 15),
     )?;
@@ -514,11 +715,15 @@ fn draw_table1(s: &Summary, path: &Path) -> DrawResult {
                 .iter()
                 .find(|row| row.at.range.as_deref() == Some(r) && row.at.gamma == Some(*g));
             let a = ours.and_then(|row| row.stats.angle_deg);
+            let se = ours.and_then(|row| row.stats.angle_seed_se);
             let p = paper_angle(*g, r);
             let txt = format!(
                 "{} ({})",
-                a.map(|v| format!("{v:.1}"))
-                    .unwrap_or_else(|| "no pile".into()),
+                a.map(|v| match se {
+                    Some(e) => format!("{v:.1} ± {e:.1}"),
+                    None => format!("{v:.1}"),
+                })
+                .unwrap_or_else(|| "no pile".into()),
                 p.map(|v| format!("{v:.1}")).unwrap_or_else(|| "–".into())
             );
             root.draw_text(&txt, &font, (x[k + 1], y))?;
@@ -532,8 +737,14 @@ fn draw_table1(s: &Summary, path: &Path) -> DrawResult {
     {
         root.draw_text(t, &font, (x[k + 1], y))?;
     }
-    let cal = match s.calibration().and_then(|c| c.calibrated_gamma) {
-        Some(g) => format!("{g:.3e} J/m²"),
+    let c = s.calibration();
+    let end = |x: Option<f64>| x.map_or("off the grid".to_string(), |x| format!("{x:.2e}"));
+    let cal = match c.as_ref().and_then(|c| c.calibrated_gamma) {
+        Some(g) => format!(
+            "{g:.3e} J/m² (1σ {} – {})",
+            end(c.as_ref().and_then(|c| c.calibrated_gamma_low)),
+            end(c.as_ref().and_then(|c| c.calibrated_gamma_high))
+        ),
         None => format!(
             "not bracketed by the grid (raking uses the fallback {:.1e})",
             s.calibrated_gamma.unwrap_or(f64::NAN)
@@ -562,18 +773,30 @@ fn draw_fig10(s: &Summary, path: &Path) -> DrawResult {
         &("sans-serif", 13).into_font().color(&BLACK.mix(0.7)),
         (10, 8),
     )?;
-    let bars: Vec<(String, f64, f64)> = s
+    // Per condition: (label, [(mean, seed se, cell std)] for the whole platform and the
+    // deposited region).
+    type Bar = (f64, f64, f64);
+    let bars: Vec<(String, [Option<Bar>; 2])> = s
         .rake_rows()
         .iter()
         .filter_map(|r| {
+            let st = &r.stats;
+            let bar = |m: Option<f64>, se: Option<f64>, c: Option<f64>| {
+                Some((m?, se.unwrap_or(0.0), c.unwrap_or(0.0)))
+            };
             Some((
                 format!("{:.0} mm/s, {:.0} µm", r.at.speed? * 1e3, r.at.gap? * 1e6),
-                r.stats.area_ratio?,
-                r.stats.area_ratio_cell_std?,
+                [
+                    bar(st.area_ratio, st.area_ratio_seed_se, st.area_ratio_cell_std),
+                    bar(
+                        st.deposited_area_ratio,
+                        st.deposited_area_ratio_seed_se,
+                        st.deposited_area_ratio_cell_std,
+                    ),
+                ],
             ))
         })
         .collect();
-    let ymax = bars.iter().map(|b| b.1 + b.2).fold(0.0, f64::max) * 1.15 + 1e-6;
     let mut chart = ChartBuilder::on(&upper)
         .caption(
             "Fig. 10: area ratio by blade speed and gap (45–75 µm)",
@@ -582,32 +805,63 @@ fn draw_fig10(s: &Summary, path: &Path) -> DrawResult {
         .margin(12)
         .x_label_area_size(45)
         .y_label_area_size(65)
-        .build_cartesian_2d(0f64..bars.len() as f64, 0f64..ymax)?;
+        .build_cartesian_2d(0f64..bars.len() as f64, 0f64..1.0f64)?;
     let labels: Vec<String> = bars.iter().map(|b| b.0.clone()).collect();
     chart
         .configure_mesh()
         .x_labels(bars.len() * 2 + 1)
         .x_label_formatter(&|x| category_label(&labels, *x))
         .x_desc("condition (speed, gap)")
-        .y_desc("area ratio [-] (bars: std over cells)")
+        .y_desc("area ratio [-] (bars: seed std. error; pale: std over cells)")
         .disable_x_mesh()
         .draw()?;
-    chart.draw_series(bars.iter().enumerate().map(|(i, b)| {
-        Rectangle::new(
-            [(i as f64 + 0.15, 0.0), (i as f64 + 0.85, b.1)],
-            BLUE.mix(0.6).filled(),
-        )
-    }))?;
-    chart.draw_series(bars.iter().enumerate().map(|(i, b)| {
-        ErrorBar::new_vertical(
-            i as f64 + 0.5,
-            (b.1 - b.2).max(0.0),
-            b.1,
-            b.1 + b.2,
-            BLACK,
-            10,
-        )
-    }))?;
+    for (k, (name, colour)) in [("whole platform", BLUE), ("deposited region", GREEN)]
+        .into_iter()
+        .enumerate()
+    {
+        let left = |i: usize| i as f64 + 0.1 + 0.4 * k as f64;
+        let mine: Vec<(usize, Bar)> = bars
+            .iter()
+            .enumerate()
+            .filter_map(|(i, b)| Some((i, b.1[k]?)))
+            .collect();
+        // The spread over cells, clipped to [0, 1], behind the bar.
+        chart.draw_series(mine.iter().map(|(i, b)| {
+            Rectangle::new(
+                [
+                    (left(*i) + 0.05, (b.0 - b.2).max(0.0)),
+                    (left(*i) + 0.35, (b.0 + b.2).min(1.0)),
+                ],
+                colour.mix(0.15).filled(),
+            )
+        }))?;
+        chart
+            .draw_series(mine.iter().map(|(i, b)| {
+                Rectangle::new(
+                    [(left(*i), 0.0), (left(*i) + 0.4, b.0)],
+                    colour.mix(0.6).filled(),
+                )
+            }))?
+            .label(name)
+            .legend(move |(x, y)| {
+                Rectangle::new([(x, y - 5), (x + 18, y + 5)], colour.mix(0.6).filled())
+            });
+        chart.draw_series(mine.iter().filter(|(_, b)| b.1 > 0.0).map(|(i, b)| {
+            ErrorBar::new_vertical(
+                left(*i) + 0.2,
+                (b.0 - b.1).max(0.0),
+                b.0,
+                b.0 + b.1,
+                BLACK,
+                8,
+            )
+        }))?;
+    }
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .draw()?;
     root.present()?;
     Ok(())
 }
@@ -665,6 +919,18 @@ fn draw_fig12(s: &Summary, a: Option<&ContactAngles>, h: &[u64], path: &Path) ->
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_cell_spread_band_is_clipped_to_zero_and_one_and_the_bar_is_the_seed_error() {
+        // 0.175 ± 0.32 over cells: the band is [0, 0.495], not [-0.145, 0.495].
+        let (bar, band) = mean_se_band(60.0, Some(0.175), Some(0.02), Some(0.32)).unwrap();
+        assert_eq!(bar, (60.0, 0.175, 0.02));
+        assert_eq!(band.1, 0.0);
+        assert!((band.2 - 0.495).abs() < 1e-12);
+        let (_, band) = mean_se_band(60.0, Some(0.9), None, Some(0.3)).unwrap();
+        assert_eq!(band.2, 1.0);
+        assert_eq!(mean_se_band(60.0, None, Some(0.1), Some(0.1)), None);
+    }
 
     #[test]
     fn row_columns_scale_numbers_and_leave_missing_values_empty() {

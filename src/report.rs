@@ -12,7 +12,6 @@
 //! (`data-table1-values`); `ci/check-report.sh` reads them from headless Chromium.
 
 use anyhow::{Context, Result, bail};
-use serde::Deserialize;
 use std::collections::{BTreeMap, BTreeSet};
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -428,15 +427,6 @@ fn header(h: &mut String, i: &Inputs, prof: &Profile, engines: &Engines) {
     *h += "</table>\n</section>\n";
 }
 
-/// The seed standard error and seed count of a drop row, where the summary states them.
-#[derive(Debug, Default, Deserialize)]
-#[serde(default)]
-struct SeedError {
-    angle_seed_se: Option<f64>,
-    #[serde(alias = "seed_count", alias = "angle_seeds")]
-    n_seeds: Option<usize>,
-}
-
 /// Ours at one Table 1 cell: the mean angle [°], its seed standard error and the seeds behind
 /// it. The error is the summary's `angle_seed_se` where it has one, else `angle_seed_std / √n`
 /// with n the seeds that formed a pile (the summary's seeds less the failures); none for n < 2.
@@ -448,18 +438,15 @@ pub struct Cell {
 }
 
 /// Table 1's cell of `row` in summary `s` (whose `rows[k]` is `row`'s JSON).
-pub fn table1_cell(s: &Summary, k: usize, row: &DropRow) -> Cell {
-    let extra: SeedError = s
-        .rows
-        .get(k)
-        .and_then(|r| {
-            serde_json::from_value(serde_json::Value::Object(r.clone().into_iter().collect())).ok()
-        })
-        .unwrap_or_default();
-    let n = extra
-        .n_seeds
-        .unwrap_or_else(|| s.seeds.len().saturating_sub(row.stats.failures.len()));
-    let se = extra.angle_seed_se.or_else(|| {
+pub fn table1_cell(s: &Summary, row: &DropRow) -> Cell {
+    // Summaries before seed counts were written (`seeds` = 0): the summary's seeds less the
+    // failures.
+    let n = if row.stats.seeds > 0 {
+        row.stats.piles
+    } else {
+        s.seeds.len().saturating_sub(row.stats.failures.len())
+    };
+    let se = row.stats.angle_seed_se.or_else(|| {
         (n >= 2)
             .then_some(row.stats.angle_seed_std)
             .flatten()
@@ -565,8 +552,8 @@ fn table1(h: &mut String, i: &Inputs) {
                     && row.at.gamma.is_some_and(|x| same_gamma(x, *g))
             });
             match (ours, sum) {
-                (Some((k, row)), Some(s)) => {
-                    let c = table1_cell(s, *k, row);
+                (Some((_, row)), Some(s)) => {
+                    let c = table1_cell(s, row);
                     match c.angle_deg {
                         Some(a) => {
                             let err = match c.se_deg {
@@ -645,7 +632,7 @@ fn checks(h: &mut String, bands: &BandsFile, outcomes: &[Outcome]) {
     *h +=
         "<section id=\"checks\">\n<h2>Bands and comparisons (<code>replicate check</code>)</h2>\n";
     *h += "<p>A band must pass; a comparison is reported with its gap and never fails. The paper's value is shown wherever a comparison states one.</p>\n";
-    *h += "<table id=\"check-table\">\n<thead><tr><th>entry</th><th>kind</th><th>ours</th><th>paper</th><th>band</th><th>gap</th><th>result</th><th>source</th></tr></thead>\n<tbody>\n";
+    *h += "<table id=\"check-table\">\n<thead><tr><th>entry</th><th>kind</th><th>ours</th><th>paper</th><th>band</th><th>gap</th><th>σ</th><th>result</th><th>source</th></tr></thead>\n<tbody>\n";
     for o in outcomes {
         let expected = bands
             .entries
@@ -659,12 +646,13 @@ fn checks(h: &mut String, bands: &BandsFile, outcomes: &[Outcome]) {
         };
         let _ = writeln!(
             h,
-            "<tr class=\"{class}\"><td><code>{}</code></td><td>{kind}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{result}</td><td class=\"source\">{}</td></tr>",
+            "<tr class=\"{class}\"><td><code>{}</code></td><td>{kind}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{result}</td><td class=\"source\">{}</td></tr>",
             esc(&o.id),
             esc(&o.value),
             expected.map(num).unwrap_or_default(),
             esc(&o.band),
             esc(&o.gap),
+            o.sigma.map(|z| format!("{z:+.1}")).unwrap_or_default(),
             esc(&o.source),
         );
     }
@@ -901,7 +889,7 @@ mod tests {
         let mut s = drop_summary(tmp.path());
         let row = s.drop_rows()[0].clone();
         assert_eq!(
-            table1_cell(&s, 0, &row),
+            table1_cell(&s, &row),
             Cell {
                 angle_deg: Some(19.34),
                 se_deg: Some(0.8 / 2f64.sqrt()),
@@ -909,11 +897,13 @@ mod tests {
             }
         );
         s.rows[0].insert("angle_seed_se".into(), json!(0.3));
-        assert_eq!(table1_cell(&s, 0, &row).se_deg, Some(0.3));
+        let row = s.drop_rows()[0].clone();
+        assert_eq!(table1_cell(&s, &row).se_deg, Some(0.3));
         // One seed: no error to state.
         s.rows[0].remove("angle_seed_se");
         s.seeds = vec![1];
-        assert_eq!(table1_cell(&s, 0, &row).se_deg, None);
+        let row = s.drop_rows()[0].clone();
+        assert_eq!(table1_cell(&s, &row).se_deg, None);
     }
 
     #[test]
