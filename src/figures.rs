@@ -156,7 +156,7 @@ fn mean_se_band(
     mean: Option<f64>,
     se: Option<f64>,
     cell: Option<f64>,
-) -> Option<((f64, f64, f64), (f64, f64, f64))> {
+) -> Option<(Point, Point)> {
     let m = mean?;
     let c = cell.unwrap_or(0.0);
     Some((
@@ -194,8 +194,10 @@ pub fn category_label(labels: &[String], x: f64) -> String {
 
 type DrawResult = Result<(), Box<dyn std::error::Error>>;
 
-/// Points (x, y, error bar half-height) of one series.
-type Points = Vec<(f64, f64, f64)>;
+/// A point (x, y, error bar half-height), or a band's (x, low, high).
+type Point = (f64, f64, f64);
+/// The points of one series or band.
+type Points = Vec<Point>;
 
 /// A scatter/line plot of y against x with optional error bars and reference points.
 struct XY<'a> {
@@ -206,7 +208,7 @@ struct XY<'a> {
     caption: String,
     series: Vec<(&'a str, RGBColor, Points)>,
     /// Shaded bands (x, low, high) behind the series, e.g. the spread over cells.
-    bands: Vec<(String, RGBColor, Vec<(f64, f64, f64)>)>,
+    bands: Vec<(String, RGBColor, Points)>,
     reference: Vec<(String, f64, f64)>,
     vlines: Vec<(String, f64)>,
     y_range: Option<(f64, f64)>,

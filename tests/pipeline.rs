@@ -320,3 +320,120 @@ fn stored_numbers_read_back_exactly() {
         assert_eq!(back.to_bits(), x.to_bits());
     }
 }
+
+/// A stand-in summary of `stage` (calibrated γ = 1e-4 for calibrate_gamma).
+fn stand_in(stage: &str, profile: &str) -> rakedem::pipeline::stages::Summary {
+    rakedem::pipeline::stages::Summary {
+        stage: stage.into(),
+        kind: stage.into(),
+        profile: profile.into(),
+        rows: vec![],
+        extra: serde_json::Value::Null,
+        calibrated_gamma: (stage == "calibrate_gamma").then_some(1e-4),
+        particles: vec![],
+        seeds: vec![],
+        job_keys: vec![],
+        hash: format!("hash-of-{stage}"),
+    }
+}
+
+#[test]
+fn timestep_convergence_reruns_its_jobs_at_the_smaller_steps_in_default_only() {
+    let p = pipeline();
+    let mut u = BTreeMap::new();
+    for s in [
+        "calibrate_gamma",
+        "rake_size_ranges",
+        "rake_speed_gap",
+        "monodisperse_sweep",
+    ] {
+        u.insert(s.to_string(), stand_in(s, "default"));
+    }
+    let prof = &p.file.profiles["default"];
+    let jobs = plan::expand(&p, "timestep_convergence", prof, &u)
+        .unwrap()
+        .unwrap();
+    // 4 representative conditions × 3 seeds × 2 fractions.
+    assert_eq!(jobs.len(), 4 * prof.seeds.len() * 2);
+    for j in &jobs {
+        let of = j.params["of"].as_str().unwrap();
+        let fr = j.params["rayleigh_fraction"].as_f64().unwrap();
+        assert!(fr == 0.1 || fr == 0.05, "{fr}");
+        // The same job as the stage's own but for the step.
+        let theirs = plan::expand(&p, of, prof, &u).unwrap().unwrap();
+        let twin = theirs
+            .iter()
+            .find(|t| t.seed == j.seed && plan::params_match(&j.params, &t.params))
+            .expect("the job it repeats");
+        let mut spec = j.spec.clone();
+        let own = match (&mut spec, &twin.spec) {
+            (JobSpec::Drop(d), JobSpec::Drop(t)) => {
+                assert_eq!(d.rayleigh_fraction, fr);
+                d.rayleigh_fraction = t.rayleigh_fraction;
+                t.rayleigh_fraction
+            }
+            (JobSpec::Rake(d), JobSpec::Rake(t)) => {
+                assert_eq!(d.rayleigh_fraction, fr);
+                d.rayleigh_fraction = t.rayleigh_fraction;
+                t.rayleigh_fraction
+            }
+            _ => panic!("kinds differ"),
+        };
+        assert_eq!(own, p.file.rayleigh_fraction);
+        assert_eq!(
+            serde_json::to_value(&spec).unwrap(),
+            serde_json::to_value(&twin.spec).unwrap()
+        );
+        // It reads what the job it repeats reads (the calibration), not the other summaries.
+        assert_eq!(j.reads, twin.reads);
+    }
+    // Not in ci.
+    let ci = plan::expand(&p, "timestep_convergence", &p.file.profiles["ci"], &u)
+        .unwrap()
+        .unwrap();
+    assert!(ci.is_empty());
+}
+
+#[test]
+fn a_convergence_job_must_name_a_stage_it_needs_and_a_job_that_exists() {
+    let e = broken(
+        "    needs: [calibrate_gamma, rake_size_ranges, rake_speed_gap, monodisperse_sweep]\n    profiles: [default]",
+        "    needs: [calibrate_gamma, rake_size_ranges, rake_speed_gap]\n    profiles: [default]",
+    );
+    assert!(
+        e.contains("stages.timestep_convergence.jobs[3].stage") && e.contains("needs"),
+        "{e}"
+    );
+    // A condition no job has: refused when the stage is planned, naming the entry.
+    let text = std::fs::read_to_string(root().join("pipeline.yaml")).unwrap();
+    let from = "{stage: monodisperse_sweep, params: {diameter: 100.0e-6}}";
+    assert!(text.contains(from));
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("pipeline.yaml");
+    std::fs::write(
+        &path,
+        text.replacen(
+            from,
+            "{stage: monodisperse_sweep, params: {diameter: 101.0e-6}}",
+            1,
+        ),
+    )
+    .unwrap();
+    let p = Pipeline::load(&path).unwrap();
+    let mut u = BTreeMap::new();
+    for s in [
+        "calibrate_gamma",
+        "rake_size_ranges",
+        "rake_speed_gap",
+        "monodisperse_sweep",
+    ] {
+        u.insert(s.to_string(), stand_in(s, "default"));
+    }
+    let e = plan::expand(&p, "timestep_convergence", &p.file.profiles["default"], &u)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("stages.timestep_convergence.jobs[3]") && e.contains("0.000101"),
+        "{e}"
+    );
+}

@@ -591,13 +591,6 @@ impl Pipeline {
                                 ),
                             ));
                         }
-                        let theirs = f.stages[&j.stage].needs();
-                        if let Some(n) = theirs.iter().find(|n| !needs.contains(n)) {
-                            return Err(self.error(
-                                &format!("{k}.needs"),
-                                format!("must also list `{n}`, which `{}` needs", j.stage),
-                            ));
-                        }
                     }
                 }
                 StageDef::GapAnalysis { gaps, .. } => {
@@ -619,6 +612,24 @@ impl Pipeline {
                 &format!("stages.{}", stuck[0]),
                 format!("the stages {stuck:?} form a cycle through `needs`"),
             ));
+        }
+        // A convergence job is planned with the summaries its stage needs (after the cycle
+        // check: a cycle would show up here first).
+        for (sname, st) in &f.stages {
+            if let StageDef::TimestepConvergence { jobs, needs, .. } = st {
+                for j in jobs {
+                    if let Some(n) = f.stages[&j.stage]
+                        .needs()
+                        .iter()
+                        .find(|n| !needs.contains(n))
+                    {
+                        return Err(self.error(
+                            &format!("stages.{sname}.needs"),
+                            format!("must also list `{n}`, which `{}` needs", j.stage),
+                        ));
+                    }
+                }
+            }
         }
         Ok(())
     }

@@ -372,3 +372,29 @@ pub fn expand(
     }
     Ok(Some(jobs))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use serde_json::json;
+
+    #[test]
+    fn params_match_numbers_to_rounding_and_text_exactly() {
+        let have: BTreeMap<String, serde_json::Value> = [
+            ("range".to_string(), json!("106-150")),
+            ("gamma".to_string(), json!(1.0e-4)),
+            ("seed".to_string(), json!(2)),
+        ]
+        .into_iter()
+        .collect();
+        let want = |k: &str, v: serde_json::Value| -> BTreeMap<String, serde_json::Value> {
+            [(k.to_string(), v)].into_iter().collect()
+        };
+        assert!(params_match(&have, &want("gamma", json!(0.0001 + 1e-18))));
+        assert!(params_match(&have, &want("range", json!("106-150"))));
+        assert!(!params_match(&have, &want("range", json!("75-106"))));
+        assert!(!params_match(&have, &want("gamma", json!(1.1e-4))));
+        assert!(!params_match(&have, &want("speed", json!(0.04))));
+        assert!(params_match(&have, &BTreeMap::new()));
+    }
+}

@@ -64,6 +64,37 @@ pub fn interpolate_gamma(points: &[(f64, f64)], target: f64) -> Option<f64> {
     None
 }
 
+/// The calibrated γ of one size range with its 1σ interval: `pts` are (γ, mean angle, its seed
+/// standard error) sorted by γ, the experiment is `target` ± `exp_std` (the standard deviation
+/// of its 3 repeats). σ of the match: the experiment's standard error (`exp_std`/√3) and the
+/// mean seed standard error of the two grid points that bracket the target, in quadrature.
+/// Returns (γ, σ [°], γ at target − σ, γ at target + σ); `None` where the curve does not reach.
+pub fn gamma_interval(
+    pts: &[(f64, f64, Option<f64>)],
+    target: f64,
+    exp_std: f64,
+) -> (Option<f64>, Option<f64>, Option<f64>, Option<f64>) {
+    let curve: Vec<(f64, f64)> = pts.iter().map(|p| (p.0, p.1)).collect();
+    let g = interpolate_gamma(&curve, target);
+    let sigma = g.map(|_| {
+        let sim_se = pts
+            .windows(2)
+            .find(|w| (w[0].1 - target) * (w[1].1 - target) <= 0.0 && w[0].1 != w[1].1)
+            .map_or(0.0, |w| {
+                0.5 * (w[0].2.unwrap_or(0.0) + w[1].2.unwrap_or(0.0))
+            });
+        (exp_std.powi(2) / 3.0 + sim_se.powi(2)).sqrt()
+    });
+    let (lo, hi) = match sigma {
+        Some(sg) => (
+            interpolate_gamma(&curve, target - sg),
+            interpolate_gamma(&curve, target + sg),
+        ),
+        None => (None, None),
+    };
+    (g, sigma, lo, hi)
+}
+
 /// Builds the summary of a stage from its jobs and their results (same order).
 pub fn summarise(
     pipe: &Pipeline,
@@ -222,26 +253,7 @@ pub fn summarise(
                     .filter_map(|r| Some((r.at.gamma?, r.stats.angle_deg?, r.stats.angle_seed_se)))
                     .collect();
                 pts.sort_by(|a, b| a.0.total_cmp(&b.0));
-                let curve: Vec<(f64, f64)> = pts.iter().map(|p| (p.0, p.1)).collect();
-                let g = interpolate_gamma(&curve, target[0]);
-                // σ of the match: the experiment's standard error (3 repeats, paper) and the
-                // seed standard error of the simulated angles next to the target.
-                let sigma = g.map(|_| {
-                    let sim_se = pts
-                        .windows(2)
-                        .find(|w| (w[0].1 - target[0]) * (w[1].1 - target[0]) <= 0.0)
-                        .map_or(0.0, |w| {
-                            0.5 * (w[0].2.unwrap_or(0.0) + w[1].2.unwrap_or(0.0))
-                        });
-                    (target[1].powi(2) / 3.0 + sim_se.powi(2)).sqrt()
-                });
-                let (lo, hi) = match sigma {
-                    Some(sg) => (
-                        interpolate_gamma(&curve, target[0] - sg),
-                        interpolate_gamma(&curve, target[0] + sg),
-                    ),
-                    None => (None, None),
-                };
+                let (g, sigma, lo, hi) = gamma_interval(&pts, target[0], target[1]);
                 if let Some(g) = g {
                     found.push(g);
                     ends.push((lo, hi));
@@ -262,7 +274,8 @@ pub fn summarise(
                 (v.iter().map(|g| g.max(1e-12).ln()).sum::<f64>() / v.len() as f64).exp()
             };
             let overall = (!found.is_empty()).then(|| geo_mean(&found));
-            let end = |f: fn(&(Option<f64>, Option<f64>)) -> Option<f64>| {
+            type Ends = (Option<f64>, Option<f64>);
+            let end = |f: fn(&Ends) -> Option<f64>| {
                 let v: Option<Vec<f64>> = ends.iter().map(f).collect();
                 v.filter(|v| !v.is_empty()).map(|v| geo_mean(&v))
             };
@@ -464,16 +477,16 @@ fn convergence_points(
             let at = |f: f64| values.iter().find(|v| (v.0 - f).abs() < 1e-12);
             let finest = values.last().filter(|v| v.0 < pipeline_fraction);
             let (mut change, mut sigma, mut in_sigma, mut exceeds) = (None, None, None, None);
-            if let (Some(a), Some(b)) = (at(pipeline_fraction), finest) {
-                if let (Some(va), Some(vb)) = (a.1, b.1) {
-                    let d = va - vb;
-                    change = Some(d);
-                    if let (Some(sa), Some(sb)) = (a.2, b.2) {
-                        let sg = (sa * sa + sb * sb).sqrt();
-                        sigma = Some(sg);
-                        in_sigma = (sg > 0.0).then(|| d / sg);
-                        exceeds = Some(d.abs() > sa);
-                    }
+            if let (Some(a), Some(b)) = (at(pipeline_fraction), finest)
+                && let (Some(va), Some(vb)) = (a.1, b.1)
+            {
+                let d = va - vb;
+                change = Some(d);
+                if let (Some(sa), Some(sb)) = (a.2, b.2) {
+                    let sg = (sa * sa + sb * sb).sqrt();
+                    sigma = Some(sg);
+                    in_sigma = (sg > 0.0).then(|| d / sg);
+                    exceeds = Some(d.abs() > sa);
                 }
             }
             points.push(ConvergencePoint {
@@ -497,6 +510,75 @@ fn convergence_points(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_calibrated_gamma_interval_is_where_the_curve_meets_target_minus_and_plus_sigma() {
+        // Angles 20, 25, 28° at γ = 0, 1e-4, 1e-3 with seed errors 0.4, 0.6, 0.8; the
+        // experiment 26 ± 0.3√3 (its standard error 0.3). The bracketing points are 1e-4 and
+        // 1e-3: σ = √(0.3² + 0.7²).
+        let pts = [
+            (0.0, 20.0, Some(0.4)),
+            (1e-4, 25.0, Some(0.6)),
+            (1e-3, 28.0, Some(0.8)),
+        ];
+        let (g, sg, lo, hi) = gamma_interval(&pts, 26.0, 0.3 * 3f64.sqrt());
+        let sg = sg.unwrap();
+        assert!((sg - (0.09f64 + 0.49).sqrt()).abs() < 1e-12);
+        let log_at = |a: f64| 10f64.powf(-4.0 + (a - 25.0) / 3.0);
+        assert!((g.unwrap() - log_at(26.0)).abs() < 1e-12 * log_at(26.0));
+        assert!((lo.unwrap() - log_at(26.0 - sg)).abs() < 1e-12 * log_at(26.0 - sg));
+        assert!((hi.unwrap() - log_at(26.0 + sg)).abs() < 1e-12 * log_at(26.0 + sg));
+        // A target the curve only just reaches: the upper end falls off the grid.
+        let (g, _, lo, hi) = gamma_interval(&pts, 27.9, 0.3 * 3f64.sqrt());
+        assert!(g.is_some() && lo.is_some() && hi.is_none());
+        // Not reached: nothing.
+        assert_eq!(gamma_interval(&pts, 30.0, 0.5), (None, None, None, None));
+    }
+
+    #[test]
+    fn convergence_points_compare_the_pipeline_step_with_the_smallest() {
+        use serde_json::json;
+        let row = |f: f64, a: f64, se: f64| -> BTreeMap<String, Value> {
+            [
+                ("of", json!("calibrate_gamma")),
+                ("range", json!("106-150")),
+                ("gamma", json!(1e-4)),
+                ("rayleigh_fraction", json!(f)),
+                ("angle_deg", json!(a)),
+                ("angle_seed_se", json!(se)),
+            ]
+            .into_iter()
+            .map(|(k, v)| (k.to_string(), v))
+            .collect()
+        };
+        let rows = vec![
+            row(0.05, 20.0, 0.3),
+            row(0.1, 20.2, 0.4),
+            row(0.2, 21.0, 0.4),
+        ];
+        let refs = vec![super::super::config::ConvergenceJob {
+            stage: "calibrate_gamma".into(),
+            params: [
+                ("range".to_string(), json!("106-150")),
+                ("gamma".to_string(), json!(1e-4)),
+            ]
+            .into_iter()
+            .collect(),
+        }];
+        let c = convergence_points(&rows, &refs, 0.2);
+        assert_eq!(c.points.len(), 1, "only the angle is present");
+        let p = &c.points[0];
+        assert_eq!(p.observable, "angle_deg");
+        assert_eq!(
+            p.values.iter().map(|v| v.0).collect::<Vec<_>>(),
+            [0.2, 0.1, 0.05]
+        );
+        assert!((p.change.unwrap() - 1.0).abs() < 1e-12);
+        assert!((p.change_sigma.unwrap() - 0.5).abs() < 1e-12);
+        assert!((p.change_in_sigma.unwrap() - 2.0).abs() < 1e-12);
+        assert_eq!(p.exceeds_seed_error, Some(true));
+        assert_eq!(p.conditions, "gamma=0.0001 range=106-150");
+    }
 
     #[test]
     fn gamma_interpolates_in_log_and_from_zero_linearly() {
