@@ -114,8 +114,9 @@ fn box_walls(n: usize) -> Vec<Wall> {
     ]
 }
 
-/// Fills the box on a lattice and settles the bed; returns the settled particles.
-pub fn settle_bed(n: usize, seed: u64) -> Result<Vec<ParticleInit>> {
+/// The benchmark's powder before it settles: `n` particles of 45–75 µm on a lattice filling
+/// the box, falling at 0.3 m/s.
+pub fn poured_lattice(n: usize, seed: u64) -> Result<Vec<ParticleInit>> {
     let d = domain(n);
     let dist = DiameterDistribution::UniformNumber {
         min: 45e-6,
@@ -130,7 +131,7 @@ pub fn settle_bed(n: usize, seed: u64) -> Result<Vec<ParticleInit>> {
         seed,
     )
     .map_err(anyhow::Error::msg)?;
-    let particles = block
+    Ok(block
         .into_iter()
         .map(|(p, r)| ParticleInit {
             material: 0,
@@ -139,7 +140,12 @@ pub fn settle_bed(n: usize, seed: u64) -> Result<Vec<ParticleInit>> {
             velocity: V3::new(0.0, 0.0, -0.3),
             angular_velocity: V3::zeros(),
         })
-        .collect();
+        .collect())
+}
+
+/// Fills the box on a lattice and settles the bed; returns the settled particles.
+pub fn settle_bed(n: usize, seed: u64) -> Result<Vec<ParticleInit>> {
+    let particles = poured_lattice(n, seed)?;
     let mut spec = base_spec(n, particles, box_walls(n));
     spec.allow_initial_overlap = false;
     let mut sim = Simulation::new(spec)?;

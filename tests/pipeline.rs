@@ -337,18 +337,23 @@ fn stand_in(stage: &str, profile: &str) -> rakedem::pipeline::stages::Summary {
     }
 }
 
-#[test]
-fn timestep_convergence_reruns_its_jobs_at_the_smaller_steps_in_default_only() {
-    let p = pipeline();
-    let mut u = BTreeMap::new();
-    for s in [
+/// Stand-ins for every stage timestep_convergence needs.
+fn stand_ins_for_convergence() -> BTreeMap<String, rakedem::pipeline::stages::Summary> {
+    [
         "calibrate_gamma",
         "rake_size_ranges",
         "rake_speed_gap",
         "monodisperse_sweep",
-    ] {
-        u.insert(s.to_string(), stand_in(s, "default"));
-    }
+    ]
+    .into_iter()
+    .map(|s| (s.to_string(), stand_in(s, "default")))
+    .collect()
+}
+
+#[test]
+fn timestep_convergence_reruns_its_jobs_at_the_smaller_steps_in_default_only() {
+    let p = pipeline();
+    let u = stand_ins_for_convergence();
     let prof = &p.file.profiles["default"];
     let jobs = plan::expand(&p, "timestep_convergence", prof, &u)
         .unwrap()
@@ -420,15 +425,7 @@ fn a_convergence_job_must_name_a_stage_it_needs_and_a_job_that_exists() {
     )
     .unwrap();
     let p = Pipeline::load(&path).unwrap();
-    let mut u = BTreeMap::new();
-    for s in [
-        "calibrate_gamma",
-        "rake_size_ranges",
-        "rake_speed_gap",
-        "monodisperse_sweep",
-    ] {
-        u.insert(s.to_string(), stand_in(s, "default"));
-    }
+    let u = stand_ins_for_convergence();
     let e = plan::expand(&p, "timestep_convergence", &p.file.profiles["default"], &u)
         .unwrap_err()
         .to_string();

@@ -25,7 +25,7 @@ use std::time::{Duration, Instant};
 use super::execute::Keyed;
 use super::job::{JobResult, JobSpec};
 use super::store::Store;
-use crate::dem::{self, DiameterDistribution, Placement, SimulationSpec, TimeStep, V3};
+use crate::dem::{self, SimulationSpec, TimeStep};
 use crate::scenario::RakeSpec;
 
 /// A job's size in the engine's terms.
@@ -207,23 +207,7 @@ const MEASURE_STEPS: u64 = 2000;
 /// [`MEASURE_STEPS`] steps are timed (at most 60 % of the budget).
 pub fn measure_rate(workers: usize, threads: usize, budget: Duration) -> Result<Rate> {
     let n = MEASURE_PARTICLES;
-    let dist = DiameterDistribution::UniformNumber {
-        min: 45e-6,
-        max: 75e-6,
-    };
-    let top = crate::bench::domain(n).max;
-    let block = dem::generate_block(n, &dist, V3::zeros(), top, Placement::Lattice, 1)
-        .map_err(anyhow::Error::msg)?;
-    let bed: Vec<dem::ParticleInit> = block
-        .into_iter()
-        .map(|(p, r)| dem::ParticleInit {
-            material: 0,
-            radius: r,
-            position: p,
-            velocity: V3::new(0.0, 0.0, -0.3),
-            angular_velocity: V3::zeros(),
-        })
-        .collect();
+    let bed = crate::bench::poured_lattice(n, 1)?;
     let pour = budget.mul_f64(0.4);
     let timed = budget.mul_f64(0.6);
     let one = || -> Result<(f64, f64)> {
