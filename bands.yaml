@@ -34,7 +34,7 @@ entries:
   - {id: contact_angle_peak_near_60, kind: band, check: contact_angle_peak, min: 55.0, max: 65.0, profiles: [default, paper],
      source: "paper-facts contact_angles.claims[0]: the distribution peaks near 60 degrees"}
   - {id: repose_rises_with_gamma, kind: band, check: repose_rises_with_gamma, profiles: [default, paper],
-     source: "paper-facts angle_of_repose.claims[0]: larger surface energy gives a larger angle of repose"}
+     source: "paper-facts angle_of_repose.claims[0]: larger surface energy gives a larger angle of repose (per range: the largest gamma with a pile above the smallest, and no step between neighbouring gammas reversed by 2 sigma or more)"}
   # --- comparisons with the paper's numbers (reported, never failing) ---
   - {id: fig10_middle_order, kind: comparison, check: fig10_middle, source: "paper-facts raking.claims[3]: (40, 80) > (150, 150)"}
   - {id: fig10_deposited_middle_order, kind: comparison, check: fig10_middle, region: deposited, source: "paper-facts raking.claims[3], over the deposited region"}

@@ -255,18 +255,26 @@ pub fn evaluate(bands: &BandsFile, profile: &str, s: &BTreeMap<String, Summary>)
                     pts.windows(2).map(|w| (w[0].1, w[1].1)).collect();
                 let (ok, m, words) = order_verdict(&steps);
                 sigma = m;
-                (
-                    pts.iter()
-                        .map(|p| fmt_measured(p.1, 3))
-                        .collect::<Vec<_>>()
-                        .join(" > "),
-                    Some(ok && pts.len() >= 2),
-                    if e.kind == Kind::Comparison {
-                        words
-                    } else {
-                        String::new()
-                    },
-                )
+                if pts.len() < 2 {
+                    (
+                        "missing".into(),
+                        Some(false),
+                        "not measured (the stored results have no such values)".into(),
+                    )
+                } else {
+                    (
+                        pts.iter()
+                            .map(|p| fmt_measured(p.1, 3))
+                            .collect::<Vec<_>>()
+                            .join(" > "),
+                        Some(ok && pts.len() >= 2),
+                        if e.kind == Kind::Comparison {
+                            words
+                        } else {
+                            String::new()
+                        },
+                    )
+                }
             }
             // Fig. 10 ordering.
             "fig10_extremes" | "fig10_middle" => {
@@ -303,7 +311,11 @@ pub fn evaluate(bands: &BandsFile, profile: &str, s: &BTreeMap<String, Summary>)
                         sigma = m;
                         (v, Some(ok), words)
                     }
-                    _ => ("missing".into(), Some(false), String::new()),
+                    _ => (
+                        "missing".into(),
+                        Some(false),
+                        "not measured (the stored results have no such values)".into(),
+                    ),
                 }
             }
             // Fig. 11(c): mean z/d over a range of diameters.
@@ -356,29 +368,53 @@ pub fn evaluate(bands: &BandsFile, profile: &str, s: &BTreeMap<String, Summary>)
                 }
             }
             // Table 1: the angle rises with γ in every size range.
+            // Table 1: the angle rises with γ in every size range. With seeds, a step that goes
+            // down by less than 2σ is noise, not a contradiction: the band holds when, in every
+            // range, the angle at the largest γ that formed a pile exceeds the angle at the
+            // smallest, and no step between neighbouring γ is reversed by 2σ or more
+            // ([`SIGNIFICANT_SIGMA`]); the value says which steps rise only within noise.
             "repose_rises_with_gamma" => {
-                let mut by: BTreeMap<String, Vec<(f64, f64)>> = BTreeMap::new();
+                let mut by: BTreeMap<String, Vec<(f64, Measured)>> = BTreeMap::new();
                 for r in drop_rows(s) {
                     if let (Some(rg), Some(g), Some(a)) =
                         (r.at.range, r.at.gamma, r.stats.angle_deg)
                     {
-                        by.entry(rg).or_default().push((g, a));
+                        by.entry(rg).or_default().push((
+                            g,
+                            Measured {
+                                value: a,
+                                se: r.stats.angle_seed_se,
+                            },
+                        ));
                     }
                 }
                 // Over the surface energies that formed a pile; at least two per range.
                 let mut ok = !by.is_empty();
                 let mut txt = Vec::new();
+                let mut least: Option<f64> = None;
                 for (rg, mut v) in by {
                     v.sort_by(|a, b| a.0.total_cmp(&b.0));
-                    ok &= v.len() >= 2 && v.windows(2).all(|w| w[1].1 > w[0].1);
+                    let steps: Vec<(Measured, Measured)> =
+                        v.windows(2).map(|w| (w[1].1, w[0].1)).collect();
+                    let (_, m, words) = order_verdict(&steps);
+                    let reversed = steps.iter().any(|(hi, lo)| {
+                        margin_sigma(*hi, *lo)
+                            .map_or(hi.value <= lo.value, |z| z <= -SIGNIFICANT_SIGMA)
+                    });
+                    let overall = v.len() >= 2 && v[v.len() - 1].1.value > v[0].1.value;
+                    ok &= overall && !reversed;
+                    if let Some(m) = m {
+                        least = Some(least.map_or(m, |l: f64| l.min(m)));
+                    }
                     txt.push(format!(
-                        "{rg}: {}",
+                        "{rg}: {} ({words})",
                         v.iter()
-                            .map(|p| format!("{:.1}", p.1))
+                            .map(|p| fmt_measured(p.1, 1))
                             .collect::<Vec<_>>()
-                            .join("<")
+                            .join(" → ")
                     ));
                 }
+                sigma = least;
                 (txt.join("; "), Some(ok), String::new())
             }
             // Comparisons with the paper's numbers.
@@ -649,6 +685,70 @@ mod tests {
         )]);
         assert!(ok && least.is_none() && w.contains("one seed"), "{w}");
         assert_eq!(fmt_measured(m(0.17512, 0.0213), 3), "0.175 ± 0.021");
+    }
+
+    #[test]
+    fn the_repose_band_fails_only_on_a_significant_reversal_or_no_overall_rise() {
+        use serde_json::json;
+        let summary = |angles: &[(f64, f64, f64)]| {
+            let rows = angles
+                .iter()
+                .map(|(g, a, se)| {
+                    [
+                        ("range", json!("45-75")),
+                        ("gamma", json!(g)),
+                        ("angle_deg", json!(a)),
+                        ("angle_seed_se", json!(se)),
+                    ]
+                    .into_iter()
+                    .map(|(k, v)| (k.to_string(), v))
+                    .collect()
+                })
+                .collect();
+            let s = Summary {
+                stage: "calibrate_gamma".into(),
+                kind: "calibrate_gamma".into(),
+                profile: "default".into(),
+                rows,
+                extra: serde_json::Value::Null,
+                calibrated_gamma: None,
+                particles: vec![],
+                seeds: vec![1, 2, 3],
+                job_keys: vec![],
+                hash: String::new(),
+            };
+            [("calibrate_gamma".to_string(), s)].into_iter().collect()
+        };
+        let bands = BandsFile {
+            entries: vec![Entry {
+                id: "r".into(),
+                kind: Kind::Band,
+                check: "repose_rises_with_gamma".into(),
+                source: String::new(),
+                profiles: vec![],
+                min: None,
+                max: None,
+                expected: None,
+                range: None,
+                gamma: None,
+                diameters_from: None,
+                diameters_to: None,
+                region: None,
+            }],
+        };
+        let pass = |a: &[(f64, f64, f64)]| evaluate(&bands, "default", &summary(a))[0].pass;
+        // A dip of 0.3σ inside an overall rise: noise, the band holds.
+        assert_eq!(
+            pass(&[(0.0, 18.4, 0.4), (1e-4, 18.1, 0.9), (1e-3, 21.1, 1.3)]),
+            Some(true)
+        );
+        // A dip of 3σ: a contradiction.
+        assert_eq!(
+            pass(&[(0.0, 18.4, 0.2), (1e-4, 17.2, 0.2), (1e-3, 21.1, 0.2)]),
+            Some(false)
+        );
+        // No overall rise: fails even within noise.
+        assert_eq!(pass(&[(0.0, 18.4, 1.0), (1e-4, 18.3, 1.0)]), Some(false));
     }
 
     #[test]
