@@ -12,14 +12,57 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::Instant;
 
-use anyhow::{Context, Result, bail};
 use serde::{Deserialize, Serialize};
 
 use crate::dem::{
-    self, ContactModel, DiameterDistribution, Domain, Material, PairOverride, ParticleInit,
-    Placement, Simulation, SimulationSpec, TimeStep, V3, Wall, WallShape,
+    self, ContactModel, DiameterDistribution, Domain, EngineError, GenerateError, Material,
+    PairOverride, ParticleInit, Placement, Simulation, SimulationSpec, TimeStep, V3, Wall,
+    WallShape,
 };
-use crate::output;
+use crate::output::{self, AtomicError, OutputError, SnapshotError};
+
+/// Why a benchmark could not be made or measured. The transparent variants are the inner error
+/// unchanged; the others say the command or file at fault.
+#[derive(Debug, thiserror::Error)]
+pub enum BenchError {
+    /// The lattice of the bed cannot be generated.
+    #[error(transparent)]
+    Generate(#[from] GenerateError),
+    /// The engine refuses the bed or fails while settling or measuring it.
+    #[error(transparent)]
+    Engine(#[from] EngineError),
+    /// A bed file with `found` particles where `expected` were asked for.
+    #[error("{}: {found} particles, expected {expected}", .path.display())]
+    BedSize {
+        path: PathBuf,
+        found: usize,
+        expected: usize,
+    },
+    /// `lmp` (or `mpirun`) cannot be started.
+    #[error("running lmp (install Debian's `lammps` package): {0}")]
+    Lmp(std::io::Error),
+    /// `lmp` ended with an error (its standard error).
+    #[error("lmp failed: {stderr}")]
+    LmpFailed { stderr: String },
+    /// A line the LAMMPS output lacks (`key`: how it starts).
+    #[error("no `{key}` line in the LAMMPS output")]
+    NoLine { key: String },
+    /// A `bench-one` child process ended with an error (its standard error).
+    #[error("bench-one failed: {stderr}")]
+    BenchOneFailed { stderr: String },
+    #[error(transparent)]
+    Snapshot(#[from] SnapshotError),
+    #[error(transparent)]
+    Atomic(#[from] AtomicError),
+    #[error(transparent)]
+    Output(#[from] OutputError),
+    #[error(transparent)]
+    Io(#[from] std::io::Error),
+    #[error(transparent)]
+    Json(#[from] serde_json::Error),
+}
+
+type Result<T, E = BenchError> = std::result::Result<T, E>;
 
 /// Width of the periodic y axis [m] (more than twice the interaction range).
 const WIDTH: f64 = 6.0e-4;
@@ -129,8 +172,7 @@ pub fn poured_lattice(n: usize, seed: u64) -> Result<Vec<ParticleInit>> {
         V3::new(d.max.x, WIDTH, d.max.z),
         Placement::Lattice,
         seed,
-    )
-    .map_err(anyhow::Error::msg)?;
+    )?;
     Ok(block
         .into_iter()
         .map(|(p, r)| ParticleInit {
@@ -201,7 +243,7 @@ fn bed_path(dir: &Path, n: usize) -> PathBuf {
 
 /// Writes the bed as a snapshot CSV.
 fn write_bed(bed: &[ParticleInit], path: &Path) -> Result<()> {
-    output::write_atomic(path, |w| {
+    Ok(output::write_atomic(path, |w| {
         use std::io::Write;
         writeln!(w, "{}", output::SNAPSHOT_HEADER)?;
         for (i, p) in bed.iter().enumerate() {
@@ -213,7 +255,7 @@ fn write_bed(bed: &[ParticleInit], path: &Path) -> Result<()> {
             )?;
         }
         Ok(())
-    })
+    })?)
 }
 
 fn read_bed(path: &Path) -> Result<Vec<ParticleInit>> {
@@ -233,7 +275,7 @@ fn read_bed(path: &Path) -> Result<Vec<ParticleInit>> {
 pub fn write_lammps_data(n: usize, bed: &[ParticleInit], path: &Path) -> Result<()> {
     let d = domain(n);
     let m = &materials()[0];
-    output::write_atomic(path, |w| {
+    Ok(output::write_atomic(path, |w| {
         use std::io::Write;
         writeln!(
             w,
@@ -275,7 +317,7 @@ pub fn write_lammps_data(n: usize, bed: &[ParticleInit], path: &Path) -> Result<
             )?;
         }
         Ok(())
-    })
+    })?)
 }
 
 /// One measurement, as the child process reports it.
@@ -320,11 +362,11 @@ pub fn measure_rakedem(
 ) -> Result<Measurement> {
     let bed = read_bed(bed_file)?;
     if bed.len() != n {
-        bail!(
-            "{}: {} particles, expected {n}",
-            bed_file.display(),
-            bed.len()
-        );
+        return Err(BenchError::BedSize {
+            path: bed_file.to_path_buf(),
+            found: bed.len(),
+            expected: n,
+        });
     }
     let mut spec = pushed_bed_spec(n, bed);
     spec.skin = skin.or(spec.skin);
@@ -393,11 +435,11 @@ pub fn measure_lammps(
     for (k, v) in &vars {
         cmd.arg("-var").arg(k).arg(v);
     }
-    let out = cmd
-        .output()
-        .context("running lmp (install Debian's `lammps` package)")?;
+    let out = cmd.output().map_err(BenchError::Lmp)?;
     if !out.status.success() {
-        bail!("lmp failed: {}", String::from_utf8_lossy(&out.stderr));
+        return Err(BenchError::LmpFailed {
+            stderr: String::from_utf8_lossy(&out.stderr).into_owned(),
+        });
     }
     let result = String::from_utf8_lossy(&out.stdout);
     let field = |key: &str, skip: usize| -> Result<f64> {
@@ -406,7 +448,7 @@ pub fn measure_lammps(
             .rfind(|l| l.starts_with(key))
             .and_then(|l| l[key.len()..].split_whitespace().nth(skip))
             .and_then(|v| v.parse().ok())
-            .ok_or_else(|| anyhow::anyhow!("no `{key}` line in the LAMMPS output"))
+            .ok_or_else(|| BenchError::NoLine { key: key.into() })
     };
     let secs = field("Loop time of", 0)?;
     Ok(Measurement {
@@ -469,7 +511,9 @@ pub fn run(opts: &BenchOptions) -> Result<Vec<Measurement>> {
                 .env("RAYON_NUM_THREADS", t.to_string())
                 .output()?;
             if !out.status.success() {
-                bail!("bench-one failed: {}", String::from_utf8_lossy(&out.stderr));
+                return Err(BenchError::BenchOneFailed {
+                    stderr: String::from_utf8_lossy(&out.stderr).into_owned(),
+                });
             }
             let m: Measurement = serde_json::from_slice(&out.stdout)?;
             eprintln!(

@@ -4,10 +4,8 @@
 
 use std::path::Path;
 
-use anyhow::Result;
-
 use crate::discrepancy::Recordings;
-use crate::discrepancy::catalog::Mechanism;
+use crate::discrepancy::catalog::{CatalogError, Mechanism};
 
 /// The text `replicate recordings FILE` prints: a line saying the file is valid, then a Markdown
 /// table of its observations.
@@ -35,15 +33,12 @@ pub fn recordings_table(file: &Path, r: &Recordings) -> String {
 }
 
 /// The candidates of `replicate discover --candidates`: the named catalog mechanisms, or every
-/// one when none is named.
-pub fn candidates(names: &[String]) -> Result<Vec<Mechanism>> {
+/// one when none is named; the error is the first name that is not in the catalog.
+pub fn candidates(names: &[String]) -> Result<Vec<Mechanism>, CatalogError> {
     if names.is_empty() {
         return Ok(Mechanism::ALL.to_vec());
     }
-    names
-        .iter()
-        .map(|c| Mechanism::from_name(c).map_err(anyhow::Error::msg))
-        .collect()
+    names.iter().map(|c| Mechanism::from_name(c)).collect()
 }
 
 #[cfg(test)]

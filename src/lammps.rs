@@ -30,16 +30,118 @@
 //! stiffness follows k_t = 8G*a; `rolling sds` in 29Sep2021 has a constant k_roll) and more
 //! than one particle material touching a wall fix (one coefficient set per fix).
 
-use anyhow::{Context, Result, bail};
 use std::fmt::Write as _;
 use std::io::Write as _;
 use std::path::{Path, PathBuf};
 
+use crate::atomic::AtomicError;
 use crate::dem::{
-    self, ContactModel, DampingModel, PairParams, Simulation, SimulationSpec, TangentialModel, V3,
-    WallShape,
+    self, ContactModel, DampingModel, EngineError, PairParams, Simulation, SimulationSpec,
+    TangentialModel, V3, WallShape,
 };
-use crate::scenario::{self, AnyScenario};
+use crate::scenario::{self, AnyScenario, KeyError, SpecError};
+
+/// Why a scenario cannot be exported. `name` is the scenario as the messages name it (its
+/// path); a refusal says what LAMMPS 29Sep2021 lacks and what to change. A variant that wraps
+/// another error says its text in its own message and does not also give it as its `source`.
+#[derive(Debug, thiserror::Error)]
+pub enum ExportError {
+    /// The scenario file cannot be read.
+    #[error("reading {}: {error}", .path.display())]
+    Read {
+        path: PathBuf,
+        error: std::io::Error,
+    },
+    /// The scenario file does not parse or validate.
+    #[error("in {}: {error}", .path.display())]
+    In { path: PathBuf, error: KeyError },
+    /// A `kind: rake` file whose specification cannot be simulated.
+    #[error("{name}: {error}")]
+    Spec { name: String, error: SpecError },
+    /// A `kind: drop` file: its walls are shells of revolution.
+    #[error(
+        "{name}: `kind: drop` cannot be exported: its funnel, lifted cylinder and dish are \
+         thin shells of revolution (both faces and rims are contact surfaces), which no \
+         LAMMPS 29Sep2021 region reproduces, and the dish removes particles below its rim; \
+         run angle-of-repose drops with rakedem (they fit one machine) or the pipeline's \
+         Slurm executor"
+    )]
+    Drop { name: String },
+    /// Removal below a floor.
+    #[error(
+        "{name}: `remove_below` (particles removed below a floor) has no equivalent in the \
+         exported deck; remove it from the scenario"
+    )]
+    RemoveBelow { name: String },
+    /// Wall `wall` is active only from `from` to `until` [s].
+    #[error(
+        "{name}: wall {wall} acts only from {from} s to {until} s; LAMMPS wall fixes cannot be \
+         switched within one run without re-applying the restitution conversion \
+         (docs/lammps.md Q6); export a scenario whose walls are always active"
+    )]
+    WallWindow {
+        name: String,
+        wall: usize,
+        from: f64,
+        until: f64,
+    },
+    /// Wall `wall` is a surface of revolution.
+    #[error(
+        "{name}: wall {wall} is a surface of revolution (funnel, cylinder or dish): a thin \
+         shell with two faces and rims, which no LAMMPS 29Sep2021 region reproduces"
+    )]
+    Revolved { name: String, wall: usize },
+    /// Wall `wall` is a blade with a rounded edge of `edge_radius` [m] (without `--sharp-blade`).
+    #[error(
+        "{name}: wall {wall} is a blade with a rounded edge (radius {edge_radius:e} m); in \
+         LAMMPS 29Sep2021 a block-plus-cylinder region cannot move (`region union` is \
+         static) and two separate wall fixes would count contacts twice where they meet. \
+         Set `blade_edge_radius: 0` (a sharp blade) in the scenario, or pass \
+         --sharp-blade to export this one with a sharp edge (a different blade shape)"
+    )]
+    RoundedBlade {
+        name: String,
+        wall: usize,
+        edge_radius: f64,
+    },
+    /// Particles of `materials` materials touch wall `wall`.
+    #[error(
+        "{name}: particles of {materials} materials touch wall {wall}; a LAMMPS wall fix has one \
+         coefficient set, so only single-material powders are exported"
+    )]
+    Materials {
+        name: String,
+        materials: usize,
+        wall: usize,
+    },
+    /// Rolling resistance `mu_r` between materials `i` and `j`.
+    #[error(
+        "{name}: rolling resistance is on for materials {i}–{j} (μ_r = {mu_r}); rakedem's \
+         rolling stiffness follows k_t = 8G*a while LAMMPS 29Sep2021 `rolling sds` has \
+         a constant k_roll, so the exported run would not be the same model"
+    )]
+    Rolling {
+        name: String,
+        i: usize,
+        j: usize,
+        mu_r: f64,
+    },
+    /// The engine refuses the specification.
+    #[error("{name}: {error}")]
+    Engine { name: String, error: EngineError },
+    /// The output directory cannot be created.
+    #[error("creating {}: {error}", .path.display())]
+    Create {
+        path: PathBuf,
+        error: std::io::Error,
+    },
+    #[error(transparent)]
+    Format(#[from] std::fmt::Error),
+    #[error(transparent)]
+    Atomic(#[from] AtomicError),
+}
+
+type Result<T, E = ExportError> = std::result::Result<T, E>;
 
 /// What was written.
 #[derive(Debug, Clone)]
@@ -54,30 +156,29 @@ pub struct Export {
 
 /// Exports a scenario file (`kind: rake` or an explicit simulation file).
 pub fn export_file(scenario_path: &Path, out: &Path, sharp_blade: bool) -> Result<Export> {
-    let text = std::fs::read_to_string(scenario_path)
-        .with_context(|| format!("reading {}", scenario_path.display()))?;
-    let parsed =
-        scenario::parse_any(&text).with_context(|| format!("in {}", scenario_path.display()))?;
+    let text = std::fs::read_to_string(scenario_path).map_err(|error| ExportError::Read {
+        path: scenario_path.to_path_buf(),
+        error,
+    })?;
+    let in_file = |error| ExportError::In {
+        path: scenario_path.to_path_buf(),
+        error,
+    };
+    let parsed = scenario::parse_any(&text).map_err(in_file)?;
     let name = scenario_path.display().to_string();
     let (spec, duration) = match parsed {
         AnyScenario::Rake(r) => (
-            r.simulation_spec()
-                .map_err(|e| anyhow::anyhow!("{name}: {e}"))?,
+            r.simulation_spec().map_err(|error| ExportError::Spec {
+                name: name.clone(),
+                error,
+            })?,
             r.duration(),
         ),
         AnyScenario::Explicit(f) => {
-            let s = f
-                .to_spec_for(scenario_path)
-                .with_context(|| format!("in {name}"))?;
+            let s = f.to_spec_for(scenario_path).map_err(in_file)?;
             (s.spec, s.duration)
         }
-        AnyScenario::Drop(_) => bail!(
-            "{name}: `kind: drop` cannot be exported: its funnel, lifted cylinder and dish are \
-             thin shells of revolution (both faces and rims are contact surfaces), which no \
-             LAMMPS 29Sep2021 region reproduces, and the dish removes particles below its rim; \
-             run angle-of-repose drops with rakedem (they fit one machine) or the pipeline's \
-             Slurm executor"
-        ),
+        AnyScenario::Drop(_) => return Err(ExportError::Drop { name }),
     };
     export_spec(&spec, duration, out, &name, sharp_blade)
 }
@@ -124,11 +225,9 @@ pub fn export_spec(
     sharp_blade: bool,
 ) -> Result<Export> {
     // Refusals first: nothing is written for a scenario LAMMPS cannot run.
+    let name_s = || name.to_string();
     if spec.remove_below.is_some() {
-        bail!(
-            "{name}: `remove_below` (particles removed below a floor) has no equivalent in the \
-             exported deck; remove it from the scenario"
-        );
+        return Err(ExportError::RemoveBelow { name: name_s() });
     }
     let used: Vec<usize> = {
         let mut m: Vec<usize> = spec.particles.iter().map(|p| p.material).collect();
@@ -138,34 +237,35 @@ pub fn export_spec(
     };
     for (i, w) in spec.walls.iter().enumerate() {
         if w.active_from > 0.0 || w.active_until.is_finite() {
-            bail!(
-                "{name}: wall {i} acts only from {} s to {} s; LAMMPS wall fixes cannot be \
-                 switched within one run without re-applying the restitution conversion \
-                 (docs/lammps.md Q6); export a scenario whose walls are always active",
-                w.active_from,
-                w.active_until
-            );
+            return Err(ExportError::WallWindow {
+                name: name_s(),
+                wall: i,
+                from: w.active_from,
+                until: w.active_until,
+            });
         }
         match w.shape {
-            WallShape::Revolved { .. } => bail!(
-                "{name}: wall {i} is a surface of revolution (funnel, cylinder or dish): a thin \
-                 shell with two faces and rims, which no LAMMPS 29Sep2021 region reproduces"
-            ),
-            WallShape::Blade { edge_radius, .. } if edge_radius > 0.0 && !sharp_blade => bail!(
-                "{name}: wall {i} is a blade with a rounded edge (radius {edge_radius:e} m); in \
-                 LAMMPS 29Sep2021 a block-plus-cylinder region cannot move (`region union` is \
-                 static) and two separate wall fixes would count contacts twice where they meet. \
-                 Set `blade_edge_radius: 0` (a sharp blade) in the scenario, or pass \
-                 --sharp-blade to export this one with a sharp edge (a different blade shape)"
-            ),
+            WallShape::Revolved { .. } => {
+                return Err(ExportError::Revolved {
+                    name: name_s(),
+                    wall: i,
+                });
+            }
+            WallShape::Blade { edge_radius, .. } if edge_radius > 0.0 && !sharp_blade => {
+                return Err(ExportError::RoundedBlade {
+                    name: name_s(),
+                    wall: i,
+                    edge_radius,
+                });
+            }
             _ => {}
         }
         if used.len() > 1 {
-            bail!(
-                "{name}: particles of {} materials touch wall {i}; a LAMMPS wall fix has one \
-                 coefficient set, so only single-material powders are exported",
-                used.len()
-            );
+            return Err(ExportError::Materials {
+                name: name_s(),
+                materials: used.len(),
+                wall: i,
+            });
         }
     }
     let nmat = spec.materials.len();
@@ -173,19 +273,25 @@ pub fn export_spec(
         for j in i..nmat {
             let p = pair_params(spec, i, j);
             if p.mu_r > 0.0 && spec.contact.has_rolling() {
-                bail!(
-                    "{name}: rolling resistance is on for materials {i}–{j} (μ_r = {}); rakedem's \
-                     rolling stiffness follows k_t = 8G*a while LAMMPS 29Sep2021 `rolling sds` has \
-                     a constant k_roll, so the exported run would not be the same model",
-                    p.mu_r
-                );
+                return Err(ExportError::Rolling {
+                    name: name_s(),
+                    i,
+                    j,
+                    mu_r: p.mu_r,
+                });
             }
         }
     }
-    let sim = Simulation::new(spec.clone()).map_err(|e| anyhow::anyhow!("{name}: {e}"))?;
+    let sim = Simulation::new(spec.clone()).map_err(|error| ExportError::Engine {
+        name: name_s(),
+        error,
+    })?;
     let dt = sim.dt();
     let steps = (duration / dt).round() as u64;
-    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    std::fs::create_dir_all(out).map_err(|error| ExportError::Create {
+        path: out.to_path_buf(),
+        error,
+    })?;
 
     // ---------------------------------------------------------------- data file
     let d = &spec.domain;
@@ -230,7 +336,7 @@ pub fn export_spec(
         )?;
     }
     let data_path = out.join("rakedem.data");
-    crate::atomic::write_atomic(&data_path, |w| w.write_all(data.as_bytes()))?;
+    crate::atomic::write(&data_path, |w| w.write_all(data.as_bytes()))?;
 
     // ---------------------------------------------------------------- deck
     let dmax = spec
@@ -462,7 +568,7 @@ pub fn export_spec(
          write_dump      all custom final.lammpstrj id type radius x y z vx vy vz omegax omegay omegaz modify format float %.17g"
     )?;
     let deck_path = out.join("in.rakedem");
-    crate::atomic::write_atomic(&deck_path, |w| w.write_all(deck.as_bytes()))?;
+    crate::atomic::write(&deck_path, |w| w.write_all(deck.as_bytes()))?;
     Ok(Export {
         deck: deck_path,
         data: data_path,

@@ -11,15 +11,56 @@
 //! loaded (`<body data-images-ok="N/M">`) and how many Table 1 cells hold a measurement
 //! (`data-table1-values`); `ci/check-report.sh` reads them from headless Chromium.
 
-use anyhow::{Context, Result, bail};
 use std::collections::{BTreeMap, BTreeSet};
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
-use crate::pipeline::check::{self, BandsFile, Kind, Outcome, PAPER_TABLE1};
-use crate::pipeline::config::{PAPER_BOX, Pipeline, Profile, StageDef};
+use crate::pipeline::check::{self, BandsError, BandsFile, Kind, Outcome, PAPER_TABLE1};
+use crate::pipeline::config::{
+    ConfigError, PAPER_BOX, Pipeline, Profile, StageDef, UnknownProfile,
+};
 use crate::pipeline::store::Store;
 use crate::pipeline::summary::{DropRow, Summary};
+
+/// Why the report page cannot be made. A variant that wraps another error says its text in
+/// its own message and does not also give it as its `source`; a transparent variant is the
+/// inner error unchanged.
+#[derive(Debug, thiserror::Error)]
+pub enum ReportError {
+    /// The figures directory cannot be read (it has not been drawn yet, most likely).
+    #[error(
+        "reading the figures directory {}: draw the figures first (`replicate figures --figures {}`): {error}",
+        .dir.display(),
+        .dir.display()
+    )]
+    FiguresDir { dir: PathBuf, error: std::io::Error },
+    /// An entry of the figures directory cannot be read.
+    #[error("listing {}: {error}", .dir.display())]
+    Listing { dir: PathBuf, error: std::io::Error },
+    /// A figure that cannot be read.
+    #[error("reading {}: {error}", .path.display())]
+    Read {
+        path: PathBuf,
+        error: std::io::Error,
+    },
+    /// A figures directory without any SVG.
+    #[error(
+        "{}: no figure (*.svg) in it; draw them first with `replicate figures --profile PROFILE --figures {}` (or `replicate all`)",
+        .dir.display(),
+        .dir.display()
+    )]
+    NoFigures { dir: PathBuf },
+    #[error(transparent)]
+    Config(#[from] ConfigError),
+    #[error(transparent)]
+    Bands(#[from] BandsError),
+    #[error(transparent)]
+    Profile(#[from] UnknownProfile),
+    #[error(transparent)]
+    Atomic(#[from] crate::atomic::AtomicError),
+}
+
+type Result<T, E = ReportError> = std::result::Result<T, E>;
 
 /// The file name of the page inside the figures directory.
 pub const PAGE: &str = "index.html";
@@ -47,7 +88,7 @@ pub fn write_report(profile: &str, paths: &ReportPaths) -> Result<PathBuf> {
         figures: paths.figures,
     })?;
     let out = paths.figures.join(PAGE);
-    crate::atomic::write_atomic(&out, |w| std::io::Write::write_all(w, html.as_bytes()))?;
+    crate::atomic::write(&out, |w| std::io::Write::write_all(w, html.as_bytes()))?;
     Ok(out)
 }
 
@@ -112,16 +153,16 @@ pub struct Figure {
 /// Every `*.svg` of `dir`, by name, with its title, caption and CSV; an error naming the
 /// directory when it has none.
 pub fn figures_in(dir: &Path) -> Result<Vec<Figure>> {
-    let rd = std::fs::read_dir(dir).with_context(|| {
-        format!(
-            "reading the figures directory {}: draw the figures first (`replicate figures --figures {}`)",
-            dir.display(),
-            dir.display()
-        )
+    let rd = std::fs::read_dir(dir).map_err(|error| ReportError::FiguresDir {
+        dir: dir.to_path_buf(),
+        error,
     })?;
     let mut names: Vec<String> = Vec::new();
     for e in rd {
-        let e = e.with_context(|| format!("listing {}", dir.display()))?;
+        let e = e.map_err(|error| ReportError::Listing {
+            dir: dir.to_path_buf(),
+            error,
+        })?;
         if let Some(n) = e.file_name().to_str() {
             names.push(n.to_string());
         }
@@ -131,8 +172,10 @@ pub fn figures_in(dir: &Path) -> Result<Vec<Figure>> {
     let mut out = Vec::new();
     for svg in names.iter().filter(|n| n.ends_with(".svg")) {
         let p = dir.join(svg);
-        let text =
-            std::fs::read_to_string(&p).with_context(|| format!("reading {}", p.display()))?;
+        let text = std::fs::read_to_string(&p).map_err(|error| ReportError::Read {
+            path: p.clone(),
+            error,
+        })?;
         let texts = svg_texts(&text);
         let title = texts
             .iter()
@@ -155,11 +198,9 @@ pub fn figures_in(dir: &Path) -> Result<Vec<Figure>> {
         });
     }
     if out.is_empty() {
-        bail!(
-            "{}: no figure (*.svg) in it; draw them first with `replicate figures --profile PROFILE --figures {}` (or `replicate all`)",
-            dir.display(),
-            dir.display()
-        );
+        return Err(ReportError::NoFigures {
+            dir: dir.to_path_buf(),
+        });
     }
     Ok(out)
 }

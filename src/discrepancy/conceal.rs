@@ -10,15 +10,90 @@
 //! holds the values and their uncertainties and says nothing about M; `DIR/truth.yaml` holds the
 //! truth apart.
 
-use anyhow::{Context as _, Result, bail};
 use serde::{Deserialize, Serialize};
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
-use super::catalog::Mechanism;
-use super::model::{self, Context, Group, ModelPoint, Numerics, Run};
+use super::catalog::{CatalogError, Mechanism};
+use super::model::{self, Context, Group, ModelError, ModelPoint, Numerics, Run};
 use super::recordings::{
-    Conditions, Curve, CurveUncertainty, Observable, Observation, Recordings, Setup, VERSION,
+    Conditions, Curve, CurveUncertainty, Observable, Observation, Recordings, RecordingsError,
+    Setup, VERSION,
 };
+
+/// Why a design cannot be loaded or a concealed data set not made. A variant that wraps
+/// another error says its text in its own message and does not also give it as its `source`;
+/// a transparent variant is the inner error unchanged.
+#[derive(Debug, thiserror::Error)]
+pub enum ConcealError {
+    /// The design file cannot be read.
+    #[error("reading {}: {error}", .path.display())]
+    ReadDesign {
+        path: PathBuf,
+        error: std::io::Error,
+    },
+    /// The design file does not fit the design format (the key path and the parser's message).
+    #[error("{}: {error}", .path.display())]
+    Design {
+        path: PathBuf,
+        error: crate::yaml::YamlError,
+    },
+    /// A mechanism that is neither in the catalog nor one of the effects outside it.
+    #[error(
+        "{0}, `none`, `{OUTSIDE_RESTITUTION}` or `{OUTSIDE_OVERSIZE}` (effects outside \
+         the catalog)"
+    )]
+    UnknownMechanism(CatalogError),
+    /// A `restitution` strength outside (0, 1].
+    #[error("--strength for `{OUTSIDE_RESTITUTION}` is the coefficient of restitution, in (0, 1]")]
+    Restitution,
+    /// An `oversize` strength outside (0, 1).
+    #[error(
+        "--strength for `{OUTSIDE_OVERSIZE}` is the number fraction above the sieve, in (0, 1)"
+    )]
+    Oversize,
+    /// A mechanism with `count` parameters (conceal sets exactly one).
+    #[error("`{name}` has {count} parameters; conceal sets one")]
+    Parameters { name: &'static str, count: usize },
+    /// A design entry with `x` for a scalar observable, or without it for a curve.
+    #[error("design entry `{id}`: {} {}", .observable.name(), x_fix(*.observable))]
+    DesignEntry { id: String, observable: Observable },
+    /// The truth run of a group (its `conditions`) failed.
+    #[error(
+        "the truth run of {} failed (see the warning above); a concealed data set needs \
+         every run",
+        super::residuals::conditions_in_words(.conditions)
+    )]
+    TruthFailed { conditions: Conditions },
+    /// The truth model gave no value for any observation of the design.
+    #[error("the truth model gave no observable at all")]
+    NoObservable,
+    /// The output directory cannot be created.
+    #[error("creating {}: {error}", .path.display())]
+    Create {
+        path: PathBuf,
+        error: std::io::Error,
+    },
+    /// The recordings made do not validate.
+    #[error(transparent)]
+    Invalid(#[from] RecordingsError),
+    #[error(transparent)]
+    Model(#[from] ModelError),
+    #[error(transparent)]
+    Io(#[from] std::io::Error),
+    #[error(transparent)]
+    Yaml(#[from] serde_yaml::Error),
+}
+
+type Result<T, E = ConcealError> = std::result::Result<T, E>;
+
+/// What a design entry of `observable` must do about `x`.
+fn x_fix(observable: Observable) -> &'static str {
+    if observable.is_curve() {
+        "is a curve: give `x`, where along it to record"
+    } else {
+        "is a scalar: remove `x`"
+    }
+}
 
 /// An effect outside the catalog that conceal can plant: every contact's coefficient of
 /// restitution set to the strength (the default model has 0.5).
@@ -125,10 +200,14 @@ pub fn default_design() -> Design {
 /// Loads a design file (YAML `observations: [{id, observable, conditions, setup, x}]`; `x`, the
 /// positions to record, for a curve only).
 pub fn load_design(path: &Path) -> Result<Design> {
-    let text =
-        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
-    crate::yaml::from_str(&text)
-        .map_err(|e| anyhow::anyhow!("{}: {}: {}", path.display(), e.key, e.message))
+    let text = std::fs::read_to_string(path).map_err(|error| ConcealError::ReadDesign {
+        path: path.to_path_buf(),
+        error,
+    })?;
+    crate::yaml::from_str(&text).map_err(|error| ConcealError::Design {
+        path: path.to_path_buf(),
+        error,
+    })
 }
 
 /// What `truth.yaml` holds.
@@ -168,22 +247,13 @@ pub fn conceal(ctx: &Context, o: &ConcealOptions, out: &Path) -> Result<Truth> {
     let oversize = o.mechanism == OUTSIDE_OVERSIZE;
     let mechanism = match o.mechanism {
         "none" | OUTSIDE_RESTITUTION | OUTSIDE_OVERSIZE => None,
-        name => Some(Mechanism::from_name(name).map_err(|e| {
-            anyhow::anyhow!(
-                "{e}, `none`, `{OUTSIDE_RESTITUTION}` or `{OUTSIDE_OVERSIZE}` (effects outside \
-                 the catalog)"
-            )
-        })?),
+        name => Some(Mechanism::from_name(name).map_err(ConcealError::UnknownMechanism)?),
     };
     if restitution && !(o.strength > 0.0 && o.strength <= 1.0) {
-        bail!(
-            "--strength for `{OUTSIDE_RESTITUTION}` is the coefficient of restitution, in (0, 1]"
-        );
+        return Err(ConcealError::Restitution);
     }
     if oversize && !(o.strength > 0.0 && o.strength < 1.0) {
-        bail!(
-            "--strength for `{OUTSIDE_OVERSIZE}` is the number fraction above the sieve, in (0, 1)"
-        );
+        return Err(ConcealError::Oversize);
     }
     let model_point = ModelPoint {
         gamma: o.gamma,
@@ -192,11 +262,10 @@ pub fn conceal(ctx: &Context, o: &ConcealOptions, out: &Path) -> Result<Truth> {
     if let Some(m) = mechanism {
         let e = m.entry();
         if e.parameters.len() != 1 {
-            bail!(
-                "`{}` has {} parameters; conceal sets one",
-                e.name,
-                e.parameters.len()
-            );
+            return Err(ConcealError::Parameters {
+                name: e.name,
+                count: e.parameters.len(),
+            });
         }
     }
     // Observations as a recordings file (values filled in below), grouped into runs.
@@ -210,16 +279,10 @@ pub fn conceal(ctx: &Context, o: &ConcealOptions, out: &Path) -> Result<Truth> {
             .map(|d| {
                 let curve = d.observable.is_curve();
                 if curve != d.x.is_some() {
-                    bail!(
-                        "design entry `{}`: {} {}",
-                        d.id,
-                        d.observable.name(),
-                        if curve {
-                            "is a curve: give `x`, where along it to record"
-                        } else {
-                            "is a scalar: remove `x`"
-                        }
-                    );
+                    return Err(ConcealError::DesignEntry {
+                        id: d.id.clone(),
+                        observable: d.observable,
+                    });
                 }
                 Ok(Observation {
                     id: d.id.clone(),
@@ -273,11 +336,9 @@ pub fn conceal(ctx: &Context, o: &ConcealOptions, out: &Path) -> Result<Truth> {
         )?
     };
     if let Some(gi) = results.iter().position(|r| r.is_none()) {
-        bail!(
-            "the truth run of {} failed (see the warning above); a concealed data set needs \
-             every run",
-            super::residuals::conditions_in_words(&groups[gi].conditions)
-        );
+        return Err(ConcealError::TruthFailed {
+            conditions: groups[gi].conditions.clone(),
+        });
     }
     let mut gauss = super::normal_stream(o.seed);
     let mut kept = Vec::new();
@@ -317,16 +378,18 @@ pub fn conceal(ctx: &Context, o: &ConcealOptions, out: &Path) -> Result<Truth> {
     }
     rec.observations.retain(|x| kept.contains(&x.id));
     if rec.observations.is_empty() {
-        bail!("the truth model gave no observable at all");
+        return Err(ConcealError::NoObservable);
     }
     rec.description = Some(format!(
         "Recordings generated by `replicate conceal` (profile {}); the model that made them is in \
          truth.yaml beside this file.",
         ctx.profile_name
     ));
-    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
-    rec.validate(&out.join("recordings.yaml").display().to_string())
-        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    std::fs::create_dir_all(out).map_err(|error| ConcealError::Create {
+        path: out.to_path_buf(),
+        error,
+    })?;
+    rec.validate(&out.join("recordings.yaml").display().to_string())?;
     std::fs::write(
         out.join("recordings.yaml"),
         super::recordings::to_yaml(&rec),

@@ -55,16 +55,59 @@
 //!    spread.
 //! 6. **Report.** `DIR/report.md`, `DIR/report.json`, `DIR/fit.svg`.
 
-use anyhow::{Result, bail};
 use serde::Serialize;
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::Path;
 
 use super::catalog::Mechanism;
-use super::model::{self, Context, Group, ModelPoint, Numerics, Run, RunOutput};
+use super::model::{self, Context, Group, ModelError, ModelPoint, Numerics, Run, RunOutput};
+use super::plot::PlotError;
 use super::recordings::{Observable, Recordings};
-use super::residuals::{self, Simulated};
-use super::surface::{self, Design, DesignPoint, ELL, Key, Obs, Scatter, Spread, Surface};
+use super::residuals::{self, ResidualError, Simulated};
+use super::surface::{
+    self, Design, DesignPoint, ELL, Key, Obs, Scatter, Spread, Surface, SurfaceError,
+};
+
+/// Why discovery cannot run or report. The transparent variants are the inner error unchanged.
+#[derive(Debug, thiserror::Error)]
+pub enum DiscoverError {
+    /// Fewer than two replicates.
+    #[error("--replicates must be at least 2: the simulation's own spread must be known")]
+    Replicates,
+    /// A curve observation (`id`, of `observable`) the calibrated model gives in fewer than two
+    /// of its `replicates` replicates (`missing` lack it).
+    #[error(
+        "observation `{id}`: the calibrated model gives no {} in {missing} of {replicates} \
+         replicates; it cannot be compared",
+        .observable.name()
+    )]
+    NoCurve {
+        id: String,
+        observable: Observable,
+        missing: usize,
+        replicates: usize,
+    },
+    /// Every recorded measurement is one the calibrated model cannot make (each in words).
+    #[error(
+        "the calibrated model reproduces none of the recorded measurements: {}",
+        .not_reproduced.join("; ")
+    )]
+    NoneReproduced { not_reproduced: Vec<String> },
+    #[error(transparent)]
+    Model(#[from] ModelError),
+    #[error(transparent)]
+    Residuals(#[from] ResidualError),
+    #[error(transparent)]
+    Surface(#[from] SurfaceError),
+    #[error(transparent)]
+    Plot(#[from] PlotError),
+    #[error(transparent)]
+    Io(#[from] std::io::Error),
+    #[error(transparent)]
+    Json(#[from] serde_json::Error),
+}
+
+type Result<T, E = DiscoverError> = std::result::Result<T, E>;
 
 /// Options of `replicate discover`.
 pub struct DiscoverOptions<'a> {
@@ -150,7 +193,7 @@ pub fn discover(
         rayleigh_fraction: ctx.pipe.file.rayleigh_fraction,
     };
     if o.replicates < 2 {
-        bail!("--replicates must be at least 2: the simulation's own spread must be known");
+        return Err(DiscoverError::Replicates);
     }
     let candidates: Vec<Mechanism> = o
         .candidates
@@ -344,7 +387,7 @@ pub fn run(
         .iter()
         .zip(&results)
         .map(|(r, out)| model::run_values(rec, &groups[r.group], out))
-        .collect::<Result<_>>()?;
+        .collect::<Result<_, ModelError>>()?;
     // Distinct jobs: where a group sets γ, the model's γ does not enter its job.
     let unique: BTreeSet<String> = runs
         .iter()
@@ -427,13 +470,12 @@ pub fn baseline(
                     })
                     .collect();
                 if curves.len() < 2 {
-                    bail!(
-                        "observation `{id}`: the calibrated model gives no {} in {} of {} \
-                         replicates; it cannot be compared",
-                        ob.observable.name(),
-                        rep_n - curves.len(),
-                        rep_n
-                    );
+                    return Err(DiscoverError::NoCurve {
+                        id: id.clone(),
+                        observable: ob.observable,
+                        missing: rep_n - curves.len(),
+                        replicates: rep_n,
+                    });
                 }
                 sims.insert(id.clone(), Simulated::Curve(curves));
                 continue;
@@ -458,10 +500,7 @@ pub fn baseline(
         }
     }
     if dropped.len() == rec.observations.len() {
-        bail!(
-            "the calibrated model reproduces none of the recorded measurements: {}",
-            not_reproduced.join("; ")
-        );
+        return Err(DiscoverError::NoneReproduced { not_reproduced });
     }
     let mut kept = rec.clone();
     kept.observations.retain(|x| !dropped.contains(&x.id));
@@ -1027,7 +1066,7 @@ pub fn write_report(r: &Report, fits: &Fits, out: &Path) -> Result<()> {
             (improved - ob.recorded) / ob.sigma,
         ));
     }
-    super::plot::discovery_svg(
+    Ok(super::plot::discovery_svg(
         &out.join("fit.svg"),
         &rows,
         &format!(
@@ -1035,5 +1074,5 @@ pub fn write_report(r: &Report, fits: &Fits, out: &Path) -> Result<()> {
             r.mechanism.as_deref().unwrap_or("γ-only refit"),
             r.verdict
         ),
-    )
+    )?)
 }

@@ -25,8 +25,8 @@ pub mod residuals;
 pub mod surface;
 
 pub use recordings::{
-    Conditions, Curve, CurveUncertainty, Observable, Observation, PileMethod, Recordings,
-    RecordingsError, Setup, load, parse, to_yaml,
+    Conditions, Curve, CurveUncertainty, LoadError, Observable, Observation, PileMethod,
+    Recordings, RecordingsError, Setup, load, parse, to_yaml,
 };
 
 /// A seeded stream of standard normal deviates (Box–Muller on ChaCha8, so the same on every

@@ -13,20 +13,65 @@
 //! Absolute lab sizes (a 60 mm dish) are kept only as those ratios: a simulation of the whole
 //! lab pile is what the profiles exist to avoid.
 
-use anyhow::{Context as _, Result, anyhow, bail};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::path::Path;
 
-use super::catalog::Mechanism;
+use super::catalog::{CatalogError, Mechanism};
 use super::recordings::{Conditions, Observable, Observation, PileMethod, Recordings, Setup};
 use crate::dem::DiameterDistribution;
-use crate::pipeline::config::{Pipeline, Profile, StageDef};
+use crate::output::SnapshotError;
+use crate::pipeline::config::{Pipeline, Profile, StageDef, UnknownProfile};
 use crate::pipeline::plan::{Job, JobSpec, area_scale, drop_spec, mean_volume_uniform, rake_spec};
 use crate::pipeline::stages::JobResult;
-use crate::pipeline::store::Store;
-use crate::pipeline::{self, Keyed, keyed_as};
-use crate::scenario::PourMethod;
+use crate::pipeline::store::{Store, StoreIoError};
+use crate::pipeline::{self, ExecuteError, Keyed, keyed_as};
+use crate::scenario::{PourMethod, SpecError};
+
+/// Why recorded conditions cannot be simulated, or a run's observables not read. The
+/// transparent variants are the inner error unchanged.
+#[derive(Debug, thiserror::Error)]
+pub enum ModelError {
+    /// Observation `id` records the dish's mass over time, which no simulation records.
+    #[error(
+        "observation `{id}`: balance_mass is a curve the simulated drop does not record \
+         (the funnel job keeps the final pile, not the dish's mass over time); record \
+         the angle_of_repose instead"
+    )]
+    BalanceMass { id: String },
+    /// `pipeline.yaml` has no 45–75 µm size range to scale counts from.
+    #[error("pipeline.yaml has no size range `45-75` to scale counts from")]
+    NoReferenceRange,
+    /// `pipeline.yaml` has no 45–75 µm count for the experiment.
+    #[error("no 45-75 µm count in pipeline.yaml to scale from")]
+    NoReferenceCount,
+    /// A stored result that cannot be read back.
+    #[error("reading stored results: {0}")]
+    StoredResult(ExecuteError),
+    /// A measurement of a raking run asked of another run (`what`: the measurement).
+    #[error("a {what} needs a raking run")]
+    NeedsRaking { what: &'static str },
+    /// A height-profile position `x` [m] off the platform [0, `length`] [m].
+    #[error("height_profile: x = {x} m lies off the platform [0, {length}] m of the simulated bed")]
+    OffPlatform { x: f64, length: f64 },
+    /// Two height-profile observations (`first`, `second`) of the same condition.
+    #[error(
+        "observations `{first}` and `{second}`: two height profiles of the same condition; keep one"
+    )]
+    TwoCurves { first: String, second: String },
+    #[error(transparent)]
+    Profile(#[from] UnknownProfile),
+    #[error(transparent)]
+    Catalog(#[from] CatalogError),
+    #[error(transparent)]
+    Spec(#[from] SpecError),
+    #[error(transparent)]
+    Store(#[from] StoreIoError),
+    #[error(transparent)]
+    Snapshot(#[from] SnapshotError),
+}
+
+type Result<T, E = ModelError> = std::result::Result<T, E>;
 
 /// The experiment a group of observations comes from.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -51,12 +96,7 @@ pub fn groups(rec: &Recordings) -> Result<Vec<Group>> {
     let mut out: Vec<Group> = Vec::new();
     for o in &rec.observations {
         if o.observable == Observable::BalanceMass {
-            bail!(
-                "observation `{}`: balance_mass is a curve the simulated drop does not record \
-                 (the funnel job keeps the final pile, not the dish's mass over time); record \
-                 the angle_of_repose instead",
-                o.id
-            );
+            return Err(ModelError::BalanceMass { id: o.id.clone() });
         }
         let experiment = if o.observable.is_repose() {
             "repose"
@@ -153,9 +193,12 @@ impl<'a> Context<'a> {
         // pipeline's 45-75 µm bed or pile, as the monodisperse sweep does.
         let d = self.diameter(&g.conditions);
         let (a, b) = (d.min_diameter(), d.max_diameter());
-        let reference = self.pipe.file.size_ranges.get("45-75").ok_or_else(|| {
-            anyhow!("pipeline.yaml has no size range `45-75` to scale counts from")
-        })?;
+        let reference = self
+            .pipe
+            .file
+            .size_ranges
+            .get("45-75")
+            .ok_or(ModelError::NoReferenceRange)?;
         let n_ref = self
             .pipe
             .file
@@ -166,7 +209,7 @@ impl<'a> Context<'a> {
                 | (StageDef::RakeSizeRanges { counts, .. }, "rake") => counts.get("45-75").copied(),
                 _ => None,
             })
-            .ok_or_else(|| anyhow!("no 45-75 µm count in pipeline.yaml to scale from"))?;
+            .ok_or(ModelError::NoReferenceCount)?;
         let volume = n_ref as f64 * mean_volume_uniform(reference.min, reference.max);
         Ok(((volume / mean_volume_uniform(a, b)).round() as usize).max(1))
     }
@@ -343,7 +386,7 @@ fn run_keyed(
                 errors
                     .lock()
                     .unwrap()
-                    .push(format!("{} {}: {e:#}", k.job.stage, k.job.label()))
+                    .push(format!("{} {}: {e}", k.job.stage, k.job.label()))
             }
         }
     });
@@ -355,7 +398,7 @@ fn run_keyed(
         .map(|k| match store.verify(profile, &k.job.stage, &k.key) {
             Ok(true) => {
                 let result =
-                    pipeline::load_result(&store, profile, k).context("reading stored results")?;
+                    pipeline::load_result(&store, profile, k).map_err(ModelError::StoredResult)?;
                 Ok(Some(RunOutput {
                     result,
                     dir: store.job_dir(profile, &k.job.stage, &k.key),
@@ -390,11 +433,12 @@ pub struct RunOutput {
 /// for a single point) of the position, and 0 where there is none; the profile is the mean over
 /// the strips [m]. Positions must lie on the platform, [0, length].
 pub fn height_profile(run: &RunOutput, x: &[f64]) -> Result<Vec<f64>> {
-    let (length, width) = run
-        .bed
-        .ok_or_else(|| anyhow!("a height profile needs a raking run"))?;
+    let needs_raking = || ModelError::NeedsRaking {
+        what: "height profile",
+    };
+    let (length, width) = run.bed.ok_or_else(needs_raking)?;
     let JobResult::Rake(r) = &run.result else {
-        bail!("a height profile needs a raking run");
+        return Err(needs_raking());
     };
     let rows = crate::output::read_particles(&run.dir.join("final.csv"))?;
     let particles: Vec<([f64; 3], f64)> = rows.iter().map(|p| (p.position, p.radius)).collect();
@@ -410,10 +454,8 @@ pub fn profile_of(
     width: f64,
     strip: f64,
 ) -> Result<Vec<f64>> {
-    if let Some(bad) = x.iter().find(|v| !(0.0..=length).contains(*v)) {
-        bail!(
-            "height_profile: x = {bad} m lies off the platform [0, {length}] m of the simulated bed"
-        );
+    if let Some(&bad) = x.iter().find(|v| !(0.0..=length).contains(*v)) {
+        return Err(ModelError::OffPlatform { x: bad, length });
     }
     let half = 0.5
         * x.windows(2)
@@ -450,9 +492,9 @@ fn clumps_of(spec: &JobSpec) -> Result<Vec<Vec<usize>>> {
 /// its volume-equivalent diameter 2(Σ r³)^(1/3) at its volume-weighted centre [m]. `None`
 /// when no particle is left on the platform.
 pub fn layer_mean_diameter(run: &RunOutput) -> Result<Option<f64>> {
-    let (length, _) = run
-        .bed
-        .ok_or_else(|| anyhow!("a layer's mean diameter needs a raking run"))?;
+    let (length, _) = run.bed.ok_or(ModelError::NeedsRaking {
+        what: "layer's mean diameter",
+    })?;
     let rows = crate::output::read_particles(&run.dir.join("final.csv"))?;
     let particles: Vec<(usize, f64, f64)> = rows
         .iter()
@@ -551,11 +593,10 @@ pub fn curve_x(rec: &Recordings, g: &Group) -> Result<Option<Vec<f64>>> {
     match curves.as_slice() {
         [] => Ok(None),
         [o] => Ok(o.curve.as_ref().map(|c| c.x.clone())),
-        [a, b, ..] => bail!(
-            "observations `{}` and `{}`: two height profiles of the same condition; keep one",
-            a.id,
-            b.id
-        ),
+        [a, b, ..] => Err(ModelError::TwoCurves {
+            first: a.id.clone(),
+            second: b.id.clone(),
+        }),
     }
 }
 

@@ -1,15 +1,27 @@
 //! The discovery figure (`DIR/fit.svg` of `replicate discover`), drawn with plotters.
 
-use anyhow::{Result, anyhow};
 use plotters::prelude::*;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 type DrawResult = Result<(), Box<dyn std::error::Error>>;
+
+/// The figure could not be drawn into `path`. `message` is the drawing backend's error as text:
+/// plotters' errors are neither `Send` nor `Sync`, so they cannot be kept themselves.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("drawing {}: {message}", .path.display())]
+pub struct PlotError {
+    pub path: PathBuf,
+    pub message: String,
+}
 
 /// The discovery figure: for each recorded observation (x), the baseline's and the improved
 /// model's residual in units of σ (recordings at 0 with a band of ±1).
 /// `rows`: (observation id, baseline z, improved z).
-pub fn discovery_svg(path: &Path, rows: &[(String, f64, f64)], title: &str) -> Result<()> {
+pub fn discovery_svg(
+    path: &Path,
+    rows: &[(String, f64, f64)],
+    title: &str,
+) -> Result<(), PlotError> {
     let draw = || -> DrawResult {
         let n = rows.len().max(1);
         let root = SVGBackend::new(path, (120 + 60 * n as u32, 480)).into_drawing_area();
@@ -66,5 +78,8 @@ pub fn discovery_svg(path: &Path, rows: &[(String, f64, f64)], title: &str) -> R
         root.present()?;
         Ok(())
     };
-    draw().map_err(|e| anyhow!("drawing {}: {e}", path.display()))
+    draw().map_err(|e| PlotError {
+        path: path.to_path_buf(),
+        message: e.to_string(),
+    })
 }

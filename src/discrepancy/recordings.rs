@@ -328,10 +328,26 @@ impl fmt::Display for RecordingsError {
     }
 }
 
+/// Why a recordings file cannot be loaded: it cannot be read, or it is not valid recordings.
+#[derive(Debug, thiserror::Error)]
+pub enum LoadError {
+    /// The file cannot be read.
+    #[error("{}: cannot read recordings: {error}", .path.display())]
+    Read {
+        path: std::path::PathBuf,
+        error: std::io::Error,
+    },
+    /// The file does not parse or breaks a rule of the format.
+    #[error(transparent)]
+    Invalid(#[from] RecordingsError),
+}
+
 /// Reads and checks a recordings file.
-pub fn load(path: &Path) -> anyhow::Result<Recordings> {
-    let text = std::fs::read_to_string(path)
-        .map_err(|e| anyhow::anyhow!("{}: cannot read recordings: {e}", path.display()))?;
+pub fn load(path: &Path) -> Result<Recordings, LoadError> {
+    let text = std::fs::read_to_string(path).map_err(|error| LoadError::Read {
+        path: path.to_path_buf(),
+        error,
+    })?;
     Ok(parse(&text, &path.display().to_string())?)
 }
 

@@ -4,11 +4,29 @@
 //! values and the recordings; `discover` runs the simulations and calls these (its module doc
 //! has the formulas and why).
 
-use anyhow::{Result, bail};
 use std::collections::BTreeMap;
 
 use super::catalog::Mechanism;
 use super::recordings::Observable;
+
+/// Why a response surface cannot be fitted.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum SurfaceError {
+    /// Fewer design runs of `family` (`None`: γ only) gave `observable` for group `group` than
+    /// the surface has coefficients.
+    #[error(
+        "{}: too few design runs gave {} for group {group} (e.g. no pile formed)",
+        .family.map(|m| m.name()).unwrap_or("gamma only"),
+        .observable.name()
+    )]
+    TooFewRuns {
+        family: Option<Mechanism>,
+        observable: Observable,
+        group: usize,
+    },
+}
+
+type Result<T, E = SurfaceError> = std::result::Result<T, E>;
 
 /// What a fit compares: (group, observable, point) — point 0 for a scalar, the index on the
 /// recorded x for a curve.
@@ -341,12 +359,11 @@ impl Design<'_> {
                 vec![0, 2, 4]
             };
             if rows.len() < used.len() {
-                bail!(
-                    "{}: too few design runs gave {} for group {} (e.g. no pile formed)",
-                    family.map(|m| m.name()).unwrap_or("gamma only"),
-                    key.1.name(),
-                    key.0
-                );
+                return Err(SurfaceError::TooFewRuns {
+                    family,
+                    observable: key.1,
+                    group: key.0,
+                });
             }
             let mut c = lstsq(&rows, &ys, &used);
             if null.is_some() {

@@ -7,17 +7,110 @@
 
 use std::fs::{self, File};
 use std::io::{BufWriter, Write};
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use anyhow::{Context, Result};
 use serde::Serialize;
 
 use crate::dem::{EngineError, Simulation, WallShape};
-use crate::scenario::Scenario;
+use crate::scenario::{KeyError, Scenario};
 pub use crate::snapshot::{
-    SNAPSHOT_HEADER, SnapshotRow, read_lammps_dump, read_particles, read_snapshot,
+    SNAPSHOT_HEADER, SnapshotError, SnapshotRow, read_lammps_dump, read_particles, read_snapshot,
 };
+
+/// Why a run could not be written to disk, or a scenario file not run. A variant that wraps
+/// another error says its text in its own message and does not also give it as its `source`
+/// (a printed chain would repeat it); a transparent variant is the inner error unchanged.
+#[derive(Debug, thiserror::Error)]
+pub enum OutputError {
+    /// A directory or an output file that cannot be created.
+    #[error("creating {}: {error}", .path.display())]
+    Create {
+        path: PathBuf,
+        error: std::io::Error,
+    },
+    /// A file that cannot be read (the scenario file).
+    #[error("reading {}: {error}", .path.display())]
+    Read {
+        path: PathBuf,
+        error: std::io::Error,
+    },
+    /// A snapshot named by a `from` entry that cannot be read.
+    #[error("reading {} (a `from` entry): {error}", .path.display())]
+    ReadFrom {
+        path: PathBuf,
+        error: std::io::Error,
+    },
+    /// A scenario file that does not parse or validate.
+    #[error("in {}: {error}", .path.display())]
+    In { path: PathBuf, error: KeyError },
+    /// A resumed run whose checkpoint records no length for one of its files.
+    #[error("the checkpoint has no length for {name}")]
+    NoLength { name: String },
+    /// An output a resumed run cannot reopen.
+    #[error("reopening {} to continue it: {error}", .path.display())]
+    Reopen {
+        path: PathBuf,
+        error: std::io::Error,
+    },
+    /// An output shorter (`now` bytes) than at the checkpoint (`len` bytes).
+    #[error(
+        "{} is shorter ({now} bytes) than at the checkpoint ({len} bytes): it was changed since; \
+         run again without --resume",
+        .path.display()
+    )]
+    Shorter { path: PathBuf, now: u64, len: u64 },
+    /// An output that cannot be cut back to its length at the checkpoint.
+    #[error("cutting {} back to the checkpoint: {error}", .path.display())]
+    Cut {
+        path: PathBuf,
+        error: std::io::Error,
+    },
+    /// The simulation failed (with its chain of causes). An `anyhow` error, since the scenario
+    /// loop returns one; it stays until `scenario` gets typed errors in the next engine batch.
+    #[error("simulation stopped: {0:#}")]
+    Stopped(anyhow::Error),
+    /// A checkpoint or experiment error of `scenario` (with its chain of causes). An `anyhow`
+    /// error until `scenario` gets typed errors in the next engine batch.
+    #[error("{0:#}")]
+    Scenario(anyhow::Error),
+    /// Running the scenario file at `path`.
+    #[error("running {}: {error}", .path.display())]
+    Running {
+        path: PathBuf,
+        error: Box<OutputError>,
+    },
+    #[error(transparent)]
+    Io(#[from] std::io::Error),
+    #[error(transparent)]
+    Atomic(#[from] AtomicError),
+    #[error(transparent)]
+    Json(#[from] serde_json::Error),
+}
+
+impl OutputError {
+    /// Whether the error holds an engine blow-up (for exit codes and messages).
+    pub fn is_blow_up(&self) -> bool {
+        match self {
+            OutputError::Stopped(e) | OutputError::Scenario(e) => e.chain().any(|c| {
+                matches!(
+                    c.downcast_ref::<EngineError>(),
+                    Some(EngineError::BlowUp { .. })
+                )
+            }),
+            OutputError::Running { error, .. } => error.is_blow_up(),
+            _ => false,
+        }
+    }
+}
+
+type Result<T, E = OutputError> = std::result::Result<T, E>;
+
+/// The error of creating `path` (a directory or a file).
+fn creating(path: &Path) -> impl FnOnce(std::io::Error) -> OutputError {
+    let path = path.to_path_buf();
+    move |error| OutputError::Create { path, error }
+}
 
 /// Appends one CSV row per live particle at the current time.
 pub fn write_snapshot_rows(sim: &Simulation, w: &mut impl Write) -> std::io::Result<()> {
@@ -41,14 +134,14 @@ pub fn write_snapshot_rows(sim: &Simulation, w: &mut impl Write) -> std::io::Res
     Ok(())
 }
 
-pub use crate::atomic::write_atomic;
+pub use crate::atomic::{AtomicError, write as write_atomic};
 
 /// Writes `final.csv`-style snapshot of the current state to `path`, atomically.
 pub fn write_snapshot(sim: &Simulation, path: &Path) -> Result<()> {
-    write_atomic(path, |w| {
+    Ok(write_atomic(path, |w| {
         writeln!(w, "{SNAPSHOT_HEADER}")?;
         write_snapshot_rows(sim, w)
-    })
+    })?)
 }
 
 /// Appends one frame of a LAMMPS text dump (`ITEM: ATOMS id type radius x y z ...`).
@@ -200,12 +293,13 @@ pub fn run_to_dir(
     opts: OutputOptions,
     mut ck: Option<&mut crate::scenario::Checkpointer>,
 ) -> Result<(RunSummary, RunTiming)> {
-    fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    fs::create_dir_all(dir).map_err(creating(dir))?;
     let fresh = DirProgress {
         frame: 0,
         lengths: Vec::new(),
     };
-    let (mut sim, at) = crate::scenario::checkpoint::start(scenario.spec, &ck, fresh)?;
+    let (mut sim, at) = crate::scenario::checkpoint::start(scenario.spec, &ck, fresh)
+        .map_err(OutputError::Scenario)?;
     let resumed = at.frame > 0;
     let open = |name: &str| -> Result<(String, BufWriter<File>)> {
         let p = dir.join(name);
@@ -215,24 +309,25 @@ pub fn run_to_dir(
                 .iter()
                 .find(|(n, _)| n == name)
                 .map(|(_, l)| *l)
-                .with_context(|| format!("the checkpoint has no length for {name}"))?;
+                .ok_or_else(|| OutputError::NoLength { name: name.into() })?;
             let f = fs::OpenOptions::new()
                 .append(true)
                 .open(&p)
-                .with_context(|| format!("reopening {} to continue it", p.display()))?;
+                .map_err(|error| OutputError::Reopen {
+                    path: p.clone(),
+                    error,
+                })?;
             let now = f.metadata()?.len();
             if now < len {
-                anyhow::bail!(
-                    "{} is shorter ({now} bytes) than at the checkpoint ({len} bytes): it was \
-                     changed since; run again without --resume",
-                    p.display()
-                );
+                return Err(OutputError::Shorter { path: p, now, len });
             }
-            f.set_len(len)
-                .with_context(|| format!("cutting {} back to the checkpoint", p.display()))?;
+            f.set_len(len).map_err(|error| OutputError::Cut {
+                path: p.clone(),
+                error,
+            })?;
             f
         } else {
-            File::create(&p).with_context(|| format!("creating {}", p.display()))?
+            File::create(&p).map_err(creating(&p))?
         };
         Ok((name.to_string(), BufWriter::new(f)))
     };
@@ -295,7 +390,7 @@ pub fn run_to_dir(
         if let Err(e) = crate::scenario::checkpoint::advance(&mut sim, target, &mut ck, &progress) {
             // Keep what was written up to the failure, then report it.
             emit(&sim, &mut files).ok();
-            return Err(e.context("simulation stopped"));
+            return Err(OutputError::Stopped(e));
         }
         emit(&sim, &mut files)?;
         bar.set_position(k);
@@ -333,36 +428,31 @@ pub fn run_to_dir(
     write_json(&dir.join("summary.json"), &summary)?;
     write_json(&dir.join("timing.json"), &timing)?;
     if let Some(ck) = ck {
-        ck.remove()?;
+        ck.remove().map_err(OutputError::Scenario)?;
     }
     Ok((summary, timing))
 }
 
 /// Writes pretty JSON atomically.
 pub fn write_json(path: &Path, value: &impl Serialize) -> Result<()> {
-    write_atomic(path, |w| {
+    Ok(write_atomic(path, |w| {
         serde_json::to_writer_pretty(&mut *w, value).map_err(std::io::Error::other)?;
         writeln!(w)
-    })
+    })?)
 }
 
 /// Writes the result of a high-level experiment: `final.csv`, a one-frame `dump.lammpstrj`
 /// and `measurements.json`.
 pub fn write_experiment(dir: &Path, sim: &Simulation, result: &impl Serialize) -> Result<()> {
-    fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    fs::create_dir_all(dir).map_err(creating(dir))?;
     write_snapshot(sim, &dir.join("final.csv"))?;
     write_atomic(&dir.join("dump.lammpstrj"), |w| write_dump_frame(sim, w))?;
     write_json(&dir.join("measurements.json"), result)
 }
 
-/// Whether an error chain holds an engine blow-up (for exit codes and messages).
-pub fn is_blow_up(e: &anyhow::Error) -> bool {
-    e.chain().any(|c| {
-        matches!(
-            c.downcast_ref::<EngineError>(),
-            Some(EngineError::BlowUp { .. })
-        )
-    })
+/// Whether an error holds an engine blow-up (for exit codes and messages).
+pub fn is_blow_up(e: &OutputError) -> bool {
+    e.is_blow_up()
 }
 
 /// What `replicate sim` is asked to do besides running the file.
@@ -391,9 +481,15 @@ pub enum SimReport {
 /// sim`): an experiment writes [`write_experiment`]'s files, an explicit file [`run_to_dir`]'s.
 pub fn run_file(path: &Path, out: &Path, o: &SimOptions) -> Result<SimReport> {
     use crate::scenario::{self, AnyScenario};
-    let text = fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
-    let parsed = scenario::parse_any(&text).with_context(|| format!("in {}", path.display()))?;
-    fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    let text = fs::read_to_string(path).map_err(|error| OutputError::Read {
+        path: path.to_path_buf(),
+        error,
+    })?;
+    let parsed = scenario::parse_any(&text).map_err(|error| OutputError::In {
+        path: path.to_path_buf(),
+        error,
+    })?;
+    fs::create_dir_all(out).map_err(creating(out))?;
     let ck_path = out.join("checkpoint.ckpt");
     if !o.resume && ck_path.exists() {
         fs::remove_file(&ck_path)?;
@@ -405,10 +501,10 @@ pub fn run_file(path: &Path, out: &Path, o: &SimOptions) -> Result<SimReport> {
         let base = path.parent().unwrap_or(Path::new(""));
         for from in f.particles.iter().filter_map(|p| p.from.as_ref()) {
             let file = base.join(&from.file);
-            tagged.extend(
-                fs::read(&file)
-                    .with_context(|| format!("reading {} (a `from` entry)", file.display()))?,
-            );
+            tagged.extend(fs::read(&file).map_err(|error| OutputError::ReadFrom {
+                path: file.clone(),
+                error,
+            })?);
         }
     }
     tagged.extend(format!("trajectory={} dump={}", !o.no_trajectory, !o.no_dump).bytes());
@@ -420,31 +516,35 @@ pub fn run_file(path: &Path, out: &Path, o: &SimOptions) -> Result<SimReport> {
         )
         .with_tag(crate::digest::sha256_hex(&tagged))
     });
+    let running = |error: OutputError| OutputError::Running {
+        path: path.to_path_buf(),
+        error: Box::new(error),
+    };
     let file = match parsed {
         AnyScenario::Explicit(f) => *f,
         AnyScenario::Rake(spec) => {
             let (result, sim) = spec
                 .run_checkpointed(ck.as_mut(), |_| {})
-                .with_context(|| format!("running {}", path.display()))?;
+                .map_err(|e| running(OutputError::Scenario(e)))?;
             return finish_experiment(out, &sim, &result, ck.as_ref());
         }
         AnyScenario::Drop(spec) => {
             let (result, sim) = spec
                 .run_checkpointed(ck.as_mut(), |_| {})
-                .with_context(|| format!("running {}", path.display()))?;
+                .map_err(|e| running(OutputError::Scenario(e)))?;
             return finish_experiment(out, &sim, &result, ck.as_ref());
         }
     };
-    let sc = file
-        .to_spec_for(path)
-        .with_context(|| format!("in {}", path.display()))?;
+    let sc = file.to_spec_for(path).map_err(|error| OutputError::In {
+        path: path.to_path_buf(),
+        error,
+    })?;
     let opts = OutputOptions {
         trajectory: !o.no_trajectory,
         dump: !o.no_dump,
         progress: true,
     };
-    let (s, t) = run_to_dir(sc, out, opts, ck.as_mut())
-        .with_context(|| format!("running {}", path.display()))?;
+    let (s, t) = run_to_dir(sc, out, opts, ck.as_mut()).map_err(running)?;
     Ok(SimReport::Run(s, t))
 }
 
@@ -457,7 +557,7 @@ fn finish_experiment(
 ) -> Result<SimReport> {
     write_experiment(out, sim, result)?;
     if let Some(ck) = ck {
-        ck.remove()?;
+        ck.remove().map_err(OutputError::Scenario)?;
     }
     Ok(SimReport::Experiment(serde_json::to_string_pretty(result)?))
 }

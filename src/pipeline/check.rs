@@ -2,7 +2,6 @@
 //! otherwise); a *comparison* is reported with its gap and never fails. Every entry names its
 //! source: a claim or number of the paper (`paper-facts.yaml`) or a physical argument.
 
-use anyhow::{Context, Result};
 use serde::Deserialize;
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -146,12 +145,33 @@ pub fn order_verdict(steps: &[(Measured, Measured)]) -> (bool, Option<f64>, Stri
     (holds, least, words)
 }
 
+/// Why a bands file cannot be loaded.
+#[derive(Debug, thiserror::Error)]
+pub enum BandsError {
+    /// The file cannot be read.
+    #[error("reading {}: {error}", .path.display())]
+    Read {
+        path: std::path::PathBuf,
+        error: std::io::Error,
+    },
+    /// The file does not fit the bands format (the key path and the parser's message).
+    #[error("{}: {error}", .path.display())]
+    Yaml {
+        path: std::path::PathBuf,
+        error: crate::yaml::YamlError,
+    },
+}
+
 /// Loads `bands.yaml`.
-pub fn load(path: &Path) -> Result<BandsFile> {
-    let text =
-        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
-    crate::yaml::from_str(&text)
-        .map_err(|e| anyhow::anyhow!("{}: {}: {}", path.display(), e.key, e.message))
+pub fn load(path: &Path) -> Result<BandsFile, BandsError> {
+    let text = std::fs::read_to_string(path).map_err(|error| BandsError::Read {
+        path: path.to_path_buf(),
+        error,
+    })?;
+    crate::yaml::from_str(&text).map_err(|error| BandsError::Yaml {
+        path: path.to_path_buf(),
+        error,
+    })
 }
 
 /// The raking rows of `stage` (none if it has no summary).

@@ -235,6 +235,14 @@ pub struct ConfigError {
     pub message: String,
 }
 
+/// A profile name that `pipeline.yaml` does not define (`known`: the profiles it does).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("unknown profile `{name}`; profiles: {}", .known.join(", "))]
+pub struct UnknownProfile {
+    pub name: String,
+    pub known: Vec<String>,
+}
+
 pub use crate::yaml::line_of;
 
 /// The loaded file with its path and text (for error lines).
@@ -247,17 +255,10 @@ pub struct Pipeline {
 
 impl Pipeline {
     /// A profile by name; the error lists the profiles.
-    pub fn profile(&self, name: &str) -> anyhow::Result<&Profile> {
-        self.file.profiles.get(name).ok_or_else(|| {
-            anyhow::anyhow!(
-                "unknown profile `{name}`; profiles: {}",
-                self.file
-                    .profiles
-                    .keys()
-                    .cloned()
-                    .collect::<Vec<_>>()
-                    .join(", ")
-            )
+    pub fn profile(&self, name: &str) -> Result<&Profile, UnknownProfile> {
+        self.file.profiles.get(name).ok_or_else(|| UnknownProfile {
+            name: name.to_string(),
+            known: self.file.profiles.keys().cloned().collect(),
         })
     }
 

@@ -18,15 +18,53 @@
 //!   needs are done), each wave's jobs longest first on `--jobs` workers: the estimate is the sum
 //!   over waves of a longest-processing-time schedule ([`lpt_makespan`]).
 
-use anyhow::{Result, anyhow};
 use std::path::Path;
 use std::time::{Duration, Instant};
 
 use super::execute::Keyed;
 use super::job::{JobResult, JobSpec};
 use super::store::Store;
-use crate::dem::{self, SimulationSpec, TimeStep};
-use crate::scenario::RakeSpec;
+use crate::bench::BenchError;
+use crate::dem::{self, EngineError, SimulationSpec, TimeStep};
+use crate::scenario::{RakeSpec, SpecError};
+
+/// Why a job cannot be costed, or the engine's rate not measured. The transparent variants are
+/// the inner error unchanged.
+#[derive(Debug, thiserror::Error)]
+pub enum CostError {
+    /// A particle of a material the specification does not define.
+    #[error("particle material {0} undefined")]
+    UndefinedMaterial(usize),
+    /// No particles, so no automatic time step.
+    #[error("no particles, so no Rayleigh time")]
+    NoParticles,
+    /// The job's specification cannot be simulated.
+    #[error(transparent)]
+    Spec(#[from] SpecError),
+    /// Costing job `label` of `stage` failed.
+    #[error("costing {stage} {label}: {error}")]
+    Costing {
+        stage: String,
+        label: String,
+        error: Box<CostError>,
+    },
+    /// The benchmark's bed for the rate measurement cannot be made.
+    #[error(transparent)]
+    Bench(#[from] BenchError),
+    /// The engine fails during the rate measurement.
+    #[error(transparent)]
+    Engine(#[from] EngineError),
+    /// A measuring thread panicked.
+    #[error("measurement panicked")]
+    Panicked,
+    /// The rate measurement took no steps in its budget.
+    #[error("the rate measurement took no steps")]
+    NoSteps,
+    #[error(transparent)]
+    Pool(#[from] rayon::ThreadPoolBuildError),
+}
+
+type Result<T, E = CostError> = std::result::Result<T, E>;
 
 /// A job's size in the engine's terms.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -59,11 +97,11 @@ pub fn time_step(spec: &SimulationSpec) -> Result<f64> {
                 let m = spec
                     .materials
                     .get(p.material)
-                    .ok_or_else(|| anyhow!("particle material {} undefined", p.material))?;
+                    .ok_or(CostError::UndefinedMaterial(p.material))?;
                 t_r = t_r.min(dem::rayleigh_time(p.radius, m));
             }
             if !t_r.is_finite() {
-                return Err(anyhow!("no particles, so no Rayleigh time"));
+                return Err(CostError::NoParticles);
             }
             Ok(fraction * t_r)
         }
@@ -92,7 +130,7 @@ pub fn steps_of(spec: &JobSpec) -> Result<Steps> {
         // The fill runs to its end whatever max_time says.
         JobSpec::Drop(d) => (d.simulation_spec(), d.max_time.max(d.fill_time), true),
     };
-    let sim = sim.map_err(anyhow::Error::msg)?;
+    let sim = sim?;
     let dt = time_step(&sim)?;
     Ok(Steps {
         particles: sim.particles.len(),
@@ -232,10 +270,7 @@ pub fn measure_rate(workers: usize, threads: usize, budget: Duration) -> Result<
         let handles: Vec<_> = (0..workers.max(1)).map(|_| scope.spawn(one)).collect();
         handles
             .into_iter()
-            .map(|h| {
-                h.join()
-                    .unwrap_or_else(|_| Err(anyhow!("measurement panicked")))
-            })
+            .map(|h| h.join().unwrap_or_else(|_| Err(CostError::Panicked)))
             .collect()
     });
     let mut rates = Vec::new();
@@ -247,7 +282,7 @@ pub fn measure_rate(workers: usize, threads: usize, budget: Duration) -> Result<
     }
     let per_second = rates.iter().sum::<f64>() / rates.len() as f64;
     if !(per_second > 0.0 && per_second.is_finite()) {
-        return Err(anyhow!("the rate measurement took no steps"));
+        return Err(CostError::NoSteps);
     }
     Ok(Rate {
         per_second,
@@ -329,8 +364,11 @@ pub fn estimate(
     let mut jobs = Vec::with_capacity(planned.len());
     for p in planned {
         let k = &p.keyed.job;
-        let steps =
-            steps_of(&k.spec).map_err(|e| anyhow!("costing {} {}: {e:#}", k.stage, k.label()))?;
+        let steps = steps_of(&k.spec).map_err(|e| CostError::Costing {
+            stage: k.stage.clone(),
+            label: k.label(),
+            error: Box::new(e),
+        })?;
         jobs.push(JobCost {
             stage: k.stage.clone(),
             label: k.label(),

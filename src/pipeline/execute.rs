@@ -2,7 +2,6 @@
 //! and reading back a stored result or stage summary. Below both executors: the local runner
 //! ([`super::run`]) and the Slurm task ([`super::slurm`]).
 
-use anyhow::{Context, Result};
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::time::Instant;
@@ -10,8 +9,36 @@ use std::time::Instant;
 use super::config::Pipeline;
 use super::job::{Job, JobResult, JobSpec};
 use super::key;
-use super::store::{self, Manifest, Store};
+use super::store::{self, Manifest, Store, StoreIoError};
 use super::summary::Summary;
+
+/// Why a job could not be run into the store, or its stored result not read. A variant that
+/// wraps another error says its text in its own message and does not also give it as its
+/// `source`; a transparent variant is the inner error unchanged.
+#[derive(Debug, thiserror::Error)]
+pub enum ExecuteError {
+    /// The simulation of the job failed, or its checkpoint could not be removed (the error of
+    /// `scenario`, with its chain of causes). An `anyhow` error: it stays until `scenario` gets
+    /// typed errors in the next engine batch.
+    #[error("{0:#}")]
+    Scenario(anyhow::Error),
+    /// A stored result that cannot be read.
+    #[error("reading {}: {error}", .path.display())]
+    Read {
+        path: PathBuf,
+        error: std::io::Error,
+    },
+    #[error(transparent)]
+    Store(#[from] StoreIoError),
+    #[error(transparent)]
+    Pool(#[from] rayon::ThreadPoolBuildError),
+    #[error(transparent)]
+    Io(#[from] std::io::Error),
+    #[error(transparent)]
+    Json(#[from] serde_json::Error),
+}
+
+type Result<T, E = ExecuteError> = std::result::Result<T, E>;
 
 /// A planned job with its key.
 #[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
@@ -61,7 +88,7 @@ pub fn execute(
             ck.path().display()
         );
     }
-    let run = pool.install(|| -> Result<(JobResult, crate::dem::Simulation)> {
+    let run = pool.install(|| -> anyhow::Result<(JobResult, crate::dem::Simulation)> {
         Ok(match &k.job.spec {
             JobSpec::Drop(d) => {
                 let (r, s) = d.run_checkpointed(Some(&mut ck), |_| {})?;
@@ -79,10 +106,10 @@ pub fn execute(
         // state: say so, drop it, and run the job from the start.
         Err(e) if resumed && is_checkpoint_error(&e) => {
             eprintln!("{}: {e:#}; running the job from the start", k.job.label());
-            ck.remove()?;
+            ck.remove().map_err(ExecuteError::Scenario)?;
             return execute(store, profile, k, threads);
         }
-        Err(e) => return Err(e),
+        Err(e) => return Err(ExecuteError::Scenario(e)),
     };
     let seconds = started.elapsed().as_secs_f64();
     let result_bytes = serde_json::to_vec_pretty(&result)?;
@@ -127,11 +154,12 @@ pub fn execute(
         &serde_json::to_vec_pretty(&manifest)?,
     )?;
     let dest = store.commit(&tmp, profile, &k.job.stage, &k.key)?;
-    ck.remove()?;
+    ck.remove().map_err(ExecuteError::Scenario)?;
     Ok((result, dest))
 }
 
-/// Whether an error is a checkpoint that cannot be continued.
+/// Whether an error of a job's run (`scenario`'s, still `anyhow`) is a checkpoint that cannot
+/// be continued.
 fn is_checkpoint_error(e: &anyhow::Error) -> bool {
     e.chain()
         .any(|c| c.downcast_ref::<crate::dem::CheckpointError>().is_some())
@@ -142,9 +170,11 @@ pub fn load_result(store: &Store, profile: &str, k: &Keyed) -> Result<JobResult>
     let p = store
         .job_dir(profile, &k.job.stage, &k.key)
         .join("result.json");
-    Ok(serde_json::from_slice(
-        &std::fs::read(&p).with_context(|| format!("reading {}", p.display()))?,
-    )?)
+    let bytes = std::fs::read(&p).map_err(|error| ExecuteError::Read {
+        path: p.clone(),
+        error,
+    })?;
+    Ok(serde_json::from_slice(&bytes)?)
 }
 
 /// Reads a stored stage summary, if present, with its hash.

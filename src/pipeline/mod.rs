@@ -15,20 +15,92 @@ pub mod stages;
 pub mod store;
 pub mod summary;
 
-use anyhow::{Context, Result, anyhow};
 use std::collections::BTreeMap;
 use std::io::{IsTerminal, Write};
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 use std::time::Instant;
 
-use config::Pipeline;
+use config::{Pipeline, UnknownProfile};
 use execute::summary_bytes;
-pub use execute::{Keyed, execute, keyed, keyed_as, load_result, load_summary};
+pub use execute::{ExecuteError, Keyed, execute, keyed, keyed_as, load_result, load_summary};
 use job::JobSpec;
+use plan::PlanError;
 use store::Store;
-pub use store::{IntervalError, StoreError};
+pub use store::{IntervalError, StoreError, StoreIoError};
 use summary::Summary;
+
+/// Why the runner cannot plan, run, cost or report the stages. A variant that wraps another
+/// error says its text in its own message and does not also give it as its `source` (a
+/// printed chain would repeat it); a transparent variant is the inner error unchanged.
+#[derive(Debug, thiserror::Error)]
+pub enum PipelineError {
+    /// A stage name that `pipeline.yaml` does not define (`stages`: those it does, in DAG
+    /// order).
+    #[error("unknown stage `{stage}`; stages: {}", .stages.join(", "))]
+    UnknownStage { stage: String, stages: Vec<String> },
+    /// A stage that cannot be expanded into jobs.
+    #[error("stage {stage}: {error}")]
+    Plan { stage: String, error: PlanError },
+    /// `--require-cached` with jobs that are not in the store (`jobs`: stage and label of each).
+    #[error(
+        "--require-cached: {} jobs are not in the store: {}",
+        .jobs.len(),
+        .jobs.join("; ")
+    )]
+    NotCached { jobs: Vec<String> },
+    /// `replicate scenarios` for a stage whose upstream stages (`needs`) have no summaries.
+    #[error(
+        "stage {stage} needs the results of {needs:?} first: run `replicate run {} --profile {profile}`",
+        .needs.join(" ")
+    )]
+    Upstream {
+        stage: String,
+        needs: Vec<String>,
+        profile: String,
+    },
+    /// The directory for the scenario files cannot be created.
+    #[error("creating {}: {error}", .path.display())]
+    Create {
+        path: PathBuf,
+        error: std::io::Error,
+    },
+    /// The pipeline file (`pipeline`) has no `calibrate_gamma` stage.
+    #[error("{} has no calibrate_gamma stage; pass --gamma", .pipeline.display())]
+    NoCalibrationStage { pipeline: PathBuf },
+    /// No stored `calibrate_gamma` summary of `profile` (stage `stage`) under `results`.
+    #[error(
+        "no calibrated surface energy for profile {profile} in {}: run `replicate run {stage} --profile {profile}` first, or pass --gamma",
+        .results.display()
+    )]
+    NotCalibrated {
+        profile: String,
+        results: PathBuf,
+        stage: String,
+    },
+    #[error(transparent)]
+    Profile(#[from] UnknownProfile),
+    #[error(transparent)]
+    Store(#[from] StoreIoError),
+    #[error(transparent)]
+    Execute(#[from] ExecuteError),
+    #[error(transparent)]
+    Cost(#[from] cost::CostError),
+    #[error(transparent)]
+    Slurm(#[from] slurm::SlurmError),
+    #[error(transparent)]
+    Yaml(#[from] serde_yaml::Error),
+    #[error(transparent)]
+    Atomic(#[from] crate::atomic::AtomicError),
+}
+
+type Result<T, E = PipelineError> = std::result::Result<T, E>;
+
+/// The error of expanding `stage` into jobs.
+fn planning(stage: &str) -> impl FnOnce(PlanError) -> PipelineError {
+    let stage = stage.to_string();
+    move |error| PipelineError::Plan { stage, error }
+}
 
 /// Options of `replicate all` / `replicate run`.
 #[derive(Debug, Clone)]
@@ -83,7 +155,10 @@ pub fn selection(pipe: &Pipeline, stages: &[String]) -> Result<Vec<String>> {
             .file
             .stages
             .get(&s)
-            .ok_or_else(|| anyhow!("unknown stage `{s}`; stages: {}", order.join(", ")))?;
+            .ok_or_else(|| PipelineError::UnknownStage {
+                stage: s.clone(),
+                stages: order.clone(),
+            })?;
         if !want.contains(&s) {
             want.push(s.clone());
             stack.extend(def.needs().iter().cloned());
@@ -141,7 +216,7 @@ pub fn dry_run(pipe: &Pipeline, opts: &RunOptions) -> Result<cost::Estimate> {
             upstream.insert(n.clone(), sum);
         }
         let jobs = plan::expand(pipe, s, &profile, &upstream)
-            .map_err(|e| anyhow!("stage {s}: {e}"))?
+            .map_err(planning(s))?
             .unwrap_or_default();
         let mut results = Vec::new();
         for k in keyed(pipe, &opts.profile, jobs) {
@@ -175,13 +250,13 @@ pub fn dry_run(pipe: &Pipeline, opts: &RunOptions) -> Result<cost::Estimate> {
             known.insert(s.clone(), sum);
         }
     }
-    cost::estimate(
+    Ok(cost::estimate(
         &opts.results,
         &opts.profile,
         &pipe.topological_order(),
         opts.jobs,
         &planned,
-    )
+    )?)
 }
 
 /// Runs the selected stages; returns a report per stage. With `dry_run`, runs nothing: the
@@ -246,7 +321,7 @@ pub fn run(pipe: &Pipeline, opts: &RunOptions) -> Result<Vec<StageReport>> {
         let mut planned: Vec<(String, Vec<Keyed>)> = Vec::new();
         for s in &wave {
             let jobs = plan::expand(pipe, s, &profile, &summaries)
-                .map_err(|e| anyhow!("stage {s}: {e}"))?
+                .map_err(planning(s))?
                 .unwrap_or_default();
             planned.push((s.clone(), keyed(pipe, &opts.profile, jobs)));
         }
@@ -274,15 +349,11 @@ pub fn run(pipe: &Pipeline, opts: &RunOptions) -> Result<Vec<StageReport>> {
             }
         }
         if opts.require_cached && !todo.is_empty() {
-            let names: Vec<String> = todo
+            let jobs: Vec<String> = todo
                 .iter()
                 .map(|k| format!("{} {}", k.job.stage, k.job.label()))
                 .collect();
-            return Err(anyhow!(
-                "--require-cached: {} jobs are not in the store: {}",
-                names.len(),
-                names.join("; ")
-            ));
+            return Err(PipelineError::NotCached { jobs });
         }
         // Longest first, then run with `workers` threads pulling from a queue.
         todo.sort_by(|a, b| {
@@ -392,8 +463,8 @@ fn progress_bar(terminal: bool, total: usize, template: &str) -> indicatif::Prog
 #[derive(Debug, thiserror::Error)]
 enum JobFailure {
     /// The job's error, printed with its chain of causes (as its failure log keeps it).
-    #[error("{0:#}")]
-    Failed(anyhow::Error),
+    #[error("{0}")]
+    Failed(ExecuteError),
     /// A Slurm task that ended (`state`: how) without committing the job's output.
     #[error("Slurm task {task} {state}; log: {}", .log.display())]
     SlurmTask {
@@ -602,21 +673,22 @@ pub fn write_scenarios(
 ) -> Result<Vec<PathBuf>> {
     let profile = pipe.profile(profile_name)?;
     if !pipe.file.stages.contains_key(stage) {
-        return Err(anyhow!(
-            "unknown stage `{stage}`; stages: {}",
-            pipe.topological_order().join(", ")
-        ));
+        return Err(PipelineError::UnknownStage {
+            stage: stage.to_string(),
+            stages: pipe.topological_order(),
+        });
     }
     let jobs = plan::expand(pipe, stage, profile, summaries)
-        .map_err(|e| anyhow!("stage {stage}: {e}"))?
-        .ok_or_else(|| {
-            anyhow!(
-                "stage {stage} needs the results of {:?} first: run `replicate run {} --profile {profile_name}`",
-                pipe.file.stages[stage].needs(),
-                pipe.file.stages[stage].needs().join(" ")
-            )
+        .map_err(planning(stage))?
+        .ok_or_else(|| PipelineError::Upstream {
+            stage: stage.to_string(),
+            needs: pipe.file.stages[stage].needs().to_vec(),
+            profile: profile_name.to_string(),
         })?;
-    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    std::fs::create_dir_all(out).map_err(|error| PipelineError::Create {
+        path: out.to_path_buf(),
+        error,
+    })?;
     let mut files = Vec::new();
     for j in jobs {
         let (kind, mut value) = match &j.spec {
@@ -643,7 +715,7 @@ pub fn write_scenarios(
             j.label(),
             serde_yaml::to_string(&value)?
         );
-        crate::atomic::write_atomic(&p, |w| w.write_all(text.as_bytes()))?;
+        crate::atomic::write(&p, |w| w.write_all(text.as_bytes()))?;
         files.push(p);
     }
     Ok(files)
@@ -658,8 +730,7 @@ pub fn status(pipe: &Pipeline, profile_name: &str, results: &Path) -> Result<Vec
     let submitted = slurm::latest_submissions(results, profile_name);
     let mut slurm_counts: BTreeMap<&'static str, usize> = BTreeMap::new();
     for s in pipe.topological_order() {
-        let jobs =
-            plan::expand(pipe, &s, profile, &summaries).map_err(|e| anyhow!("stage {s}: {e}"))?;
+        let jobs = plan::expand(pipe, &s, profile, &summaries).map_err(planning(&s))?;
         let Some(jobs) = jobs else {
             let waiting: Vec<&String> = pipe.file.stages[&s]
                 .needs()
@@ -826,19 +897,15 @@ pub fn calibrated_gamma(pipe: &Pipeline, results: &Path, profile: &str) -> Resul
         .topological_order()
         .into_iter()
         .find(|s| pipe.file.stages[s].kind() == "calibrate_gamma")
-        .ok_or_else(|| {
-            anyhow!(
-                "{} has no calibrate_gamma stage; pass --gamma",
-                pipe.path.display()
-            )
+        .ok_or_else(|| PipelineError::NoCalibrationStage {
+            pipeline: pipe.path.clone(),
         })?;
     load_summary(&store, profile, &stage)
         .and_then(|s| s.calibrated_gamma)
-        .ok_or_else(|| {
-            anyhow!(
-                "no calibrated surface energy for profile {profile} in {}: run `replicate run {stage} --profile {profile}` first, or pass --gamma",
-                results.display(),
-            )
+        .ok_or_else(|| PipelineError::NotCalibrated {
+            profile: profile.to_string(),
+            results: results.to_path_buf(),
+            stage,
         })
 }
 

@@ -24,16 +24,121 @@
 //!   for tasks `squeue` has forgotten, from `sacct` where accounting answers. A task Slurm no
 //!   longer knows and whose output is not in the store counts as failed.
 
-use anyhow::{Context, Result, anyhow, bail};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use super::execute::Keyed;
+use super::execute::{ExecuteError, Keyed};
 use super::job::Job;
 use super::key;
+use super::store::StoreIoError;
+
+/// Why jobs could not be submitted to Slurm, their tasks' states not be read, or a task not
+/// run. A variant that wraps another error says its text in its own message and does not also
+/// give it as its `source`; a transparent variant is the inner error unchanged.
+#[derive(Debug, thiserror::Error)]
+pub enum SlurmError {
+    /// A directory of `.slurm/` that cannot be created.
+    #[error("creating {}: {error}", .path.display())]
+    Create {
+        path: PathBuf,
+        error: std::io::Error,
+    },
+    /// `sbatch` cannot be started.
+    #[error(
+        "cannot run sbatch ({0}); is Slurm installed and SLURM_CONF set? \
+         (a one-node test cluster: `eval \"$(ci/slurm/start.sh)\"`)"
+    )]
+    Sbatch(std::io::Error),
+    /// `sbatch` refused the array (its exit status and standard error).
+    #[error("sbatch failed ({status}): {stderr}")]
+    SbatchFailed {
+        status: std::process::ExitStatus,
+        stderr: String,
+    },
+    /// `sbatch --parsable` printed something else than a job id.
+    #[error("sbatch printed `{printed}`, not a job id")]
+    NoJobId { printed: String },
+    /// `submissions.jsonl` cannot be opened for appending.
+    #[error("opening {}: {error}", .path.display())]
+    Open {
+        path: PathBuf,
+        error: std::io::Error,
+    },
+    /// Neither `squeue` nor `sacct` can be started.
+    #[error(
+        "neither squeue nor sacct can be run; is Slurm installed and SLURM_CONF set? \
+         (a one-node test cluster: `eval \"$(ci/slurm/start.sh)\"`)"
+    )]
+    NoSlurm,
+    /// A task file that cannot be read.
+    #[error("reading {}: {error}", .path.display())]
+    Read {
+        path: PathBuf,
+        error: std::io::Error,
+    },
+    /// A task file that does not parse, for `replicate job`.
+    #[error("{}: not a task file written by `replicate all --executor slurm`: {error}", .path.display())]
+    NotATaskFile {
+        path: PathBuf,
+        error: serde_json::Error,
+    },
+    /// A task file that does not parse, for `replicate resubmit`.
+    #[error("reading {}: {error}", .path.display())]
+    BadTaskFile {
+        path: PathBuf,
+        error: serde_json::Error,
+    },
+    /// A task file whose inputs hash to `computed`, not to its `key`.
+    #[error(
+        "{}: its inputs hash to {computed}, not to its key {key}; the file was altered — \
+         resubmit the job from the runner (`replicate all --executor slurm`)",
+        .path.display()
+    )]
+    Altered {
+        path: PathBuf,
+        computed: String,
+        key: String,
+    },
+    /// A task keyed for another engine than this binary's.
+    #[error(
+        "{}: the job was keyed for engine {engine}, but this replicate binary has engine {}; \
+         the nodes must run the same build as the submitting machine",
+        .path.display(),
+        key::ENGINE_FINGERPRINT
+    )]
+    OtherEngine { path: PathBuf, engine: String },
+    /// A key argument that is not hexadecimal or shorter than 8 digits.
+    #[error("`{key}` is not a job key (at least 8 hex digits; `replicate status` lists them)")]
+    NotAKey { key: String },
+    /// No task file under `base` (`results/.slurm`) for `key`.
+    #[error(
+        "no task file for key {key} under {}: a job is written there when \
+         `replicate all --executor slurm` submits it",
+        .base.display()
+    )]
+    NoTaskFile { key: String, base: PathBuf },
+    /// A key prefix that matches several task files.
+    #[error(
+        "key prefix {key} is ambiguous: {}",
+        .found.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(", ")
+    )]
+    Ambiguous { key: String, found: Vec<PathBuf> },
+    #[error(transparent)]
+    Store(#[from] StoreIoError),
+    #[error(transparent)]
+    Execute(#[from] ExecuteError),
+    #[error(transparent)]
+    Atomic(#[from] crate::atomic::AtomicError),
+    #[error(transparent)]
+    Io(#[from] std::io::Error),
+    #[error(transparent)]
+    Json(#[from] serde_json::Error),
+}
+
+type Result<T, E = SlurmError> = std::result::Result<T, E>;
 
 /// Options of `--executor slurm`.
 #[derive(Debug, Clone)]
@@ -165,8 +270,10 @@ pub fn submit(
     let results = absolute(results)?;
     let dir = slurm_dir(&results, profile);
     for sub in ["jobs", "logs", "arrays"] {
-        std::fs::create_dir_all(dir.join(sub))
-            .with_context(|| format!("creating {}", dir.join(sub).display()))?;
+        std::fs::create_dir_all(dir.join(sub)).map_err(|error| SlurmError::Create {
+            path: dir.join(sub),
+            error,
+        })?;
     }
     for k in jobs {
         let t = TaskFile {
@@ -177,7 +284,7 @@ pub fn submit(
         };
         let p = task_file_path(&results, profile, &k.key);
         let bytes = serde_json::to_vec_pretty(&t)?;
-        crate::atomic::write_atomic(&p, |w| w.write_all(&bytes))?;
+        crate::atomic::write(&p, |w| w.write_all(&bytes))?;
     }
     let stamp = std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
@@ -185,7 +292,7 @@ pub fn submit(
         .unwrap_or(0);
     let list = dir.join("arrays").join(format!("{stamp}.keys"));
     let keys: String = jobs.iter().map(|k| format!("{}\n", k.key)).collect();
-    crate::atomic::write_atomic(&list, |w| w.write_all(keys.as_bytes()))?;
+    crate::atomic::write(&list, |w| w.write_all(keys.as_bytes()))?;
     let binary = absolute(&opts.binary)?;
     let script = dir.join("arrays").join(format!("{stamp}.sh"));
     let script_text = format!(
@@ -199,7 +306,7 @@ pub fn submit(
         profile = sh_quote(Path::new(profile)),
         results = sh_quote(&results),
     );
-    crate::atomic::write_atomic(&script, |w| w.write_all(script_text.as_bytes()))?;
+    crate::atomic::write(&script, |w| w.write_all(script_text.as_bytes()))?;
     let logs = dir.join("logs");
     let mut cmd = Command::new("sbatch");
     cmd.arg("--parsable")
@@ -216,18 +323,12 @@ pub fn submit(
         cmd.arg(format!("--partition={p}"));
     }
     cmd.args(&opts.sbatch_args).arg(&script);
-    let out = cmd.output().map_err(|e| {
-        anyhow!(
-            "cannot run sbatch ({e}); is Slurm installed and SLURM_CONF set? \
-             (a one-node test cluster: `eval \"$(ci/slurm/start.sh)\"`)"
-        )
-    })?;
+    let out = cmd.output().map_err(SlurmError::Sbatch)?;
     if !out.status.success() {
-        bail!(
-            "sbatch failed ({}): {}",
-            out.status,
-            String::from_utf8_lossy(&out.stderr).trim()
-        );
+        return Err(SlurmError::SbatchFailed {
+            status: out.status,
+            stderr: String::from_utf8_lossy(&out.stderr).trim().to_string(),
+        });
     }
     let stdout = String::from_utf8_lossy(&out.stdout);
     // `--parsable` prints `jobid` or `jobid;cluster`.
@@ -236,7 +337,9 @@ pub fn submit(
         .split(';')
         .next()
         .filter(|s| !s.is_empty() && s.chars().all(|c| c.is_ascii_digit()))
-        .ok_or_else(|| anyhow!("sbatch printed `{}`, not a job id", stdout.trim()))?
+        .ok_or_else(|| SlurmError::NoJobId {
+            printed: stdout.trim().to_string(),
+        })?
         .to_string();
     let now = (stamp / 1_000_000_000) as u64;
     let subs: Vec<Submission> = jobs
@@ -257,7 +360,10 @@ pub fn submit(
         .create(true)
         .append(true)
         .open(&rec)
-        .with_context(|| format!("opening {}", rec.display()))?;
+        .map_err(|error| SlurmError::Open {
+            path: rec.clone(),
+            error,
+        })?;
     let mut text = String::new();
     for s in &subs {
         text.push_str(&serde_json::to_string(s)?);
@@ -327,10 +433,7 @@ pub fn task_states(subs: &[&Submission]) -> Result<BTreeMap<String, TaskState>> 
         }
     }
     if !ran_any {
-        bail!(
-            "neither squeue nor sacct can be run; is Slurm installed and SLURM_CONF set? \
-             (a one-node test cluster: `eval \"$(ci/slurm/start.sh)\"`)"
-        );
+        return Err(SlurmError::NoSlurm);
     }
     for s in subs {
         out.entry(s.task_id()).or_insert(TaskState::Unknown);
@@ -354,21 +457,21 @@ fn parse_state(state: &str, reason: Option<&str>) -> TaskState {
 /// directory. Idempotent: a job already in the store is not run again.
 pub fn run_task(results: &Path, profile: Option<&str>, key: &str) -> Result<PathBuf> {
     let path = find_task_file(results, profile, key)?;
-    let bytes = std::fs::read(&path).with_context(|| format!("reading {}", path.display()))?;
-    let t: TaskFile = serde_json::from_slice(&bytes).with_context(|| {
-        format!(
-            "{}: not a task file written by `replicate all --executor slurm`",
-            path.display()
-        )
+    let bytes = std::fs::read(&path).map_err(|error| SlurmError::Read {
+        path: path.clone(),
+        error,
+    })?;
+    let t: TaskFile = serde_json::from_slice(&bytes).map_err(|error| SlurmError::NotATaskFile {
+        path: path.clone(),
+        error,
     })?;
     let computed = key::sha256_hex(key::canonical(&t.inputs).as_bytes());
     if computed != t.key || !t.key.starts_with(key) {
-        bail!(
-            "{}: its inputs hash to {computed}, not to its key {}; the file was altered — \
-             resubmit the job from the runner (`replicate all --executor slurm`)",
-            path.display(),
-            t.key
-        );
+        return Err(SlurmError::Altered {
+            path,
+            computed,
+            key: t.key,
+        });
     }
     let engine = t
         .inputs
@@ -376,12 +479,10 @@ pub fn run_task(results: &Path, profile: Option<&str>, key: &str) -> Result<Path
         .and_then(|v| v.as_str())
         .unwrap_or("");
     if engine != key::ENGINE_FINGERPRINT {
-        bail!(
-            "{}: the job was keyed for engine {engine}, but this replicate binary has engine {}; \
-             the nodes must run the same build as the submitting machine",
-            path.display(),
-            key::ENGINE_FINGERPRINT
-        );
+        return Err(SlurmError::OtherEngine {
+            path,
+            engine: engine.to_string(),
+        });
     }
     let store = super::store::Store::open_task(results)?;
     if let Ok(true) = store.verify(&t.profile, &t.job.stage, &t.key) {
@@ -416,7 +517,7 @@ pub fn run_task(results: &Path, profile: Option<&str>, key: &str) -> Result<Path
 /// The task file of a key (or unique key prefix), in the named profile or any.
 pub fn find_task_file(results: &Path, profile: Option<&str>, key: &str) -> Result<PathBuf> {
     if key.len() < 8 || !key.chars().all(|c| c.is_ascii_hexdigit()) {
-        bail!("`{key}` is not a job key (at least 8 hex digits; `replicate status` lists them)");
+        return Err(SlurmError::NotAKey { key: key.into() });
     }
     let base = results.join(".slurm");
     let profiles: Vec<String> = match profile {
@@ -444,19 +545,14 @@ pub fn find_task_file(results: &Path, profile: Option<&str>, key: &str) -> Resul
     found.sort();
     match found.len() {
         1 => Ok(found.remove(0)),
-        0 => bail!(
-            "no task file for key {key} under {}: a job is written there when \
-             `replicate all --executor slurm` submits it",
-            base.display()
-        ),
-        _ => bail!(
-            "key prefix {key} is ambiguous: {}",
-            found
-                .iter()
-                .map(|p| p.display().to_string())
-                .collect::<Vec<_>>()
-                .join(", ")
-        ),
+        0 => Err(SlurmError::NoTaskFile {
+            key: key.into(),
+            base,
+        }),
+        _ => Err(SlurmError::Ambiguous {
+            key: key.into(),
+            found,
+        }),
     }
 }
 
@@ -472,8 +568,12 @@ pub fn resubmit(
     let mut jobs = Vec::new();
     for key in keys {
         let p = find_task_file(results, Some(profile), key)?;
-        let t: TaskFile = serde_json::from_slice(&std::fs::read(&p)?)
-            .with_context(|| format!("reading {}", p.display()))?;
+        let t: TaskFile = serde_json::from_slice(&std::fs::read(&p)?).map_err(|error| {
+            SlurmError::BadTaskFile {
+                path: p.clone(),
+                error,
+            }
+        })?;
         if let Ok(true) = store.verify(profile, &t.job.stage, &t.key) {
             eprintln!(
                 "{} {} is in the store; not resubmitted",

@@ -7,7 +7,6 @@
 //! the next run. On reuse the output's SHA-256 is checked against the manifest; a mismatch is
 //! reported and the job rerun, never used.
 
-use anyhow::{Context, Result, bail};
 use serde::{Deserialize, Serialize};
 use std::fs::{self, File};
 use std::io::Write;
@@ -80,6 +79,64 @@ pub enum IntervalError {
     TooShort(String),
 }
 
+/// Why the store cannot be opened or written: the step and the path at fault. A variant that
+/// wraps another error says its text in its own message and does not also give it as its
+/// `source` (a printed chain would repeat it); a transparent variant is the inner error
+/// unchanged.
+#[derive(Debug, thiserror::Error)]
+pub enum StoreIoError {
+    /// A directory or file that cannot be created.
+    #[error("creating {}: {error}", .path.display())]
+    Create {
+        path: PathBuf,
+        error: std::io::Error,
+    },
+    /// The lock file cannot be opened.
+    #[error("opening {}: {error}", .path.display())]
+    Open {
+        path: PathBuf,
+        error: std::io::Error,
+    },
+    /// Another process holds the lock (`holder`: what its lock file says, e.g. `pid 123`).
+    #[error(
+        "{} is in use by another replicate process ({holder}); wait for it to finish \
+         (the lock is released when that process ends, even if it is killed)",
+        .root.display()
+    )]
+    Locked { root: PathBuf, holder: String },
+    /// Taking the lock failed for another reason than another holder.
+    #[error("locking the results directory: {0}")]
+    Lock(std::io::Error),
+    /// A directory that cannot be removed.
+    #[error("removing {}: {error}", .path.display())]
+    Remove {
+        path: PathBuf,
+        error: std::io::Error,
+    },
+    /// A job directory that cannot be moved into place.
+    #[error("moving {} into {}: {error}", .from.display(), .to.display())]
+    Move {
+        from: PathBuf,
+        to: PathBuf,
+        error: std::io::Error,
+    },
+    /// `RAKEDEM_CHECKPOINT_EVERY` holds `value`, which is not an interval.
+    #[error("RAKEDEM_CHECKPOINT_EVERY = `{value}`: {error}")]
+    Interval { value: String, error: IntervalError },
+    #[error(transparent)]
+    Io(#[from] std::io::Error),
+    #[error(transparent)]
+    Atomic(#[from] crate::atomic::AtomicError),
+}
+
+type Result<T, E = StoreIoError> = std::result::Result<T, E>;
+
+/// The error of creating `path` (a directory or a file).
+fn creating(path: &Path) -> impl FnOnce(std::io::Error) -> StoreIoError {
+    let path = path.to_path_buf();
+    move |error| StoreIoError::Create { path, error }
+}
+
 /// Where running jobs keep their checkpoints: never cleaned by a runner (a killed job continues
 /// from its checkpoint on the next run, under the local or the Slurm executor), and each removed
 /// when its job is committed.
@@ -93,8 +150,10 @@ pub const DEFAULT_CHECKPOINT_EVERY: Duration = Duration::from_secs(300);
 /// inherit it from the submitting environment), else [`DEFAULT_CHECKPOINT_EVERY`].
 pub fn checkpoint_every_from_env() -> Result<Duration> {
     match std::env::var("RAKEDEM_CHECKPOINT_EVERY") {
-        Ok(v) => parse_checkpoint_interval(&v)
-            .map_err(|e| anyhow::anyhow!("RAKEDEM_CHECKPOINT_EVERY = `{v}`: {e}")),
+        Ok(v) => parse_checkpoint_interval(&v).map_err(|error| StoreIoError::Interval {
+            value: v.clone(),
+            error,
+        }),
         Err(_) => Ok(DEFAULT_CHECKPOINT_EVERY),
     }
 }
@@ -132,7 +191,7 @@ impl Store {
     /// tasks and the runner never see each other's partial output.
     pub fn open_task(root: &Path) -> Result<Store> {
         let tmp = root.join(TASK_TMP);
-        fs::create_dir_all(&tmp).with_context(|| format!("creating {}", tmp.display()))?;
+        fs::create_dir_all(&tmp).map_err(creating(&tmp))?;
         Ok(Store {
             root: root.to_path_buf(),
             tmp,
@@ -143,7 +202,7 @@ impl Store {
 
     /// Opens the store for writing, taking `results/.lock`; a second writer gets a clear error.
     pub fn open_write(root: &Path) -> Result<Store> {
-        fs::create_dir_all(root).with_context(|| format!("creating {}", root.display()))?;
+        fs::create_dir_all(root).map_err(creating(root))?;
         let lock_path = root.join(".lock");
         let f = fs::OpenOptions::new()
             .create(true)
@@ -151,20 +210,21 @@ impl Store {
             .read(true)
             .write(true)
             .open(&lock_path)
-            .with_context(|| format!("opening {}", lock_path.display()))?;
+            .map_err(|error| StoreIoError::Open {
+                path: lock_path.clone(),
+                error,
+            })?;
         match f.try_lock() {
             Ok(()) => {}
             Err(fs::TryLockError::WouldBlock) => {
                 let holder = fs::read_to_string(&lock_path).unwrap_or_default();
-                bail!(
-                    "{} is in use by another replicate process ({}); wait for it to finish \
-                     (the lock is released when that process ends, even if it is killed)",
-                    root.display(),
-                    holder.trim()
-                );
+                return Err(StoreIoError::Locked {
+                    root: root.to_path_buf(),
+                    holder: holder.trim().to_string(),
+                });
             }
             Err(fs::TryLockError::Error(e)) => {
-                return Err(e).context("locking the results directory");
+                return Err(StoreIoError::Lock(e));
             }
         }
         let mut w = &f;
@@ -180,7 +240,10 @@ impl Store {
         // run was killed, too; the checkpoint before it is intact).
         let tmp = store.tmp.clone();
         if tmp.exists() {
-            fs::remove_dir_all(&tmp).with_context(|| format!("removing {}", tmp.display()))?;
+            fs::remove_dir_all(&tmp).map_err(|error| StoreIoError::Remove {
+                path: tmp.clone(),
+                error,
+            })?;
         }
         if let Ok(rd) = fs::read_dir(root.join(CHECKPOINTS)) {
             for e in rd.flatten() {
@@ -205,7 +268,7 @@ impl Store {
     /// The checkpointer of a job (its file under `.checkpoints/`, named by its key).
     pub fn checkpoint(&self, key: &str) -> Result<crate::scenario::Checkpointer> {
         let dir = self.root.join(CHECKPOINTS);
-        fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+        fs::create_dir_all(&dir).map_err(creating(&dir))?;
         Ok(crate::scenario::Checkpointer::new(
             dir.join(format!("{}.ckpt", &key[..16])),
             self.checkpoint_every,
@@ -218,7 +281,7 @@ impl Store {
         let d = self
             .tmp
             .join(format!("{}.{}.{}", &key[..16], std::process::id(), nonce()));
-        fs::create_dir_all(&d).with_context(|| format!("creating {}", d.display()))?;
+        fs::create_dir_all(&d).map_err(creating(&d))?;
         Ok(d)
     }
 
@@ -236,8 +299,11 @@ impl Store {
             fs::rename(&dest, &trash)?;
             fs::remove_dir_all(&trash).ok();
         }
-        fs::rename(tmp, &dest)
-            .with_context(|| format!("moving {} into {}", tmp.display(), dest.display()))?;
+        fs::rename(tmp, &dest).map_err(|error| StoreIoError::Move {
+            from: tmp.to_path_buf(),
+            to: dest.clone(),
+            error,
+        })?;
         Ok(dest)
     }
 
@@ -306,7 +372,7 @@ impl Store {
     pub fn write_summary(&self, profile: &str, stage: &str, bytes: &[u8]) -> Result<String> {
         let p = self.summary_path(profile, stage);
         fs::create_dir_all(p.parent().unwrap())?;
-        crate::atomic::write_atomic(&p, |w| w.write_all(bytes))?;
+        crate::atomic::write(&p, |w| w.write_all(bytes))?;
         Ok(sha256_hex(bytes))
     }
 }
@@ -323,7 +389,7 @@ fn nonce() -> u128 {
 /// atomic unit, so the file itself needs no temporary name.
 pub fn write_hashed(dir: &Path, name: &str, bytes: &[u8]) -> Result<String> {
     let p = dir.join(name);
-    let mut f = File::create(&p).with_context(|| format!("creating {}", p.display()))?;
+    let mut f = File::create(&p).map_err(creating(&p))?;
     f.write_all(bytes)?;
     f.sync_all()?;
     Ok(sha256_hex(bytes))
