@@ -87,6 +87,14 @@ profiles:
     rake: {length: 60.0e-3, width: 2.0e-3, height: 4.0e-3}
     drop: {count_scale: 1.0, max_time: 2.0}
     seeds: [1]
+    # The raking and sweep jobs take γ from the default profile's calibration (3 seeds) instead
+    # of paper-scale drops: those 12 piles of up to 10,000 particles cost up to 1.4e11
+    # particle-steps (`replicate run calibrate_gamma --profile paper --dry-run`; 5 h each at
+    # 45-75 um) before a single raking job could start, and at default scale no grid interval
+    # brackets the experiment, so γ is the paper's own 0.1 mJ/m^2 either way. Every paper
+    # figure says "calibrate_gamma from profile default" in its caption. Remove this line to
+    # calibrate at paper scale.
+    borrow: {calibrate_gamma: default}
 
 stages:
   calibrate_gamma:

@@ -79,9 +79,9 @@ pub fn write(
     Ok(())
 }
 
-/// [`write`] for the callers still on `anyhow` (the checkpoints of `scenario` and the figures
-/// of `figures`): the same write and the same messages. It stays until those modules get typed
-/// errors in the next engine batch.
+/// [`write`] for the callers still on `anyhow` (the checkpoints of `scenario`): the same write
+/// and the same messages. It stays until that module gets typed errors in the next engine
+/// batch.
 pub fn write_atomic(
     path: &Path,
     f: impl FnOnce(&mut BufWriter<File>) -> std::io::Result<()>,

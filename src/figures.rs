@@ -3,7 +3,6 @@
 //! profile, the particle counts, the seeds and the engine fingerprint of the runs behind it, and
 //! the paper's numbers where it gives them.
 
-use anyhow::{Result, anyhow};
 use plotters::prelude::*;
 use polars::prelude::{Column, CsvWriter, DataFrame, SerWriter};
 use std::collections::BTreeMap;
@@ -11,7 +10,35 @@ use std::path::{Path, PathBuf};
 
 use crate::pipeline::check::PAPER_TABLE1;
 use crate::pipeline::key::ENGINE_FINGERPRINT;
-use crate::pipeline::summary::{ContactAngles, DropRow, RakeRow, Summary};
+use crate::pipeline::summary::{ContactAngles, Critical, DropRow, RakeRow, Summary};
+
+/// Why a figure or its CSV was not written. Each message includes the underlying error's text,
+/// so no variant gives it as its `source` (the crate's convention, see [`crate::atomic`]).
+#[derive(Debug, thiserror::Error)]
+pub enum FigureError {
+    /// The figures directory could not be created.
+    #[error("creating {}: {error}", .dir.display())]
+    Dir { dir: PathBuf, error: std::io::Error },
+    /// polars refused the columns of a CSV (e.g. of unequal lengths).
+    #[error("{message}")]
+    Table { path: PathBuf, message: String },
+    /// The CSV could not be written.
+    #[error(transparent)]
+    Write(#[from] crate::atomic::AtomicError),
+    /// plotters failed to draw an SVG (its error kept as text: plotters' errors are not `Send`).
+    #[error("drawing {}: {message}", .path.display())]
+    Draw { path: PathBuf, message: String },
+}
+
+type Result<T, E = FigureError> = std::result::Result<T, E>;
+
+/// The [`FigureError::Draw`] of a failed drawing of `path`.
+fn drawing(path: &Path) -> impl FnOnce(Box<dyn std::error::Error>) -> FigureError + '_ {
+    move |e| FigureError::Draw {
+        path: path.to_path_buf(),
+        message: e.to_string(),
+    }
+}
 
 /// A column of a figure's data table.
 pub enum Col {
@@ -28,22 +55,29 @@ pub fn write_csv(path: &Path, cols: Vec<Col>) -> Result<()> {
             Col::Text(n, v) => Column::new(n.into(), v),
         })
         .collect();
-    let mut df = DataFrame::new_infer_height(columns).map_err(|e| anyhow!("{e}"))?;
-    crate::atomic::write_atomic(path, |w| {
+    let mut df = DataFrame::new_infer_height(columns).map_err(|e| FigureError::Table {
+        path: path.to_path_buf(),
+        message: e.to_string(),
+    })?;
+    Ok(crate::atomic::write(path, |w| {
         CsvWriter::new(w)
             .finish(&mut df)
             .map_err(std::io::Error::other)
-    })
+    })?)
 }
 
 fn caption(s: &Summary) -> String {
-    format!(
+    let mut c = format!(
         "profile {}, particles {:?}, seeds {:?}, engine {}",
         s.profile,
         s.particles,
         s.seeds,
         &ENGINE_FINGERPRINT[..12]
-    )
+    );
+    for (stage, from) in &s.borrowed {
+        c.push_str(&format!("; {stage} from profile {from}"));
+    }
+    c
 }
 
 /// A CSV column read from a stage summary's typed rows `R`: a number times `scale` (the unit
@@ -146,6 +180,50 @@ const FIG11_CSV: &[RowCol<RakeRow>] = &[
     }),
     num("mean_z_over_d", |r| r.stats.mean_z_over_d),
     num("mean_z_over_d_seed_se", |r| r.stats.mean_z_over_d_seed_se),
+];
+
+/// Fig. 12's CSV: one row per 1° bin of the histogram, (its lower edge, its count).
+const FIG12_CSV: &[RowCol<(usize, u64)>] = &[
+    num("angle_deg_from", |r| Some(r.0 as f64)),
+    num("count", |r| Some(r.1 as f64)),
+];
+const GAP_CSV: &[RowCol<Critical>] = &[
+    scaled("gap_um", |c| Some(c.gap), 1e6),
+    scaled("tetrahedron_critical_um", |c| Some(c.tetrahedron), 1e6),
+    scaled("triangle_critical_um", |c| Some(c.triangle), 1e6),
+];
+
+/// A row of the time-step convergence CSV: one job's observable at one step.
+struct ConvRow {
+    of: String,
+    conditions: String,
+    observable: String,
+    fraction: f64,
+    mean: Option<f64>,
+    se: Option<f64>,
+    /// The change from the smallest step.
+    change: Option<f64>,
+    /// The change in units of the seed error at the pipeline's step.
+    change_in_se: Option<f64>,
+}
+const TSC_CSV: &[RowCol<ConvRow>] = &[
+    RowCol::Text {
+        header: "stage",
+        get: |r| Some(r.of.as_str()),
+    },
+    RowCol::Text {
+        header: "conditions",
+        get: |r| Some(r.conditions.as_str()),
+    },
+    RowCol::Text {
+        header: "observable",
+        get: |r| Some(r.observable.as_str()),
+    },
+    num("rayleigh_fraction", |r| Some(r.fraction)),
+    num("seed_mean", |r| r.mean),
+    num("seed_se", |r| r.se),
+    num("change_from_smallest_step", |r| r.change),
+    num("change_in_seed_se_at_pipeline_step", |r| r.change_in_se),
 ];
 
 /// A seed mean with its standard error as an error bar (0: none), and the spread over cells
@@ -347,13 +425,15 @@ impl XY<'_> {
 }
 
 fn draw(xy: XY) -> Result<()> {
-    xy.draw()
-        .map_err(|e| anyhow!("drawing {}: {e}", xy.path.display()))
+    xy.draw().map_err(drawing(&xy.path))
 }
 
 /// Draws every figure whose stage summary exists into `dir`; returns the files written.
 pub fn write_all(summaries: &BTreeMap<String, Summary>, dir: &Path) -> Result<Vec<PathBuf>> {
-    std::fs::create_dir_all(dir)?;
+    std::fs::create_dir_all(dir).map_err(|error| FigureError::Dir {
+        dir: dir.to_path_buf(),
+        error,
+    })?;
     let mut written = Vec::new();
 
     if let Some(s) = summaries.get("calibrate_gamma") {
@@ -375,7 +455,7 @@ pub fn write_all(summaries: &BTreeMap<String, Summary>, dir: &Path) -> Result<Ve
         write_csv(&csv, cols)?;
         written.push(csv);
         let svg = dir.join("table1_angle_of_repose.svg");
-        draw_table1(s, &svg).map_err(|e| anyhow!("drawing {}: {e}", svg.display()))?;
+        draw_table1(s, &svg).map_err(drawing(&svg))?;
         written.push(svg);
     }
     if let Some(s) = summaries.get("rake_size_ranges") {
@@ -440,7 +520,7 @@ pub fn write_all(summaries: &BTreeMap<String, Summary>, dir: &Path) -> Result<Ve
         write_csv(&csv, row_cols(rows, FIG10_CSV))?;
         written.push(csv);
         let svg = dir.join("fig10_speed_gap.svg");
-        draw_fig10(s, &svg).map_err(|e| anyhow!("drawing {}: {e}", svg.display()))?;
+        draw_fig10(s, &svg).map_err(drawing(&svg))?;
         written.push(svg);
     }
     if let Some(s) = summaries.get("monodisperse_sweep") {
@@ -511,41 +591,18 @@ pub fn write_all(summaries: &BTreeMap<String, Summary>, dir: &Path) -> Result<Ve
             .map(|a| a.histogram.clone())
             .unwrap_or_default();
         let csv = dir.join("fig12_contact_angles.csv");
-        write_csv(
-            &csv,
-            vec![
-                Col::Num(
-                    "angle_deg_from",
-                    (0..h.len()).map(|k| Some(k as f64)).collect(),
-                ),
-                Col::Num("count", h.iter().map(|c| Some(*c as f64)).collect()),
-            ],
-        )?;
+        let bins: Vec<(usize, u64)> = h.iter().copied().enumerate().collect();
+        write_csv(&csv, row_cols(&bins, FIG12_CSV))?;
         written.push(csv);
         let svg = dir.join("fig12_contact_angles.svg");
-        draw_fig12(s, angles.as_ref(), &h, &svg)
-            .map_err(|e| anyhow!("drawing {}: {e}", svg.display()))?;
+        draw_fig12(s, angles.as_ref(), &h, &svg).map_err(drawing(&svg))?;
         written.push(svg);
     }
     if let Some(s) = summaries.get("gap_analysis") {
         let ga = s.gap_analysis();
         let crit = ga.as_ref().map(|g| g.critical.clone()).unwrap_or_default();
-        let g: Vec<Option<f64>> = crit.iter().map(|c| Some(c.gap * 1e6)).collect();
         let csv = dir.join("gap_analysis.csv");
-        write_csv(
-            &csv,
-            vec![
-                Col::Num("gap_um", g.clone()),
-                Col::Num(
-                    "tetrahedron_critical_um",
-                    crit.iter().map(|c| Some(c.tetrahedron * 1e6)).collect(),
-                ),
-                Col::Num(
-                    "triangle_critical_um",
-                    crit.iter().map(|c| Some(c.triangle * 1e6)).collect(),
-                ),
-            ],
-        )?;
+        write_csv(&csv, row_cols(&crit, GAP_CSV))?;
         written.push(csv);
         let tet: Vec<(f64, f64, f64)> = crit
             .iter()
@@ -594,8 +651,7 @@ pub fn write_all(summaries: &BTreeMap<String, Summary>, dir: &Path) -> Result<Ve
     {
         // One row per job, observable and step: the value, its seed error, and its change from
         // the smallest step in units of the seed error at the pipeline's step.
-        let mut cols: [Vec<String>; 3] = Default::default();
-        let mut nums: [Vec<Option<f64>>; 5] = Default::default();
+        let mut rows = Vec::new();
         let mut series = Vec::new();
         for p in &c.points {
             let finest = p.values.last().and_then(|v| v.1);
@@ -608,14 +664,16 @@ pub fn write_all(summaries: &BTreeMap<String, Summary>, dir: &Path) -> Result<Ve
             let mut pts = Vec::new();
             for &(f, m, se) in &p.values {
                 let z = m.zip(finest).zip(unit).map(|((m, fi), u)| (m - fi) / u);
-                cols[0].push(p.of.clone());
-                cols[1].push(p.conditions.clone());
-                cols[2].push(p.observable.clone());
-                nums[0].push(Some(f));
-                nums[1].push(m);
-                nums[2].push(se);
-                nums[3].push(m.zip(finest).map(|(m, fi)| m - fi));
-                nums[4].push(z);
+                rows.push(ConvRow {
+                    of: p.of.clone(),
+                    conditions: p.conditions.clone(),
+                    observable: p.observable.clone(),
+                    fraction: f,
+                    mean: m,
+                    se,
+                    change: m.zip(finest).map(|(m, fi)| m - fi),
+                    change_in_se: z,
+                });
                 if let (Some(z), Some(u)) = (z, unit) {
                     pts.push((f, z, se.unwrap_or(0.0) / u));
                 }
@@ -625,21 +683,7 @@ pub fn write_all(summaries: &BTreeMap<String, Summary>, dir: &Path) -> Result<Ve
             }
         }
         let csv = dir.join("tsc_timestep_convergence.csv");
-        let [of, cond, obs] = cols;
-        let [f, m, se, d, z] = nums;
-        write_csv(
-            &csv,
-            vec![
-                Col::Text("stage", of),
-                Col::Text("conditions", cond),
-                Col::Text("observable", obs),
-                Col::Num("rayleigh_fraction", f),
-                Col::Num("seed_mean", m),
-                Col::Num("seed_se", se),
-                Col::Num("change_from_smallest_step", d),
-                Col::Num("change_in_seed_se_at_pipeline_step", z),
-            ],
-        )?;
+        write_csv(&csv, row_cols(&rows, TSC_CSV))?;
         written.push(csv);
         let svg = dir.join("tsc_timestep_convergence.svg");
         let names: Vec<String> = series.iter().map(|s| s.0.clone()).collect();
@@ -921,6 +965,32 @@ fn draw_fig12(s: &Summary, a: Option<&ContactAngles>, h: &[u64], path: &Path) ->
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_caption_names_every_stage_borrowed_from_another_profile() {
+        let mut s = Summary {
+            stage: "rake_size_ranges".into(),
+            kind: "rake_size_ranges".into(),
+            profile: "paper".into(),
+            rows: vec![],
+            extra: serde_json::Value::Null,
+            calibrated_gamma: None,
+            particles: vec![10_000],
+            seeds: vec![1],
+            job_keys: vec![],
+            borrowed: BTreeMap::new(),
+            hash: String::new(),
+        };
+        assert!(!caption(&s).contains("from profile"));
+        s.borrowed
+            .insert("calibrate_gamma".into(), "default".into());
+        let c = caption(&s);
+        assert!(
+            c.starts_with("profile paper, particles [10000], seeds [1], engine ")
+                && c.ends_with("; calibrate_gamma from profile default"),
+            "{c}"
+        );
+    }
 
     #[test]
     fn a_cell_spread_band_is_clipped_to_zero_and_one_and_the_bar_is_the_seed_error() {

@@ -661,7 +661,7 @@ fn run() -> Result<ExitCode> {
         }
         Command::Scenarios { stage, common, out } => {
             let pipe = load_pipeline(&common)?;
-            let sums = pipeline::summaries(&pipe, &common.results, &common.profile);
+            let sums = pipeline::planning_summaries(&pipe, &common.results, &common.profile)?;
             let files = pipeline::write_scenarios(&pipe, &common.profile, &stage, &sums, &out)?;
             for f in &files {
                 println!("{}", f.display());

@@ -819,6 +819,7 @@ mod tests {
             particles: vec![700],
             seeds: vec![1, 2],
             job_keys: vec![KEY.into()],
+            borrowed: Default::default(),
             hash: String::new(),
         };
         let dir = root.join("ci/calibrate_gamma").join(&KEY[..16]);

@@ -267,6 +267,7 @@ fn profiles_scale_counts_with_platform_area_and_never_sizes() {
             particles: vec![],
             seeds: vec![],
             job_keys: vec![],
+            borrowed: BTreeMap::new(),
             hash: "h".into(),
         };
         u.insert("calibrate_gamma".to_string(), cal);
@@ -333,6 +334,7 @@ fn stand_in(stage: &str, profile: &str) -> rakedem::pipeline::stages::Summary {
         particles: vec![],
         seeds: vec![],
         job_keys: vec![],
+        borrowed: BTreeMap::new(),
         hash: format!("hash-of-{stage}"),
     }
 }
@@ -433,4 +435,110 @@ fn a_convergence_job_must_name_a_stage_it_needs_and_a_job_that_exists() {
         e.contains("stages.timestep_convergence.jobs[3]") && e.contains("0.000101"),
         "{e}"
     );
+}
+
+#[test]
+fn a_profile_that_borrows_a_stage_plans_on_the_lenders_summary_and_says_so() {
+    use rakedem::pipeline::{self as pl, stages};
+    let p = pipeline();
+    let dir = tempfile::tempdir().unwrap();
+    // Nothing to borrow yet: the error names the stage and the profile to run first.
+    let e = pl::borrowed(&p, dir.path(), "paper")
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("profiles.paper.borrow")
+            && e.contains("run `replicate run calibrate_gamma --profile default` first"),
+        "{e}"
+    );
+    let lines = pl::status(&p, "paper", dir.path()).unwrap();
+    assert!(
+        lines[0].starts_with("calibrate_gamma: taken from profile default, which has no summary"),
+        "{lines:?}"
+    );
+    // The default profile's calibration in the store (γ = 0.3 mJ/m², not the stand-in 1e-4).
+    let mut cal = stand_in("calibrate_gamma", "default");
+    cal.calibrated_gamma = Some(3e-4);
+    let bytes = serde_json::to_vec_pretty(&cal).unwrap();
+    let store = Store::open_write(dir.path()).unwrap();
+    store
+        .write_summary("default", "calibrate_gamma", &bytes)
+        .unwrap();
+    drop(store);
+    let b = pl::borrowed(&p, dir.path(), "paper").unwrap();
+    assert_eq!(b.len(), 1);
+    let lent = &b["calibrate_gamma"];
+    assert_eq!(lent.profile, "default");
+    assert_eq!(lent.hash, key::sha256_hex(&bytes));
+    // The paper jobs read it: its hash in their keys' reads, its γ in their specs.
+    let sums = pl::planning_summaries(&p, dir.path(), "paper").unwrap();
+    let jobs = plan::expand(&p, "rake_size_ranges", &p.file.profiles["paper"], &sums)
+        .unwrap()
+        .unwrap();
+    assert_eq!(jobs.len(), 3);
+    for j in &jobs {
+        assert_eq!(j.reads["calibrate_gamma"], lent.hash);
+        match &j.spec {
+            JobSpec::Rake(r) => assert_eq!(r.powder.surface_energy, 3e-4),
+            _ => panic!("a raking job"),
+        }
+    }
+    // The paper profile does not run the stage; status says where it comes from.
+    let lines = pl::status(&p, "paper", dir.path()).unwrap();
+    assert!(
+        lines[0].starts_with(&format!(
+            "calibrate_gamma: taken from profile default (summary {}",
+            &lent.hash[..12]
+        )),
+        "{lines:?}"
+    );
+    assert!(
+        !lines
+            .iter()
+            .any(|l| l.starts_with("calibrate_gamma: 12 jobs"))
+    );
+    // Summaries carry the borrowing down the DAG, for the figures' captions.
+    let sweep = stages::summarise(&p, "monodisperse_sweep", "paper", &[], &sums);
+    let want: BTreeMap<String, String> = [("calibrate_gamma".into(), "default".into())].into();
+    assert_eq!(sweep.borrowed, want);
+    let up: BTreeMap<String, stages::Summary> = [("monodisperse_sweep".into(), sweep)].into();
+    let angles = stages::summarise(&p, "contact_angles", "paper", &[], &up);
+    assert_eq!(angles.borrowed, want);
+    // A profile that borrows nothing writes no `borrowed` key: its summaries, and so every
+    // key that reads them, are unchanged by the feature.
+    let own = stages::summarise(
+        &p,
+        "monodisperse_sweep",
+        "default",
+        &[],
+        &stand_ins_for_convergence(),
+    );
+    assert!(own.borrowed.is_empty());
+    assert!(
+        !String::from_utf8(serde_json::to_vec(&own).unwrap())
+            .unwrap()
+            .contains("borrowed")
+    );
+}
+
+#[test]
+fn a_borrow_must_name_a_stage_and_another_profile_that_runs_it() {
+    let e = broken(
+        "borrow: {calibrate_gamma: default}",
+        "borrow: {calibrate_gamma: paper}",
+    );
+    assert!(
+        e.contains("profiles.paper.borrow.calibrate_gamma") && e.contains("itself"),
+        "{e}"
+    );
+    let e = broken(
+        "borrow: {calibrate_gamma: default}",
+        "borrow: {calibrate_gamma: nowhere}",
+    );
+    assert!(e.contains("`nowhere` is not a profile"), "{e}");
+    let e = broken(
+        "borrow: {calibrate_gamma: default}",
+        "borrow: {calibration: default}",
+    );
+    assert!(e.contains("`calibration` is not a stage"), "{e}");
 }

@@ -1,6 +1,7 @@
 //! The Slurm executor on a real one-node Slurm cluster (ci/slurm/): the `ci` pipeline run
-//! through `--executor slurm` writes the same bytes as a local run, a rerun submits nothing,
-//! and a failed task is reported with its log and can be resubmitted alone.
+//! through `--executor slurm` (its cheaper jobs, over a store holding the others) writes the
+//! same bytes as a local run, a rerun submits nothing, and a failed task is reported with its
+//! log and can be resubmitted alone.
 //!
 //! Ignored by a plain `cargo test` because it needs root and Slurm; `scripts/test` runs it with
 //! `cargo test --release --test slurm_executor -- --ignored`. When `SLURM_CONF` is not set it
@@ -152,6 +153,39 @@ fn assert_same_tree(local: &Path, slurm: &Path) {
     );
 }
 
+/// Copies the store `from` (without its run-time files) into `to`, then removes every
+/// summary and the jobs of the cheaper part of each simulating stage. Returns the stage of
+/// each removed job.
+fn seed_partial_store(from: &Path, to: &Path) -> Vec<String> {
+    for (rel, bytes) in files(from) {
+        let dest = to.join(&rel);
+        std::fs::create_dir_all(dest.parent().unwrap()).unwrap();
+        std::fs::write(dest, bytes).unwrap();
+    }
+    let mut removed = Vec::new();
+    let profile = to.join("ci");
+    for stage in std::fs::read_dir(&profile).unwrap() {
+        let stage = stage.unwrap().path();
+        let name = stage.file_name().unwrap().to_string_lossy().to_string();
+        let _ = std::fs::remove_file(stage.join("summary.json"));
+        for job in std::fs::read_dir(&stage).unwrap() {
+            let job = job.unwrap().path();
+            let Ok(text) = std::fs::read_to_string(job.join("manifest.json")) else {
+                continue;
+            };
+            let m: serde_json::Value = serde_json::from_str(&text).unwrap();
+            let label = m["label"].as_str().unwrap_or_default();
+            // The coarse range, the fast blade, the sweep from 0.1 mm up (0.0001 to 0.00015).
+            let cheap = ["range=106-150", "speed=0.15", "diameter=0.0001"];
+            if cheap.iter().any(|c| label.contains(c)) {
+                std::fs::remove_dir_all(&job).unwrap();
+                removed.push(name.clone());
+            }
+        }
+    }
+    removed
+}
+
 fn submissions(results: &Path) -> usize {
     std::fs::read_to_string(results.join(".slurm/ci/submissions.jsonl"))
         .map(|t| t.lines().filter(|l| !l.trim().is_empty()).count())
@@ -268,8 +302,19 @@ fn slurm_executor_matches_local_runs_and_reports_failed_tasks() {
             d
         }
     };
+    // The Slurm run starts from a copy of the local store with a part of every simulating
+    // stage removed (the coarse range, the fast blade, the sweep's large diameters) and every
+    // summary: it must recompute just those jobs, in two waves (calibration, then the raking
+    // and sweep jobs that read its summary), and then write every summary and figure. Running
+    // the whole ci pipeline again here would cost CI minutes and test nothing more: every job
+    // goes through the same task path.
     let sr = work.path().join("slurm/results");
     let sf = work.path().join("slurm/figures");
+    let removed = seed_partial_store(&local.join("results"), &sr);
+    assert!(
+        removed.len() >= 8 && removed.iter().any(|s| s == "calibrate_gamma"),
+        "the partial store leaves calibration and raking jobs to Slurm: {removed:?}"
+    );
     let t0 = Instant::now();
     ok(&[
         "all",
@@ -293,7 +338,11 @@ fn slurm_executor_matches_local_runs_and_reports_failed_tasks() {
     assert_same_tree(&local.join("results"), &sr);
     assert_same_tree(&local.join("figures"), &sf);
     let n = submissions(&sr);
-    assert!(n > 0, "the Slurm run submitted its jobs");
+    assert_eq!(
+        n,
+        removed.len(),
+        "the Slurm run submits the removed jobs and only those: {removed:?}"
+    );
     // Every log of a finished task is there.
     let logs = std::fs::read_dir(sr.join(".slurm/ci/logs"))
         .unwrap()

@@ -735,6 +735,7 @@ mod tests {
                 particles: vec![],
                 seeds: vec![1, 2, 3],
                 job_keys: vec![],
+                borrowed: Default::default(),
                 hash: String::new(),
             };
             [("calibrate_gamma".to_string(), s)].into_iter().collect()

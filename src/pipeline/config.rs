@@ -65,6 +65,12 @@ pub struct Profile {
     pub drop: DropScale,
     /// Replicate seeds of every job.
     pub seeds: Vec<u64>,
+    /// Stages this profile does not run but takes from another profile's store (stage →
+    /// profile), e.g. `borrow: {calibrate_gamma: default}`: the paper-scale raking with the
+    /// `default` calibration's γ. The borrowed summary's hash is in every dependent job's key,
+    /// and every figure drawn from them names the profile it borrowed from.
+    #[serde(default)]
+    pub borrow: BTreeMap<String, String>,
     /// Its name (the key in `profiles`; set when the file is loaded).
     #[serde(skip)]
     pub name: String,
@@ -397,6 +403,27 @@ impl Pipeline {
             }
             if p.seeds.is_empty() {
                 return Err(self.error(&format!("{k}.seeds"), "needs at least one seed"));
+            }
+            for (stage, from) in &p.borrow {
+                let key = format!("{k}.borrow.{stage}");
+                if !f.stages.contains_key(stage) {
+                    return Err(self.error(&key, format!("`{stage}` is not a stage")));
+                }
+                match f.profiles.get(from) {
+                    None => {
+                        return Err(self.error(&key, format!("`{from}` is not a profile")));
+                    }
+                    Some(_) if from == n => {
+                        return Err(self.error(&key, "a profile cannot borrow from itself"));
+                    }
+                    Some(q) if q.borrow.contains_key(stage) => {
+                        return Err(self.error(
+                            &key,
+                            format!("profile `{from}` borrows `{stage}` too: name the profile that runs it"),
+                        ));
+                    }
+                    Some(_) => {}
+                }
             }
             if 2.0 * dmax_all > p.rake.width {
                 return Err(self.error(

@@ -78,6 +78,18 @@ pub enum PipelineError {
         results: PathBuf,
         stage: String,
     },
+    /// A profile borrows a stage (`borrow` in `pipeline.yaml`) from a profile whose summary of
+    /// it is not in the store.
+    #[error(
+        "profile {profile} takes {stage} from profile {from} (`profiles.{profile}.borrow`), and {} holds no {stage} summary of {from}: run `replicate run {stage} --profile {from}` first",
+        .results.display()
+    )]
+    NotBorrowable {
+        profile: String,
+        stage: String,
+        from: String,
+        results: PathBuf,
+    },
     #[error(transparent)]
     Profile(#[from] UnknownProfile),
     #[error(transparent)]
@@ -167,6 +179,39 @@ pub fn selection(pipe: &Pipeline, stages: &[String]) -> Result<Vec<String>> {
     Ok(order.into_iter().filter(|s| want.contains(s)).collect())
 }
 
+/// The summaries a profile takes from other profiles' stores instead of running their stages
+/// (`borrow`), by stage; an error names the stage to run first.
+pub fn borrowed(
+    pipe: &Pipeline,
+    results: &Path,
+    profile: &str,
+) -> Result<BTreeMap<String, Summary>> {
+    let store = Store::open_read(results);
+    let mut out = BTreeMap::new();
+    for (stage, from) in &pipe.profile(profile)?.borrow {
+        let s = load_summary(&store, from, stage).ok_or_else(|| PipelineError::NotBorrowable {
+            profile: profile.to_string(),
+            stage: stage.clone(),
+            from: from.clone(),
+            results: results.to_path_buf(),
+        })?;
+        out.insert(stage.clone(), s);
+    }
+    Ok(out)
+}
+
+/// What planning a profile's jobs reads: its stored summaries and the ones it borrows
+/// ([`borrowed`]).
+pub fn planning_summaries(
+    pipe: &Pipeline,
+    results: &Path,
+    profile: &str,
+) -> Result<BTreeMap<String, Summary>> {
+    let mut s = summaries(pipe, results, profile);
+    s.extend(borrowed(pipe, results, profile)?);
+    Ok(s)
+}
+
 /// Surface energy [J/m²] that stands in for a calibration not yet run, so that the stages that
 /// read it can be planned and costed (their particles and steps do not depend on it; their keys
 /// do, and are not used).
@@ -185,6 +230,7 @@ fn pending_summary(pipe: &Pipeline, stage: &str, profile: &str) -> Summary {
         particles: Vec::new(),
         seeds: Vec::new(),
         job_keys: Vec::new(),
+        borrowed: Default::default(),
         hash: "pending".to_string(),
     }
 }
@@ -197,14 +243,20 @@ fn pending_summary(pipe: &Pipeline, stage: &str, profile: &str) -> Summary {
 /// with [`PENDING_GAMMA`].
 pub fn dry_run(pipe: &Pipeline, opts: &RunOptions) -> Result<cost::Estimate> {
     let profile = pipe.profile(&opts.profile)?.clone();
-    let selected = selection(pipe, &opts.stages)?;
+    let mut known = borrowed(pipe, &opts.results, &opts.profile)?;
+    let mut selected = selection(pipe, &opts.stages)?;
+    selected.retain(|s| !known.contains_key(s));
     let store = Store::open_read(&opts.results);
-    let mut known: BTreeMap<String, Summary> = BTreeMap::new();
     let mut wave: BTreeMap<String, usize> = BTreeMap::new();
     let mut planned = Vec::new();
     for s in &selected {
         let needs = pipe.file.stages[s].needs();
-        let w = needs.iter().map(|n| wave[n] + 1).max().unwrap_or(0);
+        // A borrowed stage is done before the first wave.
+        let w = needs
+            .iter()
+            .map(|n| wave.get(n).map_or(0, |w| w + 1))
+            .max()
+            .unwrap_or(0);
         wave.insert(s.clone(), w);
         let mut upstream = BTreeMap::new();
         let mut waits_for = Vec::new();
@@ -278,10 +330,19 @@ pub fn run(pipe: &Pipeline, opts: &RunOptions) -> Result<Vec<StageReport>> {
             .collect());
     }
     let profile = pipe.profile(&opts.profile)?.clone();
-    let selected = selection(pipe, &opts.stages)?;
+    let mut summaries = borrowed(pipe, &opts.results, &opts.profile)?;
+    let mut selected = selection(pipe, &opts.stages)?;
+    selected.retain(|s| !summaries.contains_key(s));
+    for (stage, s) in &summaries {
+        eprintln!(
+            "{stage}: taken from profile {} (summary {}), not run for profile {}",
+            s.profile,
+            &s.hash[..12],
+            opts.profile
+        );
+    }
     let store = Store::open_write(&opts.results)?;
     let terminal = std::io::stderr().is_terminal();
-    let mut summaries: BTreeMap<String, Summary> = BTreeMap::new();
     let mut reports: BTreeMap<String, StageReport> = BTreeMap::new();
     let workers = opts.jobs.max(1);
     let per_job_threads = crate::parallel::threads_per_worker(workers);
@@ -424,7 +485,7 @@ pub fn run(pipe: &Pipeline, opts: &RunOptions) -> Result<Vec<StageReport>> {
                         "{}\n{e}\n",
                         serde_json::to_string_pretty(&k.inputs).unwrap_or_default()
                     );
-                    crate::atomic::write_atomic(&log, |w| w.write_all(text.as_bytes())).ok();
+                    crate::atomic::write(&log, |w| w.write_all(text.as_bytes())).ok();
                     bar.suspend(|| {
                         eprintln!(
                             "error: job {} {} failed: {e}\n  parameters and error: {}",
@@ -730,6 +791,21 @@ pub fn status(pipe: &Pipeline, profile_name: &str, results: &Path) -> Result<Vec
     let submitted = slurm::latest_submissions(results, profile_name);
     let mut slurm_counts: BTreeMap<&'static str, usize> = BTreeMap::new();
     for s in pipe.topological_order() {
+        if let Some(from) = profile.borrow.get(&s) {
+            match load_summary(&store, from, &s) {
+                Some(b) => {
+                    lines.push(format!(
+                        "{s}: taken from profile {from} (summary {}; `replicate status --profile {from}` says whether it is fresh)",
+                        &b.hash[..12]
+                    ));
+                    summaries.insert(s.clone(), b);
+                }
+                None => lines.push(format!(
+                    "{s}: taken from profile {from}, which has no summary of it yet: run `replicate run {s} --profile {from}` first"
+                )),
+            }
+            continue;
+        }
         let jobs = plan::expand(pipe, &s, profile, &summaries).map_err(planning(&s))?;
         let Some(jobs) = jobs else {
             let waiting: Vec<&String> = pipe.file.stages[&s]

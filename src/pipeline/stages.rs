@@ -114,8 +114,19 @@ pub fn summarise(
         particles: Vec::new(),
         seeds: Vec::new(),
         job_keys: jobs.iter().map(|(_, k, _)| k.clone()).collect(),
+        borrowed: BTreeMap::new(),
         hash: String::new(),
     };
+    // What came from another profile's store, directly or through the stages it needs.
+    for n in def.needs() {
+        if let Some(u) = upstream.get(n) {
+            if u.profile != profile {
+                s.borrowed.insert(n.clone(), u.profile.clone());
+            }
+            s.borrowed
+                .extend(u.borrowed.iter().map(|(k, v)| (k.clone(), v.clone())));
+        }
+    }
     for (j, _, _) in jobs {
         let n = match &j.spec {
             JobSpec::Drop(d) => d.count,

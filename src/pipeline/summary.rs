@@ -30,6 +30,11 @@ pub struct Summary {
     pub seeds: Vec<u64>,
     /// The keys of its jobs.
     pub job_keys: Vec<String>,
+    /// The stages upstream of it whose summaries came from another profile's store (stage →
+    /// profile; the profile's `borrow`), directly or through the stages it needs, for captions.
+    /// Empty (and then not written) for a profile that borrows nothing.
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub borrowed: BTreeMap<String, String>,
     /// Content hash (not serialised; set when read or written).
     #[serde(skip)]
     pub hash: String,
@@ -344,6 +349,7 @@ mod tests {
             particles: vec![],
             seeds: vec![],
             job_keys: vec![],
+            borrowed: Default::default(),
             hash: String::new(),
         };
         let r = &s.drop_rows()[0];
