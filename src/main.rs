@@ -864,13 +864,24 @@ fn draw_figures(a: &PipelineArgs) -> Result<()> {
 
 fn check(a: &PipelineArgs, bands: &std::path::Path) -> Result<bool> {
     let pipe = load_pipeline(a)?;
-    let sums = pipeline::summaries(&pipe, &a.results, &a.profile);
+    // A borrowed stage is judged on the summary the profile's jobs read.
+    let sums = pipeline::planning_summaries(&pipe, &a.results, &a.profile)?;
     let b = pipeline::check::load(bands)?;
     let out = pipeline::check::evaluate(&b, &a.profile, &sums);
+    let lent: Vec<String> = sums
+        .values()
+        .filter(|s| s.profile != a.profile)
+        .map(|s| format!("{} from profile {}", s.stage, s.profile))
+        .collect();
     println!(
-        "check of profile {} ({} stage summaries):\n{}",
+        "check of profile {} ({} stage summaries{}):\n{}",
         a.profile,
         sums.len(),
+        if lent.is_empty() {
+            String::new()
+        } else {
+            format!("; {}", lent.join(", "))
+        },
         pipeline::check::table(&out)
     );
     let failed = pipeline::check::failed(&out);
