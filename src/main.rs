@@ -456,6 +456,15 @@ enum Command {
         #[command(flatten)]
         common: PipelineArgs,
     },
+    /// Remove the job directories no current job uses (older engines, pipelines or
+    /// calibrations), in every stage whose current jobs are all fresh; lists them.
+    Prune {
+        #[command(flatten)]
+        common: PipelineArgs,
+        /// Only list what would be removed.
+        #[arg(long)]
+        dry_run: bool,
+    },
     /// The stage graph.
     Dag {
         #[command(flatten)]
@@ -622,6 +631,20 @@ fn run() -> Result<ExitCode> {
             for l in pipeline::status(&pipe, &common.profile, &common.results)? {
                 println!("{l}");
             }
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Prune { common, dry_run } => {
+            let pipe = load_pipeline(&common)?;
+            let dirs = pipeline::prune(&pipe, &common.profile, &common.results, dry_run)?;
+            for d in &dirs {
+                println!("{}", d.display());
+            }
+            eprintln!(
+                "{} {} job directories of profile {} that no current job uses",
+                if dry_run { "would remove" } else { "removed" },
+                dirs.len(),
+                common.profile
+            );
             Ok(ExitCode::SUCCESS)
         }
         Command::Dag { common } => {

@@ -542,3 +542,80 @@ fn a_borrow_must_name_a_stage_and_another_profile_that_runs_it() {
     );
     assert!(e.contains("`calibration` is not a stage"), "{e}");
 }
+
+/// Stores a stand-in output for `key` (a valid entry: `verify` says fresh).
+fn store_entry(s: &Store, profile: &str, stage: &str, key: &str) {
+    let tmp = s.temp_dir(key).unwrap();
+    let h = store::write_hashed(&tmp, "result.json", b"{}").unwrap();
+    let m = Manifest {
+        key: key.to_string(),
+        stage: stage.into(),
+        label: "l".into(),
+        inputs: serde_json::json!({}),
+        outputs: [("result.json".to_string(), h)].into_iter().collect(),
+        artifacts: BTreeMap::new(),
+        seconds: 0.0,
+        threads: 1,
+        versions: BTreeMap::new(),
+    };
+    store::write_hashed(&tmp, "manifest.json", &serde_json::to_vec(&m).unwrap()).unwrap();
+    s.commit(&tmp, profile, stage, key).unwrap();
+}
+
+#[test]
+fn prune_removes_only_unused_jobs_of_complete_stages() {
+    use rakedem::pipeline::{self as pl, execute::keyed};
+    let p = pipeline();
+    let dir = tempfile::tempdir().unwrap();
+    let prof = &p.file.profiles["ci"];
+    let s = Store::open_write(dir.path()).unwrap();
+    // calibrate_gamma complete (every current job fresh, and its summary), plus one job of an
+    // older engine: that one is unused.
+    let cal_jobs = plan::expand(&p, "calibrate_gamma", prof, &BTreeMap::new())
+        .unwrap()
+        .unwrap();
+    for k in keyed(&p, "ci", cal_jobs) {
+        store_entry(&s, "ci", "calibrate_gamma", &k.key);
+    }
+    let old = "0e".repeat(32);
+    store_entry(&s, "ci", "calibrate_gamma", &old);
+    let cal = stand_in("calibrate_gamma", "ci");
+    s.write_summary(
+        "ci",
+        "calibrate_gamma",
+        &serde_json::to_vec_pretty(&cal).unwrap(),
+    )
+    .unwrap();
+    // rake_size_ranges incomplete: one of its jobs stored, and an old one beside it. Neither
+    // is touched while the stage is still being made.
+    let sums = pl::summaries(&p, dir.path(), "ci");
+    let rake = keyed(
+        &p,
+        "ci",
+        plan::expand(&p, "rake_size_ranges", prof, &sums)
+            .unwrap()
+            .unwrap(),
+    );
+    store_entry(&s, "ci", "rake_size_ranges", &rake[0].key);
+    let old_rake = "1f".repeat(32);
+    store_entry(&s, "ci", "rake_size_ranges", &old_rake);
+    drop(s);
+    let want = vec![dir.path().join("ci/calibrate_gamma").join(&old[..16])];
+    assert_eq!(pl::prune(&p, "ci", dir.path(), true).unwrap(), want);
+    assert!(want[0].exists(), "a dry run removes nothing");
+    assert_eq!(pl::prune(&p, "ci", dir.path(), false).unwrap(), want);
+    assert!(!want[0].exists());
+    let s = Store::open_read(dir.path());
+    for k in keyed(
+        &p,
+        "ci",
+        plan::expand(&p, "calibrate_gamma", prof, &BTreeMap::new())
+            .unwrap()
+            .unwrap(),
+    ) {
+        assert_eq!(s.verify("ci", "calibrate_gamma", &k.key), Ok(true));
+    }
+    assert_eq!(s.verify("ci", "rake_size_ranges", &rake[0].key), Ok(true));
+    assert_eq!(s.verify("ci", "rake_size_ranges", &old_rake), Ok(true));
+    assert!(pl::prune(&p, "ci", dir.path(), false).unwrap().is_empty());
+}

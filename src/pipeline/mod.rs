@@ -15,7 +15,7 @@ pub mod stages;
 pub mod store;
 pub mod summary;
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
 use std::io::{IsTerminal, Write};
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
@@ -954,6 +954,66 @@ pub fn dag(pipe: &Pipeline) -> Vec<String> {
             )
         })
         .collect()
+}
+
+/// The job directories of a profile that no current job uses (`replicate prune`): in every
+/// stage whose current jobs are all in the store and fresh, the other directories (jobs of an
+/// older engine, pipeline or calibration, whose keys no longer occur). Stages that are not
+/// complete are left alone: their results are still being made. Removes them unless `dry_run`;
+/// returns them, sorted.
+pub fn prune(
+    pipe: &Pipeline,
+    profile_name: &str,
+    results: &Path,
+    dry_run: bool,
+) -> Result<Vec<PathBuf>> {
+    let profile = pipe.profile(profile_name)?;
+    let mut summaries = borrowed(pipe, results, profile_name)?;
+    let store = if dry_run {
+        Store::open_read(results)
+    } else {
+        Store::open_write(results)?
+    };
+    let mut unused = Vec::new();
+    for s in pipe.topological_order() {
+        if summaries.contains_key(&s) {
+            continue;
+        }
+        let Some(jobs) = plan::expand(pipe, &s, profile, &summaries).map_err(planning(&s))? else {
+            continue;
+        };
+        let ks = keyed(pipe, profile_name, jobs);
+        let complete = ks
+            .iter()
+            .all(|k| matches!(store.verify(profile_name, &s, &k.key), Ok(true)));
+        let Some(sum) = load_summary(&store, profile_name, &s).filter(|_| complete) else {
+            continue;
+        };
+        let current: BTreeSet<PathBuf> = ks
+            .iter()
+            .map(|k| store.job_dir(profile_name, &s, &k.key))
+            .collect();
+        let dir = results.join(profile_name).join(&s);
+        if let Ok(entries) = std::fs::read_dir(&dir) {
+            for e in entries.flatten() {
+                let p = e.path();
+                if p.is_dir() && p.join("manifest.json").exists() && !current.contains(&p) {
+                    unused.push(p);
+                }
+            }
+        }
+        summaries.insert(s.clone(), sum);
+    }
+    unused.sort();
+    if !dry_run {
+        for p in &unused {
+            std::fs::remove_dir_all(p).map_err(|error| StoreIoError::Remove {
+                path: p.clone(),
+                error,
+            })?;
+        }
+    }
+    Ok(unused)
 }
 
 /// The stored summaries of a profile, by stage (stages without one are left out).
