@@ -543,10 +543,10 @@ fn a_borrow_must_name_a_stage_and_another_profile_that_runs_it() {
     assert!(e.contains("`calibration` is not a stage"), "{e}");
 }
 
-/// Stores a stand-in output for `key` (a valid entry: `verify` says fresh).
-fn store_entry(s: &Store, profile: &str, stage: &str, key: &str) {
+/// Stores `result` as the output of `key` (a valid entry: `verify` says fresh).
+fn store_entry(s: &Store, profile: &str, stage: &str, key: &str, result: &[u8]) {
     let tmp = s.temp_dir(key).unwrap();
-    let h = store::write_hashed(&tmp, "result.json", b"{}").unwrap();
+    let h = store::write_hashed(&tmp, "result.json", result).unwrap();
     let m = Manifest {
         key: key.to_string(),
         stage: stage.into(),
@@ -562,57 +562,114 @@ fn store_entry(s: &Store, profile: &str, stage: &str, key: &str) {
     s.commit(&tmp, profile, stage, key).unwrap();
 }
 
+/// A pile of `angle` degrees, as `result.json` holds it.
+fn pile(angle: f64) -> Vec<u8> {
+    use rakedem::pipeline::job::JobResult;
+    use rakedem::scenario::DropResult;
+    serde_json::to_vec(&JobResult::Drop(DropResult {
+        angle_deg: Some(angle),
+        spread_deg: Some(1.0),
+        failure: None,
+        particles: 700,
+        on_dish: 690,
+        removed: 10,
+        in_funnel: 0,
+        dish_radius: 2e-3,
+        simulated_time: 0.2,
+        steps: 1000,
+        time_step: 2e-4,
+    }))
+    .unwrap()
+}
+
 #[test]
-fn prune_removes_only_unused_jobs_of_complete_stages() {
-    use rakedem::pipeline::{self as pl, execute::keyed};
+fn status_and_prune_know_a_complete_stage_by_its_summary() {
+    use rakedem::pipeline::{self as pl, execute, stages};
     let p = pipeline();
     let dir = tempfile::tempdir().unwrap();
     let prof = &p.file.profiles["ci"];
     let s = Store::open_write(dir.path()).unwrap();
-    // calibrate_gamma complete (every current job fresh, and its summary), plus one job of an
-    // older engine: that one is unused.
-    let cal_jobs = plan::expand(&p, "calibrate_gamma", prof, &BTreeMap::new())
-        .unwrap()
-        .unwrap();
-    for k in keyed(&p, "ci", cal_jobs) {
-        store_entry(&s, "ci", "calibrate_gamma", &k.key);
+    // calibrate_gamma: every current job fresh (angles rising with γ), plus one job of an
+    // older engine, which no current job uses.
+    let cal = execute::keyed(
+        &p,
+        "ci",
+        plan::expand(&p, "calibrate_gamma", prof, &BTreeMap::new())
+            .unwrap()
+            .unwrap(),
+    );
+    let mut results = Vec::new();
+    for k in &cal {
+        let g = k.job.params["gamma"].as_f64().unwrap();
+        let bytes = pile(15.0 + 1e3 * g);
+        store_entry(&s, "ci", "calibrate_gamma", &k.key, &bytes);
+        results.push((
+            k.job.clone(),
+            k.key.clone(),
+            serde_json::from_slice(&bytes).unwrap(),
+        ));
     }
     let old = "0e".repeat(32);
-    store_entry(&s, "ci", "calibrate_gamma", &old);
-    let cal = stand_in("calibrate_gamma", "ci");
+    store_entry(&s, "ci", "calibrate_gamma", &old, &pile(30.0));
+    // A stand-in summary first: not the one these jobs give.
+    let stand = stand_in("calibrate_gamma", "ci");
     s.write_summary(
         "ci",
         "calibrate_gamma",
-        &serde_json::to_vec_pretty(&cal).unwrap(),
+        &serde_json::to_vec_pretty(&stand).unwrap(),
     )
     .unwrap();
+    drop(s);
+    let line = |d: &Path| {
+        pl::status(&p, "ci", d)
+            .unwrap()
+            .into_iter()
+            .find(|l| l.starts_with("calibrate_gamma:"))
+            .unwrap()
+    };
+    assert!(
+        line(dir.path())
+            .ends_with("summary stale (what it is made of is fresh: the next run rewrites it)"),
+        "{}",
+        line(dir.path())
+    );
+    assert!(
+        pl::prune(&p, "ci", dir.path(), true).unwrap().is_empty(),
+        "a stage whose summary is not its jobs' is not complete"
+    );
+    // The summary the runner writes from them: fresh, and the stage complete.
+    let sum = stages::summarise(&p, "calibrate_gamma", "ci", &results, &BTreeMap::new());
+    let s = Store::open_write(dir.path()).unwrap();
+    s.write_summary("ci", "calibrate_gamma", &execute::summary_bytes(&sum))
+        .unwrap();
     // rake_size_ranges incomplete: one of its jobs stored, and an old one beside it. Neither
     // is touched while the stage is still being made.
     let sums = pl::summaries(&p, dir.path(), "ci");
-    let rake = keyed(
+    let rake = execute::keyed(
         &p,
         "ci",
         plan::expand(&p, "rake_size_ranges", prof, &sums)
             .unwrap()
             .unwrap(),
     );
-    store_entry(&s, "ci", "rake_size_ranges", &rake[0].key);
+    store_entry(&s, "ci", "rake_size_ranges", &rake[0].key, b"{}");
     let old_rake = "1f".repeat(32);
-    store_entry(&s, "ci", "rake_size_ranges", &old_rake);
+    store_entry(&s, "ci", "rake_size_ranges", &old_rake, b"{}");
     drop(s);
+    assert_eq!(
+        line(dir.path()),
+        format!(
+            "calibrate_gamma: {n} jobs — {n} fresh, 0 stale, 0 missing; summary fresh",
+            n = cal.len()
+        )
+    );
     let want = vec![dir.path().join("ci/calibrate_gamma").join(&old[..16])];
     assert_eq!(pl::prune(&p, "ci", dir.path(), true).unwrap(), want);
     assert!(want[0].exists(), "a dry run removes nothing");
     assert_eq!(pl::prune(&p, "ci", dir.path(), false).unwrap(), want);
     assert!(!want[0].exists());
     let s = Store::open_read(dir.path());
-    for k in keyed(
-        &p,
-        "ci",
-        plan::expand(&p, "calibrate_gamma", prof, &BTreeMap::new())
-            .unwrap()
-            .unwrap(),
-    ) {
+    for k in &cal {
         assert_eq!(s.verify("ci", "calibrate_gamma", &k.key), Ok(true));
     }
     assert_eq!(s.verify("ci", "rake_size_ranges", &rake[0].key), Ok(true));

@@ -185,7 +185,8 @@ pub fn load_summary(store: &Store, profile: &str, stage: &str) -> Option<Summary
     Some(s)
 }
 
-pub(super) fn summary_bytes(s: &Summary) -> Vec<u8> {
+/// A summary's bytes as the store holds them (its hash is `sha256` of these).
+pub fn summary_bytes(s: &Summary) -> Vec<u8> {
     let mut b =
         serde_json::to_vec_pretty(&serde_json::to_value(s).expect("summary")).expect("summary");
     b.push(b'\n');

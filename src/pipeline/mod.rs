@@ -581,6 +581,32 @@ fn finish_wave(
     Ok(())
 }
 
+/// The summary a stage's stored jobs give (what the runner would write now, with its hash),
+/// when every one of its current jobs `ks` is in the store and fresh; `None` otherwise.
+fn expected_summary(
+    pipe: &Pipeline,
+    store: &Store,
+    profile: &str,
+    stage: &str,
+    ks: &[Keyed],
+    upstream: &BTreeMap<String, Summary>,
+) -> Option<Summary> {
+    let mut results = Vec::with_capacity(ks.len());
+    for k in ks {
+        if !matches!(store.verify(profile, stage, &k.key), Ok(true)) {
+            return None;
+        }
+        results.push((
+            k.job.clone(),
+            k.key.clone(),
+            load_result(store, profile, k).ok()?,
+        ));
+    }
+    let mut sum = stages::summarise(pipe, stage, profile, &results, upstream);
+    sum.hash = key::sha256_hex(&summary_bytes(&sum));
+    Some(sum)
+}
+
 /// Runs one wave's missing jobs as Slurm array tasks and waits for them (see [`slurm`]).
 /// `None` when detached after submitting.
 fn slurm_wave(
@@ -902,20 +928,25 @@ pub fn status(pipe: &Pipeline, profile_name: &str, results: &Path) -> Result<Vec
                 },
             }
         }
-        let all_fresh = fresh == ks.len();
-        let sum = load_summary(&store, profile_name, &s);
+        // The summary is fresh when it is the one the stage's current jobs give (for a stage
+        // without jobs of its own, the one the current upstream summaries give).
+        let stored = load_summary(&store, profile_name, &s);
+        let expected = expected_summary(pipe, &store, profile_name, &s, &ks, &summaries);
         lines.push(format!(
             "{s}: {} jobs — {fresh} fresh, {stale} stale, {missing} missing; summary {}",
             ks.len(),
-            match (&sum, all_fresh) {
-                (Some(_), true) => "fresh",
-                (Some(_), false) => "stale",
+            match (&stored, &expected) {
+                (Some(st), Some(e)) if st.hash == e.hash => "fresh",
+                (Some(_), Some(_)) =>
+                    "stale (what it is made of is fresh: the next run rewrites it)",
+                (Some(_), None) => "stale",
                 (None, _) => "missing",
             }
         ));
         lines.extend(detail);
-        if let (Some(sm), true) = (sum, all_fresh) {
-            summaries.insert(s.clone(), sm);
+        // What follows is planned on the summary a run would write now.
+        if let Some(e) = expected {
+            summaries.insert(s.clone(), e);
         }
     }
     if !submitted.is_empty() {
@@ -983,10 +1014,11 @@ pub fn prune(
             continue;
         };
         let ks = keyed(pipe, profile_name, jobs);
-        let complete = ks
-            .iter()
-            .all(|k| matches!(store.verify(profile_name, &s, &k.key), Ok(true)));
-        let Some(sum) = load_summary(&store, profile_name, &s).filter(|_| complete) else {
+        // Complete: every current job fresh, and the stored summary the one they give (the
+        // stages after it are planned on it).
+        let Some(sum) = expected_summary(pipe, &store, profile_name, &s, &ks, &summaries)
+            .filter(|e| load_summary(&store, profile_name, &s).is_some_and(|st| st.hash == e.hash))
+        else {
             continue;
         };
         let current: BTreeSet<PathBuf> = ks
