@@ -180,6 +180,9 @@ const FIG11_CSV: &[RowCol<RakeRow>] = &[
     }),
     num("mean_z_over_d", |r| r.stats.mean_z_over_d),
     num("mean_z_over_d_seed_se", |r| r.stats.mean_z_over_d_seed_se),
+    // The area ratio at equal powder volume (README: why Fig. 9 is a comparison).
+    num("area_ratio", |r| r.stats.area_ratio),
+    num("area_ratio_seed_se", |r| r.stats.area_ratio_seed_se),
 ];
 
 /// Fig. 12's CSV: one row per 1° bin of the histogram, (its lower edge, its count).
