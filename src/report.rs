@@ -76,7 +76,10 @@ pub struct ReportPaths<'a> {
 /// Writes `<figures>/index.html` for `profile`; returns its path.
 pub fn write_report(profile: &str, paths: &ReportPaths) -> Result<PathBuf> {
     let pipe = Pipeline::load(paths.pipeline)?;
-    let sums = crate::pipeline::summaries(&pipe, paths.results, profile);
+    // With the summaries the profile borrows (`borrow`), as `replicate check` judges them; if
+    // a lender has none yet, the page says so in its section.
+    let sums = crate::pipeline::planning_summaries(&pipe, paths.results, profile)
+        .unwrap_or_else(|_| crate::pipeline::summaries(&pipe, paths.results, profile));
     let bands = check::load(paths.bands)?;
     let store = Store::open_read(paths.results);
     let html = page(&Inputs {
@@ -562,6 +565,29 @@ fn table1(h: &mut String, i: &Inputs) {
                 esc(st),
                 s.seeds
             );
+            if s.profile != i.profile {
+                let _ = writeln!(
+                    h,
+                    "<p class=\"borrowed\">Taken from profile <code>{}</code> (<code>profiles.{}.borrow</code> in pipeline.yaml): this profile does not run the stage, and its jobs use that calibration's γ.</p>",
+                    esc(&s.profile),
+                    esc(i.profile)
+                );
+            }
+        }
+        (Some(st), None)
+            if i.pipe
+                .profile(i.profile)
+                .is_ok_and(|p| p.borrow.contains_key(st)) =>
+        {
+            let from = &i.pipe.profile(i.profile).unwrap().borrow[st];
+            let _ = writeln!(
+                h,
+                "<p class=\"missing\">Stage <code>{}</code> is taken from profile <code>{}</code>, which has no summary of it in the results directory: run <code>replicate run {} --profile {}</code>.</p>",
+                esc(st),
+                esc(from),
+                esc(st),
+                esc(from)
+            );
         }
         (Some(st), None) => {
             let _ = writeln!(
@@ -923,6 +949,55 @@ mod tests {
         assert!(html.contains("count scale 0.07"));
         // Same inputs, same bytes.
         assert_eq!(html, render(&figs, &results, &sums).unwrap());
+    }
+
+    #[test]
+    fn a_borrowed_table_1_says_where_it_comes_from_and_a_missing_lender_what_to_run() {
+        let tmp = tempfile::tempdir().unwrap();
+        let figs = tmp.path().join("figures");
+        std::fs::create_dir_all(&figs).unwrap();
+        std::fs::write(
+            figs.join("fig11a_volume_fraction.svg"),
+            tiny_svg("Fig. 11(a)", "profile paper, particles [3], seeds [1]"),
+        )
+        .unwrap();
+        let results = tmp.path().join("results");
+        let pipe = Pipeline::load(&repo().join("pipeline.yaml")).unwrap();
+        assert_eq!(
+            pipe.file.profiles["paper"].borrow["calibrate_gamma"],
+            "default"
+        );
+        let bands = check::load(&repo().join("bands.yaml")).unwrap();
+        let store = Store::open_read(&results);
+        let page_of = |sums: &BTreeMap<String, Summary>| {
+            page(&Inputs {
+                pipe: &pipe,
+                profile: "paper",
+                summaries: sums,
+                bands: &bands,
+                store: &store,
+                figures: &figs,
+            })
+            .unwrap()
+        };
+        let mut lent = drop_summary(&results);
+        lent.profile = "default".into();
+        let html = page_of(
+            &[("calibrate_gamma".to_string(), lent)]
+                .into_iter()
+                .collect(),
+        );
+        assert!(
+            html.contains(
+                "Taken from profile <code>default</code> (<code>profiles.paper.borrow</code>"
+            ),
+            "{html}"
+        );
+        assert_eq!(html.matches("data-value=").count(), 1);
+        let html = page_of(&BTreeMap::new());
+        assert!(html.contains(
+            "is taken from profile <code>default</code>, which has no summary of it in the results directory: run <code>replicate run calibrate_gamma --profile default</code>"
+        ));
     }
 
     #[test]
