@@ -293,18 +293,31 @@ struct XY<'a> {
     reference: Vec<(String, f64, f64)>,
     vlines: Vec<(String, f64)>,
     y_range: Option<(f64, f64)>,
+    /// Where the legend goes (plotters' default when `None`).
+    legend: Option<SeriesLabelPosition>,
 }
 
 impl XY<'_> {
     fn draw(&self) -> DrawResult {
         let root = SVGBackend::new(&self.path, (760, 520)).into_drawing_area();
         root.fill(&WHITE)?;
-        let (upper, lower) = root.split_vertically(490);
-        lower.draw_text(
-            &self.caption,
-            &("sans-serif", 13).into_font().color(&BLACK.mix(0.7)),
-            (10, 8),
-        )?;
+        // The caption: one line under the chart, or two (a second line after a '\n').
+        let lines: Vec<&str> = self.caption.lines().collect();
+        let (upper, lower) = root.split_vertically(if lines.len() > 1 { 478 } else { 490 });
+        for (k, line) in lines.iter().enumerate() {
+            lower.draw_text(
+                line,
+                &("sans-serif", 13).into_font().color(&BLACK.mix(0.7)),
+                (
+                    10,
+                    if lines.len() > 1 {
+                        4 + 20 * k as i32
+                    } else {
+                        8
+                    },
+                ),
+            )?;
+        }
         let pts: Vec<(f64, f64)> = self
             .series
             .iter()
@@ -417,8 +430,11 @@ impl XY<'_> {
                     PathElement::new(vec![(x, y), (x + 18, y)], c.stroke_width(1))
                 });
         }
-        chart
-            .configure_series_labels()
+        let mut labels = chart.configure_series_labels();
+        if let Some(pos) = &self.legend {
+            labels.position(pos.clone());
+        }
+        labels
             .background_style(WHITE.mix(0.85))
             .border_style(BLACK)
             .draw()?;
@@ -514,6 +530,7 @@ pub fn write_all(summaries: &BTreeMap<String, Summary>, dir: &Path) -> Result<Ve
             reference: vec![],
             vlines: vec![],
             y_range: Some((0.0, 1.0)),
+            legend: None,
         })?;
         written.push(svg);
     }
@@ -583,6 +600,7 @@ pub fn write_all(summaries: &BTreeMap<String, Summary>, dir: &Path) -> Result<Ve
                 reference: vec![],
                 vlines: crit.clone(),
                 y_range: yr,
+                legend: None,
             })?;
             written.push(svg);
         }
@@ -644,6 +662,7 @@ pub fn write_all(summaries: &BTreeMap<String, Summary>, dir: &Path) -> Result<Ve
             reference: vec![("82.6".into(), 150.0, 82.6), ("80.4".into(), 150.0, 80.4)],
             vlines: vec![],
             y_range: None,
+            legend: None,
         })?;
         written.push(svg);
     }
@@ -656,6 +675,7 @@ pub fn write_all(summaries: &BTreeMap<String, Summary>, dir: &Path) -> Result<Ve
         // the smallest step in units of the seed error at the pipeline's step.
         let mut rows = Vec::new();
         let mut series = Vec::new();
+        let mut not_drawn = Vec::new();
         for p in &c.points {
             let finest = p.values.last().and_then(|v| v.1);
             let unit = p
@@ -664,6 +684,20 @@ pub fn write_all(summaries: &BTreeMap<String, Summary>, dir: &Path) -> Result<Ve
                 .find(|v| (v.0 - c.pipeline_fraction).abs() < 1e-12)
                 .and_then(|v| v.2)
                 .filter(|u| *u > 0.0);
+            // An observable whose seed error is below 0.1 % of its value (the mean height of a
+            // single layer, fixed at 1 by geometry) is in the CSV only: in units of that error
+            // its rounding-level changes would dwarf every other curve.
+            let at_pipeline = p
+                .values
+                .iter()
+                .find(|v| (v.0 - c.pipeline_fraction).abs() < 1e-12)
+                .and_then(|v| v.1);
+            let flat = unit
+                .zip(at_pipeline)
+                .is_some_and(|(u, v)| u < 1e-3 * v.abs());
+            if flat {
+                not_drawn.push(format!("{}: {}", p.of, p.observable));
+            }
             let mut pts = Vec::new();
             for &(f, m, se) in &p.values {
                 let z = m.zip(finest).zip(unit).map(|((m, fi), u)| (m - fi) / u);
@@ -677,7 +711,7 @@ pub fn write_all(summaries: &BTreeMap<String, Summary>, dir: &Path) -> Result<Ve
                     change: m.zip(finest).map(|(m, fi)| m - fi),
                     change_in_se: z,
                 });
-                if let (Some(z), Some(u)) = (z, unit) {
+                if let (Some(z), Some(u), false) = (z, unit, flat) {
                     pts.push((f, z, se.unwrap_or(0.0) / u));
                 }
             }
@@ -696,9 +730,14 @@ pub fn write_all(summaries: &BTreeMap<String, Summary>, dir: &Path) -> Result<Ve
             xlabel: "time step [Rayleigh times]",
             ylabel: "change / seed std. error at the pipeline's step",
             caption: format!(
-                "{}; pipeline step {} Rayleigh times; band: ±1 seed std. error",
+                "{}; pipeline step {} Rayleigh times\nin the CSV only (seed error < 0.1 % of the value): {}",
                 caption(s),
-                c.pipeline_fraction
+                c.pipeline_fraction,
+                if not_drawn.is_empty() {
+                    "none".to_string()
+                } else {
+                    not_drawn.join(", ")
+                }
             ),
             series: series
                 .into_iter()
@@ -720,6 +759,7 @@ pub fn write_all(summaries: &BTreeMap<String, Summary>, dir: &Path) -> Result<Ve
             reference: vec![],
             vlines: vec![],
             y_range: None,
+            legend: Some(SeriesLabelPosition::LowerLeft),
         })?;
         written.push(svg);
     }

@@ -427,6 +427,10 @@ enum Command {
         force: bool,
         #[arg(long)]
         dry_run: bool,
+        /// Run only the jobs whose label contains this text (repeatable), e.g.
+        /// `--only range=106-150`; a stage with jobs left out gets no summary yet.
+        #[arg(long)]
+        only: Vec<String>,
         #[command(flatten)]
         exec: ExecutorArgs,
     },
@@ -560,10 +564,8 @@ fn run() -> Result<ExitCode> {
             let ran = run_pipeline(
                 &common,
                 vec![],
-                jobs,
-                force,
-                dry_run,
-                require_cached,
+                (jobs, force, dry_run, require_cached),
+                vec![],
                 executor,
             )?;
             if dry_run {
@@ -590,10 +592,17 @@ fn run() -> Result<ExitCode> {
             jobs,
             force,
             dry_run,
+            only,
             exec,
         } => {
             let executor = exec.executor()?;
-            let ok = run_pipeline(&common, stages, jobs, force, dry_run, false, executor)?;
+            let ok = run_pipeline(
+                &common,
+                stages,
+                (jobs, force, dry_run, false),
+                only,
+                executor,
+            )?;
             Ok(if ok || exec.detach {
                 ExitCode::SUCCESS
             } else {
@@ -836,13 +845,14 @@ fn load_pipeline(a: &PipelineArgs) -> Result<pipeline::config::Pipeline> {
     Ok(pipeline::config::Pipeline::load(&a.pipeline)?)
 }
 
+/// `(jobs, force, dry_run, require_cached)` as the command line gives them.
+type RunFlags = (Option<usize>, bool, bool, bool);
+
 fn run_pipeline(
     a: &PipelineArgs,
     stages: Vec<String>,
-    jobs: Option<usize>,
-    force: bool,
-    dry_run: bool,
-    require_cached: bool,
+    (jobs, force, dry_run, require_cached): RunFlags,
+    only: Vec<String>,
     executor: pipeline::Executor,
 ) -> Result<bool> {
     let pipe = load_pipeline(a)?;
@@ -855,6 +865,7 @@ fn run_pipeline(
         results: a.results.clone(),
         require_cached,
         executor,
+        only,
     };
     if dry_run {
         // Each job to run with its particles, steps and estimated time; the total.

@@ -676,3 +676,37 @@ fn status_and_prune_know_a_complete_stage_by_its_summary() {
     assert_eq!(s.verify("ci", "rake_size_ranges", &old_rake), Ok(true));
     assert!(pl::prune(&p, "ci", dir.path(), false).unwrap().is_empty());
 }
+
+#[test]
+fn only_runs_the_named_jobs_and_writes_no_summary_until_the_stage_is_complete() {
+    use rakedem::pipeline::{self as pl, Executor, RunOptions};
+    let p = Pipeline::load(&root().join("tests/fixtures/pipeline/tiny.yaml")).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let opts = |only: &[&str]| RunOptions {
+        profile: "ci".into(),
+        jobs: 2,
+        force: false,
+        dry_run: false,
+        stages: vec!["rake_speed_gap".into()],
+        results: dir.path().to_path_buf(),
+        require_cached: false,
+        executor: Executor::Local,
+        only: only.iter().map(|s| s.to_string()).collect(),
+    };
+    // The dry run costs only the named jobs.
+    let mut dry = opts(&["speed=0.15"]);
+    dry.dry_run = true;
+    let est = pl::dry_run(&p, &dry).unwrap();
+    assert_eq!(est.jobs.len(), 2);
+    assert!(est.jobs.iter().all(|j| j.label.contains("speed=0.15")));
+    let r = pl::run(&p, &opts(&["speed=0.15"])).unwrap();
+    assert_eq!((r[0].ran, r[0].reused, r[0].left_out), (2, 0, 2));
+    let (table, ok) = pl::report_table(&r);
+    assert!(ok, "leaving jobs out is not a failure: {table}");
+    assert!(table.contains("2 jobs left out by --only; no summary yet"), "{table}");
+    assert!(!dir.path().join("ci/rake_speed_gap/summary.json").exists());
+    // The rest later: the first two are reused and the summary is written.
+    let r = pl::run(&p, &opts(&[])).unwrap();
+    assert_eq!((r[0].ran, r[0].reused, r[0].left_out), (2, 2, 0));
+    assert!(dir.path().join("ci/rake_speed_gap/summary.json").exists());
+}

@@ -132,6 +132,18 @@ pub struct RunOptions {
     pub require_cached: bool,
     /// Where the jobs run.
     pub executor: Executor,
+    /// Run only the jobs whose label contains one of these texts (all when empty), e.g.
+    /// `range=106-150` to compute a paper-scale stage a few jobs per session. A stage with jobs
+    /// left out gets no summary, so nothing after it runs.
+    pub only: Vec<String>,
+}
+
+impl RunOptions {
+    /// Whether `--only` leaves the job out.
+    fn left_out(&self, k: &Keyed) -> bool {
+        let label = k.job.label();
+        !self.only.is_empty() && !self.only.iter().any(|o| label.contains(o.as_str()))
+    }
 }
 
 /// Where the jobs of a run are executed.
@@ -150,6 +162,10 @@ pub struct StageReport {
     pub ran: usize,
     pub reused: usize,
     pub failed: usize,
+    /// Jobs left out by `--only` (the stage stays without a summary).
+    pub left_out: usize,
+    /// Not planned: a stage it needs was left incomplete by `--only`.
+    pub waits_for_only: bool,
     pub seconds: f64,
     pub note: String,
 }
@@ -271,7 +287,9 @@ pub fn dry_run(pipe: &Pipeline, opts: &RunOptions) -> Result<cost::Estimate> {
             .map_err(planning(s))?
             .unwrap_or_default();
         let mut results = Vec::new();
-        for k in keyed(pipe, &opts.profile, jobs) {
+        let ks = keyed(pipe, &opts.profile, jobs);
+        let stage_jobs = ks.len();
+        for k in ks {
             let cached = waits_for.is_empty()
                 && !opts.force
                 && match store.verify(&opts.profile, s, &k.key) {
@@ -287,6 +305,9 @@ pub fn dry_run(pipe: &Pipeline, opts: &RunOptions) -> Result<cost::Estimate> {
                     k.key.clone(),
                     load_result(&store, &opts.profile, &k)?,
                 ));
+            } else if opts.left_out(&k) {
+                // `--only` leaves it out: not run, not costed.
+                continue;
             }
             planned.push(cost::Planned {
                 keyed: k,
@@ -295,7 +316,6 @@ pub fn dry_run(pipe: &Pipeline, opts: &RunOptions) -> Result<cost::Estimate> {
                 wave: w,
             });
         }
-        let stage_jobs = planned.iter().filter(|p| p.keyed.job.stage == *s).count();
         if waits_for.is_empty() && results.len() == stage_jobs {
             let mut sum = stages::summarise(pipe, s, &opts.profile, &results, &known);
             sum.hash = key::sha256_hex(&summary_bytes(&sum));
@@ -367,12 +387,27 @@ pub fn run(pipe: &Pipeline, opts: &RunOptions) -> Result<Vec<StageReport>> {
                     .iter()
                     .filter(|n| !summaries.contains_key(*n))
                     .collect();
+                // After a stage that `--only` left incomplete, waiting is what was asked for.
+                let by_only = waiting.iter().all(|n| {
+                    reports
+                        .get(*n)
+                        .is_some_and(|r| r.left_out > 0 || r.waits_for_only)
+                        || remaining.contains(*n)
+                });
                 reports.insert(
                     s.clone(),
-                    StageReport {
-                        stage: s.clone(),
-                        note: format!("skipped: {waiting:?} did not complete"),
-                        ..Default::default()
+                    if by_only {
+                        StageReport {
+                            stage: s.clone(),
+                            waits_for_only: true,
+                            ..Default::default()
+                        }
+                    } else {
+                        StageReport {
+                            stage: s.clone(),
+                            note: format!("skipped: {waiting:?} did not complete"),
+                            ..Default::default()
+                        }
                     },
                 );
             }
@@ -401,7 +436,12 @@ pub fn run(pipe: &Pipeline, opts: &RunOptions) -> Result<Vec<StageReport>> {
                 };
                 match state {
                     Ok(true) => rep.reused += 1,
+                    Ok(false) if opts.left_out(k) => rep.left_out += 1,
                     Ok(false) => todo.push(k.clone()),
+                    Err(why) if opts.left_out(k) => {
+                        eprintln!("warning: {why}; left out by --only");
+                        rep.left_out += 1;
+                    }
                     Err(why) => {
                         eprintln!("warning: {why}; rerunning {s} {}", k.job.label());
                         todo.push(k.clone());
@@ -563,7 +603,7 @@ fn finish_wave(
     summaries: &mut BTreeMap<String, Summary>,
 ) -> Result<()> {
     for (s, ks) in planned {
-        if reports[s].failed > 0 {
+        if reports[s].failed > 0 || reports[s].left_out > 0 {
             continue;
         }
         let mut results = Vec::with_capacity(ks.len());
@@ -1086,9 +1126,24 @@ pub fn report_table(reports: &[StageReport]) -> (String, bool) {
     let mut ok = true;
     for r in reports {
         ok &= r.failed == 0 && r.note.is_empty();
+        let note = if r.waits_for_only {
+            "waits for a stage --only left incomplete".to_string()
+        } else if r.left_out > 0 {
+            format!(
+                "{} jobs left out by --only; no summary yet {}",
+                r.left_out, r.note
+            )
+        } else {
+            r.note.clone()
+        };
         t.push_str(&format!(
             "\n| {} | {} | {} | {} | {:.0} | {} |",
-            r.stage, r.ran, r.reused, r.failed, r.seconds, r.note
+            r.stage,
+            r.ran,
+            r.reused,
+            r.failed,
+            r.seconds,
+            note.trim_end()
         ));
     }
     (t, ok)
@@ -1128,6 +1183,7 @@ mod tests {
             results: dir.path().to_path_buf(),
             require_cached: false,
             executor: Executor::Local,
+            only: vec![],
         };
         let est = dry_run(&pipe, &opts).unwrap();
         let of = |s: &str| est.jobs.iter().filter(|j| j.stage == s).collect::<Vec<_>>();
