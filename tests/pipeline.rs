@@ -217,21 +217,7 @@ fn half_written_and_corrupted_entries_are_never_used() {
     {
         let s = Store::open_write(dir.path()).unwrap();
         // A complete entry, moved into place.
-        let tmp = s.temp_dir(&key).unwrap();
-        let h = store::write_hashed(&tmp, "result.json", b"{\"x\": 1}").unwrap();
-        let m = Manifest {
-            key: key.clone(),
-            stage: "st".into(),
-            label: "l".into(),
-            inputs: serde_json::json!({}),
-            outputs: [("result.json".to_string(), h)].into_iter().collect(),
-            artifacts: BTreeMap::new(),
-            seconds: 0.0,
-            threads: 1,
-            versions: BTreeMap::new(),
-        };
-        store::write_hashed(&tmp, "manifest.json", &serde_json::to_vec(&m).unwrap()).unwrap();
-        s.commit(&tmp, "p", "st", &key).unwrap();
+        store_entry(&s, "p", "st", &key, b"{\"x\": 1}");
         assert_eq!(s.verify("p", "st", &key), Ok(true));
         // A killed run's leftovers: a temporary directory that was never moved in.
         let orphan = s.temp_dir(&"cd".repeat(32)).unwrap();
@@ -703,7 +689,10 @@ fn only_runs_the_named_jobs_and_writes_no_summary_until_the_stage_is_complete() 
     assert_eq!((r[0].ran, r[0].reused, r[0].left_out), (2, 0, 2));
     let (table, ok) = pl::report_table(&r);
     assert!(ok, "leaving jobs out is not a failure: {table}");
-    assert!(table.contains("2 jobs left out by --only; no summary yet"), "{table}");
+    assert!(
+        table.contains("2 jobs left out by --only; no summary yet"),
+        "{table}"
+    );
     assert!(!dir.path().join("ci/rake_speed_gap/summary.json").exists());
     // The rest later: the first two are reused and the summary is written.
     let r = pl::run(&p, &opts(&[])).unwrap();

@@ -736,6 +736,8 @@ mod tests {
         let RateSource::Measured { seconds } = r.source else {
             panic!("{r:?}")
         };
-        assert!(seconds > 0.1 && seconds < 2.0, "{seconds}");
+        // Timed for at most 60 % of the budget (fewer seconds when the measured steps are
+        // done first, as on a fast idle machine); never a bound on the machine's speed.
+        assert!(seconds > 0.0 && seconds < 2.0, "{seconds}");
     }
 }
