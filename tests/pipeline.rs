@@ -698,4 +698,22 @@ fn only_runs_the_named_jobs_and_writes_no_summary_until_the_stage_is_complete() 
     let r = pl::run(&p, &opts(&[])).unwrap();
     assert_eq!((r[0].ran, r[0].reused, r[0].left_out), (2, 2, 0));
     assert!(dir.path().join("ci/rake_speed_gap/summary.json").exists());
+    // Downstream of a stage left incomplete, the stages wait, and that is no failure.
+    let full = pipeline();
+    let empty = tempfile::tempdir().unwrap();
+    let mut o = opts(&["no job has this label"]);
+    o.stages = vec!["contact_angles".into()];
+    o.results = empty.path().to_path_buf();
+    let r = pl::run(&full, &o).unwrap();
+    let by = |s: &str| r.iter().find(|x| x.stage == s).unwrap();
+    assert_eq!(by("calibrate_gamma").left_out, 12);
+    assert_eq!(by("calibrate_gamma").ran, 0);
+    assert!(by("monodisperse_sweep").waits_for_only);
+    assert!(by("contact_angles").waits_for_only);
+    let (table, ok) = pl::report_table(&r);
+    assert!(ok, "{table}");
+    assert!(
+        table.contains("waits for a stage --only left incomplete"),
+        "{table}"
+    );
 }

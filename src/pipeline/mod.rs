@@ -388,11 +388,11 @@ pub fn run(pipe: &Pipeline, opts: &RunOptions) -> Result<Vec<StageReport>> {
                     .filter(|n| !summaries.contains_key(*n))
                     .collect();
                 // After a stage that `--only` left incomplete, waiting is what was asked for.
+                // (`remaining` is in DAG order, so a need waiting here has its report already.)
                 let by_only = waiting.iter().all(|n| {
                     reports
                         .get(*n)
                         .is_some_and(|r| r.left_out > 0 || r.waits_for_only)
-                        || remaining.contains(*n)
                 });
                 reports.insert(
                     s.clone(),
