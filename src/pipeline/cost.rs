@@ -270,7 +270,7 @@ pub fn measure_rate(workers: usize, threads: usize, budget: Duration) -> Result<
         let handles: Vec<_> = (0..workers.max(1)).map(|_| scope.spawn(one)).collect();
         handles
             .into_iter()
-            .map(|h| h.join().unwrap_or_else(|_| Err(CostError::Panicked)))
+            .map(|h| h.join().unwrap_or(Err(CostError::Panicked)))
             .collect()
     });
     let mut rates = Vec::new();
