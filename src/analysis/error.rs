@@ -1,6 +1,7 @@
 //! Why a measurement cannot be made: the errors of [`super::bed`], [`super::repose`] and
-//! [`super::measure_bed`]. The messages are those of the stored results (`failure` of an
-//! angle-of-repose job), so they do not change.
+//! [`super::measure_bed`] ([`MeasureError`]), and of a snapshot measured as `replicate measure`
+//! prints it ([`SnapshotMeasureError`]). The messages are those of the stored results (`failure`
+//! of an angle-of-repose job), so they do not change.
 
 /// A measurement that cannot be made, with what to change.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -32,4 +33,19 @@ pub enum MeasureError {
     /// A sector of the pile with fewer than 3 surface points to fit.
     #[error("sector {sector} has fewer than 3 surface points in the fit range")]
     SparseSector { sector: usize },
+}
+
+/// A snapshot that cannot be measured ([`super::measure`], [`super::measure::measure_spheres`]):
+/// each variant is its inner error unchanged.
+#[derive(Debug, thiserror::Error)]
+pub enum SnapshotMeasureError {
+    /// The snapshot file cannot be read.
+    #[error(transparent)]
+    Snapshot(#[from] crate::snapshot::SnapshotError),
+    /// The measurement cannot be made.
+    #[error(transparent)]
+    Measure(#[from] MeasureError),
+    /// The measurement does not convert to JSON.
+    #[error(transparent)]
+    Json(#[from] serde_json::Error),
 }

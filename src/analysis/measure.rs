@@ -4,10 +4,9 @@
 
 use std::path::Path;
 
-use anyhow::Result;
 use serde_json::Value;
 
-use super::{CellStats, MeasureError, Region, ReposeOptions, Sphere};
+use super::{CellStats, MeasureError, Region, ReposeOptions, SnapshotMeasureError, Sphere};
 
 /// Cells of the area-ratio and volume-fraction measurements: 400 µm (x) × 500 µm (y), the
 /// paper's §2.2 (its Fig. 11 caption writes 500 µm × 400 µm; the same cells are used for both).
@@ -121,7 +120,7 @@ impl Region {
 
 /// Measures the particles of a snapshot file ([`crate::snapshot::read_particles`]) and returns
 /// the JSON object `replicate measure` prints.
-pub fn measure(input: &Path, m: &Measurement) -> Result<Value> {
+pub fn measure(input: &Path, m: &Measurement) -> Result<Value, SnapshotMeasureError> {
     let all: Vec<Sphere> = crate::snapshot::read_particles(input)?
         .iter()
         .map(Sphere::from)
@@ -130,7 +129,7 @@ pub fn measure(input: &Path, m: &Measurement) -> Result<Value> {
 }
 
 /// [`measure`] on spheres already read.
-pub fn measure_spheres(all: &[Sphere], m: &Measurement) -> Result<Value> {
+pub fn measure_spheres(all: &[Sphere], m: &Measurement) -> Result<Value, SnapshotMeasureError> {
     let periodic = |reg: &Region, on: bool| {
         super::bed::with_periodic_images(all, on.then_some((reg.y0, reg.y1)))
     };

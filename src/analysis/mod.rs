@@ -18,7 +18,7 @@ pub mod measure;
 pub mod repose;
 
 pub use angles::{ContactAngles, contact_angles};
-pub use error::MeasureError;
+pub use error::{MeasureError, SnapshotMeasureError};
 pub use repose::{Repose, ReposeOptions, angle_of_repose};
 
 pub use bed::{CellStats, Region, area_ratio, mean_height_over_diameter, volume_fraction};
