@@ -78,13 +78,3 @@ pub fn write(
         })?;
     Ok(())
 }
-
-/// [`write`] for the callers still on `anyhow` (the checkpoints of `scenario`): the same write
-/// and the same messages. It stays until that module gets typed errors in the next engine
-/// batch.
-pub fn write_atomic(
-    path: &Path,
-    f: impl FnOnce(&mut BufWriter<File>) -> std::io::Result<()>,
-) -> anyhow::Result<()> {
-    Ok(write(path, f)?)
-}

@@ -12,8 +12,8 @@ use std::time::Instant;
 
 use serde::Serialize;
 
-use crate::dem::{EngineError, Simulation, WallShape};
-use crate::scenario::{KeyError, Scenario};
+use crate::dem::{Simulation, WallShape};
+use crate::scenario::{CheckpointError, KeyError, RunError, Scenario};
 pub use crate::snapshot::{
     SNAPSHOT_HEADER, SnapshotError, SnapshotRow, read_lammps_dump, read_particles, read_snapshot,
 };
@@ -66,14 +66,15 @@ pub enum OutputError {
         path: PathBuf,
         error: std::io::Error,
     },
-    /// The simulation failed (with its chain of causes). An `anyhow` error, since the scenario
-    /// loop returns one; it stays until `scenario` gets typed errors in the next engine batch.
-    #[error("simulation stopped: {0:#}")]
-    Stopped(anyhow::Error),
-    /// A checkpoint or experiment error of `scenario` (with its chain of causes). An `anyhow`
-    /// error until `scenario` gets typed errors in the next engine batch.
-    #[error("{0:#}")]
-    Scenario(anyhow::Error),
+    /// The simulation of an explicit scenario file failed while it ran.
+    #[error("simulation stopped: {0}")]
+    Stopped(RunError),
+    /// An experiment that failed, or a run that could not start (from its checkpoint).
+    #[error(transparent)]
+    Scenario(#[from] RunError),
+    /// The run's checkpoint could not be removed.
+    #[error(transparent)]
+    Checkpoint(#[from] CheckpointError),
     /// Running the scenario file at `path`.
     #[error("running {}: {error}", .path.display())]
     Running {
@@ -92,12 +93,7 @@ impl OutputError {
     /// Whether the error holds an engine blow-up (for exit codes and messages).
     pub fn is_blow_up(&self) -> bool {
         match self {
-            OutputError::Stopped(e) | OutputError::Scenario(e) => e.chain().any(|c| {
-                matches!(
-                    c.downcast_ref::<EngineError>(),
-                    Some(EngineError::BlowUp { .. })
-                )
-            }),
+            OutputError::Stopped(e) | OutputError::Scenario(e) => e.is_blow_up(),
             OutputError::Running { error, .. } => error.is_blow_up(),
             _ => false,
         }
@@ -298,8 +294,7 @@ pub fn run_to_dir(
         frame: 0,
         lengths: Vec::new(),
     };
-    let (mut sim, at) = crate::scenario::checkpoint::start(scenario.spec, &ck, fresh)
-        .map_err(OutputError::Scenario)?;
+    let (mut sim, at) = crate::scenario::checkpoint::start(scenario.spec, &ck, fresh)?;
     let resumed = at.frame > 0;
     let open = |name: &str| -> Result<(String, BufWriter<File>)> {
         let p = dir.join(name);
@@ -428,7 +423,7 @@ pub fn run_to_dir(
     write_json(&dir.join("summary.json"), &summary)?;
     write_json(&dir.join("timing.json"), &timing)?;
     if let Some(ck) = ck {
-        ck.remove().map_err(OutputError::Scenario)?;
+        ck.remove()?;
     }
     Ok((summary, timing))
 }
@@ -525,13 +520,13 @@ pub fn run_file(path: &Path, out: &Path, o: &SimOptions) -> Result<SimReport> {
         AnyScenario::Rake(spec) => {
             let (result, sim) = spec
                 .run_checkpointed(ck.as_mut(), |_| {})
-                .map_err(|e| running(OutputError::Scenario(e)))?;
+                .map_err(|e| running(e.into()))?;
             return finish_experiment(out, &sim, &result, ck.as_ref());
         }
         AnyScenario::Drop(spec) => {
             let (result, sim) = spec
                 .run_checkpointed(ck.as_mut(), |_| {})
-                .map_err(|e| running(OutputError::Scenario(e)))?;
+                .map_err(|e| running(e.into()))?;
             return finish_experiment(out, &sim, &result, ck.as_ref());
         }
     };
@@ -557,7 +552,7 @@ fn finish_experiment(
 ) -> Result<SimReport> {
     write_experiment(out, sim, result)?;
     if let Some(ck) = ck {
-        ck.remove().map_err(OutputError::Scenario)?;
+        ck.remove()?;
     }
     Ok(SimReport::Experiment(serde_json::to_string_pretty(result)?))
 }

@@ -11,17 +11,19 @@ use super::job::{Job, JobResult, JobSpec};
 use super::key;
 use super::store::{self, Manifest, Store, StoreIoError};
 use super::summary::Summary;
+use crate::scenario::{CheckpointError, RunError};
 
 /// Why a job could not be run into the store, or its stored result not read. A variant that
 /// wraps another error says its text in its own message and does not also give it as its
 /// `source`; a transparent variant is the inner error unchanged.
 #[derive(Debug, thiserror::Error)]
 pub enum ExecuteError {
-    /// The simulation of the job failed, or its checkpoint could not be removed (the error of
-    /// `scenario`, with its chain of causes). An `anyhow` error: it stays until `scenario` gets
-    /// typed errors in the next engine batch.
-    #[error("{0:#}")]
-    Scenario(anyhow::Error),
+    /// The simulation of the job failed.
+    #[error(transparent)]
+    Scenario(#[from] RunError),
+    /// The job's checkpoint could not be removed.
+    #[error(transparent)]
+    Checkpoint(#[from] CheckpointError),
     /// A stored result that cannot be read.
     #[error("reading {}: {error}", .path.display())]
     Read {
@@ -88,7 +90,7 @@ pub fn execute(
             ck.path().display()
         );
     }
-    let run = pool.install(|| -> anyhow::Result<(JobResult, crate::dem::Simulation)> {
+    let run: Result<_, RunError> = pool.install(|| {
         Ok(match &k.job.spec {
             JobSpec::Drop(d) => {
                 let (r, s) = d.run_checkpointed(Some(&mut ck), |_| {})?;
@@ -104,12 +106,12 @@ pub fn execute(
         Ok(x) => x,
         // A checkpoint that cannot be continued (damaged, another engine) is not this job's
         // state: say so, drop it, and run the job from the start.
-        Err(e) if resumed && is_checkpoint_error(&e) => {
-            eprintln!("{}: {e:#}; running the job from the start", k.job.label());
-            ck.remove().map_err(ExecuteError::Scenario)?;
+        Err(e) if resumed && e.is_unusable_checkpoint() => {
+            eprintln!("{}: {e}; running the job from the start", k.job.label());
+            ck.remove()?;
             return execute(store, profile, k, threads);
         }
-        Err(e) => return Err(ExecuteError::Scenario(e)),
+        Err(e) => return Err(e.into()),
     };
     let seconds = started.elapsed().as_secs_f64();
     let result_bytes = serde_json::to_vec_pretty(&result)?;
@@ -154,15 +156,8 @@ pub fn execute(
         &serde_json::to_vec_pretty(&manifest)?,
     )?;
     let dest = store.commit(&tmp, profile, &k.job.stage, &k.key)?;
-    ck.remove().map_err(ExecuteError::Scenario)?;
+    ck.remove()?;
     Ok((result, dest))
-}
-
-/// Whether an error of a job's run (`scenario`'s, still `anyhow`) is a checkpoint that cannot
-/// be continued.
-fn is_checkpoint_error(e: &anyhow::Error) -> bool {
-    e.chain()
-        .any(|c| c.downcast_ref::<crate::dem::CheckpointError>().is_some())
 }
 
 /// Reads a stored job result.

@@ -13,9 +13,9 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
-use anyhow::{Context, Result};
 use serde::{Serialize, de::DeserializeOwned};
 
+use super::error::{CheckpointError, RunError};
 use crate::dem::{self, EngineState, Simulation, SimulationSpec};
 
 /// Where and how often a run saves its state.
@@ -73,53 +73,70 @@ impl Checkpointer {
 
     /// The last checkpoint, if there is one: the engine state and the scenario's progress.
     /// A damaged file, another format or another engine build is an error that names the file.
-    pub fn load<P: DeserializeOwned>(&self) -> Result<Option<(EngineState, P)>> {
+    pub fn load<P: DeserializeOwned>(&self) -> Result<Option<(EngineState, P)>, CheckpointError> {
+        let path = || self.path.clone();
         let bytes = match fs::read(&self.path) {
             Ok(b) => b,
             Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
-            Err(e) => return Err(e).with_context(|| format!("reading {}", self.path.display())),
+            Err(error) => {
+                return Err(CheckpointError::Read {
+                    path: path(),
+                    error,
+                });
+            }
         };
-        let (state, caller) = dem::checkpoint::decode(&bytes)
-            .with_context(|| format!("checkpoint {}", self.path.display()))?;
-        let block: Block<serde_json::Value> = serde_json::from_slice(&caller)
-            .with_context(|| format!("checkpoint {}: damaged", self.path.display()))?;
+        let (state, caller) =
+            dem::checkpoint::decode(&bytes).map_err(|error| CheckpointError::Unusable {
+                path: path(),
+                error,
+            })?;
+        let block: Block<serde_json::Value> =
+            serde_json::from_slice(&caller).map_err(|error| CheckpointError::Damaged {
+                path: path(),
+                error,
+            })?;
         if block.tag != self.tag {
-            anyhow::bail!(
-                "checkpoint {} belongs to another run ({:.16}…, this one {:.16}…): remove it, or \
-                 run without resuming",
-                self.path.display(),
-                block.tag,
-                self.tag
-            );
+            return Err(CheckpointError::OtherRun {
+                path: path(),
+                found: block.tag,
+                ours: self.tag.clone(),
+            });
         }
-        let progress = serde_json::from_value(block.progress).with_context(|| {
-            format!(
-                "checkpoint {}: the scenario's progress does not read back",
-                self.path.display()
-            )
-        })?;
+        let progress =
+            serde_json::from_value(block.progress).map_err(|error| CheckpointError::Progress {
+                path: path(),
+                error,
+            })?;
         Ok(Some((state, progress)))
     }
 
     /// Saves the simulation's state and the scenario's progress now.
-    pub fn save(&mut self, sim: &Simulation, progress: &impl Serialize) -> Result<()> {
+    pub fn save(
+        &mut self,
+        sim: &Simulation,
+        progress: &impl Serialize,
+    ) -> Result<(), CheckpointError> {
         let caller = serde_json::to_vec(&Block {
             tag: self.tag.clone(),
             progress,
-        })?;
+        })
+        .map_err(CheckpointError::Encode)?;
         let bytes = dem::checkpoint::encode(&sim.state(), &caller);
-        crate::atomic::write_atomic(&self.path, |w| w.write_all(&bytes))?;
+        crate::atomic::write(&self.path, |w| w.write_all(&bytes))?;
         self.last = Instant::now();
         self.saved += 1;
         Ok(())
     }
 
     /// Removes the checkpoint (the run it belongs to has finished).
-    pub fn remove(&self) -> Result<()> {
+    pub fn remove(&self) -> Result<(), CheckpointError> {
         match fs::remove_file(&self.path) {
             Ok(()) => Ok(()),
             Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(()),
-            Err(e) => Err(e).with_context(|| format!("removing {}", self.path.display())),
+            Err(error) => Err(CheckpointError::Remove {
+                path: self.path.clone(),
+                error,
+            }),
         }
     }
 }
@@ -131,7 +148,7 @@ pub fn advance(
     t: f64,
     ck: &mut Option<&mut Checkpointer>,
     progress: &impl Serialize,
-) -> Result<()> {
+) -> Result<(), RunError> {
     let Some(ck) = ck else {
         sim.run_until(t)?;
         return Ok(());
@@ -151,13 +168,65 @@ pub fn start<P: DeserializeOwned>(
     spec: SimulationSpec,
     ck: &Option<&mut Checkpointer>,
     start: P,
-) -> Result<(Simulation, P)> {
+) -> Result<(Simulation, P), RunError> {
     if let Some(ck) = ck
         && let Some((state, progress)) = ck.load::<P>()?
     {
-        let sim = Simulation::restore(spec, state)
-            .with_context(|| format!("continuing from {}", ck.path().display()))?;
+        let sim = Simulation::restore(spec, state).map_err(|error| CheckpointError::Restore {
+            path: ck.path().to_path_buf(),
+            error,
+        })?;
         return Ok((sim, progress));
     }
     Ok((Simulation::new(spec)?, start))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn sim() -> Simulation {
+        let bed = crate::bench::poured_lattice(4, 1).unwrap();
+        Simulation::new(crate::bench::pushed_bed_spec(4, bed)).unwrap()
+    }
+
+    /// The messages are those the command line printed when these were `anyhow` chains.
+    #[test]
+    fn a_checkpoint_that_cannot_be_used_is_refused_with_its_path() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("run.ckpt");
+        let shown = path.display();
+        let mut ck = Checkpointer::new(&path, Duration::MAX).with_tag("a".repeat(64));
+        assert!(ck.load::<u32>().unwrap().is_none());
+        ck.save(&sim(), &7u32).unwrap();
+        assert_eq!(ck.load::<u32>().unwrap().map(|(_, p)| p), Some(7));
+
+        let e = ck.load::<String>().unwrap_err();
+        let want = format!("checkpoint {shown}: the scenario's progress does not read back: ");
+        assert!(e.to_string().starts_with(&want), "{e}");
+        assert!(!e.is_unusable());
+
+        let other = Checkpointer::new(&path, Duration::MAX).with_tag("b".repeat(64));
+        let e = other.load::<u32>().unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            format!(
+                "checkpoint {shown} belongs to another run (aaaaaaaaaaaaaaaa…, this one \
+                 bbbbbbbbbbbbbbbb…): remove it, or run without resuming"
+            )
+        );
+        assert!(!e.is_unusable());
+
+        std::fs::write(&path, b"not a checkpoint").unwrap();
+        let e = ck.load::<u32>().unwrap_err();
+        let want = format!("checkpoint {shown}: not a rakedem checkpoint, or a damaged one (");
+        assert!(e.to_string().starts_with(&want), "{e}");
+        assert!(e.is_unusable());
+        let run = RunError::from(e);
+        assert!(run.is_unusable_checkpoint() && !run.is_blow_up());
+
+        ck.remove().unwrap();
+        assert!(!path.exists());
+        ck.remove().unwrap();
+    }
 }

@@ -356,7 +356,7 @@ impl DropSpec {
     pub fn run(
         &self,
         on_progress: impl FnMut(&Simulation),
-    ) -> Result<(DropResult, Simulation), anyhow::Error> {
+    ) -> Result<(DropResult, Simulation), super::RunError> {
         self.run_checkpointed(None, on_progress)
     }
 
@@ -366,8 +366,8 @@ impl DropSpec {
         &self,
         mut ck: Option<&mut Checkpointer>,
         mut on_progress: impl FnMut(&Simulation),
-    ) -> Result<(DropResult, Simulation), anyhow::Error> {
-        let spec = self.simulation_spec().map_err(anyhow::Error::msg)?;
+    ) -> Result<(DropResult, Simulation), super::RunError> {
+        let spec = self.simulation_spec()?;
         let g = self.geometry();
         let fresh = DropProgress {
             target: None,

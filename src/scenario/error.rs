@@ -1,10 +1,24 @@
-//! Why a raking or angle-of-repose specification cannot become an engine specification
-//! ([`super::RakeSpec::simulation_spec`], [`super::DropSpec::simulation_spec`]): the key and the
-//! value at fault, or why its particles cannot be generated. A variant that wraps an engine
-//! error says its text in its own message, so it does not also give it as its `source` (a
-//! printed chain would repeat it).
+//! The errors of `scenario`:
+//! - [`SpecError`]: why a raking or angle-of-repose specification cannot become an engine
+//!   specification ([`super::RakeSpec::simulation_spec`], [`super::DropSpec::simulation_spec`]):
+//!   the key and the value at fault, or why its particles cannot be generated;
+//! - [`CheckpointError`]: a checkpoint that cannot be read, continued, written or removed
+//!   ([`super::checkpoint`]), with its path;
+//! - [`RunError`]: why a run of a scenario failed (any of the above, the engine's error, or a
+//!   measurement that cannot be made);
+//! - [`BedScenarioError`]: a scenario file that gives no bed measurement
+//!   ([`super::bed_measurement`]).
+//!
+//! A variant that wraps another error says its text in its own message, so it does not also give
+//! it as its `source` (a printed chain would repeat it); a transparent variant is the inner error
+//! unchanged. The messages are those the command line printed before these types, to the letter.
 
-use crate::dem::{GenerateError, MaterialError};
+use std::path::PathBuf;
+
+use super::KeyError;
+use crate::analysis::MeasureError;
+use crate::atomic::AtomicError;
+use crate::dem::{EngineError, GenerateError, MaterialError};
 
 /// A raking or angle-of-repose specification that cannot be simulated.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -52,4 +66,126 @@ impl SpecError {
     pub(crate) fn material(which: &'static str) -> impl FnOnce(MaterialError) -> SpecError {
         move |error| SpecError::Material { which, error }
     }
+}
+
+/// A checkpoint that cannot be read, continued, written or removed. `path` is the checkpoint
+/// file.
+#[derive(Debug, thiserror::Error)]
+pub enum CheckpointError {
+    /// The file exists but cannot be read.
+    #[error("reading {}: {error}", .path.display())]
+    Read {
+        path: PathBuf,
+        error: std::io::Error,
+    },
+    /// Not an engine checkpoint of this build: damaged, of another format, or written by
+    /// another engine (fingerprint).
+    #[error("checkpoint {}: {error}", .path.display())]
+    Unusable {
+        path: PathBuf,
+        error: crate::dem::CheckpointError,
+    },
+    /// The engine's checkpoint holds a caller's block that does not read as one.
+    #[error("checkpoint {}: damaged: {error}", .path.display())]
+    Damaged {
+        path: PathBuf,
+        error: serde_json::Error,
+    },
+    /// A checkpoint made under another tag (`found`; this run's is `ours`).
+    #[error(
+        "checkpoint {} belongs to another run ({found:.16}…, this one {ours:.16}…): remove it, or \
+         run without resuming",
+        .path.display()
+    )]
+    OtherRun {
+        path: PathBuf,
+        found: String,
+        ours: String,
+    },
+    /// The scenario's progress in the checkpoint does not decode as the scenario's loop state.
+    #[error(
+        "checkpoint {}: the scenario's progress does not read back: {error}",
+        .path.display()
+    )]
+    Progress {
+        path: PathBuf,
+        error: serde_json::Error,
+    },
+    /// The engine refuses the state of the checkpoint for the run's specification.
+    #[error("continuing from {}: {error}", .path.display())]
+    Restore { path: PathBuf, error: EngineError },
+    /// The scenario's progress cannot be encoded.
+    #[error(transparent)]
+    Encode(serde_json::Error),
+    /// The checkpoint cannot be written.
+    #[error(transparent)]
+    Write(#[from] AtomicError),
+    /// The checkpoint cannot be removed.
+    #[error("removing {}: {error}", .path.display())]
+    Remove {
+        path: PathBuf,
+        error: std::io::Error,
+    },
+}
+
+impl CheckpointError {
+    /// Whether the file is no engine checkpoint of this build (damaged, another format or
+    /// another engine): not the state of the run, which can only start again.
+    pub fn is_unusable(&self) -> bool {
+        matches!(self, CheckpointError::Unusable { .. })
+    }
+}
+
+/// Why a run of a scenario (an experiment's, or an explicit file's loop) failed.
+#[derive(Debug, thiserror::Error)]
+pub enum RunError {
+    /// The experiment's specification cannot be simulated.
+    #[error(transparent)]
+    Spec(#[from] SpecError),
+    /// The engine refused the specification or stopped the run.
+    #[error(transparent)]
+    Engine(#[from] EngineError),
+    /// A checkpoint that cannot be continued from or saved.
+    #[error(transparent)]
+    Checkpoint(#[from] CheckpointError),
+    /// The run's measurement cannot be made.
+    #[error(transparent)]
+    Measure(#[from] MeasureError),
+}
+
+impl RunError {
+    /// Whether the engine blew up (in the run, or in the first step of a continued one).
+    pub fn is_blow_up(&self) -> bool {
+        matches!(
+            self,
+            RunError::Engine(EngineError::BlowUp { .. })
+                | RunError::Checkpoint(CheckpointError::Restore {
+                    error: EngineError::BlowUp { .. },
+                    ..
+                })
+        )
+    }
+
+    /// Whether the run's checkpoint is no engine checkpoint of this build
+    /// ([`CheckpointError::is_unusable`]).
+    pub fn is_unusable_checkpoint(&self) -> bool {
+        matches!(self, RunError::Checkpoint(e) if e.is_unusable())
+    }
+}
+
+/// A scenario file that gives no bed measurement (`replicate measure bed`). `path` is the file.
+#[derive(Debug, thiserror::Error)]
+pub enum BedScenarioError {
+    /// The file cannot be read.
+    #[error("reading {}: {error}", .path.display())]
+    Read {
+        path: PathBuf,
+        error: std::io::Error,
+    },
+    /// The file does not parse as a scenario.
+    #[error("in {}: {error}", .path.display())]
+    In { path: PathBuf, error: KeyError },
+    /// A scenario of another kind than raking.
+    #[error("{}: `measure bed` needs a raking scenario (`kind: rake`)", .path.display())]
+    NotRake { path: PathBuf },
 }

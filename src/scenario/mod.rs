@@ -3,7 +3,9 @@
 //! - [`file`]: the explicit scenario file (materials, particles, walls, run control);
 //! - [`rake`]: the raking experiment (Figs. 9–12);
 //! - [`drop`]: the angle-of-repose experiment (Table 1), by funnel or lifted cylinder;
-//! - [`error`]: why a raking or angle-of-repose specification cannot be simulated ([`SpecError`]).
+//! - [`error`]: why a raking or angle-of-repose specification cannot be simulated ([`SpecError`]),
+//!   a checkpoint not used ([`CheckpointError`]), a run failed ([`RunError`]), a scenario file
+//!   that gives no bed measurement ([`BedScenarioError`]).
 //!
 //! A scenario file with `kind: rake` or `kind: drop` holds a [`rake::RakeSpec`] or
 //! [`drop::DropSpec`] (besides `kind`); without `kind` it is an explicit [`file::SimFile`].
@@ -16,7 +18,7 @@ pub mod rake;
 
 pub use checkpoint::Checkpointer;
 pub use drop::{DropResult, DropSpec, PourMethod};
-pub use error::SpecError;
+pub use error::{BedScenarioError, CheckpointError, RunError, SpecError};
 pub use file::{KeyError, Scenario, SimFile, parse};
 pub use rake::{RakeResult, RakeSpec};
 
@@ -67,17 +69,21 @@ pub fn parse_any(text: &str) -> Result<AnyScenario, KeyError> {
 
 /// The bed measurement of a raking scenario file (`kind: rake`), as its run measures it: the
 /// platform `[0, length] × [0, width]` and the gap as layer height (`replicate measure bed`).
-pub fn bed_measurement(path: &std::path::Path) -> anyhow::Result<crate::analysis::Measurement> {
-    use anyhow::Context;
-    let text =
-        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
-    let AnyScenario::Rake(spec) =
-        parse_any(&text).with_context(|| format!("in {}", path.display()))?
-    else {
-        anyhow::bail!(
-            "{}: `measure bed` needs a raking scenario (`kind: rake`)",
-            path.display()
-        );
+pub fn bed_measurement(
+    path: &std::path::Path,
+) -> Result<crate::analysis::Measurement, BedScenarioError> {
+    let text = std::fs::read_to_string(path).map_err(|error| BedScenarioError::Read {
+        path: path.to_path_buf(),
+        error,
+    })?;
+    let parsed = parse_any(&text).map_err(|error| BedScenarioError::In {
+        path: path.to_path_buf(),
+        error,
+    })?;
+    let AnyScenario::Rake(spec) = parsed else {
+        return Err(BedScenarioError::NotRake {
+            path: path.to_path_buf(),
+        });
     };
     Ok(crate::analysis::Measurement::Bed {
         region: crate::analysis::Region::from_bounds([0.0, spec.length, 0.0, spec.width]),

@@ -394,7 +394,7 @@ impl RakeSpec {
     pub fn run(
         &self,
         on_sample: impl FnMut(&Simulation),
-    ) -> Result<(RakeResult, Simulation), anyhow::Error> {
+    ) -> Result<(RakeResult, Simulation), super::RunError> {
         self.run_checkpointed(None, on_sample)
     }
 
@@ -405,8 +405,8 @@ impl RakeSpec {
         &self,
         mut ck: Option<&mut Checkpointer>,
         mut on_sample: impl FnMut(&Simulation),
-    ) -> Result<(RakeResult, Simulation), anyhow::Error> {
-        let spec = self.simulation_spec().map_err(anyhow::Error::msg)?;
+    ) -> Result<(RakeResult, Simulation), super::RunError> {
+        let spec = self.simulation_spec()?;
         let dmax = self.diameter.max_diameter();
         let fresh = RakeProgress {
             angles: ContactAngles::default(),
