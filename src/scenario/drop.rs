@@ -225,15 +225,7 @@ impl DropSpec {
 
     /// The engine specification (materials 0 = powder, 1 = steel).
     pub fn simulation_spec(&self) -> Result<SimulationSpec, super::SpecError> {
-        self.powder
-            .validate()
-            .map_err(super::SpecError::material("powder"))?;
-        self.steel
-            .validate()
-            .map_err(super::SpecError::material("steel"))?;
-        self.diameter
-            .validate()
-            .map_err(super::SpecError::Diameter)?;
+        super::check_materials(&self.powder, &self.steel, &self.diameter)?;
         if self.count == 0 {
             return Err(super::SpecError::NoParticles);
         }

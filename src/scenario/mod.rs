@@ -90,3 +90,15 @@ pub fn bed_measurement(
         layer_height: spec.gap,
     })
 }
+
+/// Validates the materials (`powder`, `steel`) and the diameter distribution of an experiment,
+/// in that order: the first checks of [`RakeSpec`] and [`DropSpec`].
+fn check_materials(
+    powder: &crate::dem::Material,
+    steel: &crate::dem::Material,
+    diameter: &crate::dem::DiameterDistribution,
+) -> Result<(), SpecError> {
+    powder.validate().map_err(SpecError::material("powder"))?;
+    steel.validate().map_err(SpecError::material("steel"))?;
+    diameter.validate().map_err(SpecError::Diameter)
+}

@@ -251,15 +251,7 @@ pub struct RakeResult {
 
 impl RakeSpec {
     fn check(&self) -> Result<(), super::SpecError> {
-        self.powder
-            .validate()
-            .map_err(super::SpecError::material("powder"))?;
-        self.steel
-            .validate()
-            .map_err(super::SpecError::material("steel"))?;
-        self.diameter
-            .validate()
-            .map_err(super::SpecError::Diameter)?;
+        super::check_materials(&self.powder, &self.steel, &self.diameter)?;
         for (k, v) in [
             ("length", self.length),
             ("width", self.width),
