@@ -39,22 +39,16 @@ use crate::dem::{
     self, ContactModel, DampingModel, EngineError, PairParams, Simulation, SimulationSpec,
     TangentialModel, V3, WallShape,
 };
-use crate::scenario::{self, AnyScenario, KeyError, SpecError};
+use crate::scenario::{self, AnyScenario, FileError, SpecError};
 
 /// Why a scenario cannot be exported. `name` is the scenario as the messages name it (its
 /// path); a refusal says what LAMMPS 29Sep2021 lacks and what to change. A variant that wraps
 /// another error says its text in its own message and does not also give it as its `source`.
 #[derive(Debug, thiserror::Error)]
 pub enum ExportError {
-    /// The scenario file cannot be read.
-    #[error("reading {}: {error}", .path.display())]
-    Read {
-        path: PathBuf,
-        error: std::io::Error,
-    },
-    /// The scenario file does not parse or validate.
-    #[error("in {}: {error}", .path.display())]
-    In { path: PathBuf, error: KeyError },
+    /// The scenario file cannot be read, or does not parse or validate.
+    #[error(transparent)]
+    File(#[from] FileError),
     /// A `kind: rake` file whose specification cannot be simulated.
     #[error("{name}: {error}")]
     Spec { name: String, error: SpecError },
@@ -156,15 +150,7 @@ pub struct Export {
 
 /// Exports a scenario file (`kind: rake` or an explicit simulation file).
 pub fn export_file(scenario_path: &Path, out: &Path, sharp_blade: bool) -> Result<Export> {
-    let text = std::fs::read_to_string(scenario_path).map_err(|error| ExportError::Read {
-        path: scenario_path.to_path_buf(),
-        error,
-    })?;
-    let in_file = |error| ExportError::In {
-        path: scenario_path.to_path_buf(),
-        error,
-    };
-    let parsed = scenario::parse_any(&text).map_err(in_file)?;
+    let (_, parsed) = scenario::read_any(scenario_path)?;
     let name = scenario_path.display().to_string();
     let (spec, duration) = match parsed {
         AnyScenario::Rake(r) => (
@@ -175,7 +161,9 @@ pub fn export_file(scenario_path: &Path, out: &Path, sharp_blade: bool) -> Resul
             r.duration(),
         ),
         AnyScenario::Explicit(f) => {
-            let s = f.to_spec_for(scenario_path).map_err(in_file)?;
+            let s = f
+                .to_spec_for(scenario_path)
+                .map_err(FileError::in_file(scenario_path))?;
             (s.spec, s.duration)
         }
         AnyScenario::Drop(_) => return Err(ExportError::Drop { name }),

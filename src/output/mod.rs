@@ -13,7 +13,7 @@ use std::time::Instant;
 use serde::Serialize;
 
 use crate::dem::{Simulation, WallShape};
-use crate::scenario::{CheckpointError, KeyError, RunError, Scenario};
+use crate::scenario::{CheckpointError, FileError, RunError, Scenario};
 pub use crate::snapshot::{
     SNAPSHOT_HEADER, SnapshotError, SnapshotRow, read_lammps_dump, read_particles, read_snapshot,
 };
@@ -29,21 +29,15 @@ pub enum OutputError {
         path: PathBuf,
         error: std::io::Error,
     },
-    /// A file that cannot be read (the scenario file).
-    #[error("reading {}: {error}", .path.display())]
-    Read {
-        path: PathBuf,
-        error: std::io::Error,
-    },
+    /// The scenario file cannot be read, or does not parse or validate.
+    #[error(transparent)]
+    File(#[from] FileError),
     /// A snapshot named by a `from` entry that cannot be read.
     #[error("reading {} (a `from` entry): {error}", .path.display())]
     ReadFrom {
         path: PathBuf,
         error: std::io::Error,
     },
-    /// A scenario file that does not parse or validate.
-    #[error("in {}: {error}", .path.display())]
-    In { path: PathBuf, error: KeyError },
     /// A resumed run whose checkpoint records no length for one of its files.
     #[error("the checkpoint has no length for {name}")]
     NoLength { name: String },
@@ -476,14 +470,7 @@ pub enum SimReport {
 /// sim`): an experiment writes [`write_experiment`]'s files, an explicit file [`run_to_dir`]'s.
 pub fn run_file(path: &Path, out: &Path, o: &SimOptions) -> Result<SimReport> {
     use crate::scenario::{self, AnyScenario};
-    let text = fs::read_to_string(path).map_err(|error| OutputError::Read {
-        path: path.to_path_buf(),
-        error,
-    })?;
-    let parsed = scenario::parse_any(&text).map_err(|error| OutputError::In {
-        path: path.to_path_buf(),
-        error,
-    })?;
+    let (text, parsed) = scenario::read_any(path)?;
     fs::create_dir_all(out).map_err(creating(out))?;
     let ck_path = out.join("checkpoint.ckpt");
     if !o.resume && ck_path.exists() {
@@ -530,10 +517,7 @@ pub fn run_file(path: &Path, out: &Path, o: &SimOptions) -> Result<SimReport> {
             return finish_experiment(out, &sim, &result, ck.as_ref());
         }
     };
-    let sc = file.to_spec_for(path).map_err(|error| OutputError::In {
-        path: path.to_path_buf(),
-        error,
-    })?;
+    let sc = file.to_spec_for(path).map_err(FileError::in_file(path))?;
     let opts = OutputOptions {
         trajectory: !o.no_trajectory,
         dump: !o.no_dump,

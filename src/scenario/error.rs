@@ -6,6 +6,7 @@
 //!   ([`super::checkpoint`]), with its path;
 //! - [`RunError`]: why a run of a scenario failed (any of the above, the engine's error, or a
 //!   measurement that cannot be made);
+//! - [`FileError`]: a scenario file that cannot be read or parsed ([`super::read_any`]);
 //! - [`BedScenarioError`]: a scenario file that gives no bed measurement
 //!   ([`super::bed_measurement`]).
 //!
@@ -173,18 +174,37 @@ impl RunError {
     }
 }
 
-/// A scenario file that gives no bed measurement (`replicate measure bed`). `path` is the file.
+/// A scenario file that cannot be read, or does not parse or validate. `path` is the file.
 #[derive(Debug, thiserror::Error)]
-pub enum BedScenarioError {
+pub enum FileError {
     /// The file cannot be read.
     #[error("reading {}: {error}", .path.display())]
     Read {
         path: PathBuf,
         error: std::io::Error,
     },
-    /// The file does not parse as a scenario.
+    /// The file does not parse or validate as a scenario.
     #[error("in {}: {error}", .path.display())]
     In { path: PathBuf, error: KeyError },
+}
+
+impl FileError {
+    /// The error of a key of the scenario file at `path`.
+    pub fn in_file(path: &std::path::Path) -> impl Fn(KeyError) -> FileError {
+        let path = path.to_path_buf();
+        move |error| FileError::In {
+            path: path.clone(),
+            error,
+        }
+    }
+}
+
+/// A scenario file that gives no bed measurement (`replicate measure bed`). `path` is the file.
+#[derive(Debug, thiserror::Error)]
+pub enum BedScenarioError {
+    /// The file cannot be read or parsed.
+    #[error(transparent)]
+    File(#[from] FileError),
     /// A scenario of another kind than raking.
     #[error("{}: `measure bed` needs a raking scenario (`kind: rake`)", .path.display())]
     NotRake { path: PathBuf },

@@ -5,7 +5,7 @@
 //! - [`drop`]: the angle-of-repose experiment (Table 1), by funnel or lifted cylinder;
 //! - [`error`]: why a raking or angle-of-repose specification cannot be simulated ([`SpecError`]),
 //!   a checkpoint not used ([`CheckpointError`]), a run failed ([`RunError`]), a scenario file
-//!   that gives no bed measurement ([`BedScenarioError`]).
+//!   not read ([`FileError`]) or one that gives no bed measurement ([`BedScenarioError`]).
 //!
 //! A scenario file with `kind: rake` or `kind: drop` holds a [`rake::RakeSpec`] or
 //! [`drop::DropSpec`] (besides `kind`); without `kind` it is an explicit [`file::SimFile`].
@@ -18,7 +18,7 @@ pub mod rake;
 
 pub use checkpoint::Checkpointer;
 pub use drop::{DropResult, DropSpec, PourMethod};
-pub use error::{BedScenarioError, CheckpointError, RunError, SpecError};
+pub use error::{BedScenarioError, CheckpointError, FileError, RunError, SpecError};
 pub use file::{KeyError, Scenario, SimFile, parse};
 pub use rake::{RakeResult, RakeSpec};
 
@@ -67,19 +67,22 @@ pub fn parse_any(text: &str) -> Result<AnyScenario, KeyError> {
     }
 }
 
+/// Reads and parses a scenario file of any kind ([`parse_any`]): its text and its scenario.
+pub fn read_any(path: &std::path::Path) -> Result<(String, AnyScenario), FileError> {
+    let text = std::fs::read_to_string(path).map_err(|error| FileError::Read {
+        path: path.to_path_buf(),
+        error,
+    })?;
+    let parsed = parse_any(&text).map_err(FileError::in_file(path))?;
+    Ok((text, parsed))
+}
+
 /// The bed measurement of a raking scenario file (`kind: rake`), as its run measures it: the
 /// platform `[0, length] × [0, width]` and the gap as layer height (`replicate measure bed`).
 pub fn bed_measurement(
     path: &std::path::Path,
 ) -> Result<crate::analysis::Measurement, BedScenarioError> {
-    let text = std::fs::read_to_string(path).map_err(|error| BedScenarioError::Read {
-        path: path.to_path_buf(),
-        error,
-    })?;
-    let parsed = parse_any(&text).map_err(|error| BedScenarioError::In {
-        path: path.to_path_buf(),
-        error,
-    })?;
+    let (_, parsed) = read_any(path)?;
     let AnyScenario::Rake(spec) = parsed else {
         return Err(BedScenarioError::NotRake {
             path: path.to_path_buf(),
