@@ -179,3 +179,52 @@ fn lifted_cylinder_pile_forms_on_the_dish() {
         assert!(angle > 5.0 && angle < 45.0, "γ = {gamma}: {angle}°");
     }
 }
+
+#[test]
+fn a_plug_lifted_with_the_cylinder_is_reported_and_ends_the_run() {
+    // At 10 mJ/m² on powder and steel the column sticks to the cylinder's wall and rises with it;
+    // the few particles left on the dish come to rest. The run ends there (it used to run to
+    // `max_time`, because the rising plug kept the rms speed at the cylinder's), and says why
+    // no angle is given.
+    let gamma = 1.0e-2;
+    let spec = DropSpec {
+        powder: ti64(gamma),
+        steel: Material {
+            density: 7900.0,
+            poisson_ratio: 0.3,
+            ..ti64(gamma)
+        },
+        wall_contact: Default::default(),
+        satellites: None,
+        diameter: DiameterDistribution::UniformNumber {
+            min: 106e-6,
+            max: 150e-6,
+        },
+        count: 400,
+        method: PourMethod::Cylinder {
+            radius_ratio: 0.5,
+            lift_speed: 0.01,
+        },
+        dish_radius: None,
+        fill_time: 0.05,
+        max_time: 0.45,
+        seed: 4,
+        rayleigh_fraction: 0.2,
+        contact: Default::default(),
+    };
+    let (r, sim) = spec.run(|_| {}).unwrap();
+    let alive = sim.alive().iter().filter(|a| **a).count();
+    assert_eq!(alive + r.removed, r.particles);
+    assert!(r.angle_deg.is_none());
+    let failure = r.failure.expect("a reason");
+    assert!(
+        failure.starts_with("the powder rose with the cylinder"),
+        "{failure}"
+    );
+    assert!(2 * r.on_dish < r.particles, "{} on the dish", r.on_dish);
+    assert!(
+        r.simulated_time < 0.5 * spec.max_time,
+        "ended at {} s",
+        r.simulated_time
+    );
+}

@@ -58,10 +58,20 @@ pub const SUPPORT_TOLERANCE: f64 = 0.02;
 /// `(1 + SUPPORT_TOLERANCE)` × the sum of the radii; on the base: bottom within
 /// `SUPPORT_TOLERANCE` × diameter of `base_z`. Order is kept.
 pub fn supported(spheres: &[Sphere], base_z: f64) -> Vec<Sphere> {
+    spheres
+        .iter()
+        .zip(supported_mask(spheres, base_z))
+        .filter(|(_, k)| *k)
+        .map(|(s, _)| *s)
+        .collect()
+}
+
+/// Which of `spheres` are [`supported`] by the base at `base_z` (one flag per sphere, in order).
+pub fn supported_mask(spheres: &[Sphere], base_z: f64) -> Vec<bool> {
     let n = spheres.len();
     let r_max = spheres.iter().map(|s| s.r).fold(0.0, f64::max);
     if n == 0 || !(r_max > 0.0) {
-        return Vec::new();
+        return vec![false; n];
     }
     // Uniform grid of cells 2 r_max (1 + tol): touching spheres are in neighbouring cells.
     let h = 2.0 * r_max * (1.0 + SUPPORT_TOLERANCE);
@@ -109,12 +119,7 @@ pub fn supported(spheres: &[Sphere], base_z: f64) -> Vec<Sphere> {
             }
         }
     }
-    spheres
-        .iter()
-        .zip(&on)
-        .filter(|(_, k)| **k)
-        .map(|(s, _)| *s)
-        .collect()
+    on
 }
 
 /// **Angle of repose**, as a side view of the pile measures it: in each of `sectors` azimuthal

@@ -371,23 +371,42 @@ impl DropSpec {
         let mean_mass: f64 = sim.masses().iter().sum::<f64>() / n;
         // Settled: rms speed below 5 mm/s (spheres without rolling resistance keep rolling slowly
         // on the dish long after the pile has formed, so "at rest" cannot mean exactly zero).
-        let rest = 0.5 * mean_mass * 25e-6 * n;
-        let in_funnel_count = |s: &Simulation| match self.method {
-            PourMethod::Funnel { .. } => (0..s.len())
-                .filter(|&i| s.alive()[i] && s.positions()[i].z > g.outlet_z - s.radii()[i])
-                .count(),
-            PourMethod::Cylinder { lift_speed, .. } => {
-                // The cylinder has left the pile once its bottom is above the pile: the
-                // particles that rest on the dish directly or through contacts
-                // (`analysis::repose::supported`). Powder adhering to the wall is carried up
-                // and touches nothing on the dish; counting it kept every cohesive pile
-                // running to `max_time` after it had formed.
-                let bottom = lift_speed * (s.time() - self.fill_time).max(0.0);
-                let top = analysis::repose::supported(&analysis::spheres_of(s), 0.0)
-                    .iter()
-                    .map(|p| p.c[2] + p.r)
-                    .fold(0.0, f64::max);
-                usize::from(bottom < top)
+        let rest = |count: f64| 0.5 * mean_mass * 25e-6 * count;
+        // At each check: how many particles are still in the funnel (for the cylinder, 1 while
+        // its bottom is below the pile's top, else 0), and whether the pile is at rest.
+        let check = |s: &Simulation| -> (usize, bool) {
+            match self.method {
+                PourMethod::Funnel { .. } => (
+                    (0..s.len())
+                        .filter(|&i| s.alive()[i] && s.positions()[i].z > g.outlet_z - s.radii()[i])
+                        .count(),
+                    s.energies().kinetic_translational < rest(n),
+                ),
+                PourMethod::Cylinder { lift_speed, .. } => {
+                    // The pile: the particles that rest on the dish directly or through
+                    // contacts (`analysis::repose::supported`). The cylinder has left it once
+                    // its bottom is above the pile's top, and the pile's own rms speed decides
+                    // rest. Powder adhering to the wall is carried up and touches nothing on
+                    // the dish: counting it kept cohesive piles running to `max_time` after
+                    // they had formed (its height, and its speed, are the cylinder's).
+                    let alive: Vec<usize> = (0..s.len()).filter(|&i| s.alive()[i]).collect();
+                    let spheres: Vec<analysis::Sphere> = alive
+                        .iter()
+                        .map(|&i| analysis::Sphere {
+                            c: s.positions()[i].into(),
+                            r: s.radii()[i],
+                        })
+                        .collect();
+                    let on = analysis::repose::supported_mask(&spheres, 0.0);
+                    let (mut top, mut kinetic, mut count) = (0.0f64, 0.0, 0usize);
+                    for ((&i, sp), _) in alive.iter().zip(&spheres).zip(&on).filter(|x| *x.1) {
+                        top = top.max(sp.c[2] + sp.r);
+                        kinetic += 0.5 * s.masses()[i] * s.velocities()[i].norm_squared();
+                        count += 1;
+                    }
+                    let bottom = lift_speed * (s.time() - self.fill_time).max(0.0);
+                    (usize::from(bottom < top), kinetic < rest(count as f64))
+                }
             }
         };
         checkpoint::advance(&mut sim, self.fill_time, &mut ck, &at)?;
@@ -407,7 +426,7 @@ impl DropSpec {
             if sim.time() + 0.5 * sim.dt() >= self.max_time {
                 break;
             }
-            let inside = in_funnel_count(&sim);
+            let (inside, at_rest) = check(&sim);
             if inside < at.last_count {
                 at.last_count = inside;
                 at.last_change = sim.time();
@@ -417,12 +436,12 @@ impl DropSpec {
             {
                 break;
             }
-            if inside == 0 && sim.energies().kinetic_translational < rest {
+            if inside == 0 && at_rest {
                 break;
             }
         }
         let in_funnel = match self.method {
-            PourMethod::Funnel { .. } => in_funnel_count(&sim),
+            PourMethod::Funnel { .. } => check(&sim).0,
             PourMethod::Cylinder { .. } => 0,
         };
         let on_dish: Vec<analysis::Sphere> = analysis::spheres_of(&sim)
@@ -447,6 +466,18 @@ impl DropSpec {
                 Some(format!(
                     "the funnel jammed: {in_funnel} particles still in it at t = {:.3} s",
                     sim.time()
+                )),
+            )
+        } else if matches!(self.method, PourMethod::Cylinder { .. })
+            && 2 * on_dish.len() < sim.len()
+        {
+            (
+                None,
+                None,
+                Some(format!(
+                    "the powder rose with the cylinder: {} of {} particles stayed on the dish",
+                    on_dish.len(),
+                    sim.len()
                 )),
             )
         } else {
