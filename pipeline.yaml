@@ -34,10 +34,15 @@ contact:
   rolling: {model: sds, stiffness_ratio: 1.0, damping_ratio: 1.0}   # inactive: rolling_friction = 0
 
 rayleigh_fraction: 0.2       # time step = 0.2 x the Rayleigh time of the smallest particle.
-                             # Rule: stage timestep_convergence reruns one job per stage at 0.1
-                             # and 0.05; where 0.2 moves an observable from the 0.05 value by more
-                             # than its seed standard error, that stage's step must be lowered
-                             # (figure tsc_timestep_convergence, summary `exceeds_seed_error`).
+                             # Rule: stage timestep_convergence reruns one job per stage at a half
+                             # and a quarter of its stage's step; where the stage's step moves an
+                             # observable from the smallest step's value by more than its seed
+                             # standard error, that stage's step is lowered with its own
+                             # `rayleigh_fraction` (figure tsc_timestep_convergence, summary
+                             # `exceeds_seed_error`). Measured at 0.2 (engine a72a66f1f1d6):
+                             # raking 106-150 um moved by 4.5 seed errors in area ratio and 7.9 in
+                             # volume fraction, so rake_size_ranges runs at 0.1 (README, "The time
+                             # step"); the other stages stayed within their seed errors.
 
 # The blade's compliant mount (src/scenario/rake.rs, BladeMount; `blade_mount: null` is a rigid
 # blade). With the reduced modulus a particle wedged under a rigid blade is squeezed ~1e4 times
@@ -123,6 +128,7 @@ stages:
     counts: {"45-75": 10000, "75-106": 4000, "106-150": 3000}  # paper, for its 60 x 2 mm box
     speed: 0.04                                              # m/s (paper)
     gap: 1.5e-4                                              # m (paper)
+    rayleigh_fraction: 0.1                                   # the convergence rule above
 
   rake_speed_gap:
     kind: rake_speed_gap
@@ -149,14 +155,14 @@ stages:
 
   timestep_convergence:
     kind: timestep_convergence
-    # One representative job of every stage that simulates, rerun at half and a quarter of the
-    # pipeline's step with every seed; figure tsc_timestep_convergence shows each observable's
+    # One representative job of every stage that simulates, rerun at half and a quarter of its
+    # stage's step with every seed; figure tsc_timestep_convergence shows each observable's
     # change against its seed error. The cheapest job of each stage where its physics is
     # fastest: the coarse range (fewest particles), the blade's 150 mm/s, a diameter at the
     # sweep's threshold.
     needs: [calibrate_gamma, rake_size_ranges, rake_speed_gap, monodisperse_sweep]
     profiles: [default]      # at ci scale the seed error hides everything; paper scale: days
-    fractions: [0.1, 0.05]   # -, of the Rayleigh time, besides rayleigh_fraction (0.2)
+    refinements: [2, 4]      # -, each job also runs at its stage's step / 2 and / 4
     jobs:
       - {stage: calibrate_gamma, params: {range: "106-150", gamma: 1.0e-4}}
       - {stage: rake_size_ranges, params: {range: "106-150"}}

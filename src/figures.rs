@@ -226,7 +226,7 @@ const TSC_CSV: &[RowCol<ConvRow>] = &[
     num("seed_mean", |r| r.mean),
     num("seed_se", |r| r.se),
     num("change_from_smallest_step", |r| r.change),
-    num("change_in_seed_se_at_pipeline_step", |r| r.change_in_se),
+    num("change_in_seed_se_at_stage_step", |r| r.change_in_se),
 ];
 
 /// A seed mean with its standard error as an error bar (0: none), and the spread over cells
@@ -681,7 +681,7 @@ pub fn write_all(summaries: &BTreeMap<String, Summary>, dir: &Path) -> Result<Ve
             let unit = p
                 .values
                 .iter()
-                .find(|v| (v.0 - c.pipeline_fraction).abs() < 1e-12)
+                .find(|v| (v.0 - p.step).abs() < 1e-12)
                 .and_then(|v| v.2)
                 .filter(|u| *u > 0.0);
             // An observable whose seed error is below 0.1 % of its value (the mean height of a
@@ -690,7 +690,7 @@ pub fn write_all(summaries: &BTreeMap<String, Summary>, dir: &Path) -> Result<Ve
             let at_pipeline = p
                 .values
                 .iter()
-                .find(|v| (v.0 - c.pipeline_fraction).abs() < 1e-12)
+                .find(|v| (v.0 - p.step).abs() < 1e-12)
                 .and_then(|v| v.1);
             let flat = unit
                 .zip(at_pipeline)
@@ -728,11 +728,26 @@ pub fn write_all(summaries: &BTreeMap<String, Summary>, dir: &Path) -> Result<Ve
             path: svg.clone(),
             title: "Time-step convergence: change from the smallest step",
             xlabel: "time step [Rayleigh times]",
-            ylabel: "change / seed std. error at the pipeline's step",
+            ylabel: "change / seed std. error at the stage's step",
             caption: format!(
-                "{}; pipeline step {} Rayleigh times\nin the CSV only (seed error < 0.1 % of the value): {}",
+                "{}; pipeline step {} Rayleigh times{}\nin the CSV only (seed error < 0.1 % of the value): {}",
                 caption(s),
                 c.pipeline_fraction,
+                {
+                    // Stages with a step of their own.
+                    let mut own: Vec<String> = c
+                        .points
+                        .iter()
+                        .filter(|p| (p.step - c.pipeline_fraction).abs() > 1e-12)
+                        .map(|p| format!("{} {}", p.of, p.step))
+                        .collect();
+                    own.dedup();
+                    if own.is_empty() {
+                        String::new()
+                    } else {
+                        format!(" ({})", own.join(", "))
+                    }
+                },
                 if not_drawn.is_empty() {
                     "none".to_string()
                 } else {

@@ -346,12 +346,16 @@ fn timestep_convergence_reruns_its_jobs_at_the_smaller_steps_in_default_only() {
     let jobs = plan::expand(&p, "timestep_convergence", prof, &u)
         .unwrap()
         .unwrap();
-    // 4 representative conditions × 3 seeds × 2 fractions.
+    // 4 representative conditions × 3 seeds × 2 refinements.
     assert_eq!(jobs.len(), 4 * prof.seeds.len() * 2);
+    // rake_size_ranges runs at its own step (the convergence rule), the others at the file's.
+    assert_eq!(p.step_of("rake_size_ranges"), 0.1);
+    assert_eq!(p.step_of("rake_speed_gap"), p.file.rayleigh_fraction);
     for j in &jobs {
         let of = j.params["of"].as_str().unwrap();
         let fr = j.params["rayleigh_fraction"].as_f64().unwrap();
-        assert!(fr == 0.1 || fr == 0.05, "{fr}");
+        let step = p.step_of(of);
+        assert!(fr == step / 2.0 || fr == step / 4.0, "{of}: {fr}");
         // The same job as the stage's own but for the step.
         let theirs = plan::expand(&p, of, prof, &u).unwrap().unwrap();
         let twin = theirs
@@ -372,7 +376,7 @@ fn timestep_convergence_reruns_its_jobs_at_the_smaller_steps_in_default_only() {
             }
             _ => panic!("kinds differ"),
         };
-        assert_eq!(own, p.file.rayleigh_fraction);
+        assert_eq!(own, step);
         assert_eq!(
             serde_json::to_value(&spec).unwrap(),
             serde_json::to_value(&twin.spec).unwrap()

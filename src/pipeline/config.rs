@@ -114,6 +114,10 @@ pub enum StageDef {
         /// Used downstream when no size range brackets its experimental angle [J/m²]
         /// (reported as such; the paper's pick).
         fallback_gamma: f64,
+        /// Time step as a fraction of the Rayleigh time, where this stage needs a smaller one
+        /// than the file's `rayleigh_fraction` (the rule there) [-].
+        #[serde(default)]
+        rayleigh_fraction: Option<f64>,
     },
     /// Raking by size range (Fig. 9).
     RakeSizeRanges {
@@ -125,6 +129,10 @@ pub enum StageDef {
         counts: BTreeMap<String, usize>,
         speed: f64,
         gap: f64,
+        /// Time step as a fraction of the Rayleigh time, where this stage needs a smaller one
+        /// than the file's `rayleigh_fraction` (the rule there) [-].
+        #[serde(default)]
+        rayleigh_fraction: Option<f64>,
     },
     /// Raking over speed × gap (Fig. 10).
     RakeSpeedGap {
@@ -135,6 +143,10 @@ pub enum StageDef {
         count: usize,
         speeds: Vec<f64>,
         gaps: Vec<f64>,
+        /// Time step as a fraction of the Rayleigh time, where this stage needs a smaller one
+        /// than the file's `rayleigh_fraction` (the rule there) [-].
+        #[serde(default)]
+        rayleigh_fraction: Option<f64>,
     },
     /// Monodisperse raking (Fig. 11), equal powder volume for every diameter.
     MonodisperseSweep {
@@ -146,6 +158,10 @@ pub enum StageDef {
         gap: f64,
         /// The powder volume is that of `count` particles of this size range.
         volume_of: VolumeOf,
+        /// Time step as a fraction of the Rayleigh time, where this stage needs a smaller one
+        /// than the file's `rayleigh_fraction` (the rule there) [-].
+        #[serde(default)]
+        rayleigh_fraction: Option<f64>,
     },
     /// The contact-angle histogram of one sweep run (Fig. 12).
     ContactAngles {
@@ -159,8 +175,9 @@ pub enum StageDef {
     TimestepConvergence {
         #[serde(default)]
         needs: Vec<String>,
-        /// Rayleigh fractions to run besides the pipeline's `rayleigh_fraction` [-].
-        fractions: Vec<f64>,
+        /// Each representative job is rerun at its stage's step divided by each of these
+        /// (e.g. `[2, 4]`: half and a quarter of it) [-].
+        refinements: Vec<f64>,
         /// The profiles it runs in (all when empty); in the others it has no jobs.
         #[serde(default)]
         profiles: Vec<String>,
@@ -205,6 +222,26 @@ impl StageDef {
             | StageDef::ContactAngles { needs, .. }
             | StageDef::TimestepConvergence { needs, .. }
             | StageDef::GapAnalysis { needs, .. } => needs,
+        }
+    }
+
+    /// The stage's own time step as a fraction of the Rayleigh time, where it sets one
+    /// (`None`: the file's `rayleigh_fraction`; always `None` for stages that do not simulate).
+    pub fn rayleigh_fraction(&self) -> Option<f64> {
+        match self {
+            StageDef::CalibrateGamma {
+                rayleigh_fraction, ..
+            }
+            | StageDef::RakeSizeRanges {
+                rayleigh_fraction, ..
+            }
+            | StageDef::RakeSpeedGap {
+                rayleigh_fraction, ..
+            }
+            | StageDef::MonodisperseSweep {
+                rayleigh_fraction, ..
+            } => *rayleigh_fraction,
+            _ => None,
         }
     }
 
@@ -333,6 +370,16 @@ impl Pipeline {
         }
     }
 
+    /// A stage's time step as a fraction of the Rayleigh time: its own `rayleigh_fraction`, or
+    /// the file's.
+    pub fn step_of(&self, stage: &str) -> f64 {
+        self.file
+            .stages
+            .get(stage)
+            .and_then(StageDef::rayleigh_fraction)
+            .unwrap_or(self.file.rayleigh_fraction)
+    }
+
     /// The surface-energy choice of a stage.
     pub fn gamma_of(&self, stage: &str, v: &serde_yaml::Value) -> Result<Gamma, ConfigError> {
         let key = format!("stages.{stage}.surface_energy");
@@ -455,6 +502,11 @@ impl Pipeline {
         };
         for (sname, st) in &f.stages {
             let k = format!("stages.{sname}");
+            if let Some(fr) = st.rayleigh_fraction()
+                && !(fr > 0.0 && fr <= crate::dem::simulation::MAX_RAYLEIGH_FRACTION)
+            {
+                return Err(self.error(&format!("{k}.rayleigh_fraction"), "must lie in (0, 0.5]"));
+            }
             for (i, dep) in st.needs().iter().enumerate() {
                 if !f.stages.contains_key(dep) {
                     return Err(
@@ -580,7 +632,7 @@ impl Pipeline {
                     }
                 }
                 StageDef::TimestepConvergence {
-                    fractions,
+                    refinements,
                     jobs,
                     needs,
                     profiles,
@@ -593,11 +645,12 @@ impl Pipeline {
                             ));
                         }
                     }
-                    for (i, fr) in fractions.iter().enumerate() {
-                        if !(*fr > 0.0 && *fr <= crate::dem::simulation::MAX_RAYLEIGH_FRACTION) {
-                            return Err(
-                                self.error(&format!("{k}.fractions[{i}]"), "must lie in (0, 0.5]")
-                            );
+                    for (i, r) in refinements.iter().enumerate() {
+                        if !(*r > 1.0 && r.is_finite()) {
+                            return Err(self.error(
+                                &format!("{k}.refinements[{i}]"),
+                                "must be a finite number > 1 (the step is divided by it)",
+                            ));
                         }
                     }
                     for (i, j) in jobs.iter().enumerate() {

@@ -16,6 +16,22 @@ pub enum JobSpec {
 }
 
 impl JobSpec {
+    /// Its time step as a fraction of the Rayleigh time.
+    pub fn rayleigh_fraction(&self) -> f64 {
+        match self {
+            JobSpec::Drop(d) => d.rayleigh_fraction,
+            JobSpec::Rake(r) => r.rayleigh_fraction,
+        }
+    }
+
+    /// Sets its time step as a fraction of the Rayleigh time.
+    pub fn set_rayleigh_fraction(&mut self, fraction: f64) {
+        match self {
+            JobSpec::Drop(d) => d.rayleigh_fraction = fraction,
+            JobSpec::Rake(r) => r.rayleigh_fraction = fraction,
+        }
+    }
+
     /// Rough cost in particle-steps, to run long jobs first.
     pub fn cost(&self) -> f64 {
         match self {

@@ -323,7 +323,7 @@ pub fn expand(
             }
         }
         StageDef::TimestepConvergence {
-            fractions,
+            refinements,
             jobs: refs,
             profiles,
             ..
@@ -346,12 +346,10 @@ pub fn expand(
                     });
                 }
                 for j in &chosen {
-                    for &fr in fractions {
+                    for &by in refinements {
                         let mut spec = j.spec.clone();
-                        match &mut spec {
-                            JobSpec::Drop(d) => d.rayleigh_fraction = fr,
-                            JobSpec::Rake(k) => k.rayleigh_fraction = fr,
-                        }
+                        let fr = spec.rayleigh_fraction() / by;
+                        spec.set_rayleigh_fraction(fr);
                         let mut params = j.params.clone();
                         params.insert("of".into(), r.stage.as_str().into());
                         params.insert("rayleigh_fraction".into(), fr.into());
@@ -369,6 +367,12 @@ pub fn expand(
             }
         }
         StageDef::ContactAngles { .. } | StageDef::GapAnalysis { .. } => {}
+    }
+    // A stage that sets its own step (the convergence rule in pipeline.yaml).
+    if let Some(fr) = def.rayleigh_fraction() {
+        for j in &mut jobs {
+            j.spec.set_rayleigh_fraction(fr);
+        }
     }
     Ok(Some(jobs))
 }

@@ -380,10 +380,10 @@ pub fn summarise(
                 };
                 s.rows.push(row);
             }
-            // The pipeline's own step: the referenced stage's rows.
-            let fraction = pipe.file.rayleigh_fraction;
+            // Each referenced stage's own step: its rows.
+            let steps: Vec<f64> = refs.iter().map(|r| pipe.step_of(&r.stage)).collect();
             // (Nothing to compare with in a profile it does not run in.)
-            for r in refs.iter().filter(|_| !jobs.is_empty()) {
+            for (r, &fraction) in refs.iter().zip(&steps).filter(|_| !jobs.is_empty()) {
                 let Some(u) = upstream.get(&r.stage) else {
                     continue;
                 };
@@ -396,7 +396,12 @@ pub fn summarise(
                     }
                 }
             }
-            s.extra = to_extra(&convergence_points(&s.rows, refs, fraction));
+            s.extra = to_extra(&convergence_points(
+                &s.rows,
+                refs,
+                &steps,
+                pipe.file.rayleigh_fraction,
+            ));
         }
         StageDef::GapAnalysis {
             gaps,
@@ -449,14 +454,16 @@ const CONVERGED: &[(&str, &str)] = &[
 
 /// Each representative job's observables against the time step (rows of timestep_convergence:
 /// one per job and fraction, with `of` and `rayleigh_fraction` among their params).
+/// `steps` holds each reference's stage's own step, `pipeline_fraction` the file's.
 fn convergence_points(
     rows: &[BTreeMap<String, Value>],
     refs: &[super::config::ConvergenceJob],
+    steps: &[f64],
     pipeline_fraction: f64,
 ) -> Convergence {
     let num = |r: &BTreeMap<String, Value>, k: &str| r.get(k).and_then(Value::as_f64);
     let mut points = Vec::new();
-    for r in refs {
+    for (r, &step) in refs.iter().zip(steps) {
         let mut mine: Vec<&BTreeMap<String, Value>> = rows
             .iter()
             .filter(|row| {
@@ -486,9 +493,9 @@ fn convergence_points(
                 })
                 .collect();
             let at = |f: f64| values.iter().find(|v| (v.0 - f).abs() < 1e-12);
-            let finest = values.last().filter(|v| v.0 < pipeline_fraction);
+            let finest = values.last().filter(|v| v.0 < step);
             let (mut change, mut sigma, mut in_sigma, mut exceeds) = (None, None, None, None);
-            if let (Some(a), Some(b)) = (at(pipeline_fraction), finest)
+            if let (Some(a), Some(b)) = (at(step), finest)
                 && let (Some(va), Some(vb)) = (a.1, b.1)
             {
                 let d = va - vb;
@@ -504,6 +511,7 @@ fn convergence_points(
                 of: r.stage.clone(),
                 conditions: conditions.clone(),
                 observable: obs.to_string(),
+                step,
                 values,
                 change,
                 change_sigma: sigma,
@@ -576,9 +584,10 @@ mod tests {
             .into_iter()
             .collect(),
         }];
-        let c = convergence_points(&rows, &refs, 0.2);
+        let c = convergence_points(&rows, &refs, &[0.2], 0.2);
         assert_eq!(c.points.len(), 1, "only the angle is present");
         let p = &c.points[0];
+        assert_eq!(p.step, 0.2);
         assert_eq!(p.observable, "angle_deg");
         assert_eq!(
             p.values.iter().map(|v| v.0).collect::<Vec<_>>(),
@@ -589,6 +598,13 @@ mod tests {
         assert!((p.change_in_sigma.unwrap() - 2.0).abs() < 1e-12);
         assert_eq!(p.exceeds_seed_error, Some(true));
         assert_eq!(p.conditions, "gamma=0.0001 range=106-150");
+        // A stage with a step of its own (0.1) is compared at that step: 20.2 − 20.0 against
+        // the seed error 0.4 at 0.1, within it.
+        let c = convergence_points(&rows, &refs, &[0.1], 0.2);
+        let p = &c.points[0];
+        assert_eq!(p.step, 0.1);
+        assert!((p.change.unwrap() - 0.2).abs() < 1e-12);
+        assert_eq!(p.exceeds_seed_error, Some(false));
     }
 
     #[test]

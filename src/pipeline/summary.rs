@@ -249,11 +249,13 @@ pub struct ConvergencePoint {
     pub conditions: String,
     /// The summary field, e.g. `angle_deg`, `area_ratio`.
     pub observable: String,
+    /// The stage's own step (its `rayleigh_fraction`, or the file's) [Rayleigh times].
+    pub step: f64,
     /// (Rayleigh fraction, seed mean, seed standard error), largest step first.
     pub values: Vec<(f64, Option<f64>, Option<f64>)>,
-    /// The pipeline's step minus the smallest: the change, its σ (the two standard errors in
+    /// The stage's step minus the smallest: the change, its σ (the two standard errors in
     /// quadrature), the change in units of that σ, and whether it exceeds the seed standard
-    /// error at the pipeline's step (the criterion for lowering it).
+    /// error at the stage's step (the criterion for lowering it).
     pub change: Option<f64>,
     pub change_sigma: Option<f64>,
     pub change_in_sigma: Option<f64>,
@@ -263,7 +265,7 @@ pub struct ConvergencePoint {
 /// `extra` of timestep_convergence.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Convergence {
-    /// The pipeline's `rayleigh_fraction`.
+    /// The file's `rayleigh_fraction` (a stage may set a smaller one: [`ConvergencePoint::step`]).
     pub pipeline_fraction: f64,
     pub points: Vec<ConvergencePoint>,
 }
