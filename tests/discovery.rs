@@ -220,13 +220,25 @@ fn discover_names_each_concealed_mechanism_and_nothing_for_the_null() {
         ],
         &results,
     );
+    // The same report but for its wall time, which it records.
+    let report_without_time = |p: &std::path::Path| {
+        let mut v: serde_json::Value = serde_json::from_slice(&std::fs::read(p).unwrap()).unwrap();
+        let t = v.as_object_mut().unwrap().remove("wall_seconds");
+        assert!(t.and_then(|t| t.as_f64()).is_some_and(|t| t > 0.0));
+        v
+    };
+    let first = report_without_time(
+        &dir.path()
+            .join("blind-rolling_resistance/report/report.json"),
+    );
+    assert_eq!(first["profile"], "ci");
+    assert!(first["sizes"].as_array().is_some_and(|g| {
+        !g.is_empty()
+            && g.iter()
+                .all(|g| g["particles"].as_u64().is_some_and(|n| n > 0))
+    }));
     assert!(
-        std::fs::read(r2.join("report.json")).unwrap()
-            == std::fs::read(
-                dir.path()
-                    .join("blind-rolling_resistance/report/report.json"),
-            )
-            .unwrap(),
+        report_without_time(&r2.join("report.json")) == first,
         "discover is not reproducible"
     );
 }

@@ -179,6 +179,23 @@ pub struct Report {
     pub simulations: usize,
     pub calibrated_gamma: f64,
     pub replicates: u64,
+    /// The scale the model ran at: the profile, and the particles of each group's pile or bed.
+    pub profile: String,
+    pub sizes: Vec<GroupSize>,
+    /// Wall time of this discovery [s]: its simulations (stored ones cost nothing), fits and
+    /// report. The one field that differs between two runs of the same discovery.
+    pub wall_seconds: f64,
+}
+
+/// The size of one group's simulations (`report.json`).
+#[derive(Debug, Clone, Serialize)]
+pub struct GroupSize {
+    /// `repose` or `rake`.
+    pub experiment: String,
+    /// The ids of the observations the group measures.
+    pub observations: Vec<String>,
+    /// Particles of its pile or bed.
+    pub particles: usize,
 }
 
 /// Runs discovery on a recordings file; writes the report into `out`.
@@ -188,6 +205,7 @@ pub fn discover(
     o: &DiscoverOptions,
     out: &Path,
 ) -> Result<Report> {
+    let started = std::time::Instant::now();
     let groups: Vec<Group> = model::groups(rec)?;
     let numerics = Numerics {
         rayleigh_fraction: ctx.pipe.file.rayleigh_fraction,
@@ -241,6 +259,26 @@ pub fn discover(
         simulations: done.simulations,
         calibrated_gamma: o.gamma,
         replicates: o.replicates,
+        profile: ctx.profile_name.clone(),
+        sizes: groups
+            .iter()
+            .map(|g| {
+                let model = ModelPoint {
+                    gamma: o.gamma,
+                    mechanism: None,
+                };
+                Ok(GroupSize {
+                    experiment: g.experiment.clone(),
+                    observations: g.observations.clone(),
+                    particles: ctx.spec(g, &model, &numerics, 1)?.particles(),
+                })
+            })
+            .collect::<Result<_>>()?,
+        wall_seconds: 0.0,
+    };
+    let report = Report {
+        wall_seconds: started.elapsed().as_secs_f64(),
+        ..report
     };
     write_report(&report, &fits, out)?;
     Ok(report)
@@ -977,8 +1015,19 @@ pub fn write_report(r: &Report, fits: &Fits, out: &Path) -> Result<()> {
         md.push_str(&format!("{s}\n\n"));
     }
     md.push_str(&format!(
-        "Verdict: **{}**. {} observations; calibrated γ = {:.3e} J/m²; {} replicate seeds; {} simulations.\n\n## Where the baseline misses\n\n",
-        r.verdict, r.observations, r.calibrated_gamma, r.replicates, r.simulations
+        "Verdict: **{}**. {} observations; calibrated γ = {:.3e} J/m²; {} replicate seeds; {} simulations; profile `{}` ({}); {:.0} s.\n\n## Where the baseline misses\n\n",
+        r.verdict,
+        r.observations,
+        r.calibrated_gamma,
+        r.replicates,
+        r.simulations,
+        r.profile,
+        r.sizes
+            .iter()
+            .map(|g| format!("{} {}: {} particles", g.experiment, g.observations.join(", "), g.particles))
+            .collect::<Vec<_>>()
+            .join("; "),
+        r.wall_seconds
     ));
     for p in &r.pattern {
         md.push_str(&format!("- {p}\n"));

@@ -16,6 +16,14 @@ pub enum JobSpec {
 }
 
 impl JobSpec {
+    /// Its particles (clumps count as one).
+    pub fn particles(&self) -> usize {
+        match self {
+            JobSpec::Drop(d) => d.count,
+            JobSpec::Rake(r) => r.count,
+        }
+    }
+
     /// Its time step as a fraction of the Rayleigh time.
     pub fn rayleigh_fraction(&self) -> f64 {
         match self {
