@@ -135,37 +135,43 @@ fn funnel_pile_forms_on_the_dish() {
     assert!(angle > 0.0 && angle < 60.0, "{angle}");
 }
 
+/// 400 particles of 106–150 µm in a cylinder lifted off the dish at 10 mm/s, powder and steel
+/// at surface energy `gamma` [J/m²], run to at most `max_time` [s].
+fn cylinder_pile(gamma: f64, max_time: f64) -> DropSpec {
+    DropSpec {
+        powder: ti64(gamma),
+        steel: Material {
+            density: 7900.0,
+            poisson_ratio: 0.3,
+            ..ti64(gamma)
+        },
+        wall_contact: Default::default(),
+        satellites: None,
+        diameter: DiameterDistribution::UniformNumber {
+            min: 106e-6,
+            max: 150e-6,
+        },
+        count: 400,
+        method: PourMethod::Cylinder {
+            radius_ratio: 0.5,
+            lift_speed: 0.01,
+        },
+        dish_radius: None,
+        fill_time: 0.05,
+        max_time,
+        seed: 4,
+        rayleigh_fraction: 0.2,
+        contact: Default::default(),
+    }
+}
+
 #[test]
 fn lifted_cylinder_pile_forms_on_the_dish() {
     // The pipeline's method: a cylinder lifted off the dish leaves a fixed-base pile, and mass is
     // accounted for. (That cohesion steepens the pile is a band on the default profile: with 400
     // particles the difference between 0 and 1 mJ/m² is within the run-to-run noise.)
     for gamma in [0.0, 1.0e-3] {
-        let spec = DropSpec {
-            powder: ti64(gamma),
-            steel: Material {
-                density: 7900.0,
-                poisson_ratio: 0.3,
-                ..ti64(gamma)
-            },
-            wall_contact: Default::default(),
-            satellites: None,
-            diameter: DiameterDistribution::UniformNumber {
-                min: 106e-6,
-                max: 150e-6,
-            },
-            count: 400,
-            method: PourMethod::Cylinder {
-                radius_ratio: 0.5,
-                lift_speed: 0.01,
-            },
-            dish_radius: None,
-            fill_time: 0.05,
-            max_time: 0.3,
-            seed: 4,
-            rayleigh_fraction: 0.2,
-            contact: Default::default(),
-        };
+        let spec = cylinder_pile(gamma, 0.3);
         let (r, sim) = spec.run(|_| {}).unwrap();
         let alive = sim.alive().iter().filter(|a| **a).count();
         assert_eq!(alive + r.removed, r.particles);
@@ -186,32 +192,7 @@ fn a_plug_lifted_with_the_cylinder_is_reported_and_ends_the_run() {
     // the few particles left on the dish come to rest. The run ends there (it used to run to
     // `max_time`, because the rising plug kept the rms speed at the cylinder's), and says why
     // no angle is given.
-    let gamma = 1.0e-2;
-    let spec = DropSpec {
-        powder: ti64(gamma),
-        steel: Material {
-            density: 7900.0,
-            poisson_ratio: 0.3,
-            ..ti64(gamma)
-        },
-        wall_contact: Default::default(),
-        satellites: None,
-        diameter: DiameterDistribution::UniformNumber {
-            min: 106e-6,
-            max: 150e-6,
-        },
-        count: 400,
-        method: PourMethod::Cylinder {
-            radius_ratio: 0.5,
-            lift_speed: 0.01,
-        },
-        dish_radius: None,
-        fill_time: 0.05,
-        max_time: 0.45,
-        seed: 4,
-        rayleigh_fraction: 0.2,
-        contact: Default::default(),
-    };
+    let spec = cylinder_pile(1.0e-2, 0.45);
     let (r, sim) = spec.run(|_| {}).unwrap();
     let alive = sim.alive().iter().filter(|a| **a).count();
     assert_eq!(alive + r.removed, r.particles);
