@@ -185,6 +185,28 @@ pub enum StageDef {
         /// jobs (its params, e.g. `{range: "106-150", gamma: 1.0e-4}`).
         jobs: Vec<ConvergenceJob>,
     },
+    /// Pile-size convergence: the angle of repose against the particle count (the dish radius
+    /// follows the powder volume, the drop module's rule), per size range and pour method, with
+    /// every seed of the profile; the converged count is the smallest whose angle agrees with the
+    /// next larger count's within their seed errors (`stages::converged_count`).
+    PileSizeConvergence {
+        #[serde(default)]
+        needs: Vec<String>,
+        ranges: Vec<String>,
+        /// Surface energy of the powder and of its contacts with steel [J/m²].
+        surface_energy: f64,
+        /// Particle counts, ascending, used as given (not scaled by the profile) [-].
+        counts: Vec<usize>,
+        /// How each pile is made; one of each method kind (`cylinder`, `funnel`).
+        methods: Vec<PourMethod>,
+        /// The profiles it runs in (all when empty); in the others it has no jobs.
+        #[serde(default)]
+        profiles: Vec<String>,
+        /// Time step as a fraction of the Rayleigh time, where this stage needs a smaller one
+        /// than the file's `rayleigh_fraction` (the rule there) [-].
+        #[serde(default)]
+        rayleigh_fraction: Option<f64>,
+    },
     /// Critical diameters vs gap, with the sweep's threshold.
     GapAnalysis {
         #[serde(default)]
@@ -221,6 +243,7 @@ impl StageDef {
             | StageDef::MonodisperseSweep { needs, .. }
             | StageDef::ContactAngles { needs, .. }
             | StageDef::TimestepConvergence { needs, .. }
+            | StageDef::PileSizeConvergence { needs, .. }
             | StageDef::GapAnalysis { needs, .. } => needs,
         }
     }
@@ -240,6 +263,9 @@ impl StageDef {
             }
             | StageDef::MonodisperseSweep {
                 rayleigh_fraction, ..
+            }
+            | StageDef::PileSizeConvergence {
+                rayleigh_fraction, ..
             } => *rayleigh_fraction,
             _ => None,
         }
@@ -255,6 +281,7 @@ impl StageDef {
             StageDef::ContactAngles { .. } => "contact_angles",
             StageDef::GapAnalysis { .. } => "gap_analysis",
             StageDef::TimestepConvergence { .. } => "timestep_convergence",
+            StageDef::PileSizeConvergence { .. } => "pile_size_convergence",
         }
     }
 }
@@ -661,6 +688,7 @@ impl Pipeline {
                                     | StageDef::RakeSizeRanges { .. }
                                     | StageDef::RakeSpeedGap { .. }
                                     | StageDef::MonodisperseSweep { .. }
+                                    | StageDef::PileSizeConvergence { .. }
                             )
                         );
                         if !runs_jobs || !needs.contains(&j.stage) {
@@ -670,6 +698,68 @@ impl Pipeline {
                                     "`{}` must be a stage that runs simulations and is listed in `needs`",
                                     j.stage
                                 ),
+                            ));
+                        }
+                    }
+                }
+                StageDef::PileSizeConvergence {
+                    ranges,
+                    surface_energy,
+                    counts,
+                    methods,
+                    profiles,
+                    ..
+                } => {
+                    if ranges.is_empty() {
+                        return Err(
+                            self.error(&format!("{k}.ranges"), "needs at least one size range")
+                        );
+                    }
+                    for (i, r) in ranges.iter().enumerate() {
+                        range_ok(format!("{k}.ranges[{i}]"), r)?;
+                    }
+                    if !(*surface_energy >= 0.0 && surface_energy.is_finite()) {
+                        return Err(self.error(&format!("{k}.surface_energy"), "must be >= 0 J/m²"));
+                    }
+                    if counts.len() < 2 {
+                        return Err(self.error(
+                            &format!("{k}.counts"),
+                            "needs at least two particle counts (each is compared with the next larger)",
+                        ));
+                    }
+                    for (i, w) in counts.windows(2).enumerate() {
+                        if w[0] == 0 || w[1] <= w[0] {
+                            return Err(self.error(
+                                &format!("{k}.counts[{}]", i + 1),
+                                format!(
+                                    "counts must be positive and strictly ascending ({} after {})",
+                                    w[1], w[0]
+                                ),
+                            ));
+                        }
+                    }
+                    if methods.is_empty() {
+                        return Err(
+                            self.error(&format!("{k}.methods"), "needs at least one pour method")
+                        );
+                    }
+                    for (i, m) in methods.iter().enumerate() {
+                        let name = super::plan::method_name(m);
+                        if methods[..i]
+                            .iter()
+                            .any(|o| super::plan::method_name(o) == name)
+                        {
+                            return Err(self.error(
+                                &format!("{k}.methods[{i}]"),
+                                format!("a second `{name}` method: one of each kind (the jobs are labelled by it)"),
+                            ));
+                        }
+                    }
+                    for (i, p) in profiles.iter().enumerate() {
+                        if !f.profiles.contains_key(p) {
+                            return Err(self.error(
+                                &format!("{k}.profiles[{i}]"),
+                                format!("unknown profile `{p}`"),
                             ));
                         }
                     }

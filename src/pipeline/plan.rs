@@ -146,6 +146,14 @@ pub fn drop_spec(
     }
 }
 
+/// The kind of a pour method as a job param and a label: `cylinder` or `funnel`.
+pub fn method_name(m: &PourMethod) -> &'static str {
+    match m {
+        PourMethod::Cylinder { .. } => "cylinder",
+        PourMethod::Funnel { .. } => "funnel",
+    }
+}
+
 /// Expands a stage into its jobs. `upstream` holds the summaries of the stages it needs;
 /// `Ok(None)` when one of them is not available yet.
 pub fn expand(
@@ -362,6 +370,36 @@ pub fn expand(
                             // calibration), not the summaries this stage compares with.
                             reads: j.reads.clone(),
                         });
+                    }
+                }
+            }
+        }
+        StageDef::PileSizeConvergence {
+            ranges,
+            surface_energy,
+            counts,
+            methods,
+            profiles,
+            ..
+        } => {
+            // The counts are the study's variable: used as given, not scaled by the profile.
+            let here = profiles.is_empty() || profiles.contains(&profile.name);
+            for r in ranges.iter().filter(|_| here) {
+                for m in methods {
+                    for &n in counts {
+                        for &seed in &profile.seeds {
+                            let spec = drop_spec(f, profile, uni(r), n, *m, *surface_energy, seed);
+                            push(
+                                &mut jobs,
+                                vec![
+                                    ("range", r.as_str().into()),
+                                    ("method", method_name(m).into()),
+                                    ("count", n.into()),
+                                ],
+                                seed,
+                                JobSpec::Drop(Box::new(spec)),
+                            );
+                        }
                     }
                 }
             }

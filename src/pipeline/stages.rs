@@ -11,7 +11,8 @@ use super::job::{Job, JobSpec};
 pub use super::summary::Summary;
 use super::summary::{
     Calibration, ContactAngles, Convergence, ConvergencePoint, Critical, DropStats, GapAnalysis,
-    RakeStats, RangeCalibration, SweepHistograms, finite, into_row,
+    PileSizeConvergence, PileSizeSeries, RakeStats, RangeCalibration, RunLength, SizeComparison,
+    SizePoint, SizeVerdict, SweepHistograms, finite, into_row,
 };
 use crate::analysis::{self, gap};
 use crate::scenario::{DropResult, RakeResult};
@@ -93,6 +94,94 @@ pub fn gamma_interval(
         None => (None, None),
     };
     (g, sigma, lo, hi)
+}
+
+/// The drop results among `rs`.
+fn drops<'a>(rs: &[&'a JobResult]) -> Vec<&'a DropResult> {
+    rs.iter()
+        .filter_map(|r| {
+            if let JobResult::Drop(x) = r {
+                Some(x)
+            } else {
+                None
+            }
+        })
+        .collect()
+}
+
+/// The measurements of a drop condition over its seeds' results.
+fn drop_stats(rs: &[&JobResult]) -> DropStats {
+    let dr = drops(rs);
+    let angles: Vec<f64> = dr.iter().filter_map(|d| d.angle_deg).collect();
+    let (m, sd, se) = mean_std_se(&angles);
+    let (spread, _) = mean_std(&dr.iter().filter_map(|d| d.spread_deg).collect::<Vec<_>>());
+    DropStats {
+        angle_deg: finite(m),
+        angle_seed_std: finite(sd),
+        angle_seed_se: finite(se),
+        seeds: dr.len(),
+        piles: angles.len(),
+        sector_spread_deg: finite(spread),
+        failures: dr.iter().filter_map(|d| d.failure.clone()).collect(),
+        particles: dr.iter().map(|d| d.particles).sum(),
+        removed: dr.iter().map(|d| d.removed).sum(),
+        on_dish: dr.iter().map(|d| d.on_dish).sum(),
+        in_funnel: dr.iter().map(|d| d.in_funnel).sum(),
+    }
+}
+
+/// The pile-size rule, in words (stored with the verdicts).
+pub const PILE_SIZE_RULE: &str = "the converged count is the smallest count whose seed-mean angle agrees with the next larger count's within their seed standard errors in quadrature (|change| <= sqrt(se1^2 + se2^2)) and at which every seed formed a pile; none: not converged at the largest count run";
+
+/// The pile-size rule ([`PILE_SIZE_RULE`]) on one series of counts (any order; compared
+/// ascending): each count against the next larger, the converged count, and the smallest count
+/// at which every seed formed a pile. A count whose angle or seed error is missing (fewer than
+/// two piles) cannot agree with its neighbours.
+pub fn converged_count(points: &[SizePoint]) -> SizeVerdict {
+    let mut pts: Vec<&SizePoint> = points.iter().collect();
+    pts.sort_by_key(|p| p.count);
+    let all_piled = |p: &SizePoint| p.seeds > 0 && p.piles == p.seeds;
+    let comparisons: Vec<SizeComparison> = pts
+        .windows(2)
+        .map(|w| {
+            let (a, b) = (w[0], w[1]);
+            let change = a.angle_deg.zip(b.angle_deg).map(|(x, y)| y - x);
+            let sigma = a
+                .angle_seed_se
+                .zip(b.angle_seed_se)
+                .map(|(x, y)| (x * x + y * y).sqrt());
+            SizeComparison {
+                count: a.count,
+                next: b.count,
+                change,
+                sigma,
+                agrees: change.zip(sigma).map(|(d, sg)| d.abs() <= sg),
+                all_piled: all_piled(a),
+            }
+        })
+        .collect();
+    let converged_count = comparisons
+        .iter()
+        .find(|c| c.agrees == Some(true) && c.all_piled)
+        .map(|c| c.count);
+    let first_all_piled = pts.iter().find(|p| all_piled(p)).map(|p| p.count);
+    let largest = pts.last().map_or(0, |p| p.count);
+    let note = match converged_count {
+        Some(_) => None,
+        None if pts.len() < 2 => Some("fewer than two counts: nothing to compare".to_string()),
+        None if comparisons.iter().all(|c| c.agrees.is_none()) => Some(format!(
+            "no two adjacent counts both have a seed error (fewer than two piles at a count): the rule cannot decide; not converged at the largest count run ({largest} particles)"
+        )),
+        None => Some(format!(
+            "no count agrees with the next larger within their seed errors with every seed piled: not converged at the largest count run ({largest} particles)"
+        )),
+    };
+    SizeVerdict {
+        converged_count,
+        first_all_piled,
+        comparisons,
+        note,
+    }
 }
 
 /// Builds the summary of a stage from its jobs and their results (same order).
@@ -214,35 +303,7 @@ pub fn summarise(
         };
         into_row(p, &stats)
     };
-    let drop_row = |p: &BTreeMap<String, Value>, rs: &[&JobResult]| {
-        let dr: Vec<&DropResult> = rs
-            .iter()
-            .filter_map(|r| {
-                if let JobResult::Drop(x) = r {
-                    Some(x)
-                } else {
-                    None
-                }
-            })
-            .collect();
-        let angles: Vec<f64> = dr.iter().filter_map(|d| d.angle_deg).collect();
-        let (m, sd, se) = mean_std_se(&angles);
-        let (spread, _) = mean_std(&dr.iter().filter_map(|d| d.spread_deg).collect::<Vec<_>>());
-        let stats = DropStats {
-            angle_deg: finite(m),
-            angle_seed_std: finite(sd),
-            angle_seed_se: finite(se),
-            seeds: dr.len(),
-            piles: angles.len(),
-            sector_spread_deg: finite(spread),
-            failures: dr.iter().filter_map(|d| d.failure.clone()).collect(),
-            particles: dr.iter().map(|d| d.particles).sum(),
-            removed: dr.iter().map(|d| d.removed).sum(),
-            on_dish: dr.iter().map(|d| d.on_dish).sum(),
-            in_funnel: dr.iter().map(|d| d.in_funnel).sum(),
-        };
-        into_row(p, &stats)
-    };
+    let drop_row = |p: &BTreeMap<String, Value>, rs: &[&JobResult]| into_row(p, &drop_stats(rs));
     match def {
         StageDef::CalibrateGamma {
             experiment_deg,
@@ -402,6 +463,54 @@ pub fn summarise(
                 &steps,
                 pipe.file.rayleigh_fraction,
             ));
+        }
+        StageDef::PileSizeConvergence { surface_energy, .. } => {
+            let mean = |v: Vec<f64>| finite(mean_std(&v).0);
+            for (p, rs) in &groups {
+                let dr = drops(rs);
+                let run = RunLength {
+                    mean_simulated_time: mean(dr.iter().map(|d| d.simulated_time).collect()),
+                    mean_steps: mean(dr.iter().map(|d| d.steps as f64).collect()),
+                };
+                s.rows.push(into_row(&into_row(p, &drop_stats(rs)), &run));
+            }
+            // One series per (range, method), in first-seen order.
+            let mut series: Vec<PileSizeSeries> = Vec::new();
+            for r in s.pile_size_rows() {
+                let (Some(range), Some(method), Some(count)) =
+                    (r.at.range.clone(), r.size.method.clone(), r.size.count)
+                else {
+                    continue;
+                };
+                let point = SizePoint {
+                    count,
+                    angle_deg: r.stats.angle_deg,
+                    angle_seed_se: r.stats.angle_seed_se,
+                    seeds: r.stats.seeds,
+                    piles: r.stats.piles,
+                };
+                match series
+                    .iter_mut()
+                    .find(|x| x.range == range && x.method == method)
+                {
+                    Some(x) => x.points.push(point),
+                    None => series.push(PileSizeSeries {
+                        range,
+                        method,
+                        points: vec![point],
+                        verdict: converged_count(&[]),
+                    }),
+                }
+            }
+            for x in &mut series {
+                x.points.sort_by_key(|p| p.count);
+                x.verdict = converged_count(&x.points);
+            }
+            s.extra = to_extra(&PileSizeConvergence {
+                rule: PILE_SIZE_RULE.to_string(),
+                surface_energy: *surface_energy,
+                series,
+            });
         }
         StageDef::GapAnalysis {
             gaps,
@@ -605,6 +714,142 @@ mod tests {
         assert_eq!(p.step, 0.1);
         assert!((p.change.unwrap() - 0.2).abs() < 1e-12);
         assert_eq!(p.exceeds_seed_error, Some(false));
+    }
+
+    /// Points at the study's counts: (angle, its seed error, piles of 3 seeds).
+    fn series(v: &[(Option<f64>, Option<f64>, usize)]) -> Vec<SizePoint> {
+        [625, 1250, 2500, 5000, 10000]
+            .iter()
+            .zip(v)
+            .map(|(&count, &(angle_deg, angle_seed_se, piles))| SizePoint {
+                count,
+                angle_deg,
+                angle_seed_se,
+                seeds: 3,
+                piles,
+            })
+            .collect()
+    }
+
+    #[test]
+    fn the_converged_count_is_the_first_that_agrees_with_the_next_within_the_seed_error() {
+        let se = Some(0.5); // σ of a pair: 0.5√2 = 0.707°
+        let v = converged_count(&series(&[
+            (Some(20.0), se, 3),
+            (Some(22.0), se, 3),
+            (Some(23.0), se, 3),
+            (Some(23.2), se, 3),
+            (Some(23.3), se, 3),
+        ]));
+        // 2.0 and 1.0 exceed σ; 2500 → 5000 moves by 0.2.
+        assert_eq!(v.converged_count, Some(2500));
+        assert_eq!(v.first_all_piled, Some(625));
+        assert_eq!(v.note, None);
+        assert_eq!(v.comparisons.len(), 4);
+        let c = &v.comparisons[1];
+        assert_eq!((c.count, c.next), (1250, 2500));
+        assert!((c.change.unwrap() - 1.0).abs() < 1e-12);
+        assert!((c.sigma.unwrap() - 0.5 * 2f64.sqrt()).abs() < 1e-12);
+        assert_eq!(c.agrees, Some(false));
+        assert_eq!(
+            v.comparisons.iter().map(|c| c.agrees).collect::<Vec<_>>(),
+            [Some(false), Some(false), Some(true), Some(true)]
+        );
+        // The order of the input does not matter.
+        let mut shuffled = series(&[
+            (Some(20.0), se, 3),
+            (Some(22.0), se, 3),
+            (Some(23.0), se, 3),
+            (Some(23.2), se, 3),
+            (Some(23.3), se, 3),
+        ]);
+        shuffled.reverse();
+        shuffled.swap(1, 3);
+        assert_eq!(converged_count(&shuffled), v);
+    }
+
+    #[test]
+    fn a_noisy_series_converges_only_where_neighbours_agree() {
+        // Up and down: 625 and 2500 agree (0.1°) but are not neighbours; every neighbour pair
+        // moves by more than σ = 0.707° until 5000 → 10000 (0.1°).
+        let se = Some(0.5);
+        let v = converged_count(&series(&[
+            (Some(24.5), se, 3),
+            (Some(22.0), se, 3),
+            (Some(24.6), se, 3),
+            (Some(23.0), se, 3),
+            (Some(23.1), se, 3),
+        ]));
+        assert_eq!(v.converged_count, Some(5000));
+        // Exactly on σ agrees: 20 → 25 with errors 3 and 4 (σ = 5); beyond it does not.
+        let edge = |b: f64| {
+            converged_count(&series(&[
+                (Some(20.0), Some(3.0), 3),
+                (Some(b), Some(4.0), 3),
+            ]))
+            .converged_count
+        };
+        assert_eq!(edge(25.0), Some(625));
+        assert_eq!(edge(15.0), Some(625));
+        assert_eq!(edge(25.000001), None);
+    }
+
+    #[test]
+    fn a_series_that_keeps_moving_is_not_converged_and_says_so() {
+        let se = Some(0.5);
+        let v = converged_count(&series(&[
+            (Some(20.0), se, 3),
+            (Some(22.0), se, 3),
+            (Some(24.0), se, 3),
+            (Some(26.0), se, 3),
+            (Some(28.0), se, 3),
+        ]));
+        assert_eq!(v.converged_count, None);
+        assert_eq!(v.first_all_piled, Some(625));
+        let note = v.note.unwrap();
+        assert!(
+            note.contains("not converged at the largest count run (10000 particles)"),
+            "{note}"
+        );
+        // One seed: no seed error anywhere, so the rule cannot decide (never "agrees").
+        let one: Vec<SizePoint> = series(&[
+            (Some(20.0), None, 1),
+            (Some(20.0), None, 1),
+            (Some(20.0), None, 1),
+        ])
+        .into_iter()
+        .map(|p| SizePoint { seeds: 1, ..p })
+        .collect();
+        let v = converged_count(&one);
+        assert_eq!((v.converged_count, v.first_all_piled), (None, Some(625)));
+        assert!(v.comparisons.iter().all(|c| c.agrees.is_none()));
+        assert!(v.note.unwrap().contains("cannot decide"));
+    }
+
+    #[test]
+    fn a_count_that_lost_piles_cannot_be_the_converged_one() {
+        // 625: no pile at all; 1250: 2 of 3 piles, agreeing with 2500 (0.1° against 0.28°) but
+        // a failed pile disqualifies it; 2500 → 5000 jumps 2.9°; 5000 → 10000 agrees.
+        let v = converged_count(&series(&[
+            (None, None, 0),
+            (Some(18.0), Some(0.2), 2),
+            (Some(18.1), Some(0.2), 3),
+            (Some(21.0), Some(0.3), 3),
+            (Some(21.2), Some(0.3), 3),
+        ]));
+        assert_eq!(v.comparisons[0].agrees, None);
+        assert_eq!(v.comparisons[1].agrees, Some(true));
+        assert!(!v.comparisons[1].all_piled);
+        assert_eq!(v.converged_count, Some(5000));
+        assert_eq!(v.first_all_piled, Some(2500));
+        // Failures at every count: no pile-forming count at all.
+        let v = converged_count(&series(&[
+            (None, None, 0),
+            (Some(5.0), Some(1.0), 2),
+            (Some(5.1), Some(1.0), 2),
+        ]));
+        assert_eq!((v.converged_count, v.first_all_piled), (None, None));
+        assert!(v.note.unwrap().contains("not converged"));
     }
 
     #[test]

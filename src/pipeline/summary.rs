@@ -3,8 +3,9 @@
 //!
 //! On disk a row is one JSON object (the job's conditions and the measurements, keys sorted) and
 //! `extra` is a stage-specific object. In code they are typed: a drop row is a [`DropRow`], a
-//! raking row a [`RakeRow`], and `extra` a [`Calibration`], [`SweepHistograms`],
-//! [`ContactAngles`] or [`GapAnalysis`]; the readers ([`Summary::drop_rows`], …) and
+//! raking row a [`RakeRow`], a pile-size row a [`PileSizeRow`], and `extra` a [`Calibration`],
+//! [`SweepHistograms`], [`ContactAngles`], [`GapAnalysis`], [`Convergence`] or
+//! [`PileSizeConvergence`]; the readers ([`Summary::drop_rows`], …) and
 //! [`into_row`] convert, so a reader uses fields and never a key string.
 
 use serde::{Deserialize, Serialize};
@@ -146,6 +147,40 @@ pub struct RakeRow {
     pub stats: RakeStats,
 }
 
+/// The pile-size conditions of a pile_size_convergence row (besides its `range`).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct PileSizeAt {
+    /// Pour method kind: `cylinder` or `funnel`.
+    pub method: Option<String>,
+    /// Particles of the pile.
+    pub count: Option<usize>,
+}
+
+/// How long the seeds of a drop condition ran: means over every seed, piled or not.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct RunLength {
+    /// Mean simulated time [s].
+    pub mean_simulated_time: Option<f64>,
+    /// Mean number of steps.
+    pub mean_steps: Option<f64>,
+}
+
+/// A pile_size_convergence row: range, method and count, the drop measurements over the seeds
+/// and how long they ran.
+#[derive(Debug, Clone, Default, PartialEq, Deserialize)]
+pub struct PileSizeRow {
+    #[serde(flatten)]
+    pub at: Conditions,
+    #[serde(flatten)]
+    pub size: PileSizeAt,
+    #[serde(flatten)]
+    pub stats: DropStats,
+    #[serde(flatten)]
+    pub run: RunLength,
+}
+
 /// A summary row: the job's params with the measurements `stats` added (a measurement wins over
 /// a param of the same name).
 pub fn into_row(
@@ -270,6 +305,70 @@ pub struct Convergence {
     pub points: Vec<ConvergencePoint>,
 }
 
+/// One particle count of a pile-size series (`pile_size_convergence`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SizePoint {
+    pub count: usize,
+    /// Seed mean angle [°] over the seeds that formed a pile, and its standard error (`None`
+    /// below two piles).
+    pub angle_deg: Option<f64>,
+    pub angle_seed_se: Option<f64>,
+    /// Seeds run, and how many formed a pile.
+    pub seeds: usize,
+    pub piles: usize,
+}
+
+/// One count against the next larger one.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SizeComparison {
+    pub count: usize,
+    pub next: usize,
+    /// The next count's angle minus this one's [°].
+    pub change: Option<f64>,
+    /// The two seed standard errors in quadrature [°].
+    pub sigma: Option<f64>,
+    /// |change| ≤ sigma (`None` where either angle or error is missing: undecided).
+    pub agrees: Option<bool>,
+    /// Every seed of this count formed a pile.
+    pub all_piled: bool,
+}
+
+/// The verdict of the pile-size rule on one series ([`super::stages::converged_count`]).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SizeVerdict {
+    /// The smallest count that agrees with the next larger count within their seed errors and
+    /// at which every seed formed a pile; `None`: not converged at the largest count run.
+    pub converged_count: Option<usize>,
+    /// The smallest count at which every seed formed a pile (`None`: at none).
+    pub first_all_piled: Option<usize>,
+    /// Each count against the next larger, ascending.
+    pub comparisons: Vec<SizeComparison>,
+    /// Why there is no converged count.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub note: Option<String>,
+}
+
+/// The pile-size study of one size range and pour method.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PileSizeSeries {
+    pub range: String,
+    pub method: String,
+    /// Ascending count.
+    pub points: Vec<SizePoint>,
+    #[serde(flatten)]
+    pub verdict: SizeVerdict,
+}
+
+/// `extra` of pile_size_convergence.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PileSizeConvergence {
+    /// The rule, in words.
+    pub rule: String,
+    /// The surface energy of every pile [J/m²].
+    pub surface_energy: f64,
+    pub series: Vec<PileSizeSeries>,
+}
+
 fn rows_as<T: serde::de::DeserializeOwned>(s: &Summary) -> Vec<T> {
     s.rows
         .iter()
@@ -314,6 +413,16 @@ impl Summary {
 
     /// `extra` of timestep_convergence.
     pub fn convergence(&self) -> Option<Convergence> {
+        extra_as(self)
+    }
+
+    /// The rows as pile-size rows (pile_size_convergence).
+    pub fn pile_size_rows(&self) -> Vec<PileSizeRow> {
+        rows_as(self)
+    }
+
+    /// `extra` of pile_size_convergence.
+    pub fn pile_size_convergence(&self) -> Option<PileSizeConvergence> {
         extra_as(self)
     }
 }
