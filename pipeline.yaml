@@ -169,6 +169,27 @@ stages:
       - {stage: rake_speed_gap, params: {speed: 0.15, gap: 1.5e-4}}
       - {stage: monodisperse_sweep, params: {diameter: 100.0e-6}}
 
+  pile_size_convergence:
+    kind: pile_size_convergence
+    # How large must a pile be (#15 item 1)? The angle of repose against the particle count, the
+    # dish radius growing with the powder volume (the drop module's rule, dish_radius unset), for
+    # the lifted cylinder of calibrate_gamma and the paper's funnel, every seed of the profile.
+    # Rule: the converged count of a range and method is the smallest count whose seed-mean angle
+    # agrees with the next larger count's within their seed standard errors in quadrature
+    # (|change| <= sqrt(se1^2 + se2^2)) and at which every seed formed a pile; none: not
+    # converged at the largest count run. The summary also gives the smallest count at which
+    # every seed formed a pile (for the funnel: where it starts to form one). Figure
+    # pile_size_convergence.svg. calibrate_gamma and discovery are to use the converged count
+    # (their counts are not yet wired to it). The rule needs a seed error, i.e. two or more seeds
+    # per count: with one seed it cannot decide.
+    profiles: [paper]        # the long-running profile; counts here are not scaled by it
+    ranges: ["45-75", "106-150"]
+    surface_energy: 1.0e-4   # J/m^2, the paper's pick (calibrate_gamma's fallback)
+    counts: [625, 1250, 2500, 5000, 10000]   # particles, doubling up to the paper's 10,000
+    methods:
+      - {method: cylinder, radius_ratio: 0.5, lift_speed: 0.01}   # as calibrate_gamma
+      - {method: funnel, drop_ratio: 0.8333}                      # the paper's (50 mm over 60 mm)
+
   gap_analysis:
     kind: gap_analysis
     needs: [monodisperse_sweep]

@@ -721,3 +721,335 @@ fn only_runs_the_named_jobs_and_writes_no_summary_until_the_stage_is_complete() 
         "{table}"
     );
 }
+
+/// pipeline.yaml with one text substitution, loaded (the edit must apply and the file load).
+fn edited(from: &str, to: &str) -> (tempfile::TempDir, Pipeline) {
+    let text = std::fs::read_to_string(root().join("pipeline.yaml")).unwrap();
+    assert!(text.contains(from), "fixture edit `{from}` does not apply");
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("pipeline.yaml");
+    std::fs::write(&path, text.replacen(from, to, 1)).unwrap();
+    let p = Pipeline::load(&path).unwrap();
+    (dir, p)
+}
+
+#[test]
+fn pile_size_convergence_runs_every_range_method_count_and_seed_in_paper_only() {
+    use rakedem::scenario::PourMethod;
+    let p = pipeline();
+    let none = BTreeMap::new();
+    let prof = &p.file.profiles["paper"];
+    let jobs = plan::expand(&p, "pile_size_convergence", prof, &none)
+        .unwrap()
+        .unwrap();
+    let counts = [625, 1250, 2500, 5000, 10000];
+    assert_eq!(jobs.len(), 2 * 2 * counts.len() * prof.seeds.len());
+    for j in &jobs {
+        let JobSpec::Drop(d) = &j.spec else {
+            panic!("a drop job")
+        };
+        let n = j.params["count"].as_u64().unwrap() as usize;
+        assert_eq!(d.count, n);
+        assert!(counts.contains(&n));
+        assert!(
+            d.dish_radius.is_none(),
+            "the dish follows the powder volume"
+        );
+        assert_eq!(d.powder.surface_energy, 1.0e-4);
+        assert_eq!(d.rayleigh_fraction, p.file.rayleigh_fraction);
+        assert_eq!(d.max_time, prof.drop.max_time);
+        let range = j.params["range"].as_str().unwrap();
+        assert!(range == "45-75" || range == "106-150", "{range}");
+        match (j.params["method"].as_str().unwrap(), d.method) {
+            (
+                "cylinder",
+                PourMethod::Cylinder {
+                    radius_ratio,
+                    lift_speed,
+                },
+            ) => {
+                assert_eq!((radius_ratio, lift_speed), (0.5, 0.01))
+            }
+            ("funnel", PourMethod::Funnel { drop_ratio }) => assert_eq!(drop_ratio, 0.8333),
+            (m, spec) => panic!("param {m} for {spec:?}"),
+        }
+        assert_eq!(j.params.len(), 3);
+        assert!(j.reads.is_empty());
+    }
+    // Every (range, method, count, seed) once.
+    let mut labels: Vec<String> = jobs.iter().map(Job::label).collect();
+    labels.sort();
+    labels.dedup();
+    assert_eq!(labels.len(), jobs.len());
+    for other in ["ci", "default"] {
+        let js = plan::expand(&p, "pile_size_convergence", &p.file.profiles[other], &none)
+            .unwrap()
+            .unwrap();
+        assert!(js.is_empty(), "{other}: {} jobs", js.len());
+    }
+    // In a profile that scales its drops (default: a quarter of the paper's counts) the counts
+    // are still the study's own.
+    let (_dir, q) = edited(
+        "profiles: [paper]        # the long-running",
+        "profiles: [default]      # the long-running",
+    );
+    let d = &q.file.profiles["default"];
+    assert_eq!(d.drop.count_scale, 0.25);
+    let js = plan::expand(&q, "pile_size_convergence", d, &none)
+        .unwrap()
+        .unwrap();
+    assert_eq!(js.len(), 2 * 2 * counts.len() * d.seeds.len());
+    let mut got: Vec<usize> = js.iter().map(|j| j.spec.particles()).collect();
+    got.sort();
+    got.dedup();
+    assert_eq!(got, counts);
+}
+
+#[test]
+fn adding_pile_size_convergence_changes_no_other_stages_job_keys() {
+    use rakedem::pipeline::execute;
+    let text = std::fs::read_to_string(root().join("pipeline.yaml")).unwrap();
+    let (a, b) = (
+        text.find("  pile_size_convergence:\n").unwrap(),
+        text.find("  gap_analysis:\n").unwrap(),
+    );
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("pipeline.yaml");
+    std::fs::write(&path, format!("{}{}", &text[..a], &text[b..])).unwrap();
+    let without = Pipeline::load(&path).unwrap();
+    assert!(!without.file.stages.contains_key("pile_size_convergence"));
+    let with = pipeline();
+    let mut compared = 0;
+    for profile in ["ci", "default", "paper"] {
+        let u: BTreeMap<String, _> = with
+            .file
+            .stages
+            .keys()
+            .map(|s| (s.clone(), stand_in(s, profile)))
+            .collect();
+        for stage in without.topological_order() {
+            let keys = |p: &Pipeline| -> Vec<String> {
+                let jobs = plan::expand(p, &stage, &p.file.profiles[profile], &u)
+                    .unwrap()
+                    .unwrap();
+                execute::keyed(p, profile, jobs)
+                    .into_iter()
+                    .map(|k| k.key)
+                    .collect()
+            };
+            let (old, new) = (keys(&without), keys(&with));
+            assert_eq!(old, new, "{profile} {stage}");
+            compared += old.len();
+        }
+    }
+    assert!(compared > 100, "{compared} keys compared");
+}
+
+#[test]
+fn pile_size_convergence_config_errors_name_the_key_and_line() {
+    let cases = [
+        (
+            "counts: [625, 1250, 2500, 5000, 10000]",
+            "counts: [625, 2500, 1250, 5000, 10000]",
+            "stages.pile_size_convergence.counts[2]",
+            "ascending",
+        ),
+        (
+            "counts: [625, 1250, 2500, 5000, 10000]",
+            "counts: [625]",
+            "stages.pile_size_convergence.counts",
+            "at least two",
+        ),
+        (
+            "    ranges: [\"45-75\", \"106-150\"]\n    surface_energy: 1.0e-4",
+            "    ranges: [\"45-75\", \"106-151\"]\n    surface_energy: 1.0e-4",
+            "stages.pile_size_convergence.ranges[1]",
+            "unknown size range `106-151`",
+        ),
+        (
+            "profiles: [paper]        # the long-running",
+            "profiles: [papers]       # the long-running",
+            "stages.pile_size_convergence.profiles[0]",
+            "unknown profile `papers`",
+        ),
+        (
+            "      - {method: funnel, drop_ratio: 0.8333}                      # the paper's",
+            "      - {method: cylinder, radius_ratio: 0.3}                     # the paper's",
+            "stages.pile_size_convergence.methods[1]",
+            "a second `cylinder` method",
+        ),
+        (
+            "    surface_energy: 1.0e-4   # J/m^2, the paper's pick (calibrate_gamma's fallback)",
+            "    surface_energy: -1.0e-4  # J/m^2, the paper's pick (calibrate_gamma's fallback)",
+            "stages.pile_size_convergence.surface_energy",
+            ">= 0",
+        ),
+    ];
+    let text = std::fs::read_to_string(root().join("pipeline.yaml")).unwrap();
+    for (from, to, key, why) in cases {
+        let e = broken(from, to);
+        assert!(
+            e.contains(&format!("{key}: ")) && e.contains(why),
+            "{key}: {e}"
+        );
+        let line = to.lines().next().unwrap();
+        let want = text
+            .replacen(from, to, 1)
+            .lines()
+            .position(|l| l.contains(line.trim()))
+            .unwrap()
+            + 1;
+        assert!(
+            e.contains(&format!(":{want}:")),
+            "expected line {want}: {e}"
+        );
+    }
+}
+
+/// A drop job's result: a pile of `angle` degrees, or none (a failure), after `t` seconds.
+fn drop_result(angle: Option<f64>, t: f64, steps: u64) -> rakedem::pipeline::job::JobResult {
+    use rakedem::pipeline::job::JobResult;
+    use rakedem::scenario::DropResult;
+    JobResult::Drop(DropResult {
+        angle_deg: angle,
+        spread_deg: angle.map(|_| 1.0),
+        failure: angle.is_none().then(|| "the funnel arched".to_string()),
+        particles: 100,
+        on_dish: if angle.is_some() { 100 } else { 0 },
+        removed: 0,
+        in_funnel: if angle.is_some() { 0 } else { 100 },
+        dish_radius: 2e-3,
+        simulated_time: t,
+        steps,
+        time_step: 1e-7,
+    })
+}
+
+#[test]
+fn the_pile_size_summary_gives_each_series_its_converged_count_and_counts_failures() {
+    use rakedem::pipeline::stages;
+    // Run where there are three seeds, on results whose answer is known.
+    let (_dir, p) = edited(
+        "profiles: [paper]        # the long-running",
+        "profiles: [default]      # the long-running",
+    );
+    let jobs = plan::expand(
+        &p,
+        "pile_size_convergence",
+        &p.file.profiles["default"],
+        &BTreeMap::new(),
+    )
+    .unwrap()
+    .unwrap();
+    assert_eq!(jobs.len(), 60);
+    let results: Vec<_> = jobs
+        .into_iter()
+        .map(|j| {
+            let n = j.params["count"].as_f64().unwrap();
+            let dev = j.seed as f64 - 2.0; // -1, 0, 1: seed std 1, its error 1/√3
+            let angle = match j.params["method"].as_str().unwrap() {
+                // 20 + 4·625/n: steps of 2, 1, 0.5, 0.25° against σ = √(2/3) = 0.816°.
+                "cylinder" => Some(20.0 + 4.0 * 625.0 / n + dev),
+                // No pile below 2,500 particles, seed 1 fails at 2,500; 12.0 then 12.3°.
+                _ if n < 2500.0 || (n == 2500.0 && j.seed == 1) => None,
+                _ if n == 2500.0 => Some(9.0 + dev),
+                _ if n == 5000.0 => Some(12.0 + dev),
+                _ => Some(12.3 + dev),
+            };
+            let r = drop_result(angle, 0.1 * j.seed as f64, 1000 * j.seed);
+            (j, "k".to_string(), r)
+        })
+        .collect();
+    let s = stages::summarise(
+        &p,
+        "pile_size_convergence",
+        "default",
+        &results,
+        &BTreeMap::new(),
+    );
+    assert_eq!(s.kind, "pile_size_convergence");
+    let rows = s.pile_size_rows();
+    assert_eq!(rows.len(), 20);
+    let row = |range: &str, method: &str, count: usize| {
+        rows.iter()
+            .find(|r| {
+                r.at.range.as_deref() == Some(range)
+                    && r.size.method.as_deref() == Some(method)
+                    && r.size.count == Some(count)
+            })
+            .unwrap()
+    };
+    let r = row("45-75", "cylinder", 1250);
+    assert!((r.stats.angle_deg.unwrap() - 22.0).abs() < 1e-12);
+    assert!((r.stats.angle_seed_se.unwrap() - 1.0 / 3f64.sqrt()).abs() < 1e-12);
+    assert_eq!((r.stats.seeds, r.stats.piles), (3, 3));
+    assert!((r.run.mean_simulated_time.unwrap() - 0.2).abs() < 1e-12);
+    assert_eq!(r.run.mean_steps, Some(2000.0));
+    // Failures are counted, not dropped; the time of a failed seed counts too.
+    let r = row("106-150", "funnel", 625);
+    assert_eq!(
+        (r.stats.seeds, r.stats.piles, r.stats.failures.len()),
+        (3, 0, 3)
+    );
+    assert_eq!(r.stats.angle_deg, None);
+    assert!((r.run.mean_simulated_time.unwrap() - 0.2).abs() < 1e-12);
+    let r = row("106-150", "funnel", 2500);
+    assert_eq!((r.stats.piles, r.stats.failures.len()), (2, 1));
+    let c = s.pile_size_convergence().unwrap();
+    assert_eq!(c.surface_energy, 1.0e-4);
+    assert!(c.rule.contains("next larger"));
+    let got: Vec<(&str, &str, Option<usize>, Option<usize>)> = c
+        .series
+        .iter()
+        .map(|x| {
+            (
+                x.range.as_str(),
+                x.method.as_str(),
+                x.verdict.converged_count,
+                x.verdict.first_all_piled,
+            )
+        })
+        .collect();
+    assert_eq!(
+        got,
+        [
+            ("45-75", "cylinder", Some(2500), Some(625)),
+            ("45-75", "funnel", Some(5000), Some(5000)),
+            ("106-150", "cylinder", Some(2500), Some(625)),
+            ("106-150", "funnel", Some(5000), Some(5000)),
+        ]
+    );
+    for x in &c.series {
+        assert_eq!(
+            x.points.iter().map(|p| p.count).collect::<Vec<_>>(),
+            [625, 1250, 2500, 5000, 10000]
+        );
+    }
+    // The paper profile's one seed gives no seed error: the rule cannot decide, and says so.
+    let p = pipeline();
+    let jobs = plan::expand(
+        &p,
+        "pile_size_convergence",
+        &p.file.profiles["paper"],
+        &BTreeMap::new(),
+    )
+    .unwrap()
+    .unwrap();
+    let results: Vec<_> = jobs
+        .into_iter()
+        .map(|j| (j, "k".to_string(), drop_result(Some(20.0), 1.0, 10)))
+        .collect();
+    let s = stages::summarise(
+        &p,
+        "pile_size_convergence",
+        "paper",
+        &results,
+        &BTreeMap::new(),
+    );
+    let c = s.pile_size_convergence().unwrap();
+    assert_eq!(c.series.len(), 4);
+    for x in &c.series {
+        assert_eq!(x.verdict.converged_count, None);
+        assert!(x.verdict.note.as_deref().unwrap().contains("cannot decide"));
+    }
+}
