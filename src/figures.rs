@@ -10,7 +10,9 @@ use std::path::{Path, PathBuf};
 
 use crate::pipeline::check::PAPER_TABLE1;
 use crate::pipeline::key::ENGINE_FINGERPRINT;
-use crate::pipeline::summary::{ContactAngles, Critical, DropRow, RakeRow, Summary};
+use crate::pipeline::summary::{
+    ContactAngles, Critical, DropRow, PileSizeConvergence, PileSizeRow, RakeRow, Summary,
+};
 
 /// Why a figure or its CSV was not written. Each message includes the underlying error's text,
 /// so no variant gives it as its `source` (the crate's convention, see [`crate::atomic`]).
@@ -228,6 +230,88 @@ const TSC_CSV: &[RowCol<ConvRow>] = &[
     num("change_from_smallest_step", |r| r.change),
     num("change_in_seed_se_at_stage_step", |r| r.change_in_se),
 ];
+
+/// A row of the pile-size CSV: one (range, method, count) with its series' verdict.
+struct PscRow {
+    row: PileSizeRow,
+    converged: Option<usize>,
+    first_all_piled: Option<usize>,
+}
+const PSC_CSV: &[RowCol<PscRow>] = &[
+    RowCol::Text {
+        header: "range",
+        get: |r| r.row.at.range.as_deref(),
+    },
+    RowCol::Text {
+        header: "method",
+        get: |r| r.row.size.method.as_deref(),
+    },
+    num("count", |r| r.row.size.count.map(|n| n as f64)),
+    num("angle_deg", |r| r.row.stats.angle_deg),
+    num("angle_seed_se_deg", |r| r.row.stats.angle_seed_se),
+    num("angle_seed_std_deg", |r| r.row.stats.angle_seed_std),
+    num("seeds", |r| Some(r.row.stats.seeds as f64)),
+    num("piles", |r| Some(r.row.stats.piles as f64)),
+    num("failures", |r| Some(r.row.stats.failures.len() as f64)),
+    num("mean_simulated_time_s", |r| r.row.run.mean_simulated_time),
+    num("mean_steps", |r| r.row.run.mean_steps),
+    num("series_converged_count", |r| r.converged.map(|n| n as f64)),
+    num("series_first_all_piled_count", |r| {
+        r.first_all_piled.map(|n| n as f64)
+    }),
+];
+
+/// The pile-size figure's rows (one per summary row, with its series' verdict), its series
+/// (label, (log₁₀ count, angle, seed error) of the counts with a pile) and the caption's verdict
+/// line.
+fn pile_size_data(
+    rows: Vec<PileSizeRow>,
+    c: &PileSizeConvergence,
+) -> (Vec<PscRow>, Vec<(String, Points)>, String) {
+    let n = |x: Option<usize>| x.map_or("none".to_string(), |n| n.to_string());
+    let mut table = Vec::new();
+    for row in rows {
+        let v = c.series.iter().find(|x| {
+            Some(x.range.as_str()) == row.at.range.as_deref()
+                && Some(x.method.as_str()) == row.size.method.as_deref()
+        });
+        table.push(PscRow {
+            row,
+            converged: v.and_then(|x| x.verdict.converged_count),
+            first_all_piled: v.and_then(|x| x.verdict.first_all_piled),
+        });
+    }
+    let series = c
+        .series
+        .iter()
+        .map(|x| {
+            let piled = match x.verdict.first_all_piled {
+                Some(m) if Some(m) == x.points.first().map(|p| p.count) => String::new(),
+                Some(m) => format!(", every seed piled from {m}"),
+                None => ", no count with every seed piled".to_string(),
+            };
+            let pts = x
+                .points
+                .iter()
+                .filter_map(|p| {
+                    Some((
+                        (p.count as f64).log10(),
+                        p.angle_deg?,
+                        p.angle_seed_se.unwrap_or(0.0),
+                    ))
+                })
+                .collect();
+            (format!("{} µm, {}{piled}", x.range, x.method), pts)
+        })
+        .collect();
+    let verdicts = c
+        .series
+        .iter()
+        .map(|x| format!("{} {} {}", x.range, x.method, n(x.verdict.converged_count)))
+        .collect::<Vec<_>>()
+        .join("; ");
+    (table, series, format!("converged count: {verdicts}"))
+}
 
 /// A seed mean with its standard error as an error bar (0: none), and the spread over cells
 /// around it as a band clipped to [0, 1] (a fraction cannot leave it; the spread is how uneven
@@ -778,6 +862,62 @@ pub fn write_all(summaries: &BTreeMap<String, Summary>, dir: &Path) -> Result<Ve
         })?;
         written.push(svg);
     }
+    let mut pile_size = None;
+    if let Some((s, c)) = summaries
+        .values()
+        .find(|s| s.kind == "pile_size_convergence")
+        .and_then(|s| Some((s, s.pile_size_convergence()?)))
+        .filter(|(_, c)| !c.series.is_empty())
+    {
+        let (table, series, verdicts) = pile_size_data(s.pile_size_rows(), &c);
+        let csv = dir.join("pile_size_convergence.csv");
+        write_csv(&csv, row_cols(&table, PSC_CSV))?;
+        written.push(csv);
+        pile_size = Some((s, c, series, verdicts));
+    }
+    // The plot, where some count formed a pile (the CSV above says where none did).
+    if let Some((s, c, series, verdicts)) =
+        pile_size.filter(|(_, _, series, _)| series.iter().any(|x| !x.1.is_empty()))
+    {
+        let svg = dir.join("pile_size_convergence.svg");
+        draw(XY {
+            path: svg.clone(),
+            title: &format!(
+                "Angle of repose vs pile size (γ = {:.1e} J/m²)",
+                c.surface_energy
+            ),
+            xlabel: &{
+                let mut n: Vec<usize> = c
+                    .series
+                    .iter()
+                    .flat_map(|x| x.points.iter().map(|p| p.count))
+                    .collect();
+                n.sort_unstable();
+                n.dedup();
+                let ticks: Vec<String> = n
+                    .iter()
+                    .map(|&n| format!("{:.2}: {n}", (n as f64).log10()))
+                    .collect();
+                format!("log₁₀ particle count ({})", ticks.join(", "))
+            },
+            ylabel: "angle of repose [°] (bars: seed std. error)",
+            caption: format!("{}\n{verdicts}", caption(s)),
+            series: series
+                .iter()
+                .enumerate()
+                .map(|(i, (name, pts))| {
+                    let c = Palette99::pick(i).to_rgba();
+                    (name.as_str(), RGBColor(c.0, c.1, c.2), pts.clone())
+                })
+                .collect(),
+            bands: vec![],
+            reference: vec![],
+            vlines: vec![],
+            y_range: None,
+            legend: Some(SeriesLabelPosition::LowerRight),
+        })?;
+        written.push(svg);
+    }
     Ok(written)
 }
 
@@ -1048,6 +1188,138 @@ mod tests {
                 && c.ends_with("; calibrate_gamma from profile default"),
             "{c}"
         );
+    }
+
+    #[test]
+    fn the_pile_size_figure_names_each_series_verdict_and_lists_every_count() {
+        use crate::pipeline::stages::converged_count;
+        use crate::pipeline::summary::{DropStats, PileSizeSeries, RunLength, SizePoint, into_row};
+        use serde_json::json;
+        // 45-75 cylinder: 23 → 21.5 → 21.4 ± 0.4 (σ 0.57: converged at 1250); funnel: no pile at 625.
+        let pts = |v: &[(usize, Option<f64>, usize)]| -> Vec<SizePoint> {
+            v.iter()
+                .map(|&(count, a, piles)| SizePoint {
+                    count,
+                    angle_deg: a,
+                    angle_seed_se: a.map(|_| 0.4),
+                    seeds: 3,
+                    piles,
+                })
+                .collect()
+        };
+        let series = [
+            (
+                "cylinder",
+                pts(&[
+                    (625, Some(23.0), 3),
+                    (1250, Some(21.5), 3),
+                    (2500, Some(21.4), 3),
+                ]),
+            ),
+            (
+                "funnel",
+                pts(&[(625, None, 0), (1250, Some(8.0), 3), (2500, Some(12.0), 3)]),
+            ),
+        ];
+        let mut rows = Vec::new();
+        for (method, points) in &series {
+            for p in points {
+                let params: BTreeMap<String, serde_json::Value> = [
+                    ("range".to_string(), json!("45-75")),
+                    ("method".to_string(), json!(method)),
+                    ("count".to_string(), json!(p.count)),
+                ]
+                .into_iter()
+                .collect();
+                let stats = DropStats {
+                    angle_deg: p.angle_deg,
+                    angle_seed_se: p.angle_seed_se,
+                    seeds: p.seeds,
+                    piles: p.piles,
+                    failures: vec!["no pile".into(); p.seeds - p.piles],
+                    ..Default::default()
+                };
+                let run = RunLength {
+                    mean_simulated_time: Some(0.5),
+                    mean_steps: Some(1e5),
+                };
+                rows.push(into_row(&into_row(&params, &stats), &run));
+            }
+        }
+        let extra = PileSizeConvergence {
+            rule: "r".into(),
+            surface_energy: 1e-4,
+            series: series
+                .iter()
+                .map(|(m, points)| PileSizeSeries {
+                    range: "45-75".into(),
+                    method: m.to_string(),
+                    points: points.clone(),
+                    verdict: converged_count(points),
+                })
+                .collect(),
+        };
+        let s = Summary {
+            stage: "pile_size_convergence".into(),
+            kind: "pile_size_convergence".into(),
+            profile: "paper".into(),
+            rows,
+            extra: serde_json::to_value(&extra).unwrap(),
+            calibrated_gamma: None,
+            particles: vec![625, 1250, 2500],
+            seeds: vec![1, 2, 3],
+            job_keys: vec![],
+            borrowed: BTreeMap::new(),
+            hash: String::new(),
+        };
+        let dir = tempfile::tempdir().unwrap();
+        // Found by its kind, whatever the stage is called.
+        let sums: BTreeMap<String, Summary> = [("sizes".to_string(), s.clone())].into();
+        let files = write_all(&sums, dir.path()).unwrap();
+        let names: Vec<String> = files
+            .iter()
+            .map(|f| f.file_name().unwrap().to_string_lossy().into_owned())
+            .collect();
+        assert_eq!(
+            names,
+            ["pile_size_convergence.csv", "pile_size_convergence.svg"]
+        );
+        let csv = std::fs::read_to_string(&files[0]).unwrap();
+        let lines: Vec<&str> = csv.lines().collect();
+        assert_eq!(lines.len(), 7, "{csv}");
+        assert!(lines[0].starts_with("range,method,count,angle_deg,angle_seed_se_deg"));
+        assert!(
+            lines[0].ends_with("series_converged_count,series_first_all_piled_count"),
+            "{}",
+            lines[0]
+        );
+        // The funnel's 625 has no angle and three failures; its series converges nowhere
+        // (8 → 12°) and piles from 1250.
+        assert_eq!(
+            lines[4],
+            "45-75,funnel,625.0,,,,3.0,0.0,3.0,0.5,100000.0,,1250.0"
+        );
+        assert!(lines[1].ends_with(",1250.0,625.0"), "{}", lines[1]);
+        let svg = std::fs::read_to_string(&files[1]).unwrap();
+        assert!(
+            svg.contains("converged count: 45-75 cylinder 1250; 45-75 funnel none"),
+            "caption"
+        );
+        assert!(svg.contains("45-75 µm, funnel, every seed piled from 1250"));
+        assert!(svg.contains("log₁₀ particle count (2.80: 625, 3.10: 1250, 3.40: 2500)"));
+        // No pile at any count: the CSV only (nothing to plot).
+        let mut none = s;
+        let mut x = extra;
+        for sr in &mut x.series {
+            for p in &mut sr.points {
+                p.angle_deg = None;
+            }
+        }
+        none.extra = serde_json::to_value(&x).unwrap();
+        let d2 = tempfile::tempdir().unwrap();
+        let files = write_all(&[("sizes".to_string(), none)].into(), d2.path()).unwrap();
+        assert_eq!(files.len(), 1);
+        assert!(files[0].ends_with("pile_size_convergence.csv"));
     }
 
     #[test]
