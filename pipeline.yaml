@@ -183,9 +183,10 @@ stages:
     # (their counts are not yet wired to it). The rule needs a seed error, i.e. two or more seeds
     # per count: with one seed it cannot decide.
     profiles: [paper]        # the long-running profile; counts here are not scaled by it
+    seeds: [1, 2, 3]         # the paper profile's one seed cannot give a seed error
     ranges: ["45-75", "106-150"]
     surface_energy: 1.0e-4   # J/m^2, the paper's pick (calibrate_gamma's fallback)
-    counts: [625, 1250, 2500, 5000, 10000]   # particles, doubling up to the paper's 10,000
+    counts: [625, 1250, 2500, 5000]          # particles, doubling up to half the paper's 10,000
     methods:
       - {method: cylinder, radius_ratio: 0.5, lift_speed: 0.01}   # as calibrate_gamma
       - {method: funnel, drop_ratio: 0.8333}                      # the paper's (50 mm over 60 mm)

@@ -742,8 +742,14 @@ fn pile_size_convergence_runs_every_range_method_count_and_seed_in_paper_only() 
     let jobs = plan::expand(&p, "pile_size_convergence", prof, &none)
         .unwrap()
         .unwrap();
-    let counts = [625, 1250, 2500, 5000, 10000];
-    assert_eq!(jobs.len(), 2 * 2 * counts.len() * prof.seeds.len());
+    let counts = [625, 1250, 2500, 5000];
+    // Three seeds of its own: the paper profile's one seed would give no seed error.
+    assert_eq!(prof.seeds.len(), 1);
+    assert_eq!(jobs.len(), 2 * 2 * counts.len() * 3);
+    let mut seeds: Vec<u64> = jobs.iter().map(|j| j.seed).collect();
+    seeds.sort();
+    seeds.dedup();
+    assert_eq!(seeds, [1, 2, 3]);
     for j in &jobs {
         let JobSpec::Drop(d) = &j.spec else {
             panic!("a drop job")
@@ -798,7 +804,7 @@ fn pile_size_convergence_runs_every_range_method_count_and_seed_in_paper_only() 
     let js = plan::expand(&q, "pile_size_convergence", d, &none)
         .unwrap()
         .unwrap();
-    assert_eq!(js.len(), 2 * 2 * counts.len() * d.seeds.len());
+    assert_eq!(js.len(), 2 * 2 * counts.len() * 3);
     let mut got: Vec<usize> = js.iter().map(|j| j.spec.particles()).collect();
     got.sort();
     got.dedup();
@@ -849,13 +855,13 @@ fn adding_pile_size_convergence_changes_no_other_stages_job_keys() {
 fn pile_size_convergence_config_errors_name_the_key_and_line() {
     let cases = [
         (
-            "counts: [625, 1250, 2500, 5000, 10000]",
-            "counts: [625, 2500, 1250, 5000, 10000]",
+            "counts: [625, 1250, 2500, 5000]",
+            "counts: [625, 2500, 1250, 5000]",
             "stages.pile_size_convergence.counts[2]",
             "ascending",
         ),
         (
-            "counts: [625, 1250, 2500, 5000, 10000]",
+            "counts: [625, 1250, 2500, 5000]",
             "counts: [625]",
             "stages.pile_size_convergence.counts",
             "at least two",
@@ -930,13 +936,13 @@ fn the_pile_size_summary_gives_each_series_its_converged_count_and_counts_failur
     use rakedem::pipeline::stages;
     // Run where there are three seeds, on results whose answer is known.
     let (_dir, p) = edited(
-        "profiles: [paper]        # the long-running",
-        "profiles: [default]      # the long-running",
+        "counts: [625, 1250, 2500, 5000]",
+        "counts: [625, 1250, 2500, 5000, 10000]",
     );
     let jobs = plan::expand(
         &p,
         "pile_size_convergence",
-        &p.file.profiles["default"],
+        &p.file.profiles["paper"],
         &BTreeMap::new(),
     )
     .unwrap()
@@ -963,7 +969,7 @@ fn the_pile_size_summary_gives_each_series_its_converged_count_and_counts_failur
     let s = stages::summarise(
         &p,
         "pile_size_convergence",
-        "default",
+        "paper",
         &results,
         &BTreeMap::new(),
     );
@@ -1025,8 +1031,11 @@ fn the_pile_size_summary_gives_each_series_its_converged_count_and_counts_failur
             [625, 1250, 2500, 5000, 10000]
         );
     }
-    // The paper profile's one seed gives no seed error: the rule cannot decide, and says so.
-    let p = pipeline();
+    // One seed gives no seed error: the rule cannot decide, and says so.
+    let (_dir, p) = edited(
+        "seeds: [1, 2, 3]         # the paper",
+        "seeds: [1]               # the paper",
+    );
     let jobs = plan::expand(
         &p,
         "pile_size_convergence",

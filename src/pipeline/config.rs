@@ -199,6 +199,10 @@ pub enum StageDef {
         counts: Vec<usize>,
         /// How each pile is made; one of each method kind (`cylinder`, `funnel`).
         methods: Vec<PourMethod>,
+        /// Seeds of every count (the profile's when empty): the rule needs a seed error, so
+        /// a one-seed profile such as `paper` needs its own here.
+        #[serde(default)]
+        seeds: Vec<u64>,
         /// The profiles it runs in (all when empty); in the others it has no jobs.
         #[serde(default)]
         profiles: Vec<String>,

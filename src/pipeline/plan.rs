@@ -380,14 +380,20 @@ pub fn expand(
             counts,
             methods,
             profiles,
+            seeds,
             ..
         } => {
             // The counts are the study's variable: used as given, not scaled by the profile.
             let here = profiles.is_empty() || profiles.contains(&profile.name);
+            let seeds = if seeds.is_empty() {
+                &profile.seeds
+            } else {
+                seeds
+            };
             for r in ranges.iter().filter(|_| here) {
                 for m in methods {
                     for &n in counts {
-                        for &seed in &profile.seeds {
+                        for &seed in seeds {
                             let spec = drop_spec(f, profile, uni(r), n, *m, *surface_energy, seed);
                             push(
                                 &mut jobs,
