@@ -931,6 +931,18 @@ fn drop_result(angle: Option<f64>, t: f64, steps: u64) -> rakedem::pipeline::job
     })
 }
 
+/// The pile-size study's jobs in the paper profile.
+fn paper_pile_jobs(p: &Pipeline) -> Vec<Job> {
+    plan::expand(
+        p,
+        "pile_size_convergence",
+        &p.file.profiles["paper"],
+        &BTreeMap::new(),
+    )
+    .unwrap()
+    .unwrap()
+}
+
 #[test]
 fn the_pile_size_summary_gives_each_series_its_converged_count_and_counts_failures() {
     use rakedem::pipeline::stages;
@@ -939,14 +951,7 @@ fn the_pile_size_summary_gives_each_series_its_converged_count_and_counts_failur
         "counts: [625, 1250, 2500, 5000]",
         "counts: [625, 1250, 2500, 5000, 10000]",
     );
-    let jobs = plan::expand(
-        &p,
-        "pile_size_convergence",
-        &p.file.profiles["paper"],
-        &BTreeMap::new(),
-    )
-    .unwrap()
-    .unwrap();
+    let jobs = paper_pile_jobs(&p);
     assert_eq!(jobs.len(), 60);
     let results: Vec<_> = jobs
         .into_iter()
@@ -1036,14 +1041,7 @@ fn the_pile_size_summary_gives_each_series_its_converged_count_and_counts_failur
         "seeds: [1, 2, 3]         # the paper",
         "seeds: [1]               # the paper",
     );
-    let jobs = plan::expand(
-        &p,
-        "pile_size_convergence",
-        &p.file.profiles["paper"],
-        &BTreeMap::new(),
-    )
-    .unwrap()
-    .unwrap();
+    let jobs = paper_pile_jobs(&p);
     let results: Vec<_> = jobs
         .into_iter()
         .map(|j| (j, "k".to_string(), drop_result(Some(20.0), 1.0, 10)))
