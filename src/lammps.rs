@@ -26,9 +26,11 @@
 //! cylinder, dish — no LAMMPS region is a thin two-sided shell), a blade with a rounded edge
 //! (regions made of a block and a cylinder cannot move: `region union` is static in
 //! 29Sep2021, and two separate wall fixes would count a contact twice where they meet), walls
-//! active only in a time window, removal below a floor, rolling resistance (rakedem's rolling
-//! stiffness follows k_t = 8G*a; `rolling sds` in 29Sep2021 has a constant k_roll) and more
-//! than one particle material touching a wall fix (one coefficient set per fix).
+//! active only in a time window, removal below a floor, rigid clumps, rolling resistance
+//! (rakedem's rolling stiffness follows k_t = 8G*a; `rolling sds` in 29Sep2021 has a constant
+//! k_roll) unless `--lammps-rolling` asks for LAMMPS' own constant-coefficient model
+//! ([`rolling_in_lammps_terms`]), and more than one particle material touching a wall fix (one
+//! coefficient set per fix).
 
 use std::fmt::Write as _;
 use std::io::Write as _;
@@ -67,6 +69,13 @@ pub enum ExportError {
          exported deck; remove it from the scenario"
     )]
     RemoveBelow { name: String },
+    /// Rigid clumps (`clumps` of them).
+    #[error(
+        "{name}: {clumps} rigid clumps; the exported deck would run their spheres loose (a LAMMPS \
+         `fix rigid` of overlapping granular spheres is not a rakedem clump: members interact \
+         there), so clumped scenarios are not exported"
+    )]
+    Clumps { name: String, clumps: usize },
     /// Wall `wall` is active only from `from` to `until` [s].
     #[error(
         "{name}: wall {wall} acts only from {from} s to {until} s; LAMMPS wall fixes cannot be \
@@ -112,7 +121,8 @@ pub enum ExportError {
     #[error(
         "{name}: rolling resistance is on for materials {i}–{j} (μ_r = {mu_r}); rakedem's \
          rolling stiffness follows k_t = 8G*a while LAMMPS 29Sep2021 `rolling sds` has \
-         a constant k_roll, so the exported run would not be the same model"
+         a constant k_roll, so the exported run would not be the same model; pass \
+         --lammps-rolling to export it in LAMMPS' own terms (a different rolling model)"
     )]
     Rolling {
         name: String,
@@ -148,8 +158,20 @@ pub struct Export {
     pub particles: usize,
 }
 
+/// How a feature the deck cannot reproduce term by term is handled.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct ExportOptions {
+    /// Export a blade with a rounded edge as a sharp one (`--sharp-blade`).
+    pub sharp_blade: bool,
+    /// Export rolling resistance as LAMMPS' own `rolling sds` with constant coefficients
+    /// ([`rolling_in_lammps_terms`]) instead of refusing it (`--lammps-rolling`). The exported
+    /// run is then a different rolling model from rakedem's: what a recording made by another
+    /// code is (issue #15, item 7).
+    pub lammps_rolling: bool,
+}
+
 /// Exports a scenario file (`kind: rake` or an explicit simulation file).
-pub fn export_file(scenario_path: &Path, out: &Path, sharp_blade: bool) -> Result<Export> {
+pub fn export_file(scenario_path: &Path, out: &Path, opts: ExportOptions) -> Result<Export> {
     let (_, parsed) = scenario::read_any(scenario_path)?;
     let name = scenario_path.display().to_string();
     let (spec, duration) = match parsed {
@@ -168,7 +190,7 @@ pub fn export_file(scenario_path: &Path, out: &Path, sharp_blade: bool) -> Resul
         }
         AnyScenario::Drop(_) => return Err(ExportError::Drop { name }),
     };
-    export_spec(&spec, duration, out, &name, sharp_blade)
+    export_spec(&spec, duration, out, &name, opts)
 }
 
 fn alpha_of(model: &ContactModel) -> impl Fn(f64) -> f64 {
@@ -193,6 +215,81 @@ fn pair_params(spec: &SimulationSpec, i: usize, j: usize) -> PairParams {
     )
 }
 
+/// LAMMPS' own rolling model for a contact of effective radius `r_eff` and mass `m_eff`:
+/// `rolling sds k_roll gamma_roll mu_roll` with constant coefficients, taken at the contact a
+/// particle resting under its own weight makes. rakedem's SDS rolling spring follows the
+/// contact (`k_r = s_r·8G*a`, `η_r = d_r·x_t·α·sqrt(m*·(4/3)E*a)`); LAMMPS 29Sep2021 has no
+/// such scaling, so the deck fixes a at `a_ref`, the JKR contact radius under the load
+/// `F = m* g` (the weight a bed contact carries; JKR:
+/// `a³ = 3R*/(4E*)·(F + 6πγR* + sqrt(12πγR*F + (6πγR*)²))`, Hertz for γ = 0). In a cohesive
+/// bed the cohesion (pull-off 3πγR*, 3× the weight of a 60 µm particle at γ = 0.1 mJ/m²) sets
+/// a_ref, so loaded contacts are stiffer in rakedem and unloaded ones alike. Returns
+/// (k_roll [N/m], gamma_roll [N·s/m], a_ref [m]).
+pub fn rolling_in_lammps_terms(
+    model: &ContactModel,
+    p: &PairParams,
+    r_eff: f64,
+    m_eff: f64,
+    gravity: f64,
+) -> (f64, f64, f64) {
+    let (s_r, d_r) = match model.rolling {
+        dem::RollingModel::Sds {
+            stiffness_ratio,
+            damping_ratio,
+        } => (stiffness_ratio, damping_ratio),
+        dem::RollingModel::None => (0.0, 0.0),
+    };
+    let x_t = match model.tangential {
+        TangentialModel::Mindlin { damping_ratio } => damping_ratio,
+        TangentialModel::None => 0.0,
+    };
+    let pi = std::f64::consts::PI;
+    let load = m_eff * gravity;
+    let c = 6.0 * pi * p.gamma * r_eff;
+    let a_ref =
+        (3.0 * r_eff / (4.0 * p.e_eff) * (load + c + (2.0 * c * load + c * c).sqrt())).cbrt();
+    let k_roll = s_r * p.kt8 * a_ref;
+    let kn = 4.0 / 3.0 * p.e_eff * a_ref;
+    let gamma_roll = d_r * x_t * p.alpha * (m_eff * kn).sqrt();
+    (k_roll, gamma_roll, a_ref)
+}
+
+/// The mean radius and mass of the particles of material `m` (the all-particle means when
+/// none is of that material).
+fn mean_particle(spec: &SimulationSpec, m: usize) -> (f64, f64) {
+    let of: Vec<&dem::ParticleInit> = spec.particles.iter().filter(|p| p.material == m).collect();
+    let all: Vec<&dem::ParticleInit> = if of.is_empty() {
+        spec.particles.iter().collect()
+    } else {
+        of
+    };
+    let n = all.len().max(1) as f64;
+    let r = all.iter().map(|p| p.radius).sum::<f64>() / n;
+    let rho = spec.materials[all.first().map_or(m, |p| p.material)].density;
+    (r, rho * 4.0 / 3.0 * std::f64::consts::PI * r.powi(3))
+}
+
+/// ` rolling sds …` for a contact of materials `i` and `j` (j = `None`: a wall of infinite
+/// radius and mass), or nothing when it has no rolling friction.
+fn rolling_clause(spec: &SimulationSpec, p: &PairParams, i: usize, j: Option<usize>) -> String {
+    if p.mu_r <= 0.0 || !spec.contact.has_rolling() {
+        return String::new();
+    }
+    let (ri, mi) = mean_particle(spec, i);
+    let (r_eff, m_eff) = match j {
+        Some(j) => {
+            let (rj, mj) = mean_particle(spec, j);
+            (ri * rj / (ri + rj), mi * mj / (mi + mj))
+        }
+        None => (ri, mi),
+    };
+    let (k, g, a) = rolling_in_lammps_terms(&spec.contact, p, r_eff, m_eff, spec.gravity.norm());
+    format!(
+        " rolling sds {k:.17e} {g:.17e} {:.17e}   # constant k_roll, gamma_roll at a_ref = {a:.4e} m (R* = {r_eff:.4e} m)",
+        p.mu_r
+    )
+}
+
 /// `tangential …` of a pair or wall: Mindlin with an explicit kt = 8G*, or none.
 fn tangential(model: &TangentialModel, p: &PairParams) -> String {
     match model {
@@ -210,12 +307,19 @@ pub fn export_spec(
     duration: f64,
     out: &Path,
     name: &str,
-    sharp_blade: bool,
+    opts: ExportOptions,
 ) -> Result<Export> {
+    let sharp_blade = opts.sharp_blade;
     // Refusals first: nothing is written for a scenario LAMMPS cannot run.
     let name_s = || name.to_string();
     if spec.remove_below.is_some() {
         return Err(ExportError::RemoveBelow { name: name_s() });
+    }
+    if !spec.clumps.is_empty() {
+        return Err(ExportError::Clumps {
+            name: name_s(),
+            clumps: spec.clumps.len(),
+        });
     }
     let used: Vec<usize> = {
         let mut m: Vec<usize> = spec.particles.iter().map(|p| p.material).collect();
@@ -260,7 +364,7 @@ pub fn export_spec(
     for i in 0..nmat {
         for j in i..nmat {
             let p = pair_params(spec, i, j);
-            if p.mu_r > 0.0 && spec.contact.has_rolling() {
+            if p.mu_r > 0.0 && spec.contact.has_rolling() && !opts.lammps_rolling {
                 return Err(ExportError::Rolling {
                     name: name_s(),
                     i,
@@ -380,7 +484,7 @@ pub fn export_spec(
             writeln!(
                 deck,
                 "# types {}-{}: E* = {:.6e} Pa, G* = {:.6e} Pa, e = {}, alpha = {:.6e}, mu_s = {}, gamma = {:e} J/m^2\n\
-                 pair_coeff      {} {} jkr {:.17e} {:.17e} {nu} {:.17e} damping tsuji {}",
+                 pair_coeff      {} {} jkr {:.17e} {:.17e} {nu} {:.17e} damping tsuji {}{}",
                 i + 1,
                 j + 1,
                 p.e_eff,
@@ -394,7 +498,8 @@ pub fn export_spec(
                 e_in,
                 dem::restitution::tsuji_input_for_alpha(p.alpha),
                 p.gamma,
-                tangential(&spec.contact.tangential, &p)
+                tangential(&spec.contact.tangential, &p),
+                rolling_clause(spec, &p, i, Some(j))
             )?;
         }
     }
@@ -431,8 +536,16 @@ pub fn export_spec(
     for (i, w) in spec.walls.iter().enumerate() {
         let p = pair_params(spec, pm, w.material);
         let nu = 0.3;
+        // The rolling clause's comment must not end the fix line early: the deck puts it on
+        // the line before.
+        let roll = rolling_clause(spec, &p, pm, None);
+        let (roll, roll_note) = match roll.split_once("   # ") {
+            Some((c, note)) => (c.to_string(), format!("# wall {i} rolling: {note}\n")),
+            None => (String::new(), String::new()),
+        };
+        deck.push_str(&roll_note);
         let model = format!(
-            "dmt {:.17e} {:.17e} {nu} {:.17e} damping tsuji {}",
+            "dmt {:.17e} {:.17e} {nu} {:.17e} damping tsuji {}{roll}",
             2.0 * (1.0 - nu) * p.e_eff,
             dem::restitution::tsuji_input_for_alpha(p.alpha),
             0.75 * p.gamma,
@@ -564,4 +677,69 @@ pub fn export_spec(
         time_step: dt,
         particles: spec.particles.len(),
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::f64::consts::PI;
+
+    fn powder(gamma: f64) -> dem::Material {
+        dem::Material {
+            density: 4430.0,
+            youngs_modulus: 1.0e7,
+            poisson_ratio: 0.34,
+            restitution: 0.5,
+            friction: 0.5,
+            rolling_friction: 0.2,
+            surface_energy: gamma,
+        }
+    }
+
+    fn params(gamma: f64) -> PairParams {
+        let m = powder(gamma);
+        PairParams::mix(&m, &m, None, dem::restitution::alpha_for_restitution)
+    }
+
+    /// JKR's normal force at contact radius a (the module doc of `dem::contact`).
+    fn jkr_force(p: &PairParams, r: f64, a: f64) -> f64 {
+        4.0 * p.e_eff * a.powi(3) / (3.0 * r) - 4.0 * (PI * p.gamma * p.e_eff).sqrt() * a.powf(1.5)
+    }
+
+    #[test]
+    fn the_constant_rolling_stiffness_is_taken_at_the_jkr_contact_under_the_load() {
+        let model = ContactModel::default();
+        let (r, m, g) = (15e-6, 2.5e-10, 9.81);
+        for gamma in [1e-4, 1e-3] {
+            let p = params(gamma);
+            let (k, eta, a) = rolling_in_lammps_terms(&model, &p, r, m, g);
+            // The contact radius is JKR's equilibrium under the weight m g ...
+            let f = jkr_force(&p, r, a);
+            assert!(
+                (f - m * g).abs() <= 1e-9 * 3.0 * PI * gamma * r,
+                "γ = {gamma}: F(a_ref) = {f:e} N, load {:e} N",
+                m * g
+            );
+            // ... and the coefficients are rakedem's at that radius (ratios 1, x_t = 1).
+            assert!((k / (p.kt8 * a) - 1.0).abs() < 1e-14);
+            let kn = 4.0 / 3.0 * p.e_eff * a;
+            assert!((eta / (p.alpha * (m * kn).sqrt()) - 1.0).abs() < 1e-14);
+        }
+        // Zero load: the JKR zero-load radius a0³ = 9πγR²/E* (γ per surface, pull-off 3πγR).
+        let p = params(1e-4);
+        let (_, _, a0) = rolling_in_lammps_terms(&model, &p, r, 0.0, g);
+        let exact = (9.0 * PI * 1e-4 * r * r / p.e_eff).cbrt();
+        assert!((a0 / exact - 1.0).abs() < 1e-12, "{a0:e} vs {exact:e}");
+        // No cohesion: Hertz, a³ = 3FR/(4E*).
+        let p = params(0.0);
+        let (_, _, a) = rolling_in_lammps_terms(&model, &p, r, m, g);
+        let hertz = (3.0 * m * g * r / (4.0 * p.e_eff)).cbrt();
+        assert!((a / hertz - 1.0).abs() < 1e-12, "{a:e} vs {hertz:e}");
+        // Without a rolling sub-model there is no spring.
+        let none = ContactModel {
+            rolling: dem::RollingModel::None,
+            ..ContactModel::default()
+        };
+        assert_eq!(rolling_in_lammps_terms(&none, &p, r, m, g).0, 0.0);
+    }
 }

@@ -48,6 +48,13 @@ impl PipelineArgs {
 }
 
 /// Where pipeline jobs run (`--executor`).
+/// The engine of `replicate conceal`'s truth runs.
+#[derive(clap::ValueEnum, Clone, Copy, PartialEq, Eq, Debug)]
+enum TruthEngine {
+    Rakedem,
+    Lammps,
+}
+
 #[derive(clap::ValueEnum, Clone, Copy, PartialEq, Eq, Debug)]
 enum ExecutorKind {
     /// Threads of this process.
@@ -319,6 +326,14 @@ enum Command {
         /// Design file (observations to record); default: the paper's observables.
         #[arg(long)]
         design: Option<PathBuf>,
+        /// The engine that makes the truth runs: `rakedem`, or `lammps` (raking observables
+        /// only; the deck of `export-lammps` with rolling resistance in LAMMPS' own terms, a
+        /// sharp rigid blade and DMT wall cohesion: recordings another code made).
+        #[arg(long, value_enum, default_value_t = TruthEngine::Rakedem)]
+        engine: TruthEngine,
+        /// The LAMMPS binary for `--engine lammps`.
+        #[arg(long, default_value = "lmp")]
+        lammps_binary: PathBuf,
         #[command(flatten)]
         common: PipelineArgs,
         #[arg(long)]
@@ -362,6 +377,11 @@ enum Command {
         /// otherwise, since LAMMPS 29Sep2021 cannot move a rounded blade).
         #[arg(long)]
         sharp_blade: bool,
+        /// Export rolling resistance as LAMMPS' own `rolling sds` with constant k_roll and
+        /// gamma_roll, taken at a contact under its own weight (refused otherwise: rakedem's
+        /// rolling stiffness follows the contact radius, so the run is a different model).
+        #[arg(long)]
+        lammps_rolling: bool,
     },
     /// Write the jobs of a stage as scenario files (`kind: rake` / `kind: drop`), e.g. to export
     /// a paper-scale raking run to LAMMPS. Uses the stored summaries of the stages it needs.
@@ -707,6 +727,8 @@ fn run() -> Result<ExitCode> {
             out,
             gamma,
             design,
+            engine,
+            lammps_binary,
             common,
             jobs,
         } => {
@@ -731,6 +753,7 @@ fn run() -> Result<ExitCode> {
                     design,
                     results: &common.results,
                     workers: jobs.unwrap_or_else(rakedem::parallel::cores),
+                    lammps: (engine == TruthEngine::Lammps).then_some(lammps_binary.as_path()),
                 },
                 &out,
             )?;
@@ -792,8 +815,16 @@ fn run() -> Result<ExitCode> {
             scenario,
             out,
             sharp_blade,
+            lammps_rolling,
         } => {
-            let e = rakedem::lammps::export_file(&scenario, &out, sharp_blade)?;
+            let e = rakedem::lammps::export_file(
+                &scenario,
+                &out,
+                rakedem::lammps::ExportOptions {
+                    sharp_blade,
+                    lammps_rolling,
+                },
+            )?;
             println!(
                 "wrote {} and {}: {} particles, {} steps of {:.6e} s
 run: (cd {} && lmp -in in.rakedem -log log.lammps), or mpirun -np N lmp …; measure: replicate measure bed --input {}/final.lammpstrj --scenario {}",

@@ -140,7 +140,7 @@ fn export_refuses_what_lammps_cannot_run_and_names_it() {
     let text =
         std::fs::read_to_string(Path::new(ROOT).join("tests/fixtures/lammps/rake_small.yaml"))
             .unwrap()
-            .replacen("rolling_friction: 0.0", "rolling_friction: 0.1", 1);
+            .replace("rolling_friction: 0.0", "rolling_friction: 0.1");
     let p = dir.path().join("rolling.yaml");
     std::fs::write(&p, text).unwrap();
     let o = replicate(&[
@@ -151,9 +151,54 @@ fn export_refuses_what_lammps_cannot_run_and_names_it() {
     ]);
     assert!(!o.status.success());
     assert!(String::from_utf8_lossy(&o.stderr).contains("rolling resistance"));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--lammps-rolling"));
+    // Rigid clumps would run as loose spheres.
+    let o = replicate(&[
+        "export-lammps".as_ref(),
+        Path::new(ROOT)
+            .join("tests/fixtures/good/satellites.yaml")
+            .as_os_str(),
+        "--out".as_ref(),
+        dir.path().join("z").as_os_str(),
+    ]);
+    assert!(!o.status.success(), "a clumped scenario was exported");
+    assert!(String::from_utf8_lossy(&o.stderr).contains("rigid clumps"));
     assert!(
-        !dir.path().join("x").exists() && !dir.path().join("y").exists(),
+        !dir.path().join("x").exists()
+            && !dir.path().join("y").exists()
+            && !dir.path().join("z").exists(),
         "nothing written"
+    );
+    // Asked for, rolling resistance is exported in LAMMPS' own terms, for pairs and walls.
+    let o = replicate(&[
+        "export-lammps".as_ref(),
+        p.as_os_str(),
+        "--out".as_ref(),
+        dir.path().join("y").as_os_str(),
+        "--lammps-rolling".as_ref(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let deck = std::fs::read_to_string(dir.path().join("y/in.rakedem")).unwrap();
+    let pair = deck
+        .lines()
+        .find(|l| l.starts_with("pair_coeff      1 1 "))
+        .unwrap();
+    let roll: Vec<&str> = pair
+        .split(" rolling sds ")
+        .nth(1)
+        .unwrap()
+        .split_whitespace()
+        .collect();
+    let (k, mu) = (
+        roll[0].parse::<f64>().unwrap(),
+        roll[2].parse::<f64>().unwrap(),
+    );
+    assert!(k > 0.0 && (mu - 0.1).abs() < 1e-15, "{pair}");
+    assert!(
+        deck.lines()
+            .filter(|l| l.starts_with("fix             wall"))
+            .all(|l| l.contains(" rolling sds ")),
+        "every wall fix carries the rolling model"
     );
 }
 
@@ -219,4 +264,96 @@ fn dump_errors_name_file_line_and_column() {
     .unwrap();
     let e = format!("{:#}", rakedem::output::read_particles(&p).unwrap_err());
     assert!(e.contains("radius"), "{e}");
+}
+
+/// `replicate conceal --engine lammps`: the truth runs are LAMMPS', measured like rakedem's,
+/// cached by the deck's content, and said so in the recordings; a pile is refused.
+#[test]
+fn conceal_with_lammps_makes_raking_recordings_another_code_made() {
+    if !lmp_available() {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let design = dir.path().join("design.yaml");
+    std::fs::write(
+        &design,
+        "observations:\n  - {id: a, observable: area_ratio, conditions: {range: [45.0e-6, 75.0e-6], \
+         speed: 0.15, gap: 1.5e-4}}\n  - {id: z, observable: mean_z_over_d, conditions: {range: \
+         [45.0e-6, 75.0e-6], speed: 0.15, gap: 1.5e-4}}\n",
+    )
+    .unwrap();
+    let results = dir.path().join("results");
+    let conceal = |out: &Path, design: &Path| {
+        replicate(&[
+            "conceal".as_ref(),
+            "--mechanism".as_ref(),
+            "rolling_resistance".as_ref(),
+            "--strength".as_ref(),
+            "0.2".as_ref(),
+            "--seed".as_ref(),
+            "11".as_ref(),
+            "--gamma".as_ref(),
+            "1e-4".as_ref(),
+            "--engine".as_ref(),
+            "lammps".as_ref(),
+            "--design".as_ref(),
+            design.as_os_str(),
+            "--out".as_ref(),
+            out.as_os_str(),
+            "--pipeline".as_ref(),
+            Path::new(ROOT)
+                .join("tests/fixtures/pipeline/discovery.yaml")
+                .as_os_str(),
+            "--profile".as_ref(),
+            "ci".as_ref(),
+            "--results".as_ref(),
+            results.as_os_str(),
+            "--jobs".as_ref(),
+            "1".as_ref(),
+        ])
+    };
+    let o = conceal(&dir.path().join("one"), &design);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let runs: Vec<PathBuf> = std::fs::read_dir(results.join("ci/conceal-lammps"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .collect();
+    assert_eq!(runs.len(), 1, "one finished run, no scratch left: {runs:?}");
+    let run = &runs[0];
+    let deck = std::fs::read_to_string(run.join("in.rakedem")).unwrap();
+    assert!(deck.contains(" rolling sds ") && deck.contains("APPROXIMATION (--sharp-blade)"));
+    // The run's measures are those `replicate measure bed` gives on its dump.
+    let stored: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(run.join("result.json")).unwrap()).unwrap();
+    let area = stored["area_ratio_mean"].as_f64().unwrap();
+    assert!(area > 0.0 && area < 1.0, "area ratio {area}");
+    let rec = std::fs::read_to_string(dir.path().join("one/recordings.yaml")).unwrap();
+    assert!(rec.contains("made by LAMMPS 29Sep2021"), "{rec}");
+    let truth = std::fs::read_to_string(dir.path().join("one/truth.yaml")).unwrap();
+    assert!(truth.contains("engine: lammps"), "{truth}");
+    // Again: the stored run is used (LAMMPS does not run: its log is untouched), same bytes.
+    let log = run.join("log.lammps");
+    let before = std::fs::metadata(&log).unwrap().modified().unwrap();
+    let o = conceal(&dir.path().join("two"), &design);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(std::fs::metadata(&log).unwrap().modified().unwrap(), before);
+    assert_eq!(
+        rec,
+        std::fs::read_to_string(dir.path().join("two/recordings.yaml")).unwrap()
+    );
+    // A pile cannot be made by LAMMPS.
+    let pile = dir.path().join("pile.yaml");
+    std::fs::write(
+        &pile,
+        "observations:\n  - {id: p, observable: angle_of_repose, conditions: {range: [45.0e-6, \
+         75.0e-6]}}\n",
+    )
+    .unwrap();
+    let o = conceal(&dir.path().join("three"), &pile);
+    assert!(!o.status.success());
+    assert!(
+        String::from_utf8_lossy(&o.stderr).contains("raking recordings only"),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
 }

@@ -64,6 +64,9 @@ pub enum ConcealError {
         super::residuals::conditions_in_words(.conditions)
     )]
     TruthFailed { conditions: Conditions },
+    /// A truth run LAMMPS was to make failed (`--engine lammps`).
+    #[error(transparent)]
+    LammpsTruth(#[from] super::lammps_truth::LammpsTruthError),
     /// The truth model gave no value for any observation of the design.
     #[error("the truth model gave no observable at all")]
     NoObservable,
@@ -225,6 +228,8 @@ pub struct Truth {
     /// Noise standard deviation per observable.
     pub noise: std::collections::BTreeMap<String, f64>,
     pub profile: String,
+    /// The engine that made the truth runs: `rakedem` or `lammps`.
+    pub engine: String,
 }
 
 /// Options of `replicate conceal`.
@@ -237,6 +242,8 @@ pub struct ConcealOptions<'a> {
     pub design: Design,
     pub results: &'a Path,
     pub workers: usize,
+    /// The `lmp` binary when LAMMPS makes the truth runs (`--engine lammps`), else rakedem.
+    pub lammps: Option<&'a Path>,
 }
 
 /// Simulates the truth model, adds noise and writes `recordings.yaml` and `truth.yaml`.
@@ -314,26 +321,31 @@ pub fn conceal(ctx: &Context, o: &ConcealOptions, out: &Path) -> Result<Truth> {
     let numerics = Numerics {
         rayleigh_fraction: TRUTH_RAYLEIGH_FRACTION,
     };
-    let results = if restitution {
-        // The same runs with the restitution changed, through a modified pipeline.
-        let mut pipe = ctx.pipe.clone();
+    // The truth's own pipeline: the restitution changed, or an oversize tail on every sieve
+    // range, or the pipeline as it is.
+    let mut pipe = ctx.pipe.clone();
+    if restitution {
         pipe.file.materials.powder.restitution = o.strength;
         pipe.file.materials.steel.restitution = o.strength;
-        let c2 = Context::new(&pipe, &ctx.profile_name)?;
-        model::simulate(
-            &c2, "conceal", &groups, &runs, &numerics, o.results, o.workers,
+    }
+    let mut truth_ctx = Context::new(&pipe, &ctx.profile_name)?;
+    if oversize {
+        truth_ctx.oversize = Some(o.strength);
+    }
+    let results = match o.lammps {
+        None => model::simulate(
+            &truth_ctx, "conceal", &groups, &runs, &numerics, o.results, o.workers,
+        )?,
+        Some(lmp) => super::lammps_truth::simulate(
+            &truth_ctx, &groups, &runs, &numerics, o.results, lmp, o.workers,
         )?
-    } else if oversize {
-        // The same runs with an oversize tail on every sieve range.
-        let mut c2 = Context::new(ctx.pipe, &ctx.profile_name)?;
-        c2.oversize = Some(o.strength);
-        model::simulate(
-            &c2, "conceal", &groups, &runs, &numerics, o.results, o.workers,
-        )?
-    } else {
-        model::simulate(
-            ctx, "conceal", &groups, &runs, &numerics, o.results, o.workers,
-        )?
+        .into_iter()
+        .map(Some)
+        .collect(),
+    };
+    let engine_note = match o.lammps {
+        None => String::new(),
+        Some(_) => format!("; {}", super::lammps_truth::SOURCE_NOTE),
     };
     if let Some(gi) = results.iter().position(|r| r.is_none()) {
         return Err(ConcealError::TruthFailed {
@@ -354,7 +366,7 @@ pub fn conceal(ctx: &Context, o: &ConcealOptions, out: &Path) -> Result<Truth> {
                 }
                 obs.source = format!(
                     "`replicate conceal` data set, seed {}: one run per condition, Gaussian noise \
-                     of {sigma} {} added at each point",
+                     of {sigma} {} added at each point{engine_note}",
                     o.seed, obs.unit
                 );
                 kept.push(obs.id.clone());
@@ -370,7 +382,7 @@ pub fn conceal(ctx: &Context, o: &ConcealOptions, out: &Path) -> Result<Truth> {
             obs.value = Some(v + sigma * gauss());
             obs.source = format!(
                 "`replicate conceal` data set, seed {}: one run per condition, Gaussian noise of \
-                 {sigma} {} added",
+                 {sigma} {} added{engine_note}",
                 o.seed, obs.unit
             );
             kept.push(obs.id.clone());
@@ -422,6 +434,12 @@ pub fn conceal(ctx: &Context, o: &ConcealOptions, out: &Path) -> Result<Truth> {
             .map(|x| (x.name().to_string(), noise(*x)))
             .collect(),
         profile: ctx.profile_name.clone(),
+        engine: if o.lammps.is_some() {
+            "lammps"
+        } else {
+            "rakedem"
+        }
+        .into(),
     };
     std::fs::write(out.join("truth.yaml"), serde_yaml::to_string(&truth)?)?;
     Ok(truth)

@@ -13,11 +13,13 @@
 //!   threshold and the surrogate error);
 //! - [`discover`]: `replicate discover`, as its phases (runs, baseline and locate, fit,
 //!   threshold, surrogate error, decide, report); [`plot`]: its figure;
-//! - [`conceal`]: `replicate conceal`, recordings made from a truth model.
+//! - [`conceal`]: `replicate conceal`, recordings made from a truth model;
+//!   [`lammps_truth`]: its truth runs made by LAMMPS instead (`--engine lammps`).
 
 pub mod catalog;
 pub mod conceal;
 pub mod discover;
+pub mod lammps_truth;
 pub mod model;
 pub mod plot;
 pub mod recordings;
