@@ -157,6 +157,74 @@ pub struct CandidateReport {
     /// its own intervals.
     #[serde(skip_serializing_if = "BTreeMap::is_empty")]
     pub design_scatter: BTreeMap<String, f64>,
+    /// Fitted values pinned at the end of the range explored (within one grid step of it): the
+    /// fit may want a value beyond the range, so the value is not a finding (module doc, 5.).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub at_edge: Vec<EdgeFlag>,
+}
+
+/// The name of the surface energy among a row's `parameters`.
+pub const SURFACE_ENERGY: &str = "surface_energy";
+
+/// A fitted value within one grid step of the end of the range explored
+/// (`surface::theta_edge`, `surface::ell_edge`).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct EdgeFlag {
+    /// `surface_energy` or the mechanism's parameter.
+    pub parameter: String,
+    pub value: f64,
+    /// The end of the range it lies at.
+    pub edge: f64,
+    /// The range explored: the mechanism's [min(off, min), max], or γ's [γ/2, 2γ].
+    pub range: [f64; 2],
+    pub unit: String,
+}
+
+impl EdgeFlag {
+    /// Whether it is the surface energy's (else the mechanism's parameter).
+    pub fn is_gamma(&self) -> bool {
+        self.parameter == SURFACE_ENERGY
+    }
+
+    /// In words: "mu_r = 0.3, at the upper end of the range explored [0, 0.3]".
+    pub fn describe(&self) -> String {
+        let unit = match self.unit.as_str() {
+            "-" | "" => String::new(),
+            u => format!(" {u}"),
+        };
+        format!(
+            "{} = {}{unit}, at the {} end of the range explored [{}, {}]{unit}",
+            self.parameter,
+            short(self.value),
+            if self.edge == self.range[1] {
+                "upper"
+            } else {
+                "lower"
+            },
+            short(self.range[0]),
+            short(self.range[1]),
+        )
+    }
+}
+
+/// A number in a sentence: up to 4 decimals without trailing zeros, or 3 significant digits in
+/// scientific notation outside [10⁻³, 10⁴).
+fn short(x: f64) -> String {
+    if x == 0.0 || (1e-3..1e4).contains(&x.abs()) {
+        let t = format!("{x:.4}");
+        let t = t.trim_end_matches('0').trim_end_matches('.');
+        t.to_string()
+    } else {
+        format!("{x:.3e}")
+    }
+}
+
+/// The candidate a verdict refuses to name because its fitted value is pinned at the edge of
+/// the range explored (or the γ-only refit, when γ is), with its fitted values.
+#[derive(Debug, Clone, Serialize)]
+pub struct EdgeCandidate {
+    pub name: String,
+    pub parameters: BTreeMap<String, Fitted>,
 }
 
 /// `report.json`.
@@ -173,6 +241,10 @@ pub struct Report {
     pub pattern: Vec<String>,
     pub summary: Vec<String>,
     pub separating_measurement: Option<String>,
+    /// The best candidate (or the γ-only refit) when the verdict refuses to name it because a
+    /// fitted value is pinned at the edge of the range explored; `mechanism` is then `None`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub edge_candidate: Option<EdgeCandidate>,
     /// Recorded measurements the calibrated model cannot make (left out of the fit).
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub not_reproduced: Vec<String>,
@@ -255,6 +327,7 @@ pub fn discover(
         pattern: base.pattern,
         summary: decision.summary,
         separating_measurement: decision.separating,
+        edge_candidate: decision.edge_candidate,
         not_reproduced: base.not_reproduced,
         simulations: done.simulations,
         calibrated_gamma: o.gamma,
@@ -689,7 +762,17 @@ fn fit_family(
     let scale = (c / dof as f64).max(1.0);
     let ((tlo, thi), (llo, lhi)) = surface::intervals(obs, s, c, scale);
     let mut parameters = BTreeMap::new();
+    let mut at_edge = Vec::new();
     if gamma_free {
+        if let Some(edge) = surface::ell_edge(l) {
+            at_edge.push(EdgeFlag {
+                parameter: SURFACE_ENERGY.into(),
+                value: gamma * l.exp(),
+                edge: gamma * edge.exp(),
+                range: [gamma * (-ELL).exp(), gamma * ELL.exp()],
+                unit: "J/m^2".into(),
+            });
+        }
         parameters.insert(
             "surface_energy".to_string(),
             Fitted {
@@ -702,6 +785,15 @@ fn fit_family(
     }
     if let Some(m) = fam {
         let p = &m.entry().parameters[0];
+        if let Some(edge) = surface::theta_edge(s, t, p.off) {
+            at_edge.push(EdgeFlag {
+                parameter: p.name.into(),
+                value: t,
+                edge,
+                range: [p.off.min(p.min), p.max],
+                unit: p.unit.into(),
+            });
+        }
         parameters.insert(
             p.name.to_string(),
             Fitted {
@@ -728,6 +820,7 @@ fn fit_family(
         failed_design_runs: Vec::new(),
         untested_conditions: Vec::new(),
         design_scatter: BTreeMap::new(),
+        at_edge,
     }
 }
 
@@ -830,6 +923,18 @@ pub struct Decision {
     pub summary: Vec<String>,
     /// The candidates' rows, ranked by AIC.
     pub ranked: Vec<CandidateReport>,
+    /// The row the verdict refuses to name because a fitted value is pinned at the edge.
+    pub edge_candidate: Option<EdgeCandidate>,
+}
+
+/// The fitted value of a row pinned at the edge of the mechanism's range (θ), if any.
+fn theta_at_edge(r: &CandidateReport) -> Option<&EdgeFlag> {
+    r.at_edge.iter().find(|e| !e.is_gamma())
+}
+
+/// The fitted γ of a row pinned at the edge of its box, if any.
+fn gamma_at_edge(r: &CandidateReport) -> Option<&EdgeFlag> {
+    r.at_edge.iter().find(|e| e.is_gamma())
 }
 
 /// `found`, `nothing_missing` or `not_explained` (module doc, 5.), with the summary in words.
@@ -853,8 +958,9 @@ pub fn decide(
         .filter(|r| r.delta_chi2 > threshold)
         .collect();
     let mut summary = Vec::new();
+    let mut edge_candidate = None;
     let (verdict, mechanism, parameters, separating) = match above.first() {
-        Some(best) if best.acceptable => {
+        Some(best) if best.acceptable && theta_at_edge(best).is_none() => {
             let rivals: Vec<&&CandidateReport> = above[1..]
                 .iter()
                 .filter(|r| r.acceptable && r.criterion - best.criterion < 2.0)
@@ -881,6 +987,14 @@ pub fn decide(
                  simulation's own noise); χ² {:.1} → {:.1} for {} observations.",
                 best.name, best.delta_chi2, threshold, chi2_before, best.misfit_after, nobs
             ));
+            if let Some(e) = gamma_at_edge(best) {
+                summary.push(format!(
+                    "Its surface energy is pinned at the edge of the box explored ({}): the \
+                     fitted γ is not a finding, and the mechanism's strength holds only for γ \
+                     there.",
+                    e.describe()
+                ));
+            }
             (
                 "found",
                 Some(best.name.clone()),
@@ -888,13 +1002,57 @@ pub fn decide(
                 sep,
             )
         }
-        _ if gamma_only.acceptable && not_reproduced.is_empty() => {
+        Some(best) if best.acceptable => {
+            let e = theta_at_edge(best).expect("the guard above");
             summary.push(format!(
-                "No missing physics detected: the old physics with γ refitted fits (χ² {:.1} for \
-                 {} observations), and no candidate improves it by more than the threshold {:.1}.",
-                gamma_only.misfit_after, nobs, threshold
+                "Not named: {} fits best (Δχ² = {:.1} against the γ-only refit, threshold {:.1} \
+                 from the simulation's own noise; χ² {:.1} → {:.1} for {} observations), but its \
+                 {}: pinned there, it is not a finding. A wider range must be simulated before \
+                 it can be named.",
+                best.name,
+                best.delta_chi2,
+                threshold,
+                chi2_before,
+                best.misfit_after,
+                nobs,
+                e.describe()
             ));
-            ("nothing_missing", None, gamma_only.parameters.clone(), None)
+            edge_candidate = Some(EdgeCandidate {
+                name: best.name.clone(),
+                parameters: best.parameters.clone(),
+            });
+            ("not_explained", None, BTreeMap::new(), None)
+        }
+        _ if gamma_only.acceptable && not_reproduced.is_empty() => {
+            match gamma_at_edge(gamma_only) {
+                None => {
+                    summary.push(format!(
+                        "No missing physics detected: the old physics with γ refitted fits (χ² \
+                         {:.1} for {} observations), and no candidate improves it by more than \
+                         the threshold {:.1}.",
+                        gamma_only.misfit_after, nobs, threshold
+                    ));
+                    ("nothing_missing", None, gamma_only.parameters.clone(), None)
+                }
+                Some(e) => {
+                    summary.push(format!(
+                        "Not explained: the old physics fits (χ² {:.1} for {} observations, no \
+                         candidate better by more than the threshold {:.1}) only with γ at the \
+                         edge of its box, {}. A wider range of γ must be simulated, or the \
+                         calibrated γ does not hold for these recordings: a mismatch to report, \
+                         not `nothing_missing`.",
+                        gamma_only.misfit_after,
+                        nobs,
+                        threshold,
+                        e.describe()
+                    ));
+                    edge_candidate = Some(EdgeCandidate {
+                        name: gamma_only.name.clone(),
+                        parameters: gamma_only.parameters.clone(),
+                    });
+                    ("not_explained", None, BTreeMap::new(), None)
+                }
+            }
         }
         _ => {
             summary.push(format!(
@@ -914,6 +1072,16 @@ pub fn decide(
                     None => String::new(),
                 }
             ));
+            if let Some((b, e)) = reports
+                .first()
+                .and_then(|b| theta_at_edge(b).map(|e| (b, e)))
+            {
+                summary.push(format!(
+                    "{}'s {}: a wider range might fit better.",
+                    b.name,
+                    e.describe()
+                ));
+            }
             ("not_explained", None, BTreeMap::new(), None)
         }
     };
@@ -944,6 +1112,7 @@ pub fn decide(
         separating,
         summary,
         ranked: reports,
+        edge_candidate,
     }
 }
 
@@ -1032,7 +1201,7 @@ pub fn write_report(r: &Report, fits: &Fits, out: &Path) -> Result<()> {
     for p in &r.pattern {
         md.push_str(&format!("- {p}\n"));
     }
-    md.push_str("\n## Candidates, ranked by AIC\n\n| candidate | fitted values (interval) | χ² before | χ² after | Δχ² | held-out RMS z | AIC | BIC | acceptable |\n|---|---|---|---|---|---|---|---|---|\n");
+    md.push_str("\n## Candidates, ranked by AIC\n\n| candidate | fitted values (interval) | χ² before | χ² after | Δχ² | held-out RMS z | AIC | BIC | acceptable | at the edge of the range |\n|---|---|---|---|---|---|---|---|---|---|\n");
     for c in r.candidates.iter().chain(std::iter::once(&r.gamma_only)) {
         let vals: Vec<String> = c
             .parameters
@@ -1044,8 +1213,9 @@ pub fn write_report(r: &Report, fits: &Fits, out: &Path) -> Result<()> {
                 )
             })
             .collect();
+        let edges: Vec<String> = c.at_edge.iter().map(EdgeFlag::describe).collect();
         md.push_str(&format!(
-            "| {} | {} | {:.1} | {:.1} | {:.1} | {:.2} | {:.1} | {:.1} | {} |\n",
+            "| {} | {} | {:.1} | {:.1} | {:.1} | {:.2} | {:.1} | {:.1} | {} | {} |\n",
             c.name,
             vals.join("; "),
             c.misfit_before,
@@ -1054,7 +1224,12 @@ pub fn write_report(r: &Report, fits: &Fits, out: &Path) -> Result<()> {
             c.heldout_error,
             c.criterion,
             c.bic,
-            if c.acceptable { "yes" } else { "no" }
+            if c.acceptable { "yes" } else { "no" },
+            if edges.is_empty() {
+                "no".to_string()
+            } else {
+                edges.join("; ")
+            }
         ));
     }
     md.push_str(&format!(
@@ -1124,4 +1299,236 @@ pub fn write_report(r: &Report, fits: &Fits, out: &Path) -> Result<()> {
             r.verdict
         ),
     )?)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::discrepancy::recordings::{Conditions, Setup, VERSION};
+
+    /// The calibrated γ, the threshold on Δχ², and the candidate: μ_r on [0, 0.3], off 0.
+    const G0: f64 = 1e-4;
+    const THRESHOLD: f64 = 5.0;
+    const M: Mechanism = Mechanism::RollingResistance;
+
+    fn key(j: usize) -> Key {
+        (0, Observable::AreaRatio, j)
+    }
+
+    /// One group with γ free and four observations: observation 0 measures ℓ (surface y = ℓ,
+    /// σ = 0.05) and is recorded at `ell`; observations 1–3 measure θ (the candidate's surface
+    /// y = θ, the γ-only surface y = 0; σ = 0.01) and are recorded at `theta`. So the fitted ℓ
+    /// is `ell` and the fitted θ is `theta`, each clipped to its box.
+    fn case(theta: f64, ell: f64) -> Fits {
+        let obs: Vec<Obs> = (0..4)
+            .map(|j| Obs {
+                id: format!("o{j}"),
+                key: key(j),
+                recorded: if j == 0 { ell } else { theta },
+                sigma: if j == 0 { 0.05 } else { 0.01 },
+                gamma_set: false,
+            })
+            .collect();
+        let in_ell = [0.0, 0.0, 1.0, 0.0, 0.0, 0.0];
+        let in_theta = [0.0, 1.0, 0.0, 0.0, 0.0, 0.0];
+        let null = Surface {
+            coef: (0..4)
+                .map(|j| (key(j), if j == 0 { in_ell } else { [0.0; 6] }))
+                .collect(),
+            theta: None,
+        };
+        let p = &M.entry().parameters[0];
+        let cand = Surface {
+            coef: (0..4)
+                .map(|j| (key(j), if j == 0 { in_ell } else { in_theta }))
+                .collect(),
+            theta: Some((p.off.min(p.min), p.max)),
+        };
+        let chi2_before = surface::chi2(&obs, &null, 0.0, 0.0, None);
+        let gamma_only = fit_family(&obs, 1, chi2_before, G0, None, &null);
+        let mut r = fit_family(&obs, 1, chi2_before, G0, Some(M), &cand);
+        r.delta_chi2 = gamma_only.misfit_after - r.misfit_after;
+        Fits {
+            obs,
+            null,
+            chi2_before,
+            gamma_only,
+            candidates: vec![CandidateFit {
+                mechanism: M,
+                surface: cand,
+                scatter: Scatter::new(),
+                report: r,
+            }],
+        }
+    }
+
+    fn decide_on(fits: &Fits) -> Decision {
+        let rec = Recordings {
+            version: VERSION,
+            description: None,
+            observations: Vec::new(),
+        };
+        let groups = [Group {
+            experiment: "rake".into(),
+            conditions: Conditions::default(),
+            setup: Setup::default(),
+            observations: Vec::new(),
+        }];
+        let base = Baseline {
+            spread: BTreeMap::new(),
+            not_reproduced: Vec::new(),
+            dropped: BTreeSet::new(),
+            pattern: Vec::new(),
+        };
+        decide(&rec, &groups, &base, fits, THRESHOLD, G0)
+    }
+
+    fn mu_r(r: &CandidateReport) -> f64 {
+        r.parameters[M.entry().parameters[0].name].value
+    }
+
+    #[test]
+    fn a_candidate_pinned_at_the_top_of_its_range_is_not_named() {
+        // The recordings want μ_r = 0.302, beyond the range's top 0.3: the fit stops at 0.3,
+        // fits acceptably (χ² = 3 × 0.2² = 0.12) and beats γ alone by far, but is not named.
+        let fits = case(0.302, 0.0);
+        let c = &fits.candidates[0].report;
+        assert!(c.acceptable && c.delta_chi2 > 100.0, "{c:?}");
+        assert_eq!(mu_r(c), 0.3);
+        assert_eq!(
+            c.at_edge,
+            vec![EdgeFlag {
+                parameter: "mu_r".into(),
+                value: 0.3,
+                edge: 0.3,
+                range: [0.0, 0.3],
+                unit: "-".into(),
+            }]
+        );
+        let d = decide_on(&fits);
+        assert_eq!(d.verdict, "not_explained");
+        assert_eq!(d.mechanism, None);
+        assert!(d.parameters.is_empty());
+        let e = d.edge_candidate.expect("the pinned candidate is reported");
+        assert_eq!(e.name, "rolling_resistance");
+        assert_eq!(e.parameters["mu_r"].value, 0.3);
+        let s = d.summary.join(" ");
+        assert!(
+            s.contains("mu_r = 0.3, at the upper end of the range explored [0, 0.3]")
+                && s.contains("A wider range must be simulated")
+                && s.contains(&format!("Δχ² = {:.1}", c.delta_chi2)),
+            "{s}"
+        );
+        // One grid step below the top (0.295) is still the edge; two (0.29) is inside.
+        assert_eq!(decide_on(&case(0.295, 0.0)).verdict, "not_explained");
+        let d = decide_on(&case(0.29, 0.0));
+        assert_eq!(
+            (d.verdict, d.mechanism.as_deref()),
+            ("found", Some("rolling_resistance"))
+        );
+    }
+
+    #[test]
+    fn a_candidate_with_an_interior_minimum_is_found() {
+        let fits = case(0.15, 0.0);
+        let c = &fits.candidates[0].report;
+        assert!(
+            (mu_r(c) - 0.15).abs() < 1e-12 && c.at_edge.is_empty(),
+            "{c:?}"
+        );
+        let d = decide_on(&fits);
+        assert_eq!(d.verdict, "found");
+        assert_eq!(d.mechanism.as_deref(), Some("rolling_resistance"));
+        assert!(d.edge_candidate.is_none());
+        assert!(
+            d.summary[0].starts_with("Found: rolling_resistance"),
+            "{:?}",
+            d.summary
+        );
+        assert_eq!(d.summary.len(), 1, "{:?}", d.summary);
+        // Found with γ pinned at the top of its box: named, with the γ called no finding.
+        let d = decide_on(&case(0.15, 0.7));
+        assert_eq!(d.verdict, "found");
+        assert!(
+            d.summary[1].contains("surface_energy = 2.000e-4 J/m^2, at the upper end"),
+            "{:?}",
+            d.summary
+        );
+    }
+
+    #[test]
+    fn gamma_only_at_the_edge_of_its_box_is_not_nothing_missing() {
+        // Nothing for a candidate to add (θ recorded at off), and γ alone fits acceptably, but
+        // only at ℓ = ln 2, the top of its box (the recordings want 0.7).
+        let fits = case(0.0, 0.7);
+        assert!(fits.gamma_only.acceptable);
+        assert_eq!(fits.gamma_only.at_edge.len(), 1);
+        assert!(fits.gamma_only.at_edge[0].is_gamma());
+        let d = decide_on(&fits);
+        assert_eq!(d.verdict, "not_explained");
+        assert_eq!(d.mechanism, None);
+        assert_eq!(
+            d.edge_candidate.map(|e| e.name).as_deref(),
+            Some("gamma_only")
+        );
+        assert!(
+            d.summary[0]
+                .contains("only with γ at the edge of its box, surface_energy = 2.000e-4 J/m^2"),
+            "{:?}",
+            d.summary
+        );
+        // Inside the box (ℓ = 0.3): nothing missing, as before.
+        let d = decide_on(&case(0.0, 0.3));
+        assert_eq!(d.verdict, "nothing_missing");
+        assert!(d.edge_candidate.is_none());
+    }
+
+    #[test]
+    fn the_report_table_shows_the_edge() {
+        let fits = case(0.302, 0.0);
+        let d = decide_on(&fits);
+        let report = Report {
+            verdict: d.verdict.into(),
+            mechanism: d.mechanism,
+            parameters: d.parameters,
+            candidates: d.ranked,
+            gamma_only: fits.gamma_only.clone(),
+            threshold_delta_chi2: THRESHOLD,
+            observations: fits.obs.len(),
+            pattern: Vec::new(),
+            summary: d.summary,
+            separating_measurement: d.separating,
+            edge_candidate: d.edge_candidate,
+            not_reproduced: Vec::new(),
+            simulations: 0,
+            calibrated_gamma: G0,
+            replicates: 5,
+            profile: "test".into(),
+            sizes: Vec::new(),
+            wall_seconds: 0.0,
+        };
+        let dir = tempfile::tempdir().unwrap();
+        write_report(&report, &fits, dir.path()).unwrap();
+        let md = std::fs::read_to_string(dir.path().join("report.md")).unwrap();
+        let row = md
+            .lines()
+            .find(|l| l.starts_with("| rolling_resistance |"))
+            .unwrap();
+        assert!(
+            row.ends_with("| mu_r = 0.3, at the upper end of the range explored [0, 0.3] |"),
+            "{row}"
+        );
+        let row = md
+            .lines()
+            .find(|l| l.starts_with("| gamma_only |"))
+            .unwrap();
+        assert!(row.ends_with("| no |"), "{row}");
+        let json: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(dir.path().join("report.json")).unwrap())
+                .unwrap();
+        assert_eq!(json["edge_candidate"]["name"], "rolling_resistance");
+        assert_eq!(json["candidates"][0]["at_edge"][0]["edge"], 0.3);
+        // Rows without an edge carry no `at_edge` key (as before).
+        assert!(json["gamma_only"].get("at_edge").is_none());
+    }
 }

@@ -131,6 +131,38 @@ pub fn minimise(obs: &[Obs], s: &Surface, skip: Option<usize>) -> (f64, f64, f64
     best
 }
 
+/// Grid steps within this fraction of a step of each other count as one (the grid's points are
+/// a + (b − a) i/(GRID − 1) to rounding).
+const STEP_TOLERANCE: f64 = 1e-9;
+
+/// The end of the θ range explored that the fitted `theta` lies within one grid step of (the
+/// last two grid points at either end): the upper end `p.max` always, the lower end only where
+/// it is not `off` (a fit at off is the mechanism switched off, an interior answer). `None`
+/// for γ only, or for a θ inside.
+pub fn theta_edge(s: &Surface, theta: f64, off: f64) -> Option<f64> {
+    let (a, b) = s.theta?;
+    let step = (b - a) / (GRID - 1) as f64 * (1.0 + STEP_TOLERANCE);
+    if b - theta <= step {
+        Some(b)
+    } else if a != off && theta - a <= step {
+        Some(a)
+    } else {
+        None
+    }
+}
+
+/// The end of the ℓ box [−ln 2, ln 2] that the fitted `ell` lies within one grid step of.
+pub fn ell_edge(ell: f64) -> Option<f64> {
+    let step = 2.0 * ELL / (GRID - 1) as f64 * (1.0 + STEP_TOLERANCE);
+    if ELL - ell <= step {
+        Some(ELL)
+    } else if ell + ELL <= step {
+        Some(-ELL)
+    } else {
+        None
+    }
+}
+
 /// An interval (lo, hi).
 pub type Interval = (f64, f64);
 
@@ -596,6 +628,37 @@ mod tests {
         let o = [obs(K, 0.0, sigma, true)];
         let ((lo, hi), _) = intervals(&o, &s, 0.0, 1.0);
         assert!((lo + sigma).abs() < 1e-6 * sigma && (hi - sigma).abs() < 1e-6 * sigma);
+    }
+
+    #[test]
+    fn the_edge_of_the_range_is_the_last_two_grid_points() {
+        // θ on [0, 0.3] with off = 0: the top grid point and its neighbour are at the upper end,
+        // the one below is inside; the lower end is off, so never an edge.
+        let s = surface([(K, [0.0; 6])], Some((0.0, 0.3)));
+        assert_eq!(theta_edge(&s, grid(0.0, 0.3, GRID - 1), 0.0), Some(0.3));
+        assert_eq!(theta_edge(&s, grid(0.0, 0.3, GRID - 2), 0.0), Some(0.3));
+        assert_eq!(theta_edge(&s, grid(0.0, 0.3, GRID - 3), 0.0), None);
+        assert_eq!(theta_edge(&s, 0.0, 0.0), None);
+        assert_eq!(theta_edge(&s, grid(0.0, 0.3, 1), 0.0), None);
+        // A range whose lower end is not off: that end is an edge too.
+        let s = surface([(K, [0.0; 6])], Some((-1.0, 1.0)));
+        assert_eq!(theta_edge(&s, -1.0, 0.0), Some(-1.0));
+        assert_eq!(theta_edge(&s, grid(-1.0, 1.0, 1), 0.0), Some(-1.0));
+        assert_eq!(theta_edge(&s, grid(-1.0, 1.0, 2), 0.0), None);
+        // γ only has no θ.
+        assert_eq!(theta_edge(&surface([(K, [0.0; 6])], None), 0.3, 0.0), None);
+        // ℓ on [−ln 2, ln 2].
+        for (j, edge) in [
+            (0, Some(-ELL)),
+            (1, Some(-ELL)),
+            (2, None),
+            (GRID / 2, None),
+            (GRID - 3, None),
+            (GRID - 2, Some(ELL)),
+            (GRID - 1, Some(ELL)),
+        ] {
+            assert_eq!(ell_edge(grid_ell(j)), edge, "grid point {j}");
+        }
     }
 
     #[test]
