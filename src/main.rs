@@ -341,6 +341,12 @@ enum Command {
         /// Candidates (catalog names); default: every available one.
         #[arg(long, value_delimiter = ',')]
         candidates: Vec<String>,
+        /// The calibration's 68 % interval of the surface energy, LO,HI [J/m²]: every fit then
+        /// carries γ's prior (σ of ln γ = ln(HI/LO)/2), and recordings that need γ more than
+        /// 2 σ from the calibrated value are a mismatch, never "nothing missing". Default: γ
+        /// moves freely within ½–2 × the calibrated value.
+        #[arg(long, value_delimiter = ',', value_name = "LO,HI")]
+        gamma_interval: Vec<f64>,
         #[command(flatten)]
         common: PipelineArgs,
         #[arg(long)]
@@ -749,6 +755,7 @@ fn run() -> Result<ExitCode> {
             gamma,
             replicates,
             candidates,
+            gamma_interval,
             common,
             jobs,
         } => {
@@ -761,6 +768,7 @@ fn run() -> Result<ExitCode> {
                 None => pipeline::calibrated_gamma(&pipe, &common.results, &common.profile)?,
             };
             let candidates = rakedem::commands::candidates(&candidates)?;
+            let gamma_sigma_ln = discover::gamma_sigma_ln(&gamma_interval, gamma)?;
             let r = discover::discover(
                 &ctx,
                 &rec,
@@ -770,6 +778,7 @@ fn run() -> Result<ExitCode> {
                     candidates,
                     results: &common.results,
                     workers: jobs.unwrap_or_else(rakedem::parallel::cores),
+                    gamma_sigma_ln,
                 },
                 &out,
             )?;

@@ -65,7 +65,7 @@ use super::plot::PlotError;
 use super::recordings::{Observable, Recordings};
 use super::residuals::{self, ResidualError, Simulated};
 use super::surface::{
-    self, Design, DesignPoint, ELL, Key, Obs, Scatter, Spread, Surface, SurfaceError,
+    self, Design, DesignPoint, ELL, Key, Obs, Prior, Scatter, Spread, Surface, SurfaceError,
 };
 
 /// Why discovery cannot run or report. The transparent variants are the inner error unchanged.
@@ -87,6 +87,12 @@ pub enum DiscoverError {
         missing: usize,
         replicates: usize,
     },
+    /// `--gamma-interval` (as given) is not a calibrated interval of γ: `reason`.
+    #[error("--gamma-interval {given}: {reason}")]
+    GammaInterval { given: String, reason: String },
+    /// The calibrated standard deviation of ln γ is not a positive number.
+    #[error("the calibrated standard deviation of ln γ must be positive and finite, not {sigma}")]
+    PriorSigma { sigma: f64 },
     /// Every recorded measurement is one the calibrated model cannot make (each in words).
     #[error(
         "the calibrated model reproduces none of the recorded measurements: {}",
@@ -116,6 +122,45 @@ pub struct DiscoverOptions<'a> {
     pub candidates: Vec<Mechanism>,
     pub results: &'a Path,
     pub workers: usize,
+    /// The calibration's standard deviation of ln γ (`gamma_sigma_ln`): with it, every fit
+    /// where γ is free carries the prior (ℓ/σ)² and `decide` applies the prior rule (module doc,
+    /// 5.); without it, γ moves freely in its box.
+    pub gamma_sigma_ln: Option<f64>,
+}
+
+/// The standard deviation of ln γ from a calibrated 68 % interval `[LO, HI]` of γ [J/m²]
+/// (`--gamma-interval LO,HI`; empty: none given): σ = ln(HI/LO)/2. The interval must hold the
+/// calibrated `gamma`, about which the prior is centred.
+pub fn gamma_sigma_ln(interval: &[f64], gamma: f64) -> Result<Option<f64>> {
+    let given = interval
+        .iter()
+        .map(|x| format!("{x:e}"))
+        .collect::<Vec<_>>()
+        .join(",");
+    let refuse = |reason: String| {
+        Err(DiscoverError::GammaInterval {
+            given: given.clone(),
+            reason,
+        })
+    };
+    match *interval {
+        [] => Ok(None),
+        [lo, hi] => {
+            if !(lo.is_finite() && hi.is_finite() && lo > 0.0 && hi > 0.0) {
+                refuse("LO and HI must be positive surface energies in J/m²".into())
+            } else if lo >= hi {
+                refuse("LO must be below HI".into())
+            } else if !(lo < gamma && gamma < hi) {
+                refuse(format!(
+                    "the interval must hold the calibrated γ = {gamma:.3e} J/m² (the prior is \
+                     centred on it)"
+                ))
+            } else {
+                Ok(Some(0.5 * (hi / lo).ln()))
+            }
+        }
+        _ => refuse("give two values, LO,HI in J/m² (a 68 % interval of γ)".into()),
+    }
 }
 
 /// A fitted value with its interval.
@@ -161,6 +206,19 @@ pub struct CandidateReport {
     /// fit may want a value beyond the range, so the value is not a finding (module doc, 5.).
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub at_edge: Vec<EdgeFlag>,
+    /// With the calibration's prior on γ (where γ is free): the fitted ln(γ/γ_cal) in units of
+    /// the calibration's σ of ln γ.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub gamma_shift_sigma: Option<f64>,
+}
+
+/// The calibration's prior on γ (`report.json`): ln γ ~ N(ln `gamma`, `sigma_ln`²), its 68 %
+/// interval `interval` [J/m²].
+#[derive(Debug, Clone, Serialize)]
+pub struct GammaPrior {
+    pub gamma: f64,
+    pub sigma_ln: f64,
+    pub interval: [f64; 2],
 }
 
 /// The name of the surface energy among a row's `parameters`.
@@ -236,6 +294,13 @@ pub struct Report {
     pub candidates: Vec<CandidateReport>,
     /// The γ-only refit (the old physics at its best).
     pub gamma_only: CandidateReport,
+    /// With a prior on γ: the γ-only refit without it (γ moving freely in its box), the
+    /// explanation a mechanism is compared with.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub gamma_free: Option<CandidateReport>,
+    /// The calibration's prior on γ, where one was given.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub gamma_prior: Option<GammaPrior>,
     pub threshold_delta_chi2: f64,
     pub observations: usize,
     pub pattern: Vec<String>,
@@ -285,6 +350,12 @@ pub fn discover(
     if o.replicates < 2 {
         return Err(DiscoverError::Replicates);
     }
+    let prior = match o.gamma_sigma_ln {
+        Some(sigma) if !(sigma.is_finite() && sigma > 0.0) => {
+            return Err(DiscoverError::PriorSigma { sigma });
+        }
+        s => s.map(|sigma_ln| Prior { sigma_ln }),
+    };
     let candidates: Vec<Mechanism> = o
         .candidates
         .iter()
@@ -302,7 +373,15 @@ pub fn discover(
     };
     let design_results = &done.results[plan.first_design_run..];
     let obs = fit_observations(rec, &groups, &base, o.replicates);
-    let mut fits = fit(&groups, &design, design_results, obs, &candidates, o.gamma)?;
+    let mut fits = fit(
+        &groups,
+        &design,
+        design_results,
+        obs,
+        &candidates,
+        o.gamma,
+        prior,
+    )?;
     let threshold = surface::threshold(
         &fits.obs,
         &fits.null,
@@ -313,6 +392,7 @@ pub fn discover(
             .collect::<Vec<_>>(),
         THRESHOLD_DRAWS,
         THRESHOLD_SEED,
+        prior,
     );
     surrogate_error(&mut fits, &design, o.gamma)?;
     let decision = decide(rec, &groups, &base, &fits, threshold, o.gamma);
@@ -322,6 +402,12 @@ pub fn discover(
         parameters: decision.parameters,
         candidates: decision.ranked,
         gamma_only: fits.gamma_only.clone(),
+        gamma_free: fits.gamma_free.clone(),
+        gamma_prior: prior.map(|p| GammaPrior {
+            gamma: o.gamma,
+            sigma_ln: p.sigma_ln,
+            interval: [o.gamma * (-p.sigma_ln).exp(), o.gamma * p.sigma_ln.exp()],
+        }),
         threshold_delta_chi2: threshold,
         observations: fits.obs.len(),
         pattern: base.pattern,
@@ -699,6 +785,10 @@ pub struct Fits {
     pub chi2_before: f64,
     pub gamma_only: CandidateReport,
     pub candidates: Vec<CandidateFit>,
+    /// The calibration's prior on γ every fit carries, where one is given.
+    pub prior: Option<Prior>,
+    /// Where the prior acts: the γ-only refit without it.
+    pub gamma_free: Option<CandidateReport>,
 }
 
 /// Fits the γ-only surfaces and each candidate's on the design, minimises χ² with its profile
@@ -711,40 +801,77 @@ pub fn fit(
     obs: Vec<Obs>,
     candidates: &[Mechanism],
     gamma: f64,
+    prior: Option<Prior>,
 ) -> Result<Fits> {
     let (null, _) = design.fit_surface(None, None, None)?;
-    // The baseline's misfit with the same σ as every fit.
-    let chi2_before = surface::chi2(&obs, &null, 0.0, 0.0, None);
-    let gamma_only = fit_family(&obs, groups.len(), chi2_before, gamma, None, &null);
-    let mut fitted = Vec::new();
-    for &m in candidates {
-        let (s, scatter) = design.fit_surface(Some(m), Some(&null), None)?;
-        let mut r = fit_family(&obs, groups.len(), chi2_before, gamma, Some(m), &s);
-        r.design_scatter = scatter
-            .iter()
-            .map(|(o, f)| (o.name().to_string(), *f))
-            .collect();
-        r.delta_chi2 = gamma_only.misfit_after - r.misfit_after;
-        (r.failed_design_runs, r.untested_conditions) =
-            failed_runs(groups, design.points, design_results, m, gamma);
-        fitted.push(CandidateFit {
-            mechanism: m,
-            surface: s,
-            scatter,
-            report: r,
-        });
+    let surfaces = candidates
+        .iter()
+        .map(|&m| {
+            let (s, scatter) = design.fit_surface(Some(m), Some(&null), None)?;
+            Ok((m, s, scatter))
+        })
+        .collect::<Result<Vec<_>>>()?;
+    let mut fits = fit_on_surfaces(obs, groups.len(), gamma, prior, null, surfaces);
+    for c in &mut fits.candidates {
+        (c.report.failed_design_runs, c.report.untested_conditions) =
+            failed_runs(groups, design.points, design_results, c.mechanism, gamma);
     }
-    Ok(Fits {
+    Ok(fits)
+}
+
+/// `fit` on fitted surfaces: the γ-only refit on `null` (and, where the prior acts, without
+/// it), then each candidate on its surface with its design scatter.
+fn fit_on_surfaces(
+    obs: Vec<Obs>,
+    groups: usize,
+    gamma: f64,
+    prior: Option<Prior>,
+    null: Surface,
+    candidates: Vec<(Mechanism, Surface, Scatter)>,
+) -> Fits {
+    // The baseline's misfit with the same σ as every fit (at ℓ = 0 the prior adds nothing).
+    let chi2_before = surface::chi2(&obs, &null, 0.0, 0.0, None);
+    let gamma_only = fit_family(&obs, groups, chi2_before, gamma, None, &null, prior);
+    let gamma_free = surface::acting(&obs, prior).map(|p| {
+        let mut r = fit_family(&obs, groups, chi2_before, gamma, None, &null, None);
+        r.name = "gamma_free".into();
+        r.gamma_shift_sigma = r
+            .parameters
+            .get(SURFACE_ENERGY)
+            .map(|f| (f.value / gamma).ln() / p.sigma_ln);
+        r
+    });
+    let fitted = candidates
+        .into_iter()
+        .map(|(m, s, scatter)| {
+            let mut r = fit_family(&obs, groups, chi2_before, gamma, Some(m), &s, prior);
+            r.design_scatter = scatter
+                .iter()
+                .map(|(o, f)| (o.name().to_string(), *f))
+                .collect();
+            r.delta_chi2 = gamma_only.misfit_after - r.misfit_after;
+            CandidateFit {
+                mechanism: m,
+                surface: s,
+                scatter,
+                report: r,
+            }
+        })
+        .collect();
+    Fits {
         obs,
         null,
         chi2_before,
         gamma_only,
         candidates: fitted,
-    })
+        prior,
+        gamma_free,
+    }
 }
 
 /// One family's row: the χ² minimum, profile intervals at Δχ² = max(1, χ²/dof), held-out
-/// error and criteria.
+/// error and criteria. With a `prior` that acts, χ² includes its term and the calibration
+/// counts as one more measurement (N + 1 in the degrees of freedom and in BIC).
 fn fit_family(
     obs: &[Obs],
     groups: usize,
@@ -752,15 +879,17 @@ fn fit_family(
     gamma: f64,
     fam: Option<Mechanism>,
     s: &Surface,
+    prior: Option<Prior>,
 ) -> CandidateReport {
-    let nobs = obs.len();
+    let prior = surface::acting(obs, prior);
+    let nobs = obs.len() + usize::from(prior.is_some());
     // γ is a parameter only where some observation leaves it free (not a setting).
     let gamma_free = obs.iter().any(|ob| !ob.gamma_set);
     let k = usize::from(fam.is_some()) + usize::from(gamma_free);
-    let (c, t, l) = surface::minimise(obs, s, None);
+    let (c, t, l) = surface::minimise(obs, s, None, prior);
     let dof = nobs.saturating_sub(k).max(1);
     let scale = (c / dof as f64).max(1.0);
-    let ((tlo, thi), (llo, lhi)) = surface::intervals(obs, s, c, scale);
+    let ((tlo, thi), (llo, lhi)) = surface::intervals(obs, s, c, scale, prior);
     let mut parameters = BTreeMap::new();
     let mut at_edge = Vec::new();
     if gamma_free {
@@ -812,7 +941,7 @@ fn fit_family(
         misfit_after: c,
         delta_chi2: 0.0,
         // Held out: each group predicted by a fit without it.
-        heldout_error: surface::heldout_rms(obs, s, groups),
+        heldout_error: surface::heldout_rms(obs, s, groups, prior),
         criterion: c + 2.0 * k as f64,
         bic: c + k as f64 * (nobs as f64).ln(),
         parameters,
@@ -821,6 +950,7 @@ fn fit_family(
         untested_conditions: Vec::new(),
         design_scatter: BTreeMap::new(),
         at_edge,
+        gamma_shift_sigma: prior.map(|p| l / p.sigma_ln),
     }
 }
 
@@ -881,10 +1011,21 @@ pub fn surrogate_error(fits: &mut Fits, design: &Design, gamma: f64) -> Result<(
         .iter()
         .map(|c| (c.mechanism, &c.scatter))
         .collect();
-    let optima = design.surrogate_optima(&fits.obs, &families, SURROGATE_DRAWS, SURROGATE_SEED)?;
+    let optima = design.surrogate_optima(
+        &fits.obs,
+        &families,
+        SURROGATE_DRAWS,
+        SURROGATE_SEED,
+        fits.prior,
+    )?;
     widen_parameters(&mut fits.gamma_only, None, &optima[0], gamma);
     for (c, opt) in fits.candidates.iter_mut().zip(&optima[1..]) {
         widen_parameters(&mut c.report, Some(c.mechanism), opt, gamma);
+    }
+    // Where the prior acts, the last optima are γ only's without it.
+    if let Some(free) = &mut fits.gamma_free {
+        let opt = optima.last().expect("γ only's optima");
+        widen_parameters(free, None, opt, gamma);
     }
     Ok(())
 }
@@ -957,29 +1098,68 @@ pub fn decide(
         .iter()
         .filter(|r| r.delta_chi2 > threshold)
         .collect();
+    let prior = surface::acting(&fits.obs, fits.prior);
+    // The calibration's prior in words: "γ_cal = 1.000e-4 J/m² (68 % interval [a, b] J/m²)".
+    let calibrated = |p: Prior| {
+        format!(
+            "γ_cal = {gamma:.3e} J/m² (68 % interval [{:.3e}, {:.3e}] J/m²)",
+            gamma * (-p.sigma_ln).exp(),
+            gamma * p.sigma_ln.exp()
+        )
+    };
+    let fitted_gamma = |r: &CandidateReport| r.parameters.get(SURFACE_ENERGY).map(|f| f.value);
     let mut summary = Vec::new();
     let mut edge_candidate = None;
-    let (verdict, mechanism, parameters, separating) = match above.first() {
+    let mut separations: Vec<String> = Vec::new();
+    let (verdict, mechanism, parameters) = match above.first() {
         Some(best) if best.acceptable && theta_at_edge(best).is_none() => {
             let rivals: Vec<&&CandidateReport> = above[1..]
                 .iter()
                 .filter(|r| r.acceptable && r.criterion - best.criterion < 2.0)
                 .collect();
-            let sep = rivals.first().map(|rival| {
-                separating_measurement(
+            if let Some(rival) = rivals.first() {
+                separations.push(separating_measurement(
                     rec,
                     groups,
                     &base.spread,
-                    &fits.candidates,
-                    best,
-                    rival,
+                    &explanation(&fits.candidates, best, gamma),
+                    &explanation(&fits.candidates, rival, gamma),
                     gamma,
-                )
-            });
-            if let Some(r) = rivals.first() {
+                ));
                 summary.push(format!(
                     "{} and {} explain the recordings equally (AIC {:.1} vs {:.1}).",
-                    best.name, r.name, best.criterion, r.criterion
+                    best.name, rival.name, best.criterion, rival.criterion
+                ));
+            }
+            // With the calibration's prior: γ moving freely (the old physics without the
+            // prior) is the other explanation a mechanism must beat.
+            if let Some(free) = fits
+                .gamma_free
+                .as_ref()
+                .filter(|f| f.acceptable && f.criterion - best.criterion < 2.0)
+            {
+                let g = fitted_gamma(free).unwrap_or(gamma);
+                separations.push(separating_measurement(
+                    rec,
+                    groups,
+                    &base.spread,
+                    &explanation(&fits.candidates, best, gamma),
+                    &Explanation {
+                        name: GAMMA_MOVING,
+                        surface: &fits.null,
+                        theta: 0.0,
+                        gamma: g,
+                    },
+                    gamma,
+                ));
+                summary.push(format!(
+                    "{} and {GAMMA_MOVING} to {g:.3e} J/m² ({:.1} σ from the calibrated value: \
+                     the old physics refitted without the calibration's prior) explain the \
+                     recordings equally (AIC {:.1} vs {:.1}).",
+                    best.name,
+                    free.gamma_shift_sigma.unwrap_or(0.0),
+                    best.criterion,
+                    free.criterion
                 ));
             }
             summary.push(format!(
@@ -995,12 +1175,7 @@ pub fn decide(
                     e.describe()
                 ));
             }
-            (
-                "found",
-                Some(best.name.clone()),
-                best.parameters.clone(),
-                sep,
-            )
+            ("found", Some(best.name.clone()), best.parameters.clone())
         }
         Some(best) if best.acceptable => {
             let e = theta_at_edge(best).expect("the guard above");
@@ -1021,19 +1196,48 @@ pub fn decide(
                 name: best.name.clone(),
                 parameters: best.parameters.clone(),
             });
-            ("not_explained", None, BTreeMap::new(), None)
+            ("not_explained", None, BTreeMap::new())
         }
         _ if gamma_only.acceptable && not_reproduced.is_empty() => {
-            match gamma_at_edge(gamma_only) {
-                None => {
+            // With the calibration's prior, γ refitted more than 2 σ from the calibrated value
+            // is a mismatch the calibration does not allow.
+            let shift = gamma_only
+                .gamma_shift_sigma
+                .filter(|z| prior.is_some() && z.abs() > 2.0);
+            let edge = gamma_at_edge(gamma_only);
+            if let (Some(z), Some(p)) = (shift, prior) {
+                summary.push(format!(
+                    "Not explained: the old physics fits only with γ = {:.3e} J/m², {:.1} σ from \
+                     the calibrated {}: a mismatch the calibration does not allow (χ² {:.1} for \
+                     {} observations and the calibration; no candidate better by more than the \
+                     threshold {:.1}).",
+                    fitted_gamma(gamma_only).unwrap_or(gamma),
+                    z.abs(),
+                    calibrated(p),
+                    gamma_only.misfit_after,
+                    nobs,
+                    threshold
+                ));
+            }
+            match edge {
+                None if shift.is_none() => {
                     summary.push(format!(
                         "No missing physics detected: the old physics with γ refitted fits (χ² \
                          {:.1} for {} observations), and no candidate improves it by more than \
                          the threshold {:.1}.",
                         gamma_only.misfit_after, nobs, threshold
                     ));
-                    ("nothing_missing", None, gamma_only.parameters.clone(), None)
+                    if let (Some(p), Some(z)) = (prior, gamma_only.gamma_shift_sigma) {
+                        summary.push(format!(
+                            "γ refitted to {:.3e} J/m², {:.1} σ from the calibrated {}.",
+                            fitted_gamma(gamma_only).unwrap_or(gamma),
+                            z.abs(),
+                            calibrated(p)
+                        ));
+                    }
+                    ("nothing_missing", None, gamma_only.parameters.clone())
                 }
+                None => ("not_explained", None, BTreeMap::new()),
                 Some(e) => {
                     summary.push(format!(
                         "Not explained: the old physics fits (χ² {:.1} for {} observations, no \
@@ -1050,7 +1254,7 @@ pub fn decide(
                         name: gamma_only.name.clone(),
                         parameters: gamma_only.parameters.clone(),
                     });
-                    ("not_explained", None, BTreeMap::new(), None)
+                    ("not_explained", None, BTreeMap::new())
                 }
             }
         }
@@ -1082,12 +1286,24 @@ pub fn decide(
                     e.describe()
                 ));
             }
-            ("not_explained", None, BTreeMap::new(), None)
+            if let (Some(p), Some(free)) = (prior, fits.gamma_free.as_ref())
+                && free.acceptable
+            {
+                summary.push(format!(
+                    "Without the calibration's prior the old physics would fit, with γ = {:.3e} \
+                     J/m² (χ² {:.1}), {:.1} σ from the calibrated {}: a mismatch the calibration \
+                     does not allow.",
+                    fitted_gamma(free).unwrap_or(gamma),
+                    free.misfit_after,
+                    free.gamma_shift_sigma.unwrap_or(0.0).abs(),
+                    calibrated(p)
+                ));
+            }
+            ("not_explained", None, BTreeMap::new())
         }
     };
-    if let Some(s) = &separating {
-        summary.push(s.clone());
-    }
+    summary.extend(separations.iter().cloned());
+    let separating = separations.into_iter().next();
     if !not_reproduced.is_empty() {
         summary.push(format!(
             "Left out of the fit, because the model cannot make the measurement at all (itself \
@@ -1116,29 +1332,49 @@ pub fn decide(
     }
 }
 
-/// The observable and condition where two fitted candidates differ most, in units of the
+/// The name of γ moving freely in its box (the old physics without the calibration's prior) as
+/// an explanation of the recordings.
+const GAMMA_MOVING: &str = "γ moving";
+
+/// A fitted model as an explanation of the recordings: its name, surface, θ and γ.
+struct Explanation<'a> {
+    name: &'a str,
+    surface: &'a Surface,
+    theta: f64,
+    gamma: f64,
+}
+
+/// A candidate's row `r` as an explanation (its surface among `candidates`).
+fn explanation<'a>(
+    candidates: &'a [CandidateFit],
+    r: &'a CandidateReport,
+    g0: f64,
+) -> Explanation<'a> {
+    let c = candidates
+        .iter()
+        .find(|c| c.mechanism.name() == r.name)
+        .unwrap();
+    let p = c.mechanism.entry().parameters[0].name;
+    Explanation {
+        name: &r.name,
+        surface: &c.surface,
+        theta: r.parameters[p].value,
+        gamma: r.parameters.get(SURFACE_ENERGY).map_or(g0, |f| f.value),
+    }
+}
+
+/// The observable and condition where two fitted explanations differ most, in units of the
 /// simulation's replicate spread.
 fn separating_measurement(
     rec: &Recordings,
     groups: &[Group],
     spread: &BTreeMap<Key, Spread>,
-    candidates: &[CandidateFit],
-    a: &CandidateReport,
-    b: &CandidateReport,
+    a: &Explanation,
+    b: &Explanation,
     g0: f64,
 ) -> String {
-    let get = |r: &CandidateReport| {
-        let c = candidates
-            .iter()
-            .find(|c| c.mechanism.name() == r.name)
-            .unwrap();
-        let p = c.mechanism.entry().parameters[0].name;
-        let t = r.parameters[p].value;
-        let g = r.parameters.get("surface_energy").map_or(g0, |f| f.value);
-        (&c.surface, t, g)
-    };
-    let (sa, ta, ga) = get(a);
-    let (sb, tb, gb) = get(b);
+    let (sa, ta, ga) = (a.surface, a.theta, a.gamma);
+    let (sb, tb, gb) = (b.surface, b.theta, b.gamma);
     let mut best: Option<(f64, String)> = None;
     for (&(gi, obs, j), sp) in spread {
         let floor = super::conceal::noise(obs);
@@ -1202,7 +1438,12 @@ pub fn write_report(r: &Report, fits: &Fits, out: &Path) -> Result<()> {
         md.push_str(&format!("- {p}\n"));
     }
     md.push_str("\n## Candidates, ranked by AIC\n\n| candidate | fitted values (interval) | χ² before | χ² after | Δχ² | held-out RMS z | AIC | BIC | acceptable | at the edge of the range |\n|---|---|---|---|---|---|---|---|---|---|\n");
-    for c in r.candidates.iter().chain(std::iter::once(&r.gamma_only)) {
+    for c in r
+        .candidates
+        .iter()
+        .chain(std::iter::once(&r.gamma_only))
+        .chain(r.gamma_free.as_ref())
+    {
         let vals: Vec<String> = c
             .parameters
             .iter()
@@ -1236,6 +1477,12 @@ pub fn write_report(r: &Report, fits: &Fits, out: &Path) -> Result<()> {
         "\nThreshold on Δχ²: {:.2} (99th percentile of the largest Δχ² over candidates in 400 data sets drawn from the γ-only fit).\n",
         r.threshold_delta_chi2
     ));
+    if let Some(p) = &r.gamma_prior {
+        md.push_str(&format!(
+            "\nCalibration prior on γ: ln γ ~ N(ln {:.3e}, {:.3}²), 68 % interval [{:.3e}, {:.3e}] J/m²; every fit where γ is free carries it (χ² counts the calibration as one more measurement). `gamma_free` is the γ-only refit without it.\n",
+            p.gamma, p.sigma_ln, p.interval[0], p.interval[1]
+        ));
+    }
     let failed: Vec<&CandidateReport> = r
         .candidates
         .iter()
@@ -1318,8 +1565,13 @@ mod tests {
     /// One group with γ free and four observations: observation 0 measures ℓ (surface y = ℓ,
     /// σ = 0.05) and is recorded at `ell`; observations 1–3 measure θ (the candidate's surface
     /// y = θ, the γ-only surface y = 0; σ = 0.01) and are recorded at `theta`. So the fitted ℓ
-    /// is `ell` and the fitted θ is `theta`, each clipped to its box.
+    /// is `ell` and the fitted θ is `theta`, each clipped to its box (without a prior).
     fn case(theta: f64, ell: f64) -> Fits {
+        case_with(theta, ell, None)
+    }
+
+    /// `case` with the calibration's prior `prior`.
+    fn case_with(theta: f64, ell: f64, prior: Option<Prior>) -> Fits {
         let obs: Vec<Obs> = (0..4)
             .map(|j| Obs {
                 id: format!("o{j}"),
@@ -1344,25 +1596,15 @@ mod tests {
                 .collect(),
             theta: Some((p.off.min(p.min), p.max)),
         };
-        let chi2_before = surface::chi2(&obs, &null, 0.0, 0.0, None);
-        let gamma_only = fit_family(&obs, 1, chi2_before, G0, None, &null);
-        let mut r = fit_family(&obs, 1, chi2_before, G0, Some(M), &cand);
-        r.delta_chi2 = gamma_only.misfit_after - r.misfit_after;
-        Fits {
-            obs,
-            null,
-            chi2_before,
-            gamma_only,
-            candidates: vec![CandidateFit {
-                mechanism: M,
-                surface: cand,
-                scatter: Scatter::new(),
-                report: r,
-            }],
-        }
+        fit_on_surfaces(obs, 1, G0, prior, null, vec![(M, cand, Scatter::new())])
     }
 
     fn decide_on(fits: &Fits) -> Decision {
+        decide_with(fits, BTreeMap::new())
+    }
+
+    /// `decide` on one rake group without conditions, with the baseline's `spread`.
+    fn decide_with(fits: &Fits, spread: BTreeMap<Key, Spread>) -> Decision {
         let rec = Recordings {
             version: VERSION,
             description: None,
@@ -1375,7 +1617,7 @@ mod tests {
             observations: Vec::new(),
         }];
         let base = Baseline {
-            spread: BTreeMap::new(),
+            spread,
             not_reproduced: Vec::new(),
             dropped: BTreeSet::new(),
             pattern: Vec::new(),
@@ -1483,16 +1725,20 @@ mod tests {
         assert!(d.edge_candidate.is_none());
     }
 
-    #[test]
-    fn the_report_table_shows_the_edge() {
-        let fits = case(0.302, 0.0);
-        let d = decide_on(&fits);
+    /// The report of a decision on `fits`, written into a fresh directory.
+    fn written(fits: &Fits, d: Decision) -> (tempfile::TempDir, Report) {
         let report = Report {
             verdict: d.verdict.into(),
             mechanism: d.mechanism,
             parameters: d.parameters,
             candidates: d.ranked,
             gamma_only: fits.gamma_only.clone(),
+            gamma_free: fits.gamma_free.clone(),
+            gamma_prior: fits.prior.map(|p| GammaPrior {
+                gamma: G0,
+                sigma_ln: p.sigma_ln,
+                interval: [G0 * (-p.sigma_ln).exp(), G0 * p.sigma_ln.exp()],
+            }),
             threshold_delta_chi2: THRESHOLD,
             observations: fits.obs.len(),
             pattern: Vec::new(),
@@ -1508,7 +1754,44 @@ mod tests {
             wall_seconds: 0.0,
         };
         let dir = tempfile::tempdir().unwrap();
-        write_report(&report, &fits, dir.path()).unwrap();
+        write_report(&report, fits, dir.path()).unwrap();
+        (dir, report)
+    }
+
+    #[test]
+    fn the_report_with_a_prior_records_it_and_gamma_moving_freely() {
+        let fits = case_with(0.0, 0.3, Some(Prior { sigma_ln: 0.1 }));
+        let (dir, _) = written(&fits, decide_on(&fits));
+        let json: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(dir.path().join("report.json")).unwrap())
+                .unwrap();
+        assert_eq!(json["gamma_prior"]["sigma_ln"], 0.1);
+        assert_eq!(json["gamma_prior"]["gamma"], G0);
+        assert_eq!(json["gamma_free"]["name"], "gamma_free");
+        let z = json["gamma_only"]["gamma_shift_sigma"].as_f64().unwrap();
+        assert!(z > 2.0 && z < 2.5, "{z}");
+        let md = std::fs::read_to_string(dir.path().join("report.md")).unwrap();
+        assert!(md.contains("\n| gamma_free | surface_energy = "), "{md}");
+        assert!(
+            md.contains("Calibration prior on γ: ln γ ~ N(ln 1.000e-4, 0.100²)"),
+            "{md}"
+        );
+        // Without a prior, neither appears.
+        let fits = case(0.0, 0.3);
+        let (dir, _) = written(&fits, decide_on(&fits));
+        let text = std::fs::read_to_string(dir.path().join("report.json")).unwrap();
+        assert!(
+            !text.contains("gamma_prior") && !text.contains("gamma_free"),
+            "{text}"
+        );
+        let md = std::fs::read_to_string(dir.path().join("report.md")).unwrap();
+        assert!(!md.contains("gamma_free") && !md.contains("Calibration prior"));
+    }
+
+    #[test]
+    fn the_report_table_shows_the_edge() {
+        let fits = case(0.302, 0.0);
+        let (dir, _) = written(&fits, decide_on(&fits));
         let md = std::fs::read_to_string(dir.path().join("report.md")).unwrap();
         let row = md
             .lines()
@@ -1530,5 +1813,182 @@ mod tests {
         assert_eq!(json["candidates"][0]["at_edge"][0]["edge"], 0.3);
         // Rows without an edge carry no `at_edge` key (as before).
         assert!(json["gamma_only"].get("at_edge").is_none());
+    }
+
+    #[test]
+    fn a_gamma_interval_gives_the_sigma_of_ln_gamma() {
+        assert_eq!(gamma_sigma_ln(&[], G0).unwrap(), None);
+        let s = gamma_sigma_ln(&[5e-5, 2e-4], G0).unwrap().unwrap();
+        assert!((s - std::f64::consts::LN_2).abs() < 1e-15, "{s}");
+        for (given, says) in [
+            (vec![2e-4, 5e-5], "LO must be below HI"),
+            (vec![1e-4, 1e-4], "LO must be below HI"),
+            (vec![0.0, 2e-4], "positive"),
+            (vec![-1e-5, 2e-4], "positive"),
+            (vec![1e-5, 5e-5], "must hold the calibrated γ = 1.000e-4"),
+            (vec![1e-4], "give two values"),
+        ] {
+            let e = gamma_sigma_ln(&given, G0).unwrap_err().to_string();
+            assert!(
+                e.starts_with("--gamma-interval ") && e.contains(says),
+                "{e}"
+            );
+        }
+    }
+
+    #[test]
+    fn with_a_prior_gamma_moved_far_from_the_calibration_is_a_mismatch() {
+        // The recordings need ℓ = 0.5; the calibration says σ of ln γ = 0.1. With the prior,
+        // γ alone cannot fit (ℓ pulled to 0.4, χ² ≈ 4 + 16 for 4 observations and the
+        // calibration): not explained, and the summary names how many σ γ would have to move.
+        let prior = Some(Prior { sigma_ln: 0.1 });
+        let fits = case_with(0.0, 0.5, prior);
+        let z = fits.gamma_only.gamma_shift_sigma.unwrap();
+        assert!((z - 4.0).abs() < 0.2, "{z}");
+        let free = fits.gamma_free.as_ref().unwrap();
+        assert!(
+            free.acceptable && free.gamma_shift_sigma.unwrap() > 4.5,
+            "{free:?}"
+        );
+        let d = decide_on(&fits);
+        assert_eq!(d.verdict, "not_explained");
+        let s = d.summary.join(" ");
+        assert!(
+            s.contains(&format!(
+                "{:.1} σ from the calibrated γ_cal = 1.000e-4 J/m² (68 % interval",
+                free.gamma_shift_sigma.unwrap()
+            )),
+            "{s}"
+        );
+        // A smaller move (the recordings need ℓ = 0.3; the fit takes ℓ ≈ 0.23, 2.3 σ) fits
+        // acceptably, but more than 2 σ from the calibration is still not `nothing_missing`.
+        let fits = case_with(0.0, 0.3, prior);
+        assert!(fits.gamma_only.acceptable, "{:?}", fits.gamma_only);
+        let z = fits.gamma_only.gamma_shift_sigma.unwrap();
+        assert!(z > 2.0 && z < 2.5, "{z}");
+        let d = decide_on(&fits);
+        assert_eq!(d.verdict, "not_explained");
+        assert!(
+            d.summary[0].starts_with(&format!(
+                "Not explained: the old physics fits only with γ = {:.3e} J/m², {z:.1} σ from the \
+                 calibrated γ_cal = 1.000e-4 J/m²",
+                G0 * (z * 0.1).exp()
+            )),
+            "{:?}",
+            d.summary
+        );
+        // Within 2 σ (ℓ = 0.1 needed): nothing missing.
+        assert_eq!(
+            decide_on(&case_with(0.0, 0.1, prior)).verdict,
+            "nothing_missing"
+        );
+    }
+
+    #[test]
+    fn without_a_prior_the_same_recordings_are_decided_as_before() {
+        // The recordings of the test above without the prior: γ moves freely to ℓ ≈ 0.5,
+        // inside its box, and fits; nothing is missing, in the one sentence as before.
+        let fits = case(0.0, 0.5);
+        assert!(fits.gamma_free.is_none() && fits.gamma_only.gamma_shift_sigma.is_none());
+        assert!(fits.gamma_only.at_edge.is_empty());
+        let d = decide_on(&fits);
+        assert_eq!(d.verdict, "nothing_missing");
+        assert_eq!(
+            d.summary,
+            vec![format!(
+                "No missing physics detected: the old physics with γ refitted fits (χ² {:.1} for \
+                 4 observations), and no candidate improves it by more than the threshold 5.0.",
+                fits.gamma_only.misfit_after
+            )]
+        );
+        // The prior's fields stay out of report.json.
+        let row = serde_json::to_value(&fits.gamma_only).unwrap();
+        assert!(row.get("gamma_shift_sigma").is_none() && row.get("at_edge").is_none());
+    }
+
+    /// Four observations that a mechanism (y = θ + ℓ) and γ (y = ℓ) move alike, recorded at
+    /// 0.2 (σ = 0.01), and a fifth measurement, of mean z/d, that the runs make but the
+    /// recordings lack, where they move apart (y = θ − ℓ against y = −ℓ).
+    fn alike(prior: Option<Prior>) -> (Fits, BTreeMap<Key, Spread>) {
+        let apart: Key = (0, Observable::MeanZOverD, 0);
+        let obs: Vec<Obs> = (0..4)
+            .map(|j| Obs {
+                id: format!("o{j}"),
+                key: key(j),
+                recorded: 0.2,
+                sigma: 0.01,
+                gamma_set: false,
+            })
+            .collect();
+        let p = &M.entry().parameters[0];
+        let mut null = BTreeMap::new();
+        let mut cand = BTreeMap::new();
+        for j in 0..4 {
+            null.insert(key(j), [0.0, 0.0, 1.0, 0.0, 0.0, 0.0]);
+            cand.insert(key(j), [0.0, 1.0, 1.0, 0.0, 0.0, 0.0]);
+        }
+        null.insert(apart, [0.0, 0.0, -1.0, 0.0, 0.0, 0.0]);
+        cand.insert(apart, [0.0, 1.0, -1.0, 0.0, 0.0, 0.0]);
+        let spread = (0..4)
+            .map(key)
+            .chain([apart])
+            .map(|k| {
+                let sp = Spread {
+                    mean: 0.0,
+                    sd: 0.01,
+                    seed1: 0.0,
+                };
+                (k, sp)
+            })
+            .collect();
+        let null = Surface {
+            coef: null,
+            theta: None,
+        };
+        let cand = Surface {
+            coef: cand,
+            theta: Some((p.off.min(p.min), p.max)),
+        };
+        let fits = fit_on_surfaces(obs, 1, G0, prior, null, vec![(M, cand, Scatter::new())]);
+        (fits, spread)
+    }
+
+    #[test]
+    fn a_mechanism_and_gamma_moving_that_fit_alike_are_both_named_with_what_separates_them() {
+        // A narrow calibration (σ of ln γ = 0.02): γ alone with it cannot reach 0.2, the
+        // mechanism can (θ = 0.2 at the calibrated γ), and so can γ moving freely, with an AIC
+        // within 2 of the mechanism's. Found, but the summary says both explain the data and
+        // names the mean z/d, where they differ by 0.4 (20 spreads of 0.02, its noise floor).
+        let (fits, spread) = alike(Some(Prior { sigma_ln: 0.02 }));
+        let best = &fits.candidates[0].report;
+        let free = fits.gamma_free.as_ref().unwrap();
+        assert!(best.delta_chi2 > THRESHOLD && best.acceptable, "{best:?}");
+        assert!(
+            (free.criterion - best.criterion).abs() < 2.0,
+            "{free:?} {best:?}"
+        );
+        let mut d = decide_with(&fits, spread.clone());
+        assert_eq!(d.verdict, "found");
+        assert_eq!(d.mechanism.as_deref(), Some("rolling_resistance"));
+        assert!(
+            d.summary[0].starts_with(&format!(
+                "rolling_resistance and γ moving to {:.3e} J/m² (",
+                free.parameters[SURFACE_ENERGY].value
+            )),
+            "{:?}",
+            d.summary
+        );
+        let sep = d.separating.take().unwrap();
+        assert!(
+            sep.starts_with("To separate rolling_resistance from γ moving: measure mean_z_over_d")
+                && sep.contains("20.4 simulation spreads apart"),
+            "{sep}"
+        );
+        assert!((free.parameters[SURFACE_ENERGY].value / G0).ln() > 0.18);
+        assert_eq!(d.summary.last(), Some(&sep));
+        // Without the prior, γ alone reaches 0.2 itself and the mechanism adds nothing.
+        let (fits, spread) = alike(None);
+        let d = decide_with(&fits, spread);
+        assert_eq!((d.verdict, d.separating), ("nothing_missing", None));
     }
 }

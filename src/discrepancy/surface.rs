@@ -102,6 +102,56 @@ pub fn chi2(obs: &[Obs], s: &Surface, theta: f64, ell: f64, skip: Option<usize>)
         .sum()
 }
 
+/// The calibration's knowledge of γ: ln(γ/γ₀) is N(0, σ²) with σ = `sigma_ln` (piles pin γ, so
+/// raking data that need another γ are a mismatch). A fit where γ is free adds (ℓ/σ)² to its
+/// χ², as one more measurement.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Prior {
+    pub sigma_ln: f64,
+}
+
+impl Prior {
+    /// The prior's term (ℓ/σ)².
+    pub fn term(self, ell: f64) -> f64 {
+        (ell / self.sigma_ln).powi(2)
+    }
+}
+
+/// The prior that acts on a fit of `obs`: `prior` where some observation leaves γ free (a γ
+/// that is every group's setting is not fitted, so no prior acts on it).
+pub fn acting(obs: &[Obs], prior: Option<Prior>) -> Option<Prior> {
+    prior.filter(|_| obs.iter().any(|o| !o.gamma_set))
+}
+
+/// What a fit minimises: `chi2` plus the prior's term where it acts (`acting`); `chi2` itself
+/// without a prior.
+pub fn objective(
+    obs: &[Obs],
+    s: &Surface,
+    theta: f64,
+    ell: f64,
+    skip: Option<usize>,
+    prior: Option<Prior>,
+) -> f64 {
+    penalised(obs, s, theta, ell, skip, acting(obs, prior))
+}
+
+/// `chi2` plus the term of a prior already known to act.
+fn penalised(
+    obs: &[Obs],
+    s: &Surface,
+    theta: f64,
+    ell: f64,
+    skip: Option<usize>,
+    acting: Option<Prior>,
+) -> f64 {
+    let c = chi2(obs, s, theta, ell, skip);
+    match acting {
+        Some(p) => c + p.term(ell),
+        None => c,
+    }
+}
+
 /// The `i`th of `GRID` points from `a` to `b`.
 fn grid(a: f64, b: f64, i: usize) -> f64 {
     a + (b - a) * i as f64 / (GRID - 1) as f64
@@ -112,8 +162,16 @@ fn grid_ell(j: usize) -> f64 {
     -ELL + 2.0 * ELL * j as f64 / (GRID - 1) as f64
 }
 
-/// The grid minimum of χ² over the design box: (χ², θ, ℓ).
-pub fn minimise(obs: &[Obs], s: &Surface, skip: Option<usize>) -> (f64, f64, f64) {
+/// The grid minimum of χ² (with the prior's term, `objective`) over the design box: (χ², θ, ℓ).
+/// Leaving out group `skip` leaves the prior acting as on the whole of `obs` (it is the
+/// calibration's, not the group's).
+pub fn minimise(
+    obs: &[Obs],
+    s: &Surface,
+    skip: Option<usize>,
+    prior: Option<Prior>,
+) -> (f64, f64, f64) {
+    let prior = acting(obs, prior);
     let thetas: Vec<f64> = match s.theta {
         Some((a, b)) => (0..GRID).map(|i| grid(a, b, i)).collect(),
         None => vec![0.0],
@@ -122,7 +180,7 @@ pub fn minimise(obs: &[Obs], s: &Surface, skip: Option<usize>) -> (f64, f64, f64
     for &t in &thetas {
         for j in 0..GRID {
             let ell = grid_ell(j);
-            let c = chi2(obs, s, t, ell, skip);
+            let c = penalised(obs, s, t, ell, skip, prior);
             if c < best.0 {
                 best = (c, t, ell);
             }
@@ -166,8 +224,15 @@ pub fn ell_edge(ell: f64) -> Option<f64> {
 /// An interval (lo, hi).
 pub type Interval = (f64, f64);
 
-/// Profile intervals of θ and ℓ where χ² ≤ min + scale, on the grid.
-pub fn intervals(obs: &[Obs], s: &Surface, min: f64, scale: f64) -> (Interval, Interval) {
+/// Profile intervals of θ and ℓ where χ² (with the prior's term) ≤ min + scale, on the grid.
+pub fn intervals(
+    obs: &[Obs],
+    s: &Surface,
+    min: f64,
+    scale: f64,
+    prior: Option<Prior>,
+) -> (Interval, Interval) {
+    let prior = acting(obs, prior);
     let (a, b) = s.theta.unwrap_or((0.0, 0.0));
     let mut th = (f64::INFINITY, f64::NEG_INFINITY);
     let mut el = (f64::INFINITY, f64::NEG_INFINITY);
@@ -179,7 +244,7 @@ pub fn intervals(obs: &[Obs], s: &Surface, min: f64, scale: f64) -> (Interval, I
         };
         for j in 0..GRID {
             let ell = grid_ell(j);
-            if chi2(obs, s, t, ell, None) <= min + scale {
+            if penalised(obs, s, t, ell, None, prior) <= min + scale {
                 th = (th.0.min(t), th.1.max(t));
                 el = (el.0.min(ell), el.1.max(ell));
             }
@@ -189,12 +254,12 @@ pub fn intervals(obs: &[Obs], s: &Surface, min: f64, scale: f64) -> (Interval, I
 }
 
 /// Held-out error: the RMS standardised residual of each of `groups` groups predicted by a fit
-/// without it.
-pub fn heldout_rms(obs: &[Obs], s: &Surface, groups: usize) -> f64 {
+/// without it (with the prior, where one is given).
+pub fn heldout_rms(obs: &[Obs], s: &Surface, groups: usize, prior: Option<Prior>) -> f64 {
     let mut z2 = 0.0;
     let mut nz = 0usize;
     for gi in 0..groups {
-        let (_, tt, ll) = minimise(obs, s, Some(gi));
+        let (_, tt, ll) = minimise(obs, s, Some(gi), prior);
         for ob in obs.iter().filter(|ob| ob.key.0 == gi) {
             let l2 = if ob.gamma_set { 0.0 } else { ll };
             z2 += ((ob.recorded - s.eval(&ob.key, tt, l2)) / ob.sigma).powi(2);
@@ -213,15 +278,16 @@ pub fn percentile(mut v: Vec<f64>, q: f64) -> f64 {
 /// The threshold on the largest Δχ² over `candidates`: its 99th percentile (at least 1) in
 /// `draws` data sets drawn from the γ-only fit `null` with the recordings' σ (a parametric
 /// bootstrap on the N(0, 1) stream `seed`, which includes the look-elsewhere effect of trying
-/// every candidate).
+/// every candidate). Every fit in it carries the prior, where one is given.
 pub fn threshold(
     obs: &[Obs],
     null: &Surface,
     candidates: &[&Surface],
     draws: usize,
     seed: u64,
+    prior: Option<Prior>,
 ) -> f64 {
-    let (_, _, l0) = minimise(obs, null, None);
+    let (_, _, l0) = minimise(obs, null, None, prior);
     let mut gauss = super::normal_stream(seed);
     let mut maxima = Vec::new();
     for _ in 0..draws {
@@ -236,10 +302,10 @@ pub fn threshold(
                 gamma_set: ob.gamma_set,
             })
             .collect();
-        let c0 = minimise(&fake, null, None).0;
+        let c0 = minimise(&fake, null, None, prior).0;
         let best = candidates
             .iter()
-            .map(|s| c0 - minimise(&fake, s, None).0)
+            .map(|s| c0 - minimise(&fake, s, None, prior).0)
             .fold(0.0, f64::max);
         maxima.push(best);
     }
@@ -440,17 +506,21 @@ impl Design<'_> {
 
     /// The surrogate bootstrap: `draws` refits of every surface (γ only, then each of
     /// `candidates` with its design scatter) with the design values moved by their error
-    /// (`fit_surface`), each re-minimised on the recordings `obs`. Returns the optima (θ, ℓ)
-    /// per family, γ only first.
+    /// (`fit_surface`), each re-minimised on the recordings `obs` with the `prior`. Returns the
+    /// optima (θ, ℓ) per family, γ only first; where the prior acts (`acting`), one more at the
+    /// end: γ only re-minimised without it (γ moving freely in its box).
     pub fn surrogate_optima(
         &self,
         obs: &[Obs],
         candidates: &[(Mechanism, &Scatter)],
         draws: usize,
         seed: u64,
+        prior: Option<Prior>,
     ) -> Result<Vec<Vec<(f64, f64)>>> {
         let mut normal = super::normal_stream(seed);
-        let mut optima: Vec<Vec<(f64, f64)>> = vec![Vec::new(); candidates.len() + 1];
+        let free = acting(obs, prior).is_some();
+        let mut optima: Vec<Vec<(f64, f64)>> =
+            vec![Vec::new(); candidates.len() + 1 + usize::from(free)];
         let none = BTreeMap::new();
         for _ in 0..draws {
             let jitter = Jitter {
@@ -458,15 +528,19 @@ impl Design<'_> {
                 scatter: &none,
             };
             let (null_b, _) = self.fit_surface(None, None, Some(jitter))?;
-            let (_, _, l) = minimise(obs, &null_b, None);
+            let (_, _, l) = minimise(obs, &null_b, None, prior);
             optima[0].push((0.0, l));
+            if free {
+                let (_, _, l) = minimise(obs, &null_b, None, None);
+                optima[candidates.len() + 1].push((0.0, l));
+            }
             for (ci, &(m, scatter)) in candidates.iter().enumerate() {
                 let jitter = Jitter {
                     normal: &mut normal,
                     scatter,
                 };
                 let (s_b, _) = self.fit_surface(Some(m), Some(&null_b), Some(jitter))?;
-                let (_, t, l) = minimise(obs, &s_b, None);
+                let (_, t, l) = minimise(obs, &s_b, None, prior);
                 optima[ci + 1].push((t, l));
             }
         }
@@ -548,7 +622,7 @@ mod tests {
         }
         let o = [obs(K, 2.0, 1.0, false)];
         let (_, dl) = steps(0.0, 0.3);
-        let (chi, t, l) = minimise(&o, &s, None);
+        let (chi, t, l) = minimise(&o, &s, None, None);
         assert!((t - 0.15).abs() < 1e-12, "θ = {t}");
         assert!((l - 0.2).abs() <= 0.5 * dl + 1e-12, "ℓ = {l}");
         // The grid minimum's χ² is the surface's rise there squared, (y − 2)², with y within
@@ -587,7 +661,7 @@ mod tests {
         // Exact data also predict each held-out group exactly: the others' grid minimum is the
         // truth (on θ + ℓ/2 = 0.4, θ a multiple of 1/60 and ℓ of ln 2/30, only ℓ = 0 lies; the
         // grid's ℓ = 0 is 0 to rounding).
-        assert!(heldout_rms(&o, &s3, 3) < 1e-12);
+        assert!(heldout_rms(&o, &s3, 3, None) < 1e-12);
     }
 
     #[test]
@@ -596,9 +670,9 @@ mod tests {
         // χ² ≤ 1 for |θ − 0.1| ≤ 0.0101, i.e. the grid points 0.09 … 0.11 (step 0.005).
         let s = surface([(K, [0.0, 1.0, 0.0, 0.0, 0.0, 0.0])], Some((0.0, 0.3)));
         let o = [obs(K, 0.1, 0.0101, true)];
-        let (c, t, _) = minimise(&o, &s, None);
+        let (c, t, _) = minimise(&o, &s, None, None);
         assert!(c < 1e-20 && (t - 0.1).abs() < 1e-12);
-        let ((lo, hi), _) = intervals(&o, &s, c, 1.0);
+        let ((lo, hi), _) = intervals(&o, &s, c, 1.0, None);
         assert!(
             (lo - 0.09).abs() < 1e-9 && (hi - 0.11).abs() < 1e-9,
             "{lo} {hi}"
@@ -614,19 +688,19 @@ mod tests {
         let sigma = 10.0 * dl * (1.0 + 1e-9);
         let s = surface([(K, [0.0, 0.0, 1.0, 0.0, 0.0, 0.0])], None);
         let o = [obs(K, 0.0, sigma, false)];
-        let (c, _, l) = minimise(&o, &s, None);
+        let (c, _, l) = minimise(&o, &s, None, None);
         assert!(c < 1e-20 && l.abs() < 1e-12, "{c} {l}");
-        let ((tlo, thi), (lo, hi)) = intervals(&o, &s, c, 1.0);
+        let ((tlo, thi), (lo, hi)) = intervals(&o, &s, c, 1.0, None);
         assert_eq!((tlo, thi), (0.0, 0.0), "γ only: θ stays 0");
         assert!((lo + sigma).abs() < 1e-6 * sigma && (hi - sigma).abs() < 1e-6 * sigma);
-        let (_, (lo, hi)) = intervals(&o, &s, c, 4.0);
+        let (_, (lo, hi)) = intervals(&o, &s, c, 4.0, None);
         assert!((lo + 2.0 * sigma).abs() < 1e-6 * sigma && (hi - 2.0 * sigma).abs() < 1e-6 * sigma);
         // In θ on (−1, 1), with ℓ free and inactive (γ a setting): ±σ exactly on the grid.
         let (dt, _) = steps(-1.0, 1.0);
         let sigma = 6.0 * dt * (1.0 + 1e-9);
         let s = surface([(K, [0.0, 1.0, 0.0, 0.0, 0.0, 0.0])], Some((-1.0, 1.0)));
         let o = [obs(K, 0.0, sigma, true)];
-        let ((lo, hi), _) = intervals(&o, &s, 0.0, 1.0);
+        let ((lo, hi), _) = intervals(&o, &s, 0.0, 1.0, None);
         assert!((lo + sigma).abs() < 1e-6 * sigma && (hi - sigma).abs() < 1e-6 * sigma);
     }
 
@@ -659,6 +733,47 @@ mod tests {
         ] {
             assert_eq!(ell_edge(grid_ell(j)), edge, "grid point {j}");
         }
+    }
+
+    #[test]
+    fn the_prior_pulls_the_fit_towards_the_calibration() {
+        // y = ℓ recorded at 0.5 with σ = 0.05, prior σ of ln γ = 0.1: the objective
+        // ((0.5 − ℓ)/0.05)² + (ℓ/0.1)² has its minimum 20 at ℓ = 0.4, and its curvature
+        // 1/0.05² + 1/0.1² = 500 gives a ±1/√500 interval at Δχ² = 1.
+        let s = surface([(K, [0.0, 0.0, 1.0, 0.0, 0.0, 0.0])], None);
+        let o = [obs(K, 0.5, 0.05, false)];
+        let prior = Some(Prior { sigma_ln: 0.1 });
+        let (_, dl) = steps(0.0, 1.0);
+        let (c, _, l) = minimise(&o, &s, None, prior);
+        assert!((l - 0.4).abs() <= 0.5 * dl + 1e-12, "ℓ = {l}");
+        assert_eq!(c, objective(&o, &s, 0.0, l, None, prior));
+        assert!(
+            (c - 20.0).abs() <= 500.0 * (0.5 * dl).powi(2) + 1e-9,
+            "χ² = {c}"
+        );
+        let (_, (lo, hi)) = intervals(&o, &s, c, 1.0, prior);
+        let half = 1.0 / 500f64.sqrt();
+        assert!((lo - (l - half)).abs() <= dl && (hi - (l + half)).abs() <= dl);
+        // Without the prior, the recordings alone: ℓ = 0.5, and the objective is χ² itself.
+        let (c0, _, l0) = minimise(&o, &s, None, None);
+        assert!(
+            (l0 - 0.5).abs() <= 0.5 * dl + 1e-12 && c0 < 1.0,
+            "{c0} {l0}"
+        );
+        for l in [-0.3, 0.0, 0.41] {
+            let (a, b) = (
+                objective(&o, &s, 0.0, l, None, None),
+                chi2(&o, &s, 0.0, l, None),
+            );
+            assert_eq!(a.to_bits(), b.to_bits());
+        }
+        // Where γ is every group's setting, no prior acts.
+        let set = [obs(K, 0.5, 0.05, true)];
+        assert_eq!(acting(&set, prior), None);
+        assert_eq!(
+            minimise(&set, &s, None, prior),
+            minimise(&set, &s, None, None)
+        );
     }
 
     #[test]
@@ -703,11 +818,11 @@ mod tests {
         let g2: Vec<f64> = (0..draws).map(|_| gauss().powi(2)).collect();
         assert!(g2.iter().all(|x| *x < 25.0));
         let q = percentile(g2, 0.99).max(1.0);
-        let t = threshold(&o, &null, &[&cand], draws, seed);
+        let t = threshold(&o, &null, &[&cand], draws, seed, None);
         assert!(t <= q + 1e-12 && t >= q - 1.0 / 144.0 - 1e-12, "{t} vs {q}");
         // No candidate (or one that cannot improve on γ only): the floor of 1.
-        assert_eq!(threshold(&o, &null, &[], draws, seed), 1.0);
-        assert_eq!(threshold(&o, &null, &[&null], draws, seed), 1.0);
+        assert_eq!(threshold(&o, &null, &[], draws, seed, None), 1.0);
+        assert_eq!(threshold(&o, &null, &[&null], draws, seed, None), 1.0);
     }
 
     #[test]
@@ -775,8 +890,10 @@ mod tests {
         assert_eq!(scatter.get(&K.1), Some(&1.0));
         // With sd = 0 the surrogate bootstrap moves nothing: every optimum is the fit's own.
         let o = [obs(K, cand_f(0.1, 0.2), 0.05, false)];
-        let optima = design.surrogate_optima(&o, &[(m, &scatter)], 3, 1).unwrap();
-        let (_, t, l) = minimise(&o, &cand, None);
+        let optima = design
+            .surrogate_optima(&o, &[(m, &scatter)], 3, 1, None)
+            .unwrap();
+        let (_, t, l) = minimise(&o, &cand, None, None);
         assert!(optima[1].iter().all(|&x| x == (t, l)));
     }
 }
