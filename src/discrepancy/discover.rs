@@ -43,16 +43,43 @@
 //!    the 99th percentile of max Δχ² over candidates in 400 data sets drawn from the γ-only fit
 //!    with the recordings' σ (parametric bootstrap; it includes the look-elsewhere effect of
 //!    trying every candidate). Verdicts:
-//!    - `found`: the best candidate exceeds the threshold and leaves an acceptable fit
-//!      (Wilson–Hilferty z of χ² ≤ 3.09, p ≥ 0.001);
-//!    - `nothing_missing`: the γ-only fit is acceptable and no candidate exceeds the threshold;
-//!    - `not_explained`: the γ-only fit is not acceptable and no candidate both exceeds the
-//!      threshold and fits acceptably.
+//!    - `found`: the best candidate (by AIC) above the threshold leaves an acceptable fit
+//!      (Wilson–Hilferty z of χ² ≤ 3.09, p ≥ 0.001) and its θ is not at the edge (below);
+//!    - `nothing_missing`: no candidate above the threshold fits acceptably, the γ-only fit is
+//!      acceptable, every recorded measurement is one the model makes, the fitted γ is not at
+//!      the edge of its box, and, with a calibration prior, it lies within 2 σ of the
+//!      calibrated γ;
+//!    - `not_explained`: otherwise (in particular when the best candidate above the threshold
+//!      fits acceptably but is at the edge in θ: it is not named).
+//!
+//!    *Edge of the range.* A fitted value is at the edge when its grid minimum lies within one
+//!    grid step of an end of the range explored (the last two of the 61 grid points there): θ
+//!    at the top of its range, `max`, or at the bottom where that is not `off` (θ = off is the
+//!    mechanism switched off, an answer inside the range); ℓ at ±ln 2, where γ is free. Such a
+//!    value is not a finding, since the fit may want one beyond the range: rows record it
+//!    (`at_edge`), a best candidate at the edge in θ is not named (`not_explained`, with a
+//!    summary line giving its value, the range and its Δχ², and saying that a wider range must
+//!    be simulated; `edge_candidate` keeps its fit), and a γ-only fit at the γ edge is not
+//!    `nothing_missing` but `not_explained` (`edge_candidate` = the γ-only fit). A found
+//!    candidate at the γ edge is named, with a line saying its γ is not a finding.
+//!
+//!    *Calibration prior* (`--gamma-interval LO,HI`, the calibration's 68 % interval of γ;
+//!    σ = ln(HI/LO)/2, centred on the calibrated γ, which it must hold). γ is then not free in its
+//!    box: the piles pin it, so raking data that need another γ are a mismatch. Where some
+//!    observation leaves γ free, every fit's χ² gains (ℓ/σ)², in the minimum, the intervals, the
+//!    held-out fits and the refits of both bootstraps, and the calibration counts as one more
+//!    measurement (N + 1 in the degrees of freedom and BIC). A γ-only fit whose |ℓ̂| exceeds 2 σ
+//!    is `not_explained` ("a mismatch the calibration does not allow"). The γ-only fit without
+//!    the prior (`gamma_free`: γ moving freely in its box) is the other explanation a found
+//!    mechanism must beat: when it fits acceptably and its AIC is less than 2 above the
+//!    mechanism's (or below it), the summary says both explain the data equally and names the
+//!    measurement that separates them (below). Without the option none of this applies.
 //!
 //!    Two candidates above the threshold whose AIC differ by less than 2 explain the data
 //!    equally; the report then names the measurement (observable and condition, among those the
 //!    simulated runs measure) where their fitted models differ most in units of the simulation's
-//!    spread.
+//!    spread. The same for a found mechanism and γ moving freely (the γ-only surfaces at θ =
+//!    off, with `gamma_free`'s γ).
 //! 6. **Report.** `DIR/report.md`, `DIR/report.json`, `DIR/fit.svg`.
 
 use serde::Serialize;
