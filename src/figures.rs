@@ -808,6 +808,12 @@ pub fn write_all(summaries: &BTreeMap<String, Summary>, dir: &Path) -> Result<Ve
         written.push(csv);
         let svg = dir.join("tsc_timestep_convergence.svg");
         let names: Vec<String> = series.iter().map(|s| s.0.clone()).collect();
+        // The data in the lower half, the legend (one row per series) above it.
+        let (lo, hi) = series
+            .iter()
+            .flat_map(|s| s.1.iter().map(|p| (p.1 - p.2, p.1 + p.2)))
+            .fold((-1.0f64, 1.0f64), |a, e| (a.0.min(e.0), a.1.max(e.1)));
+        let span = hi - lo;
         draw(XY {
             path: svg.clone(),
             title: "Time-step convergence: change from the smallest step",
@@ -857,8 +863,8 @@ pub fn write_all(summaries: &BTreeMap<String, Summary>, dir: &Path) -> Result<Ve
             )],
             reference: vec![],
             vlines: vec![],
-            y_range: None,
-            legend: Some(SeriesLabelPosition::LowerLeft),
+            y_range: Some((lo - 0.05 * span, hi + 1.15 * span)),
+            legend: Some(SeriesLabelPosition::UpperRight),
         })?;
         written.push(svg);
     }

@@ -553,6 +553,11 @@ pub fn summarise(
 }
 
 /// The observables of a convergence row: (field, its seed standard error's field).
+/// A change below this fraction of the value is below what these measurements resolve (the
+/// mean z/d of a single layer moves by 1e-5 between steps with seed errors of 1e-6): it does
+/// not lower a stage's step, and the convergence figure leaves such observables to its CSV.
+const RESOLUTION: f64 = 1e-3;
+
 const CONVERGED: &[(&str, &str)] = &[
     ("angle_deg", "angle_seed_se"),
     ("area_ratio", "area_ratio_seed_se"),
@@ -563,7 +568,9 @@ const CONVERGED: &[(&str, &str)] = &[
 
 /// Each representative job's observables against the time step (rows of timestep_convergence:
 /// one per job and fraction, with `of` and `rayleigh_fraction` among their params).
-/// `steps` holds each reference's stage's own step, `pipeline_fraction` the file's.
+/// `steps` holds each reference's stage's own step, `pipeline_fraction` the file's. A change
+/// counts against the step only above [`RESOLUTION`] of the value as well as above the seed
+/// error.
 fn convergence_points(
     rows: &[BTreeMap<String, Value>],
     refs: &[super::config::ConvergenceJob],
@@ -613,7 +620,7 @@ fn convergence_points(
                     let sg = (sa * sa + sb * sb).sqrt();
                     sigma = Some(sg);
                     in_sigma = (sg > 0.0).then(|| d / sg);
-                    exceeds = Some(d.abs() > sa);
+                    exceeds = Some(d.abs() > sa && d.abs() > RESOLUTION * vb.abs());
                 }
             }
             points.push(ConvergencePoint {
@@ -713,6 +720,34 @@ mod tests {
         let p = &c.points[0];
         assert_eq!(p.step, 0.1);
         assert!((p.change.unwrap() - 0.2).abs() < 1e-12);
+        assert_eq!(p.exceeds_seed_error, Some(false));
+    }
+
+    #[test]
+    fn a_change_below_the_resolution_does_not_lower_the_step() {
+        use serde_json::json;
+        // A single layer's mean z/d: 1.00002 against 1.00001, seed errors of 1e-6: ten seed
+        // errors, but 1e-5 of the value, below what the measurement resolves.
+        let row = |f: f64, v: f64| -> BTreeMap<String, Value> {
+            [
+                ("of", json!("rake_size_ranges")),
+                ("range", json!("106-150")),
+                ("rayleigh_fraction", json!(f)),
+                ("mean_z_over_d", json!(v)),
+                ("mean_z_over_d_seed_se", json!(1e-6)),
+            ]
+            .into_iter()
+            .map(|(k, v)| (k.to_string(), v))
+            .collect()
+        };
+        let rows = vec![row(0.05, 1.00001), row(0.2, 1.00002)];
+        let refs = vec![super::super::config::ConvergenceJob {
+            stage: "rake_size_ranges".into(),
+            params: [("range".to_string(), json!("106-150"))].into_iter().collect(),
+        }];
+        let c = convergence_points(&rows, &refs, &[0.2], 0.2);
+        let p = c.points.iter().find(|p| p.observable == "mean_z_over_d").unwrap();
+        assert!(p.change_in_sigma.unwrap() > 5.0);
         assert_eq!(p.exceeds_seed_error, Some(false));
     }
 
