@@ -52,8 +52,9 @@
 //!    - `not_explained`: otherwise (in particular when the best candidate above the threshold
 //!      fits acceptably but is at the edge in θ: it is not named).
 //!
-//!    *Edge of the range.* A fitted value is at the edge when its grid minimum lies within one
-//!    grid step of an end of the range explored (the last two of the 61 grid points there): θ
+//!    *Edge of the range.* A fitted value is at the edge when its grid minimum is an end point
+//!    of the range explored (χ² still falls towards it; one of the 61 grid points inside, χ²
+//!    rises at the end and the minimum is interior): θ
 //!    at the top of its range, `max`, or at the bottom where that is not `off` (θ = off is the
 //!    mechanism switched off, an answer inside the range); ℓ at ±ln 2, where γ is free. Such a
 //!    value is not a finding, since the fit may want one beyond the range: rows record it
@@ -229,7 +230,7 @@ pub struct CandidateReport {
     /// its own intervals.
     #[serde(skip_serializing_if = "BTreeMap::is_empty")]
     pub design_scatter: BTreeMap<String, f64>,
-    /// Fitted values pinned at the end of the range explored (within one grid step of it): the
+    /// Fitted values pinned at the end of the range explored (its end grid point): the
     /// fit may want a value beyond the range, so the value is not a finding (module doc, 5.).
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub at_edge: Vec<EdgeFlag>,
@@ -251,7 +252,7 @@ pub struct GammaPrior {
 /// The name of the surface energy among a row's `parameters`.
 pub const SURFACE_ENERGY: &str = "surface_energy";
 
-/// A fitted value within one grid step of the end of the range explored
+/// A fitted value pinned at the end of the range explored
 /// (`surface::theta_edge`, `surface::ell_edge`).
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct EdgeFlag {
@@ -1688,8 +1689,12 @@ mod tests {
                 && s.contains(&format!("Δχ² = {:.1}", c.delta_chi2)),
             "{s}"
         );
-        // One grid step below the top (0.295) is still the edge; two (0.29) is inside.
-        assert_eq!(decide_on(&case(0.295, 0.0)).verdict, "not_explained");
+        // One grid step below the top (0.295) is inside: χ² rises towards the end.
+        let d = decide_on(&case(0.295, 0.0));
+        assert_eq!(
+            (d.verdict, d.mechanism.as_deref()),
+            ("found", Some("rolling_resistance"))
+        );
         let d = decide_on(&case(0.29, 0.0));
         assert_eq!(
             (d.verdict, d.mechanism.as_deref()),

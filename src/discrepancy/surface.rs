@@ -189,17 +189,14 @@ pub fn minimise(
     best
 }
 
-/// Grid steps within this fraction of a step of each other count as one (the grid's points are
-/// a + (b − a) i/(GRID − 1) to rounding).
-const STEP_TOLERANCE: f64 = 1e-9;
-
-/// The end of the θ range explored that the fitted `theta` lies within one grid step of (the
-/// last two grid points at either end): the upper end `p.max` always, the lower end only where
-/// it is not `off` (a fit at off is the mechanism switched off, an interior answer). `None`
-/// for γ only, or for a θ inside.
+/// The end of the θ range explored that the fitted `theta` is pinned at: the grid minimum is
+/// the end point itself, so χ² still falls towards the end and the minimum may lie beyond it
+/// (a minimum one point inside has χ² rising at the end: an interior answer on the grid). The
+/// upper end `p.max` always, the lower end only where it is not `off` (a fit at off is the
+/// mechanism switched off, an interior answer). `None` for γ only, or for a θ inside.
 pub fn theta_edge(s: &Surface, theta: f64, off: f64) -> Option<f64> {
     let (a, b) = s.theta?;
-    let step = (b - a) / (GRID - 1) as f64 * (1.0 + STEP_TOLERANCE);
+    let step = 0.5 * (b - a) / (GRID - 1) as f64;
     if b - theta <= step {
         Some(b)
     } else if a != off && theta - a <= step {
@@ -209,9 +206,10 @@ pub fn theta_edge(s: &Surface, theta: f64, off: f64) -> Option<f64> {
     }
 }
 
-/// The end of the ℓ box [−ln 2, ln 2] that the fitted `ell` lies within one grid step of.
+/// The end of the ℓ box [−ln 2, ln 2] that the fitted `ell` is pinned at (the end grid point,
+/// as for [`theta_edge`]).
 pub fn ell_edge(ell: f64) -> Option<f64> {
-    let step = 2.0 * ELL / (GRID - 1) as f64 * (1.0 + STEP_TOLERANCE);
+    let step = 0.5 * 2.0 * ELL / (GRID - 1) as f64;
     if ELL - ell <= step {
         Some(ELL)
     } else if ell + ELL <= step {
@@ -705,30 +703,30 @@ mod tests {
     }
 
     #[test]
-    fn the_edge_of_the_range_is_the_last_two_grid_points() {
-        // θ on [0, 0.3] with off = 0: the top grid point and its neighbour are at the upper end,
-        // the one below is inside; the lower end is off, so never an edge.
+    fn the_edge_of_the_range_is_its_end_grid_point() {
+        // θ on [0, 0.3] with off = 0: the top grid point is the upper end, its neighbour is
+        // inside; the lower end is off, so never an edge.
         let s = surface([(K, [0.0; 6])], Some((0.0, 0.3)));
         assert_eq!(theta_edge(&s, grid(0.0, 0.3, GRID - 1), 0.0), Some(0.3));
-        assert_eq!(theta_edge(&s, grid(0.0, 0.3, GRID - 2), 0.0), Some(0.3));
+        assert_eq!(theta_edge(&s, grid(0.0, 0.3, GRID - 2), 0.0), None);
         assert_eq!(theta_edge(&s, grid(0.0, 0.3, GRID - 3), 0.0), None);
         assert_eq!(theta_edge(&s, 0.0, 0.0), None);
         assert_eq!(theta_edge(&s, grid(0.0, 0.3, 1), 0.0), None);
         // A range whose lower end is not off: that end is an edge too.
         let s = surface([(K, [0.0; 6])], Some((-1.0, 1.0)));
         assert_eq!(theta_edge(&s, -1.0, 0.0), Some(-1.0));
-        assert_eq!(theta_edge(&s, grid(-1.0, 1.0, 1), 0.0), Some(-1.0));
+        assert_eq!(theta_edge(&s, grid(-1.0, 1.0, 1), 0.0), None);
         assert_eq!(theta_edge(&s, grid(-1.0, 1.0, 2), 0.0), None);
         // γ only has no θ.
         assert_eq!(theta_edge(&surface([(K, [0.0; 6])], None), 0.3, 0.0), None);
         // ℓ on [−ln 2, ln 2].
         for (j, edge) in [
             (0, Some(-ELL)),
-            (1, Some(-ELL)),
+            (1, None),
             (2, None),
             (GRID / 2, None),
             (GRID - 3, None),
-            (GRID - 2, Some(ELL)),
+            (GRID - 2, None),
             (GRID - 1, Some(ELL)),
         ] {
             assert_eq!(ell_edge(grid_ell(j)), edge, "grid point {j}");
