@@ -8,7 +8,24 @@
 //! | `rolling_resistance` | non-spherical particles and surface asperities resist rolling (the usual DEM stand-in for shape) | μ_r ∈ [0, 0.3] of powder–powder and powder–wall contacts | SDS rolling sub-model (`dem::contact`) | tests/physics_tangential.rs: a rolling sphere decelerates at (5/7)μ_r g |
 //! | `wall_friction` | blade and platform roughness of a few µm: more sliding and rolling resistance at the walls only | roughness r ∈ [0, 1]: powder–steel μ_w = μ + 0.3r, μ_rw = 0.1r | per-pair overrides (`dem::PairOverride`) | tests/physics_catalog.rs: 5/7 rule and rolling deceleration with the wall's own coefficients |
 //! | `fines` | a tail of particles below the sieve's lower bound (satellites broken off, sieving efficiency) | number fraction f ∈ [0, 0.3] below the sieve | truncated log-normal (`DiameterDistribution::Lognormal`) | tests/physics_catalog.rs: sampled fraction below the sieve equals f within binomial error |
+//! | `modulus` | the paper's own suspect, "elastic deformation of particles": the model's powder has a reduced E = 10 MPa (Ti-6Al-4V: about 110 GPa). With JKR (γ the surface energy, work of adhesion 2γ) the zero-load contact radius a₀ = (9πγR*²/E*)^{1/3} ∝ E*^{-1/3}, the pull-off overlap δ_c = (3π²γ²R*/(16E*²))^{1/3} ∝ E*^{-2/3}, the pull-off force 3πγR* does not depend on E, and the Rayleigh time ∝ E^{-1/2} | θ = log₂ of the factor on the powder's E, θ ∈ [0, 2] (× 1 to × 4); steel's own E unchanged | the powder's `Material::youngs_modulus`; the step follows (`time_step: auto` is a fraction of the particles' Rayleigh time) | tests/physics_catalog.rs: E × 2^θ on the powder alone, step × 2^{-θ/2}; JKR zero-load radius × 4^{-1/3} and pull-off force unchanged (contact law); engine settles at the zero-load overlap of the mixed E* (sphere on steel, sphere pair) |
 //! | `clumps` | satellites: a fraction of the particles carry a smaller sphere half sunk into their surface, as one rigid clump (non-spherical particles) | satellite fraction f ∈ [0, 0.6], satellite radius 0.3 × host | rigid clumps (`dem::clump`), `dem::Satellites` | tests/physics_clumps.rs: restitution and 5/7 rule of a dumbbell, torque-free precession Ω = \|L\|/I₁, lever-rule loads at rest, generation, determinism |
+//!
+//! The modulus factor is fitted as its base-2 logarithm θ, the powder's E × 2^θ, for two
+//! reasons: discovery's response surfaces are polynomials in θ with no constant term, so the
+//! mechanism must be off at θ = 0 (`surface`: θ = off is exactly the γ-only model); and the JKR
+//! sizes are power laws of E*, which a quadratic in θ through the design's θ = 0, 1, 2 follows
+//! to within 0.07 % of a₀ (0.4 % of δ_c) over the range, against 2 % (5 %) for a quadratic in
+//! the factor through 1, 2.5, 4. The range is θ ∈ [0, 2], E × 1 to × 4: a stiffer particle is
+//! the direction toward the real material (a softer one would only move further from it), and
+//! beyond × 4 the Rayleigh step, ∝ E^{-1/2}, shrinks by more than 2 × and the cost of every run
+//! grows with it. The time step follows the modulus by itself: a job's step is `time_step:
+//! auto`, a fraction of the smallest Rayleigh time πR·√(ρ/G)/(0.1631ν + 0.8766) over the
+//! particles, computed from their material when the engine is built
+//! (`dem::simulation::rayleigh_time`). Steel's own modulus is left as it is, so a powder–steel
+//! contact stiffens only by the powder's share of Eq. (2) (E* × 1.59 at × 4 with the 10 MPa
+//! steel of pipeline.yaml; × 4 between particles); the blade's mount, whose preload is a Hertz
+//! force at a fixed powder–steel overlap, stiffens with that E*.
 //!
 //! The fines tail keeps the sieve's upper bound and the geometric centre √(ab) as median, and
 //! reaches down to a/2; its log-standard deviation σ is solved so that the number fraction below
@@ -91,6 +108,7 @@ pub enum Mechanism {
     WallFriction,
     Fines,
     Clumps,
+    Modulus,
 }
 
 /// The settings a mechanism changes, borrowed from a raking or an angle-of-repose job (both
@@ -142,11 +160,12 @@ pub struct Entry {
 }
 
 impl Mechanism {
-    pub const ALL: [Mechanism; 4] = [
+    pub const ALL: [Mechanism; 5] = [
         Mechanism::RollingResistance,
         Mechanism::WallFriction,
         Mechanism::Fines,
         Mechanism::Clumps,
+        Mechanism::Modulus,
     ];
 
     /// The catalog name (`rolling_resistance`, …).
@@ -156,6 +175,7 @@ impl Mechanism {
             Mechanism::WallFriction => "wall_friction",
             Mechanism::Fines => "fines",
             Mechanism::Clumps => "clumps",
+            Mechanism::Modulus => "modulus",
         }
     }
 
@@ -170,9 +190,9 @@ impl Mechanism {
 
     /// Whether a seed draws the same particles with the mechanism on as without it, so that
     /// design runs share their random numbers with the baseline's (common random numbers):
-    /// contact laws and walls change no particle, satellites have their own random stream
-    /// and leave the hosts as they were, but a fines tail resamples every diameter (a
-    /// truncated log-normal by rejection, not the sieve range's inverse CDF).
+    /// contact laws, a stiffer powder and walls change no particle, satellites have their own
+    /// random stream and leave the hosts as they were, but a fines tail resamples every
+    /// diameter (a truncated log-normal by rejection, not the sieve range's inverse CDF).
     pub fn keeps_particles(self) -> bool {
         !matches!(self, Mechanism::Fines)
     }
@@ -245,6 +265,25 @@ impl Mechanism {
                               change how the bed packs.",
                 parameters: vec![p("satellite_fraction", "-", 0.0, 0.6, 0.0)],
                 moves: vec![AngleOfRepose, AreaRatio, MeanZOverD, VolumeFraction],
+                available: true,
+            },
+            Mechanism::Modulus => Entry {
+                mechanism: self,
+                name: self.name(),
+                description: "Stiffer particles, the paper's \"elastic deformation of particles\": the \
+                              powder's Young's modulus × 2^θ (θ ∈ [0, 2]: × 1 to × 4 of the reduced \
+                              10 MPa, toward the real material's 110 GPa), the powder–steel pair through \
+                              the powder's share of E*; steel's own modulus unchanged. JKR contacts \
+                              shrink (a₀ ∝ E*^(-1/3), pull-off overlap ∝ E*^(-2/3)) at the same \
+                              pull-off force 3πγR*: less work breaks a contact. The time step (a \
+                              fraction of the Rayleigh time, ∝ E^(-1/2)) follows: × 4 costs 2 × the steps.",
+                parameters: vec![p("log2_modulus_factor", "-", 0.0, 2.0, 0.0)],
+                // What cohesion decides: the work that breaks a contact, F_c·δ_c ∝ E*^(-2/3), so
+                // the pile's angle (the paper's suspect) and the clusters that leave gaps in the
+                // spread layer (area ratio) and loosen the bed (volume fraction, also shallower
+                // overlaps). The particles' sizes and how high they sit (overlaps well below 1 %
+                // of a diameter) are not what it changes.
+                moves: vec![AngleOfRepose, AreaRatio, VolumeFraction],
                 available: true,
             },
         }
@@ -324,6 +363,8 @@ impl Mechanism {
                     ratio: SATELLITE_RATIO,
                 })
             }
+            // θ = log₂ of the factor (module doc); 2^θ is exact for the design's θ = 0, 1, 2.
+            Mechanism::Modulus => powder.youngs_modulus *= values[0].exp2(),
         }
         Ok(())
     }
@@ -488,6 +529,20 @@ mod tests {
         // Abramowitz & Stegun Table 26.1: Φ(1) = 0.8413447461, Φ(-2) = 0.0227501319.
         assert!((phi(1.0) - 0.8413447461).abs() < 1e-9);
         assert!((phi(-2.0) - 0.0227501319).abs() < 1e-9);
+    }
+
+    /// `replicate conceal --mechanism modulus --strength 2` plants E × 4, the top of the range.
+    #[test]
+    fn modulus_takes_a_log2_factor_in_range() {
+        let m = Mechanism::from_name("modulus").unwrap();
+        assert!(m.check(&[2.0]).is_ok() && m.check(&[0.0]).is_ok());
+        let e = m.check(&[2.5]).unwrap_err().to_string();
+        assert!(
+            e.contains("log2_modulus_factor = 2.5 is outside [0, 2]"),
+            "{e}"
+        );
+        assert!(m.check(&[-0.5]).is_err());
+        assert!(m.keeps_particles());
     }
 
     #[test]
