@@ -305,13 +305,14 @@ enum Command {
     },
     /// Generate recordings from a truth model with a concealed mechanism (and truth.yaml apart).
     Conceal {
-        /// Catalog mechanism (rolling_resistance, wall_friction, fines, clumps), `none`, or an
-        /// effect outside the catalog: `restitution` (every contact's coefficient) or
+        /// Catalog mechanism (rolling_resistance, wall_friction, fines, clumps, modulus), `none`,
+        /// or an effect outside the catalog: `restitution` (every contact's coefficient) or
         /// `oversize` (a tail above the sieve).
         #[arg(long)]
         mechanism: String,
-        /// The mechanism's parameter value (μ_r, roughness, fines or satellite fraction, the
-        /// restitution, the oversize fraction); ignored for none.
+        /// The mechanism's parameter value (μ_r, roughness, fines or satellite fraction, log₂ of
+        /// the powder's modulus factor, the restitution, the oversize fraction); ignored for
+        /// none.
         #[arg(long, default_value_t = 0.0)]
         strength: f64,
         /// Seed of the truth runs and of the measurement noise.

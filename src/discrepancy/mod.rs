@@ -1,7 +1,7 @@
 //! Discrepancy analysis: when simulation and recordings differ, locate the mismatch.
 //!
-//! - [`catalog`]: the candidate physics (rolling resistance, wall friction, fines, clumps), their
-//!   parameters and how each changes a job;
+//! - [`catalog`]: the candidate physics (rolling resistance, wall friction, fines, clumps, the
+//!   powder's modulus), their parameters and how each changes a job;
 //! - [`recordings`]: the recordings file (measured observations with uncertainty, conditions,
 //!   set-up and source), parsed and checked with errors that name the file, the observation and
 //!   the key;

@@ -743,10 +743,16 @@ mod tests {
         let rows = vec![row(0.05, 1.00001), row(0.2, 1.00002)];
         let refs = vec![super::super::config::ConvergenceJob {
             stage: "rake_size_ranges".into(),
-            params: [("range".to_string(), json!("106-150"))].into_iter().collect(),
+            params: [("range".to_string(), json!("106-150"))]
+                .into_iter()
+                .collect(),
         }];
         let c = convergence_points(&rows, &refs, &[0.2], 0.2);
-        let p = c.points.iter().find(|p| p.observable == "mean_z_over_d").unwrap();
+        let p = c
+            .points
+            .iter()
+            .find(|p| p.observable == "mean_z_over_d")
+            .unwrap();
         assert!(p.change_in_sigma.unwrap() > 5.0);
         assert_eq!(p.exceeds_seed_error, Some(false));
     }
