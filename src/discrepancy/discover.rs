@@ -56,7 +56,9 @@
 //!    of the range explored (χ² still falls towards it; one of the 61 grid points inside, χ²
 //!    rises at the end and the minimum is interior): θ
 //!    at the top of its range, `max`, or at the bottom where that is not `off` (θ = off is the
-//!    mechanism switched off, an answer inside the range); ℓ at ±ln 2, where γ is free. Such a
+//!    mechanism switched off, an answer inside the range); ℓ at ±ln 2, where γ is free and its
+//!    profile interval excludes the calibrated value ℓ = 0 (where it includes it, χ² is flat
+//!    in γ and the edge is where a flat minimum happened to fall). Such a
 //!    value is not a finding, since the fit may want one beyond the range: rows record it
 //!    (`at_edge`), a best candidate at the edge in θ is not named (`not_explained`, with a
 //!    summary line giving its value, the range and its Δχ², and saying that a wider range must
@@ -921,7 +923,10 @@ fn fit_family(
     let mut parameters = BTreeMap::new();
     let mut at_edge = Vec::new();
     if gamma_free {
-        if let Some(edge) = surface::ell_edge(l) {
+        // γ at the edge of its box is pinned only where the data need it away from the
+        // calibrated value (the interval excludes ℓ = 0): a flat χ² in γ (raking data barely
+        // constrain it) puts the minimum anywhere, an edge included, and means nothing.
+        if let Some(edge) = surface::ell_edge(l).filter(|_| !(llo <= 0.0 && 0.0 <= lhi)) {
             at_edge.push(EdgeFlag {
                 parameter: SURFACE_ENERGY.into(),
                 value: gamma * l.exp(),
@@ -1755,6 +1760,57 @@ mod tests {
         let d = decide_on(&case(0.0, 0.3));
         assert_eq!(d.verdict, "nothing_missing");
         assert!(d.edge_candidate.is_none());
+    }
+
+    #[test]
+    fn a_flat_gamma_at_the_edge_is_not_pinned() {
+        // Recordings no γ moves (every surface flat in ℓ): the grid minimum falls on the first
+        // point, ℓ = −ln 2, but the interval spans the box and holds the calibrated γ, so the
+        // edge means nothing and the calibrated physics fits: nothing missing.
+        let obs: Vec<Obs> = (0..4)
+            .map(|j| Obs {
+                id: format!("o{j}"),
+                key: key(j),
+                recorded: 0.0,
+                sigma: 0.05,
+                gamma_set: false,
+            })
+            .collect();
+        let flat = |theta: bool| Surface {
+            coef: (0..4)
+                .map(|j| {
+                    let c = if theta && j > 0 {
+                        [0.0, 1.0, 0.0, 0.0, 0.0, 0.0]
+                    } else {
+                        [0.0; 6]
+                    };
+                    (key(j), c)
+                })
+                .collect(),
+            theta: theta.then(|| {
+                let p = &M.entry().parameters[0];
+                (p.off.min(p.min), p.max)
+            }),
+        };
+        let fits = fit_on_surfaces(
+            obs,
+            1,
+            G0,
+            None,
+            flat(false),
+            vec![(M, flat(true), Scatter::new())],
+        );
+        let g = &fits.gamma_only.parameters[SURFACE_ENERGY];
+        assert!(
+            g.lo <= G0 && G0 <= g.hi,
+            "the interval holds the calibrated γ: {g:?}"
+        );
+        assert!(
+            fits.gamma_only.at_edge.is_empty(),
+            "{:?}",
+            fits.gamma_only.at_edge
+        );
+        assert_eq!(decide_on(&fits).verdict, "nothing_missing");
     }
 
     /// The report of a decision on `fits`, written into a fresh directory.
