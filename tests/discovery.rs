@@ -6,11 +6,12 @@
 //! fitted strength that covers the truth, and say "nothing_missing" for the null.
 //!
 //! Each case other than `profile` is a row of the scoring run in DISCOVERY.md (same design,
-//! seeds and binary, so the same numbers). There every planted mechanism was named (27 of 27)
-//! and no null was called `found` (0 of 8), and the intervals covered the truth in 63 % of the
-//! cases against a nominal 68 % (fines 2 of 6). The cases here were chosen among those whose
-//! interval covers, so the coverage assertion guards against regressions; it is not evidence
-//! that the intervals are calibrated.
+//! seeds and binary, so the same numbers). There 28 of the 30 cases of these four mechanisms
+//! were named (the two others fit at the top of the roughness range and are refused by the edge
+//! rule), no null was called `found` (0 of 8), and the intervals covered the truth in 60 % of
+//! those cases against a nominal 68 % (fines 2 of 6). The cases here were chosen among those
+//! whose interval covers, so the coverage assertion guards against regressions; it is not
+//! evidence that the intervals are calibrated.
 //!
 //! All discoveries share their simulations (same conditions, seeds and design points), so the
 //! store runs them once.
@@ -155,7 +156,10 @@ fn discover_names_each_concealed_mechanism_and_nothing_for_the_null() {
         // The ranked table: every candidate with its misfit before and after, held-out error
         // and criterion; the fit never makes a nested candidate worse than γ alone.
         let cands = report["candidates"].as_array().unwrap();
-        assert_eq!(cands.len(), 4);
+        assert_eq!(
+            cands.len(),
+            rakedem::discrepancy::catalog::Mechanism::ALL.len()
+        );
         for c in cands {
             for k in [
                 "name",
