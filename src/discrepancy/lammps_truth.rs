@@ -178,10 +178,17 @@ fn run_one(
                 tail: tail.into_iter().rev().collect::<Vec<_>>().join("\n"),
             });
         }
-        if dir.exists() {
-            std::fs::remove_dir_all(&dir).map_err(io(&dir))?;
+        if dir.join("final.lammpstrj").exists() {
+            // Another process finished the same run meanwhile: the same deck gives the same
+            // run, so its copy is kept and ours dropped.
+            std::fs::remove_dir_all(&scratch).map_err(io(&scratch))?;
+        } else {
+            if dir.exists() {
+                // A directory without the dump was left by no finished run.
+                std::fs::remove_dir_all(&dir).map_err(io(&dir))?;
+            }
+            std::fs::rename(&scratch, &dir).map_err(io(&dir))?;
         }
-        std::fs::rename(&scratch, &dir).map_err(io(&dir))?;
     }
     let rows = crate::snapshot::read_particles(&dump)?;
     let spheres: Vec<Sphere> = rows.iter().map(Sphere::from).collect();
