@@ -220,11 +220,13 @@ fn pair_params(spec: &SimulationSpec, i: usize, j: usize) -> PairParams {
 /// particle resting under its own weight makes. rakedem's SDS rolling spring follows the
 /// contact (`k_r = s_r·8G*a`, `η_r = d_r·x_t·α·sqrt(m*·(4/3)E*a)`); LAMMPS 29Sep2021 has no
 /// such scaling, so the deck fixes a at `a_ref`, the JKR contact radius under the load
-/// `F = m* g` (the weight a bed contact carries; JKR:
+/// `F = m* g` (a reference load of the order of a bed contact's: a particle's weight on a wall,
+/// where m* = m, and half of it between two equal particles; JKR:
 /// `a³ = 3R*/(4E*)·(F + 6πγR* + sqrt(12πγR*F + (6πγR*)²))`, Hertz for γ = 0). In a cohesive
-/// bed the cohesion (pull-off 3πγR*, 3× the weight of a 60 µm particle at γ = 0.1 mJ/m²) sets
-/// a_ref, so loaded contacts are stiffer in rakedem and unloaded ones alike. Returns
-/// (k_roll [N/m], gamma_roll [N·s/m], a_ref [m]).
+/// bed the cohesion (pull-off 3πγR*, 3× the weight of a 60 µm particle at γ = 0.1 mJ/m²)
+/// dominates a_ref. Contacts loaded above F have a stiffer rolling spring in rakedem than in
+/// the deck, contacts loaded below it a softer one. Returns (k_roll [N/m], gamma_roll [N·s/m],
+/// a_ref [m]).
 pub fn rolling_in_lammps_terms(
     model: &ContactModel,
     p: &PairParams,
@@ -269,11 +271,17 @@ fn mean_particle(spec: &SimulationSpec, m: usize) -> (f64, f64) {
     (r, rho * 4.0 / 3.0 * std::f64::consts::PI * r.powi(3))
 }
 
-/// ` rolling sds …` for a contact of materials `i` and `j` (j = `None`: a wall of infinite
-/// radius and mass), or nothing when it has no rolling friction.
-fn rolling_clause(spec: &SimulationSpec, p: &PairParams, i: usize, j: Option<usize>) -> String {
+/// The ` rolling sds …` clause for a contact of materials `i` and `j` (j = `None`: a wall of
+/// infinite radius and mass) and a note saying where its constants were taken; `None` when the
+/// contact has no rolling friction.
+fn rolling_clause(
+    spec: &SimulationSpec,
+    p: &PairParams,
+    i: usize,
+    j: Option<usize>,
+) -> Option<(String, String)> {
     if p.mu_r <= 0.0 || !spec.contact.has_rolling() {
-        return String::new();
+        return None;
     }
     let (ri, mi) = mean_particle(spec, i);
     let (r_eff, m_eff) = match j {
@@ -284,10 +292,10 @@ fn rolling_clause(spec: &SimulationSpec, p: &PairParams, i: usize, j: Option<usi
         None => (ri, mi),
     };
     let (k, g, a) = rolling_in_lammps_terms(&spec.contact, p, r_eff, m_eff, spec.gravity.norm());
-    format!(
-        " rolling sds {k:.17e} {g:.17e} {:.17e}   # constant k_roll, gamma_roll at a_ref = {a:.4e} m (R* = {r_eff:.4e} m)",
-        p.mu_r
-    )
+    Some((
+        format!(" rolling sds {k:.17e} {g:.17e} {:.17e}", p.mu_r),
+        format!("constant k_roll, gamma_roll at a_ref = {a:.4e} m (R* = {r_eff:.4e} m)"),
+    ))
 }
 
 /// `tangential …` of a pair or wall: Mindlin with an explicit kt = 8G*, or none.
@@ -500,6 +508,8 @@ pub fn export_spec(
                 p.gamma,
                 tangential(&spec.contact.tangential, &p),
                 rolling_clause(spec, &p, i, Some(j))
+                    .map(|(clause, note)| format!("{clause}   # {note}"))
+                    .unwrap_or_default()
             )?;
         }
     }
@@ -536,14 +546,14 @@ pub fn export_spec(
     for (i, w) in spec.walls.iter().enumerate() {
         let p = pair_params(spec, pm, w.material);
         let nu = 0.3;
-        // The rolling clause's comment must not end the fix line early: the deck puts it on
-        // the line before.
-        let roll = rolling_clause(spec, &p, pm, None);
-        let (roll, roll_note) = match roll.split_once("   # ") {
-            Some((c, note)) => (c.to_string(), format!("# wall {i} rolling: {note}\n")),
-            None => (String::new(), String::new()),
+        // The rolling note goes on the line before: a comment must not end the fix line early.
+        let roll = match rolling_clause(spec, &p, pm, None) {
+            Some((clause, note)) => {
+                writeln!(deck, "# wall {i} rolling: {note}")?;
+                clause
+            }
+            None => String::new(),
         };
-        deck.push_str(&roll_note);
         let model = format!(
             "dmt {:.17e} {:.17e} {nu} {:.17e} damping tsuji {}{roll}",
             2.0 * (1.0 - nu) * p.e_eff,
