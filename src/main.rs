@@ -47,7 +47,6 @@ impl PipelineArgs {
     }
 }
 
-/// Where pipeline jobs run (`--executor`).
 /// The engine of `replicate conceal`'s truth runs.
 #[derive(clap::ValueEnum, Clone, Copy, PartialEq, Eq, Debug)]
 enum TruthEngine {
@@ -55,6 +54,25 @@ enum TruthEngine {
     Lammps,
 }
 
+/// A pour method for `replicate discover --pile-method`.
+#[derive(clap::ValueEnum, Clone, Copy, PartialEq, Eq, Debug)]
+enum PileMethodArg {
+    /// The lifted cylinder (calibrate_gamma's).
+    Cylinder,
+    /// The paper's funnel.
+    Funnel,
+}
+
+impl From<PileMethodArg> for rakedem::discrepancy::recordings::PileMethod {
+    fn from(m: PileMethodArg) -> Self {
+        match m {
+            PileMethodArg::Cylinder => Self::Cylinder,
+            PileMethodArg::Funnel => Self::Funnel,
+        }
+    }
+}
+
+/// Where pipeline jobs run (`--executor`).
 #[derive(clap::ValueEnum, Clone, Copy, PartialEq, Eq, Debug)]
 enum ExecutorKind {
     /// Threads of this process.
@@ -363,6 +381,18 @@ enum Command {
         /// moves freely within ½–2 × the calibrated value.
         #[arg(long, value_delimiter = ',', value_name = "LO,HI")]
         gamma_interval: Vec<f64>,
+        /// Run every candidate's full 3 × 3 design at once instead of the budgeted search
+        /// (screen every candidate, refine those still open).
+        #[arg(long)]
+        full_design: bool,
+        /// Simulate every recorded pile by this method instead of the recorded one (the
+        /// model's stand-in, stated in the report): the pipeline's own definition of it.
+        #[arg(long, value_enum)]
+        pile_method: Option<PileMethodArg>,
+        /// Leave the piles at the profile's size even where the pile-size study
+        /// (pile_size_convergence) asks for more particles.
+        #[arg(long)]
+        profile_piles: bool,
         #[command(flatten)]
         common: PipelineArgs,
         #[arg(long)]
@@ -780,12 +810,21 @@ fn run() -> Result<ExitCode> {
             replicates,
             candidates,
             gamma_interval,
+            full_design,
+            pile_method,
+            profile_piles,
             common,
             jobs,
         } => {
             use rakedem::discrepancy::{discover, model};
             let pipe = load_pipeline(&common)?;
-            let ctx = model::Context::new(&pipe, &common.profile)?;
+            let mut ctx = model::Context::new(&pipe, &common.profile)?;
+            if !profile_piles
+                && let Some((p, study)) = pipeline::pile_size_study(&pipe, &common.results)
+            {
+                ctx = ctx.with_pile_study(&p, &study);
+            }
+            ctx.pile_method = pile_method.map(|m| ctx.pour_method(m.into()));
             let rec = rakedem::discrepancy::load(&recordings)?;
             let gamma = match gamma {
                 Some(g) => g,
@@ -803,6 +842,7 @@ fn run() -> Result<ExitCode> {
                     results: &common.results,
                     workers: jobs.unwrap_or_else(rakedem::parallel::cores),
                     gamma_sigma_ln,
+                    full_design,
                 },
                 &out,
             )?;
@@ -959,6 +999,13 @@ fn check(a: &PipelineArgs, bands: &std::path::Path) -> Result<bool> {
         },
         pipeline::check::table(&out)
     );
+    let notes = pipeline::pile_size_notes(&pipe, &a.results, &a.profile);
+    if !notes.is_empty() {
+        println!("pile-size rule (a finding, not a band):");
+        for n in &notes {
+            println!("  {n}");
+        }
+    }
     let failed = pipeline::check::failed(&out);
     if !failed.is_empty() {
         eprintln!("bands failed: {}", failed.join(", "));

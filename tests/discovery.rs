@@ -131,6 +131,22 @@ fn discover_names_each_concealed_mechanism_and_nothing_for_the_null() {
             serde_json::from_slice(&std::fs::read(report_dir.join("report.json")).unwrap())
                 .unwrap();
         assert_eq!(report["verdict"], verdict, "{mechanism}: {report:#}");
+        // The budgeted search: the best candidate (the one a verdict can name) refined to its
+        // full design; where a mechanism stands out, fewer simulations than every candidate's
+        // full design (a null, where none stands out by the slack, may need them all).
+        let spent = report["simulations"].as_u64().unwrap();
+        let budget = &report["budget"];
+        let full = budget["full_design_simulations"].as_u64().unwrap();
+        let split = budget["refined"].as_array().unwrap().len()
+            + budget["screened"].as_array().unwrap().len();
+        assert_eq!(split, rakedem::discrepancy::catalog::Mechanism::ALL.len());
+        if verdict == "found" {
+            assert!(spent < full, "{spent} of {full}: {budget:#}");
+        } else {
+            assert!(spent <= full, "{spent} of {full}: {budget:#}");
+        }
+        let best = report["candidates"][0].clone();
+        assert_eq!(best["design"], "full", "{best}");
         if verdict == "found" {
             assert_eq!(report["mechanism"], mechanism, "{mechanism}: {report:#}");
             assert!(report["parameters"]["surface_energy"]["value"].is_number());

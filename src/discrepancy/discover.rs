@@ -34,9 +34,26 @@
 //!      the baseline widens its own intervals.
 //!
 //!    The model without a new mechanism is refitted in γ alone the same way, so that every
-//!    candidate is compared with the best the old physics can do. Budget: `replicates` ×
-//!    groups + (2 + 6 × candidates) × groups simulations, all cached in the store (a second
-//!    discovery on the same conditions reruns nothing).
+//!    candidate is compared with the best the old physics can do.
+//!
+//!    *The budgeted search.* The full design costs `replicates` × groups + (2 + 6 ×
+//!    candidates) × groups simulations, most of them on candidates that lose by far. So every
+//!    candidate is first *screened*: one run per group with its mechanism at the top of its
+//!    range at the calibrated γ (its θ = off points are the γ-only runs), a surface linear in θ
+//!    on top of the γ-only one (`surface::basis_terms`), fitted like the others. Then the
+//!    search refines to the full 3 × 3 design (five more runs per group; every point keeps the
+//!    seed it has in the full design, so refining only adds runs) the best screen, and then
+//!    every candidate whose screened AIC is less than a slack above the best refined one's
+//!    (`next_to_refine`). The slack is 10 in AIC (`SLACK_AIC`: "essentially no support"
+//!    for the worse model, Burnham & Anderson) plus the largest AIC any refined candidate
+//!    gained over its own screen (`search_slack`). It stops when every candidate left at its
+//!    screen trails a refined one by at least the slack, so the named candidate and every
+//!    rival within 2 in AIC have their full design (a screen is never named). The threshold's
+//!    bootstrap uses each candidate's surface as far as it was run. `report.json` records what
+//!    was refined, the slack and the full design's cost (`budget`); `--full-design` runs the
+//!    full design of every candidate at once. Every run is cached in the store, so a discovery
+//!    killed mid-way reruns nothing it finished, and a second one on the same conditions
+//!    reruns nothing.
 //! 5. **Decide.** Δχ² = χ²(γ only) − χ²(candidate); AIC = χ² + 2k (k = 2 for a candidate, 1 for
 //!    γ only) and BIC = χ² + k ln N; held-out error = RMS z of each group predicted by a fit
 //!    without it. The threshold on the largest Δχ² is calibrated on the simulation's own noise:
@@ -92,11 +109,12 @@ use std::path::Path;
 use super::catalog::Mechanism;
 use super::model::{self, Context, Group, ModelError, ModelPoint, Numerics, Run, RunOutput};
 use super::plot::PlotError;
-use super::recordings::{Observable, Recordings};
+use super::recordings::{Observable, PileMethod, Recordings};
 use super::residuals::{self, ResidualError, Simulated};
 use super::surface::{
     self, Design, DesignPoint, ELL, Key, Obs, Prior, Scatter, Spread, Surface, SurfaceError,
 };
+use crate::pipeline::plan::{JobSpec, method_name};
 
 /// Why discovery cannot run or report. The transparent variants are the inner error unchanged.
 #[derive(Debug, thiserror::Error)]
@@ -156,6 +174,9 @@ pub struct DiscoverOptions<'a> {
     /// where γ is free carries the prior (ℓ/σ)² and `decide` applies the prior rule (module doc,
     /// 5.); without it, γ moves freely in its box.
     pub gamma_sigma_ln: Option<f64>,
+    /// Run every candidate's full 3 × 3 design at once instead of screening them first (the
+    /// budget of discovery before the search was budgeted; for comparison).
+    pub full_design: bool,
 }
 
 /// The standard deviation of ln γ from a calibrated 68 % interval `[LO, HI]` of γ [J/m²]
@@ -240,6 +261,38 @@ pub struct CandidateReport {
     /// the calibration's σ of ln γ.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub gamma_shift_sigma: Option<f64>,
+    /// How far the candidate's design was run (`screen`: its mechanism on at one point only,
+    /// a surface linear in θ; `full`: the 3 × 3 design). Absent for the γ-only rows.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub design: Option<Stage>,
+    /// The AIC of the candidate's screen, where it was refined afterwards.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub screen_criterion: Option<f64>,
+}
+
+/// How far a candidate's design is run (module doc, 4.).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Stage {
+    /// θ = off at the three ℓ (the γ-only runs themselves) and θ = max at ℓ = 0: one new run
+    /// per group, a surface linear in θ.
+    Screen,
+    /// The full 3 × 3 design: five more runs per group, the surface quadratic in θ with θℓ.
+    Full,
+}
+
+/// What the budgeted search spent (`report.json`).
+#[derive(Debug, Clone, Serialize)]
+pub struct Budget {
+    /// The AIC margin an unrefined candidate must trail the best refined one by for the search
+    /// to stop: `SLACK_AIC` plus the largest AIC a refined candidate gained over its screen.
+    pub slack: f64,
+    /// The candidates refined to the full design, in the order they were.
+    pub refined: Vec<String>,
+    /// The candidates left at their screen.
+    pub screened: Vec<String>,
+    /// Distinct simulations the full 3 × 3 design of every candidate would have needed.
+    pub full_design_simulations: usize,
 }
 
 /// The calibration's prior on γ (`report.json`): ln γ ~ N(ln `gamma`, `sigma_ln`²), its 68 %
@@ -344,6 +397,9 @@ pub struct Report {
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub not_reproduced: Vec<String>,
     pub simulations: usize,
+    /// What the budgeted search ran and left (`None` with `full_design`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub budget: Option<Budget>,
     pub calibrated_gamma: f64,
     pub replicates: u64,
     /// The scale the model ran at: the profile, and the particles of each group's pile or bed.
@@ -363,6 +419,126 @@ pub struct GroupSize {
     pub observations: Vec<String>,
     /// Particles of its pile or bed.
     pub particles: usize,
+    /// A pile: the pour method simulated (`cylinder` or `funnel`), and the one recorded where
+    /// the recording names one.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub method: Option<String>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub recorded_method: Option<String>,
+    /// A pile: the converged count of its size range and method in the pile-size study the
+    /// discovery followed (`None`: no study, or none converged there).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub converged_count: Option<usize>,
+}
+
+/// The size of every group's simulations, and for piles their method and the pile-size rule.
+fn group_sizes(
+    ctx: &Context,
+    groups: &[Group],
+    numerics: &Numerics,
+    gamma: f64,
+) -> Result<Vec<GroupSize>> {
+    let model = ModelPoint {
+        gamma,
+        mechanism: None,
+    };
+    groups
+        .iter()
+        .map(|g| {
+            let spec = ctx.spec(g, &model, numerics, 1)?;
+            let method = match &spec {
+                JobSpec::Drop(d) => Some(method_name(&d.method).to_string()),
+                JobSpec::Rake(_) => None,
+            };
+            let converged_count = method.as_ref().and_then(|m| {
+                let r = ctx.range_name(&g.conditions)?;
+                ctx.min_pile.get(&(r, m.clone())).copied()
+            });
+            Ok(GroupSize {
+                experiment: g.experiment.clone(),
+                observations: g.observations.clone(),
+                particles: spec.particles(),
+                recorded_method: g.setup.method.map(|m| {
+                    match m {
+                        PileMethod::Funnel => "funnel",
+                        PileMethod::Cylinder => "cylinder",
+                    }
+                    .to_string()
+                }),
+                method,
+                converged_count,
+            })
+        })
+        .collect()
+}
+
+/// What the report says about the piles' size and method: the pile-size rule it followed (or
+/// that there is none to follow), and a stand-in for a recorded method.
+fn pile_notes(ctx: &Context, sizes: &[GroupSize]) -> Vec<String> {
+    let piles: Vec<&GroupSize> = sizes.iter().filter(|g| g.method.is_some()).collect();
+    if piles.is_empty() {
+        return Vec::new();
+    }
+    let mut notes = Vec::new();
+    let list = |gs: &[&GroupSize]| {
+        gs.iter()
+            .map(|g| {
+                format!(
+                    "{} ({} particles, {}{})",
+                    g.observations.join(", "),
+                    g.particles,
+                    g.method.as_deref().unwrap_or(""),
+                    g.converged_count
+                        .map(|c| format!("; converged count {c}"))
+                        .unwrap_or_default()
+                )
+            })
+            .collect::<Vec<_>>()
+            .join("; ")
+    };
+    match &ctx.pile_study {
+        Some(p) => {
+            let (ruled, open): (Vec<&GroupSize>, Vec<&GroupSize>) =
+                piles.iter().partition(|g| g.converged_count.is_some());
+            if !ruled.is_empty() {
+                notes.push(format!(
+                    "Piles at least the converged count of the pile-size study                      (pile_size_convergence, profile {p}): {}.",
+                    list(&ruled)
+                ));
+            }
+            if !open.is_empty() {
+                notes.push(format!(
+                    "No converged count in the pile-size study (profile {p}) for: {}; these                      piles are the profile's size, and whether it is large enough is not known.",
+                    list(&open)
+                ));
+            }
+        }
+        None => notes.push(format!(
+            "The pile-size study (pile_size_convergence) has no stored summary: the piles are              the profile's size ({}), and whether it is large enough for an angle of repose to              mean something is not known.",
+            list(&piles)
+        )),
+    }
+    let stand_in: Vec<&&GroupSize> = piles
+        .iter()
+        .filter(|g| {
+            g.recorded_method
+                .as_ref()
+                .is_some_and(|r| Some(r) != g.method.as_ref())
+        })
+        .collect();
+    if !stand_in.is_empty() {
+        notes.push(format!(
+            "Stand-in: recorded by {}, simulated by {} (`--pile-method`): {}.",
+            stand_in[0].recorded_method.as_deref().unwrap_or(""),
+            stand_in[0].method.as_deref().unwrap_or(""),
+            stand_in
+                .iter()
+                .map(|g| g.observations.join(", "))
+                .collect::<Vec<_>>()
+                .join("; ")
+        ));
+    }
+    notes
 }
 
 /// Runs discovery on a recordings file; writes the report into `out`.
@@ -392,26 +568,83 @@ pub fn discover(
         .copied()
         .filter(|m| m.entry().available)
         .collect();
-    let plan = plan_runs(&groups, &candidates, o.gamma, o.replicates);
-    let done = run(ctx, rec, &groups, &plan, &numerics, o.results, o.workers)?;
-    let base = baseline(rec, &groups, &done.values, o.replicates)?;
+    // The budgeted search (module doc, 4.): screen every candidate, refine the open ones.
+    let mut stages = vec![
+        if o.full_design {
+            Stage::Full
+        } else {
+            Stage::Screen
+        };
+        candidates.len()
+    ];
+    let mut screens: Vec<Option<f64>> = vec![None; candidates.len()];
+    let mut refined: Vec<String> = Vec::new();
+    let (plan, done, base, mut fits, slack) = loop {
+        let plan = plan_runs(&groups, &candidates, o.gamma, o.replicates, &stages);
+        let done = run(ctx, rec, &groups, &plan, &numerics, o.results, o.workers)?;
+        let base = baseline(rec, &groups, &done.values, o.replicates)?;
+        let design = Design {
+            points: &plan.points,
+            spread: &base.spread,
+            values: &done.values[plan.first_design_run..],
+            groups: groups.len(),
+        };
+        let obs = fit_observations(rec, &groups, &base, o.replicates);
+        let fits = fit(
+            &groups,
+            &design,
+            &done.results[plan.first_design_run..],
+            obs,
+            &candidates,
+            o.gamma,
+            prior,
+        )?;
+        let criteria: Vec<f64> = fits.candidates.iter().map(|c| c.report.criterion).collect();
+        for (ci, st) in stages.iter().enumerate() {
+            if *st == Stage::Screen {
+                screens[ci] = Some(criteria[ci]);
+            }
+        }
+        let slack = search_slack(&criteria, &stages, &screens);
+        match next_to_refine(&criteria, &stages, slack) {
+            Some(ci) => {
+                stages[ci] = Stage::Full;
+                refined.push(candidates[ci].name().to_string());
+            }
+            None => break (plan, done, base, fits, slack),
+        }
+    };
+    for (c, (st, sc)) in fits.candidates.iter_mut().zip(stages.iter().zip(&screens)) {
+        c.report.design = Some(*st);
+        c.report.screen_criterion = sc.filter(|_| *st == Stage::Full);
+    }
     let design = Design {
         points: &plan.points,
         spread: &base.spread,
         values: &done.values[plan.first_design_run..],
         groups: groups.len(),
     };
-    let design_results = &done.results[plan.first_design_run..];
-    let obs = fit_observations(rec, &groups, &base, o.replicates);
-    let mut fits = fit(
-        &groups,
-        &design,
-        design_results,
-        obs,
-        &candidates,
-        o.gamma,
-        prior,
-    )?;
+    let budget = (!o.full_design).then(|| Budget {
+        slack,
+        refined,
+        screened: candidates
+            .iter()
+            .zip(&stages)
+            .filter(|(_, st)| **st == Stage::Screen)
+            .map(|(m, _)| m.name().to_string())
+            .collect(),
+        full_design_simulations: distinct_jobs(
+            &groups,
+            &plan_runs(
+                &groups,
+                &candidates,
+                o.gamma,
+                o.replicates,
+                &vec![Stage::Full; candidates.len()],
+            )
+            .runs,
+        ),
+    });
     let threshold = surface::threshold(
         &fits.obs,
         &fits.null,
@@ -425,7 +658,9 @@ pub fn discover(
         prior,
     );
     surrogate_error(&mut fits, &design, o.gamma)?;
-    let decision = decide(rec, &groups, &base, &fits, threshold, o.gamma);
+    let mut decision = decide(rec, &groups, &base, &fits, threshold, o.gamma);
+    let sizes = group_sizes(ctx, &groups, &numerics, o.gamma)?;
+    decision.summary.extend(pile_notes(ctx, &sizes));
     let report = Report {
         verdict: decision.verdict.into(),
         mechanism: decision.mechanism,
@@ -446,23 +681,11 @@ pub fn discover(
         edge_candidate: decision.edge_candidate,
         not_reproduced: base.not_reproduced,
         simulations: done.simulations,
+        budget,
         calibrated_gamma: o.gamma,
         replicates: o.replicates,
         profile: ctx.profile_name.clone(),
-        sizes: groups
-            .iter()
-            .map(|g| {
-                let model = ModelPoint {
-                    gamma: o.gamma,
-                    mechanism: None,
-                };
-                Ok(GroupSize {
-                    experiment: g.experiment.clone(),
-                    observations: g.observations.clone(),
-                    particles: ctx.spec(g, &model, &numerics, 1)?.particles(),
-                })
-            })
-            .collect::<Result<_>>()?,
+        sizes,
         wall_seconds: 0.0,
     };
     let report = Report {
@@ -548,13 +771,64 @@ pub fn design_seeds(points: &[DesignPoint]) -> Vec<u64> {
         .collect()
 }
 
-/// The baseline's `replicates` seeds of every group, then the 3 × 3 design of γ only and of
-/// each candidate on every group.
+/// The AIC margin of the budgeted search: an unrefined candidate whose screen trails the best
+/// refined candidate by more than this (plus what refining gained elsewhere, `search_slack`) is
+/// left at its screen. ΔAIC > 10 is "essentially no support" for the worse model (Burnham &
+/// Anderson 2002, *Model Selection and Multimodel Inference*, §2.6).
+pub const SLACK_AIC: f64 = 10.0;
+
+/// The margin the search stops at: `SLACK_AIC` plus the largest AIC any refined candidate
+/// gained over its own screen (`screens`: each candidate's screened AIC, where it was
+/// screened), since an unrefined one may gain as much when refined.
+pub fn search_slack(criteria: &[f64], stages: &[Stage], screens: &[Option<f64>]) -> f64 {
+    let gain = criteria
+        .iter()
+        .zip(stages.iter().zip(screens))
+        .filter(|(_, (st, _))| **st == Stage::Full)
+        .filter_map(|(c, (_, sc))| sc.map(|sc| sc - c))
+        .fold(0.0, f64::max);
+    SLACK_AIC + gain
+}
+
+/// The candidate the budgeted search refines next (index), or `None` when it is settled: the
+/// best screen (lowest AIC) while none is refined; then the best unrefined candidate whose AIC
+/// is less than `slack` above the best refined one's. So the search stops only when every
+/// candidate left at its screen trails a refined one by at least `slack`: the best candidate
+/// and every rival within `slack` of it have their full design.
+pub fn next_to_refine(criteria: &[f64], stages: &[Stage], slack: f64) -> Option<usize> {
+    let best_of = |st: Stage| {
+        (0..criteria.len())
+            .filter(|&i| stages[i] == st)
+            .min_by(|&a, &b| criteria[a].total_cmp(&criteria[b]))
+    };
+    let next = best_of(Stage::Screen)?;
+    match best_of(Stage::Full) {
+        None => Some(next),
+        Some(b) => (criteria[next] < criteria[b] + slack).then_some(next),
+    }
+}
+
+/// Whether the design of a candidate at `stage` holds `p` (one of its full design's points).
+fn in_stage(p: &DesignPoint, stage: Stage) -> bool {
+    match stage {
+        Stage::Full => true,
+        Stage::Screen => {
+            let max = p.family.map(|m| m.entry().parameters[0].max);
+            !p.is_on() || (Some(p.theta) == max && p.ell == 0.0)
+        }
+    }
+}
+
+/// The baseline's `replicates` seeds of every group, then the design of γ only and of each
+/// candidate on every group: its screen or its full 3 × 3 design (`stages`, one per
+/// candidate). A point keeps the seed it has in the full design, so refining a candidate only
+/// adds runs.
 pub fn plan_runs(
     groups: &[Group],
     candidates: &[Mechanism],
     gamma: f64,
     replicates: u64,
+    stages: &[Stage],
 ) -> RunPlan {
     let base = ModelPoint {
         gamma,
@@ -570,9 +844,24 @@ pub fn plan_runs(
             });
         }
     }
-    let points = design_points(candidates);
+    let full = design_points(candidates);
+    let seeds = design_seeds(&full);
+    let (points, seeds): (Vec<DesignPoint>, Vec<u64>) = full
+        .into_iter()
+        .zip(seeds)
+        .filter(|(p, _)| match p.family {
+            None => true,
+            Some(m) => {
+                let ci = candidates
+                    .iter()
+                    .position(|c| *c == m)
+                    .expect("a candidate");
+                in_stage(p, stages[ci])
+            }
+        })
+        .unzip();
     let first_design_run = runs.len();
-    for (p, seed) in points.iter().zip(design_seeds(&points)) {
+    for (p, seed) in points.iter().zip(seeds) {
         for g in 0..groups.len() {
             runs.push(Run {
                 group: g,
@@ -615,9 +904,16 @@ pub fn run(
         .zip(&results)
         .map(|(r, out)| model::run_values(rec, &groups[r.group], out))
         .collect::<Result<_, ModelError>>()?;
-    // Distinct jobs: where a group sets γ, the model's γ does not enter its job.
-    let unique: BTreeSet<String> = runs
-        .iter()
+    Ok(RunsDone {
+        results,
+        values,
+        simulations: distinct_jobs(groups, runs),
+    })
+}
+
+/// The distinct jobs among `runs`: where a group sets γ, the model's γ does not enter its job.
+pub fn distinct_jobs(groups: &[Group], runs: &[Run]) -> usize {
+    runs.iter()
         .map(|r| {
             let gamma = if groups[r.group].gamma_is_set() {
                 0.0
@@ -626,12 +922,8 @@ pub fn run(
             };
             format!("{}|{gamma:e}|{:?}|{}", r.group, r.model.mechanism, r.seed)
         })
-        .collect();
-    Ok(RunsDone {
-        results,
-        values,
-        simulations: unique.len(),
-    })
+        .collect::<BTreeSet<String>>()
+        .len()
 }
 
 // ---------------------------------------------------------------- baseline and locate
@@ -984,6 +1276,8 @@ fn fit_family(
         design_scatter: BTreeMap::new(),
         at_edge,
         gamma_shift_sigma: prior.map(|p| l / p.sigma_ln),
+        design: None,
+        screen_criterion: None,
     }
 }
 
@@ -1470,7 +1764,17 @@ pub fn write_report(r: &Report, fits: &Fits, out: &Path) -> Result<()> {
     for p in &r.pattern {
         md.push_str(&format!("- {p}\n"));
     }
-    md.push_str("\n## Candidates, ranked by AIC\n\n| candidate | fitted values (interval) | χ² before | χ² after | Δχ² | held-out RMS z | AIC | BIC | acceptable | at the edge of the range |\n|---|---|---|---|---|---|---|---|---|---|\n");
+    if let Some(b) = &r.budget {
+        md.push_str(&format!(
+            "\n## What the search spent\n\n{} simulations against {} for every candidate's full 3 × 3 design. Every candidate was screened (its mechanism on at the top of its range, at the calibrated γ: a surface linear in its parameter); refined to the full design, in this order: {}; left at the screen, trailing the best refined candidate by at least {:.1} in AIC: {}.\n",
+            r.simulations,
+            b.full_design_simulations,
+            if b.refined.is_empty() { "none".to_string() } else { b.refined.join(", ") },
+            b.slack,
+            if b.screened.is_empty() { "none".to_string() } else { b.screened.join(", ") },
+        ));
+    }
+    md.push_str("\n## Candidates, ranked by AIC\n\n| candidate | design | fitted values (interval) | χ² before | χ² after | Δχ² | held-out RMS z | AIC | BIC | acceptable | at the edge of the range |\n|---|---|---|---|---|---|---|---|---|---|---|\n");
     for c in r
         .candidates
         .iter()
@@ -1489,8 +1793,13 @@ pub fn write_report(r: &Report, fits: &Fits, out: &Path) -> Result<()> {
             .collect();
         let edges: Vec<String> = c.at_edge.iter().map(EdgeFlag::describe).collect();
         md.push_str(&format!(
-            "| {} | {} | {:.1} | {:.1} | {:.1} | {:.2} | {:.1} | {:.1} | {} | {} |\n",
+            "| {} | {} | {} | {:.1} | {:.1} | {:.1} | {:.2} | {:.1} | {:.1} | {} | {} |\n",
             c.name,
+            match c.design {
+                Some(Stage::Screen) => "screen",
+                Some(Stage::Full) => "full",
+                None => "–",
+            },
             vals.join("; "),
             c.misfit_before,
             c.misfit_after,
@@ -1835,6 +2144,7 @@ mod tests {
             edge_candidate: d.edge_candidate,
             not_reproduced: Vec::new(),
             simulations: 0,
+            budget: None,
             calibrated_gamma: G0,
             replicates: 5,
             profile: "test".into(),
@@ -1859,7 +2169,10 @@ mod tests {
         let z = json["gamma_only"]["gamma_shift_sigma"].as_f64().unwrap();
         assert!(z > 2.0 && z < 2.5, "{z}");
         let md = std::fs::read_to_string(dir.path().join("report.md")).unwrap();
-        assert!(md.contains("\n| gamma_free | surface_energy = "), "{md}");
+        assert!(
+            md.contains("\n| gamma_free | – | surface_energy = "),
+            "{md}"
+        );
         assert!(
             md.contains("Calibration prior on γ: ln γ ~ N(ln 1.000e-4, 0.100²)"),
             "{md}"
@@ -2078,5 +2391,129 @@ mod tests {
         let (fits, spread) = alike(None);
         let d = decide_with(&fits, spread);
         assert_eq!((d.verdict, d.separating), ("nothing_missing", None));
+    }
+
+    #[test]
+    fn the_search_refines_the_best_screen_then_every_rival_within_the_slack() {
+        use Stage::{Full, Screen};
+        // Nothing refined yet: the best screen (lowest AIC) first.
+        assert_eq!(
+            next_to_refine(&[30.0, 12.0, 25.0, 50.0], &[Screen; 4], 10.0),
+            Some(1)
+        );
+        // Refined to 11: a rival at 19 is within 10 of it and is refined; 30 and 50 are not.
+        let stages = [Screen, Full, Screen, Screen];
+        assert_eq!(
+            next_to_refine(&[30.0, 11.0, 19.0, 50.0], &stages, 10.0),
+            Some(2)
+        );
+        let stages = [Screen, Full, Full, Screen];
+        assert_eq!(
+            next_to_refine(&[30.0, 11.0, 20.0, 50.0], &stages, 10.0),
+            None
+        );
+        // A margin that grew (refining gained elsewhere) keeps the search open.
+        assert_eq!(
+            next_to_refine(&[30.0, 11.0, 20.0, 50.0], &stages, 20.0),
+            Some(0)
+        );
+        // A refined candidate that ends worse than a screen leaves that screen to refine.
+        assert_eq!(
+            next_to_refine(&[12.0, 20.0], &[Screen, Full], 10.0),
+            Some(0)
+        );
+        // Everything refined: settled.
+        assert_eq!(next_to_refine(&[12.0, 20.0], &[Full, Full], 10.0), None);
+    }
+
+    #[test]
+    fn the_slack_grows_by_what_refining_gained() {
+        use Stage::{Full, Screen};
+        // Refining took the first candidate from 14.5 to 11: 3.5 gained.
+        let slack = search_slack(&[11.0, 30.0], &[Full, Screen], &[Some(14.5), Some(30.0)]);
+        assert!((slack - (SLACK_AIC + 3.5)).abs() < 1e-12, "{slack}");
+        // A refit that ended worse gained nothing; no refined candidate, nothing gained.
+        let worse = search_slack(&[16.0, 30.0], &[Full, Screen], &[Some(14.5), Some(30.0)]);
+        assert_eq!(worse, SLACK_AIC);
+        assert_eq!(search_slack(&[1.0], &[Screen], &[Some(1.0)]), SLACK_AIC);
+        // The full design from the start (no screens): the margin itself.
+        assert_eq!(search_slack(&[1.0], &[Full], &[None]), SLACK_AIC);
+    }
+
+    #[test]
+    fn a_screen_determines_a_surface_linear_in_theta_and_the_full_design_the_quadratic() {
+        let pts = |stage: Stage| -> Vec<DesignPoint> {
+            design_points(&[M])
+                .into_iter()
+                .filter(|p| p.family == Some(M) && in_stage(p, stage))
+                .collect()
+        };
+        let screen = pts(Stage::Screen);
+        // θ = off at the three ℓ (the γ-only runs) and θ = max at ℓ = 0.
+        assert_eq!(screen.len(), 4);
+        assert_eq!(screen.iter().filter(|p| p.is_on()).count(), 1);
+        assert_eq!(surface::basis_terms(Some(M), screen.iter()), vec![1]);
+        assert_eq!(
+            surface::basis_terms(Some(M), pts(Stage::Full).iter()),
+            vec![1, 3, 5]
+        );
+        // Two values of θ on at ℓ = 0: θ and θ², no θℓ.
+        let two: Vec<DesignPoint> = pts(Stage::Full)
+            .into_iter()
+            .filter(|p| p.ell == 0.0)
+            .collect();
+        assert_eq!(surface::basis_terms(Some(M), two.iter()), vec![1, 3]);
+        assert_eq!(surface::basis_terms(None, screen.iter()), vec![0, 2, 4]);
+    }
+
+    #[test]
+    fn refining_a_screened_candidate_only_adds_runs() {
+        let group = |x: f64| Group {
+            experiment: "rake".into(),
+            conditions: Conditions {
+                speed: Some(x),
+                ..Conditions::default()
+            },
+            setup: Setup::default(),
+            observations: Vec::new(),
+        };
+        let groups = [group(0.04), group(0.15)];
+        // Fines draws other particles: its points with the tail on have seeds of their own.
+        let cands = [M, Mechanism::Fines];
+        let plan = |st: [Stage; 2]| plan_runs(&groups, &cands, G0, 5, &st);
+        let screen = plan([Stage::Screen; 2]);
+        let full = plan([Stage::Full; 2]);
+        let key = |r: &Run| {
+            format!(
+                "{}|{:e}|{:?}|{}",
+                r.group, r.model.gamma, r.model.mechanism, r.seed
+            )
+        };
+        let full_keys: BTreeSet<String> = full.runs.iter().map(key).collect();
+        assert!(screen.runs.iter().all(|r| full_keys.contains(&key(r))));
+        // Per group: 5 replicates, γ only at ℓ = ±ln 2 (ℓ = 0 is replicate seed 1), and one
+        // screen run per candidate; the full design adds five more per candidate.
+        assert_eq!(distinct_jobs(&groups, &screen.runs), 2 * (5 + 2 + 2));
+        assert_eq!(distinct_jobs(&groups, &full.runs), 2 * (5 + 2 + 2 * 6));
+        // The fines screen run keeps the seed it has in the full design.
+        let fines_on = |p: &RunPlan| -> Vec<u64> {
+            p.runs
+                .iter()
+                .filter(|r| {
+                    r.model.mechanism.as_ref().is_some_and(|(m, t)| {
+                        *m == Mechanism::Fines && t[0] == m.entry().parameters[0].max
+                    }) && r.model.gamma == G0
+                })
+                .map(|r| r.seed)
+                .collect()
+        };
+        assert_eq!(fines_on(&screen), fines_on(&full));
+        assert!(fines_on(&screen).iter().all(|&k| k > 100));
+        // Refining one candidate adds its five points on every group.
+        let one = plan([Stage::Full, Stage::Screen]);
+        assert_eq!(
+            distinct_jobs(&groups, &one.runs),
+            distinct_jobs(&groups, &screen.runs) + 2 * 5
+        );
     }
 }

@@ -22,9 +22,12 @@ use super::recordings::{Conditions, Observable, Observation, PileMethod, Recordi
 use crate::dem::DiameterDistribution;
 use crate::output::SnapshotError;
 use crate::pipeline::config::{Pipeline, Profile, StageDef, UnknownProfile};
-use crate::pipeline::plan::{Job, JobSpec, area_scale, drop_spec, mean_volume_uniform, rake_spec};
+use crate::pipeline::plan::{
+    Job, JobSpec, area_scale, drop_spec, mean_volume_uniform, method_name, rake_spec,
+};
 use crate::pipeline::stages::JobResult;
 use crate::pipeline::store::{Store, StoreIoError};
+use crate::pipeline::summary::PileSizeConvergence;
 use crate::pipeline::{self, ExecuteError, Keyed, keyed_as};
 use crate::scenario::{PourMethod, SpecError};
 
@@ -141,6 +144,15 @@ pub struct Context<'a> {
     /// An oversize tail of this number fraction on every sieve range (`catalog::with_oversize`):
     /// an effect outside the catalog that only `replicate conceal` plants. `None` otherwise.
     pub oversize: Option<f64>,
+    /// The smallest pile the pile-size study allows per (size range, pour method kind): its
+    /// converged counts (`pipeline::pile_size_study`). A pile of that range and method is
+    /// simulated with at least this many particles; empty: the profile's counts.
+    pub min_pile: BTreeMap<(String, String), usize>,
+    /// The model's stand-in for every recorded pile: simulated by this method instead of the
+    /// recorded one (`None`: as recorded). Reports state it.
+    pub pile_method: Option<PourMethod>,
+    /// The profile whose pile-size study `min_pile` comes from (`None`: no study followed).
+    pub pile_study: Option<String>,
 }
 
 impl<'a> Context<'a> {
@@ -151,7 +163,61 @@ impl<'a> Context<'a> {
             profile_name: profile_name.into(),
             profile,
             oversize: None,
+            min_pile: BTreeMap::new(),
+            pile_method: None,
+            pile_study: None,
         })
+    }
+
+    /// Follow the pile-size rule: every pile at least the converged count of its size range
+    /// and pour method (the study's series without one leave the profile's count). `profile`:
+    /// the profile the study ran in.
+    pub fn with_pile_study(mut self, profile: &str, study: &PileSizeConvergence) -> Self {
+        self.pile_study = Some(profile.to_string());
+        self.min_pile = study
+            .series
+            .iter()
+            .filter_map(|x| {
+                Some((
+                    (x.range.clone(), x.method.clone()),
+                    x.verdict.converged_count?,
+                ))
+            })
+            .collect();
+        self
+    }
+
+    /// The pipeline's own pour method of kind `m` (calibrate_gamma's method, else one of the
+    /// pile-size study's), else the recordings' defaults (a cylinder of half the dish radius
+    /// lifted at 10 mm/s; the paper's funnel 50 mm over a 60 mm dish): the model's stand-in
+    /// when every pile is simulated by `m` (`pile_method`).
+    pub fn pour_method(&self, m: PileMethod) -> PourMethod {
+        let kind = match m {
+            PileMethod::Funnel => "funnel",
+            PileMethod::Cylinder => "cylinder",
+        };
+        let mut defined = self.pipe.file.stages.values().flat_map(|d| match d {
+            StageDef::CalibrateGamma { method, .. } => vec![*method],
+            StageDef::PileSizeConvergence { methods, .. } => methods.clone(),
+            _ => Vec::new(),
+        });
+        defined
+            .find(|pm| method_name(pm) == kind)
+            .unwrap_or(match m {
+                PileMethod::Funnel => PourMethod::Funnel {
+                    drop_ratio: 50.0 / 60.0,
+                },
+                PileMethod::Cylinder => PourMethod::Cylinder {
+                    radius_ratio: 0.5,
+                    lift_speed: 0.01,
+                },
+            })
+    }
+
+    /// The size range's name in the pipeline (`45-75`), where the conditions give one of its
+    /// ranges.
+    pub fn range_name(&self, c: &Conditions) -> Option<String> {
+        self.size_range_name(c)
     }
 
     fn size_range_name(&self, c: &Conditions) -> Option<String> {
@@ -242,7 +308,7 @@ impl<'a> Context<'a> {
                     lift_speed: 0.01,
                 });
             let s = &g.setup;
-            let method = match s.method {
+            let recorded = match s.method {
                 None => default_method,
                 Some(PileMethod::Funnel) => PourMethod::Funnel {
                     drop_ratio: match (s.funnel_height, s.dish_radius) {
@@ -255,7 +321,14 @@ impl<'a> Context<'a> {
                     lift_speed: s.lift_speed.unwrap_or(0.01),
                 },
             };
-            let count = ((n as f64 * self.profile.drop.count_scale).round() as usize).max(1);
+            let method = self.pile_method.unwrap_or(recorded);
+            let scaled = ((n as f64 * self.profile.drop.count_scale).round() as usize).max(1);
+            let least = self
+                .size_range_name(&g.conditions)
+                .and_then(|r| self.min_pile.get(&(r, method_name(&method).to_string())))
+                .copied()
+                .unwrap_or(0);
+            let count = scaled.max(least);
             let mut d = drop_spec(f, &self.profile, diameter, count, method, gamma, seed);
             d.rayleigh_fraction = numerics.rayleigh_fraction;
             JobSpec::Drop(Box::new(d))
@@ -625,6 +698,75 @@ pub fn observation<'r>(rec: &'r Recordings, id: &str) -> &'r Observation {
 #[cfg(test)]
 mod tests {
     use super::{mean_body_diameter, profile_of};
+
+    #[test]
+    fn piles_follow_the_pile_size_rule_and_the_stand_in() {
+        use super::{Context, Group, ModelPoint, Numerics};
+        use crate::discrepancy::recordings::{Conditions, PileMethod, Setup};
+        use crate::pipeline::config::Pipeline;
+        use crate::pipeline::summary::{PileSizeConvergence, PileSizeSeries, SizeVerdict};
+        let pipe =
+            Pipeline::load(&std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("pipeline.yaml"))
+                .unwrap();
+        let series = |range: &str, method: &str, converged: Option<usize>| PileSizeSeries {
+            range: range.into(),
+            method: method.into(),
+            points: Vec::new(),
+            verdict: SizeVerdict {
+                converged_count: converged,
+                first_all_piled: None,
+                comparisons: Vec::new(),
+                note: None,
+            },
+        };
+        let study = PileSizeConvergence {
+            rule: String::new(),
+            surface_energy: 1e-4,
+            series: vec![
+                series("45-75", "cylinder", Some(5000)),
+                series("45-75", "funnel", None),
+                series("106-150", "cylinder", Some(500)),
+            ],
+        };
+        let pile = |range: [f64; 2], method: Option<PileMethod>| Group {
+            experiment: "repose".into(),
+            conditions: Conditions {
+                range: Some(range),
+                ..Conditions::default()
+            },
+            setup: Setup {
+                method,
+                ..Setup::default()
+            },
+            observations: Vec::new(),
+        };
+        let model = ModelPoint {
+            gamma: 1e-4,
+            mechanism: None,
+        };
+        let numerics = Numerics {
+            rayleigh_fraction: 0.2,
+        };
+        let fine = [45e-6, 75e-6];
+        let coarse = [106e-6, 150e-6];
+        let n = |ctx: &Context, g: &Group| ctx.spec(g, &model, &numerics, 1).unwrap().particles();
+        // The default profile: the paper's 10,000 / 4,000 drop particles × 0.25.
+        let plain = Context::new(&pipe, "default").unwrap();
+        assert_eq!(n(&plain, &pile(fine, None)), 2500);
+        let ruled = Context::new(&pipe, "default")
+            .unwrap()
+            .with_pile_study("paper", &study);
+        // The cylinder converged at 5,000: the pile grows to it.
+        assert_eq!(n(&ruled, &pile(fine, Some(PileMethod::Cylinder))), 5000);
+        // No converged count for the funnel: the profile's count.
+        assert_eq!(n(&ruled, &pile(fine, Some(PileMethod::Funnel))), 2500);
+        // A converged count below the profile's never shrinks a pile.
+        assert_eq!(n(&ruled, &pile(coarse, None)), 1000);
+        // The cylinder as the stand-in for a recorded funnel follows the cylinder's rule.
+        let mut stand_in = ruled;
+        stand_in.pile_method = Some(stand_in.pour_method(PileMethod::Cylinder));
+        assert_eq!(n(&stand_in, &pile(fine, Some(PileMethod::Funnel))), 5000);
+    }
 
     /// Three spheres of 40, 60 and 80 µm on the platform, one of 100 µm off it, and a host of
     /// 60 µm carrying a satellite of 0.3 × its radius: the clump is one particle of diameter

@@ -359,6 +359,31 @@ pub struct Design<'a> {
 /// their assumed error, at least 1 (only where the residual has degrees of freedom).
 pub type Scatter = BTreeMap<Observable, f64>;
 
+/// The basis terms (indices into `basis`) a family's design points determine. γ only: [1, ℓ,
+/// ℓ²]. A candidate, on top of γ only: θ with one θ on, θ and θ² with two, and θℓ where a
+/// point with the mechanism on lies off ℓ = 0 — the full 3 × 3 design gives [θ, θ², θℓ], its
+/// screen (θ = max at ℓ = 0 only) a surface linear in θ.
+pub fn basis_terms<'a>(
+    family: Option<Mechanism>,
+    points: impl Iterator<Item = &'a DesignPoint>,
+) -> Vec<usize> {
+    if family.is_none() {
+        return vec![0, 2, 4];
+    }
+    let on: Vec<&DesignPoint> = points.filter(|p| p.is_on()).collect();
+    let mut thetas: Vec<f64> = on.iter().map(|p| p.theta).collect();
+    thetas.sort_by(f64::total_cmp);
+    thetas.dedup();
+    let mut used = vec![1];
+    if thetas.len() >= 2 {
+        used.push(3);
+    }
+    if on.iter().any(|p| p.ell != 0.0) {
+        used.push(5);
+    }
+    used
+}
+
 /// A surrogate-bootstrap draw: the N(0, 1) stream and the family's design scatter.
 pub struct Jitter<'a> {
     pub normal: &'a mut dyn FnMut() -> f64,
@@ -397,6 +422,7 @@ impl Design<'_> {
         // terms).
         let mut scatter: BTreeMap<Observable, (f64, usize)> = BTreeMap::new();
         let crn = family.is_none_or(|m| m.keeps_particles());
+        let used = basis_terms(family, idx.iter().map(|&i| &self.points[i]));
         for (&key, sp) in self.spread {
             let mut rows = Vec::new();
             let mut ys = Vec::new();
@@ -449,11 +475,7 @@ impl Design<'_> {
                     ons.push(on);
                 }
             }
-            let used: Vec<usize> = if null.is_some() {
-                vec![1, 3, 5]
-            } else {
-                vec![0, 2, 4]
-            };
+            let used = &used;
             if rows.len() < used.len() {
                 return Err(SurfaceError::TooFewRuns {
                     family,
@@ -461,7 +483,7 @@ impl Design<'_> {
                     group: key.0,
                 });
             }
-            let mut c = lstsq(&rows, &ys, &used);
+            let mut c = lstsq(&rows, &ys, used);
             if null.is_some() {
                 let on: Vec<usize> = (0..rows.len()).filter(|&i| ons[i]).collect();
                 if on.len() > used.len() {

@@ -21,14 +21,14 @@ use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 use std::time::Instant;
 
-use config::{Pipeline, UnknownProfile};
+use config::{Pipeline, StageDef, UnknownProfile};
 use execute::summary_bytes;
 pub use execute::{ExecuteError, Keyed, execute, keyed, keyed_as, load_result, load_summary};
 use job::JobSpec;
 use plan::PlanError;
 use store::Store;
 pub use store::{IntervalError, StoreError, StoreIoError};
-use summary::Summary;
+use summary::{PileSizeConvergence, Summary};
 
 /// Why the runner cannot plan, run, cost or report the stages. A variant that wraps another
 /// error says its text in its own message and does not also give it as its `source` (a
@@ -1115,6 +1115,86 @@ pub fn calibrated_gamma(pipe: &Pipeline, results: &Path, profile: &str) -> Resul
             results: results.to_path_buf(),
             stage,
         })
+}
+
+/// The pile-size study (`pile_size_convergence`, issue #15 item 1) as stored: the profile it
+/// ran in and its summary, from the first of its profiles whose summary is stored; `None`
+/// where the pipeline has no such stage or none of its profiles has a summary yet.
+pub fn pile_size_study(pipe: &Pipeline, results: &Path) -> Option<(String, PileSizeConvergence)> {
+    let store = Store::open_read(results);
+    pipe.topological_order().into_iter().find_map(|stage| {
+        let StageDef::PileSizeConvergence { profiles, .. } = &pipe.file.stages[&stage] else {
+            return None;
+        };
+        let names: Vec<String> = if profiles.is_empty() {
+            pipe.file.profiles.keys().cloned().collect()
+        } else {
+            profiles.clone()
+        };
+        names.into_iter().find_map(|p| {
+            let study = load_summary(&store, &p, &stage)?.pile_size_convergence()?;
+            (!study.series.is_empty()).then_some((p, study))
+        })
+    })
+}
+
+/// The pile-size rule applied to a profile's calibration, one line per size range: its pile
+/// count against the converged count of the pile-size study for its range and pour method
+/// (`pile_size_study`). A finding to read beside Table 1, not a check that fails: the study
+/// runs at the long profile and may come after the calibration. A borrowed calibration is
+/// judged in the profile it is borrowed from. Empty without a study or a calibration stage.
+pub fn pile_size_notes(pipe: &Pipeline, results: &Path, profile: &str) -> Vec<String> {
+    let Some((study_profile, study)) = pile_size_study(pipe, results) else {
+        return Vec::new();
+    };
+    let mut notes = Vec::new();
+    for (stage, def) in &pipe.file.stages {
+        let StageDef::CalibrateGamma {
+            ranges,
+            counts,
+            method,
+            ..
+        } = def
+        else {
+            continue;
+        };
+        let own = pipe.profile(profile).ok();
+        let lender = own
+            .and_then(|p| p.borrow.get(stage))
+            .map(String::as_str)
+            .unwrap_or(profile);
+        let Ok(prof) = pipe.profile(lender) else {
+            continue;
+        };
+        let kind = plan::method_name(method);
+        for r in ranges {
+            let Some(&n) = counts.get(r) else { continue };
+            let count = ((n as f64 * prof.drop.count_scale).round() as usize).max(1);
+            let series = study
+                .series
+                .iter()
+                .find(|x| &x.range == r && x.method == kind);
+            let verdict = match series.map(|x| x.verdict.converged_count) {
+                None => "not in the pile-size study".to_string(),
+                Some(None) => format!(
+                    "the pile-size study (profile {study_profile}) did not converge up to its \
+                     largest count"
+                ),
+                Some(Some(c)) if count >= c => format!(
+                    "at or above the converged count {c} (pile-size study, profile \
+                     {study_profile})"
+                ),
+                Some(Some(c)) => format!(
+                    "BELOW the converged count {c} (pile-size study, profile {study_profile}): \
+                     its angles may move with pile size"
+                ),
+            };
+            notes.push(format!(
+                "{stage} (profile {lender}) {r}: {count} particles, {kind}; {verdict}"
+            ));
+        }
+    }
+    notes
 }
 
 /// The table `replicate all` / `run` prints (Markdown, one row per stage), and whether every
