@@ -502,19 +502,23 @@ fn pile_notes(ctx: &Context, sizes: &[GroupSize]) -> Vec<String> {
                 piles.iter().partition(|g| g.converged_count.is_some());
             if !ruled.is_empty() {
                 notes.push(format!(
-                    "Piles at least the converged count of the pile-size study                      (pile_size_convergence, profile {p}): {}.",
+                    "Piles at least the converged count of the pile-size study \
+                     (pile_size_convergence, profile {p}): {}.",
                     list(&ruled)
                 ));
             }
             if !open.is_empty() {
                 notes.push(format!(
-                    "No converged count in the pile-size study (profile {p}) for: {}; these                      piles are the profile's size, and whether it is large enough is not known.",
+                    "No converged count in the pile-size study (profile {p}) for: {}; these \
+                     piles are the profile's size, and whether it is large enough is not known.",
                     list(&open)
                 ));
             }
         }
         None => notes.push(format!(
-            "The pile-size study (pile_size_convergence) has no stored summary: the piles are              the profile's size ({}), and whether it is large enough for an angle of repose to              mean something is not known.",
+            "The pile-size study (pile_size_convergence) has no stored summary: the piles are \
+             the profile's size ({}), and whether it is large enough for an angle of repose to \
+             mean something is not known.",
             list(&piles)
         )),
     }
@@ -2515,5 +2519,57 @@ mod tests {
             distinct_jobs(&groups, &one.runs),
             distinct_jobs(&groups, &screen.runs) + 2 * 5
         );
+    }
+
+    #[test]
+    fn the_report_says_which_pile_size_rule_each_pile_followed() {
+        let pipe = crate::pipeline::config::Pipeline::load(
+            &std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("pipeline.yaml"),
+        )
+        .unwrap();
+        let size = |obs: &str, n: usize, converged: Option<usize>| GroupSize {
+            experiment: "repose".into(),
+            observations: vec![obs.into()],
+            particles: n,
+            method: Some("cylinder".into()),
+            recorded_method: Some("funnel".into()),
+            converged_count: converged,
+        };
+        let bed = GroupSize {
+            experiment: "rake".into(),
+            observations: vec!["rake-a".into()],
+            particles: 300,
+            method: None,
+            recorded_method: None,
+            converged_count: None,
+        };
+        let mut ctx = Context::new(&pipe, "default").unwrap();
+        // Raking alone: nothing to say.
+        assert!(pile_notes(&ctx, std::slice::from_ref(&bed)).is_empty());
+        let sizes = [size("a", 5000, Some(5000)), size("b", 1000, None), bed];
+        let none = pile_notes(&ctx, &sizes);
+        assert!(
+            none[0].starts_with("The pile-size study (pile_size_convergence) has no stored summary: the piles are the profile's size (a (5000 particles, cylinder; converged count 5000); b (1000 particles, cylinder))"),
+            "{none:?}"
+        );
+        assert_eq!(
+            none[1],
+            "Stand-in: recorded by funnel, simulated by cylinder (`--pile-method`): a; b."
+        );
+        ctx.pile_study = Some("paper".into());
+        let ruled = pile_notes(&ctx, &sizes);
+        assert_eq!(
+            ruled[0],
+            "Piles at least the converged count of the pile-size study (pile_size_convergence, \
+             profile paper): a (5000 particles, cylinder; converged count 5000)."
+        );
+        assert!(
+            ruled[1].starts_with(
+                "No converged count in the pile-size study (profile paper) for: b (1000 \
+                 particles, cylinder); these piles are the profile's size"
+            ),
+            "{ruled:?}"
+        );
+        assert!(ruled.iter().all(|l| !l.contains("  ")), "{ruled:?}");
     }
 }
