@@ -342,6 +342,9 @@ pub struct Measurement {
     pub neighbor_pairs_per_particle: Option<f64>,
     /// Neighbour-list builds during the measurement (rakedem only).
     pub rebuilds: Option<u64>,
+    /// Which round of `--repeat` it belongs to (0 for the first; set by `run`).
+    #[serde(default)]
+    pub round: usize,
 }
 
 /// Peak resident set size of this process (VmHWM) [bytes], where /proc provides it.
@@ -393,6 +396,7 @@ pub fn measure_rakedem(
         contacts_per_particle: contacts,
         neighbor_pairs_per_particle: Some(sim.neighbor_pairs() as f64 / n as f64),
         rebuilds: Some(sim.rebuilds() - r0),
+        round: 0,
     })
 }
 
@@ -465,6 +469,7 @@ pub fn measure_lammps(
         contacts_per_particle: field("RESULT contacts_start", 0)? / n as f64,
         neighbor_pairs_per_particle: None,
         rebuilds: None,
+        round: 0,
     })
 }
 
@@ -477,6 +482,9 @@ pub struct BenchOptions {
     pub dir: PathBuf,
     pub lammps: bool,
     pub seed: u64,
+    /// Rounds of every measurement, interleaved (rakedem and LAMMPS alternate within a round),
+    /// so that a drift of the machine's speed falls on both engines alike.
+    pub repeat: usize,
 }
 
 /// Prepares the beds, measures every (N, threads) in a child process, optionally LAMMPS too, and
@@ -484,7 +492,6 @@ pub struct BenchOptions {
 pub fn run(opts: &BenchOptions) -> Result<Vec<Measurement>> {
     std::fs::create_dir_all(&opts.dir)?;
     let exe = std::env::current_exe()?;
-    let mut all = Vec::new();
     for &n in &opts.sizes {
         let bed = bed_path(&opts.dir, n);
         if !bed.exists() {
@@ -496,57 +503,154 @@ pub fn run(opts: &BenchOptions) -> Result<Vec<Measurement>> {
             write_bed(&settled, &bed)?;
             write_lammps_data(n, &settled, &bed.with_extension("data"))?;
         }
-        let (mut dt, mut skin) = (0.0, 0.0);
-        for &t in &opts.threads {
-            let out = Command::new(&exe)
-                .args([
-                    "bench-one",
-                    "--particles",
-                    &n.to_string(),
-                    "--steps",
-                    &opts.steps.to_string(),
-                    "--bed",
-                ])
-                .arg(&bed)
-                .env("RAYON_NUM_THREADS", t.to_string())
-                .output()?;
-            if !out.status.success() {
-                return Err(BenchError::BenchOneFailed {
-                    stderr: String::from_utf8_lossy(&out.stderr).into_owned(),
-                });
-            }
-            let m: Measurement = serde_json::from_slice(&out.stdout)?;
-            eprintln!(
-                "rakedem N={n} threads={t}: {:.3e} particle-steps/s",
-                m.particle_steps_per_second
-            );
-            dt = m.time_step;
-            skin = m.skin;
-            all.push(m);
-        }
-        if opts.lammps {
-            let deck = opts.dir.join("bench_bed.in");
-            std::fs::write(&deck, LAMMPS_DECK)?;
+    }
+    let mut all = Vec::new();
+    for round in 0..opts.repeat.max(1) {
+        for &n in &opts.sizes {
+            let bed = bed_path(&opts.dir, n);
+            let (mut dt, mut skin) = (0.0, 0.0);
             for &t in &opts.threads {
-                let m = measure_lammps(
-                    n,
-                    &bed.with_extension("data"),
-                    &deck,
-                    opts.steps,
-                    dt,
-                    skin,
-                    t,
-                )?;
+                let out = Command::new(&exe)
+                    .args([
+                        "bench-one",
+                        "--particles",
+                        &n.to_string(),
+                        "--steps",
+                        &opts.steps.to_string(),
+                        "--bed",
+                    ])
+                    .arg(&bed)
+                    .env("RAYON_NUM_THREADS", t.to_string())
+                    .output()?;
+                if !out.status.success() {
+                    return Err(BenchError::BenchOneFailed {
+                        stderr: String::from_utf8_lossy(&out.stderr).into_owned(),
+                    });
+                }
+                let m: Measurement = serde_json::from_slice(&out.stdout)?;
                 eprintln!(
-                    "LAMMPS  N={n} ranks={t}: {:.3e} particle-steps/s",
+                    "round {round}: rakedem N={n} threads={t}: {:.3e} particle-steps/s",
                     m.particle_steps_per_second
                 );
-                all.push(m);
+                dt = m.time_step;
+                skin = m.skin;
+                all.push(Measurement { round, ..m });
+            }
+            if opts.lammps {
+                let deck = opts.dir.join("bench_bed.in");
+                std::fs::write(&deck, LAMMPS_DECK)?;
+                for &t in &opts.threads {
+                    let m = measure_lammps(
+                        n,
+                        &bed.with_extension("data"),
+                        &deck,
+                        opts.steps,
+                        dt,
+                        skin,
+                        t,
+                    )?;
+                    eprintln!(
+                        "round {round}: LAMMPS  N={n} ranks={t}: {:.3e} particle-steps/s",
+                        m.particle_steps_per_second
+                    );
+                    all.push(Measurement { round, ..m });
+                }
             }
         }
     }
     output::write_json(&opts.dir.join("results.json"), &all)?;
     Ok(all)
+}
+
+/// rakedem against LAMMPS at one (N, threads/ranks) over the rounds of `--repeat`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Ratio {
+    pub particles: usize,
+    pub threads: usize,
+    pub rounds: usize,
+    /// Median, least and largest particle-steps/s of each engine.
+    pub rakedem: [f64; 3],
+    pub lammps: [f64; 3],
+    /// rakedem's median over LAMMPS' median.
+    pub of_medians: f64,
+    /// The least and largest ratio within one round (the two engines measured back to back).
+    pub per_round: [f64; 2],
+}
+
+/// The median of `v` (the mean of the middle two for an even count), least and largest.
+fn spread(mut v: Vec<f64>) -> [f64; 3] {
+    v.sort_by(f64::total_cmp);
+    let k = v.len();
+    let median = if k % 2 == 1 {
+        v[k / 2]
+    } else {
+        0.5 * (v[k / 2 - 1] + v[k / 2])
+    };
+    [median, v[0], v[k - 1]]
+}
+
+/// The ratios of every (N, threads) that both engines ran, in the order first measured.
+pub fn ratios(ms: &[Measurement]) -> Vec<Ratio> {
+    let mut keys: Vec<(usize, usize)> = Vec::new();
+    for m in ms {
+        if !keys.contains(&(m.particles, m.threads)) {
+            keys.push((m.particles, m.threads));
+        }
+    }
+    keys.into_iter()
+        .filter_map(|(n, t)| {
+            let of = |engine: &str| -> Vec<&Measurement> {
+                ms.iter()
+                    .filter(|m| m.engine == engine && m.particles == n && m.threads == t)
+                    .collect()
+            };
+            let (r, l) = (of("rakedem"), of("lammps"));
+            if r.is_empty() || l.is_empty() {
+                return None;
+            }
+            let rate = |v: &[&Measurement]| v.iter().map(|m| m.particle_steps_per_second).collect();
+            let (rs, ls) = (spread(rate(&r)), spread(rate(&l)));
+            let paired: Vec<f64> = r
+                .iter()
+                .filter_map(|a| {
+                    let b = l.iter().find(|b| b.round == a.round)?;
+                    Some(a.particle_steps_per_second / b.particle_steps_per_second)
+                })
+                .collect();
+            let p = spread(paired);
+            Some(Ratio {
+                particles: n,
+                threads: t,
+                rounds: r.len().min(l.len()),
+                rakedem: rs,
+                lammps: ls,
+                of_medians: rs[0] / ls[0],
+                per_round: [p[1], p[2]],
+            })
+        })
+        .collect()
+}
+
+/// A markdown table of the ratios.
+pub fn ratio_table(rs: &[Ratio]) -> String {
+    let mut s = String::from(
+        "| N | threads/ranks | rounds | rakedem median [least, largest] | LAMMPS median [least, largest] | ratio of medians | ratio within a round |\n|---|---|---|---|---|---|---|\n",
+    );
+    let e = |v: &[f64; 3]| format!("{:.3e} [{:.3e}, {:.3e}]", v[0], v[1], v[2]);
+    for r in rs {
+        s += &format!(
+            "| {} | {} | {} | {} | {} | {:.2}× | {:.2}–{:.2}× |\n",
+            r.particles,
+            r.threads,
+            r.rounds,
+            e(&r.rakedem),
+            e(&r.lammps),
+            r.of_medians,
+            r.per_round[0],
+            r.per_round[1]
+        );
+    }
+    s
 }
 
 /// A markdown table of the measurements.
@@ -577,3 +681,54 @@ pub fn table(ms: &[Measurement]) -> String {
 
 /// The LAMMPS deck of the benchmark (the same scene as [`pushed_bed_spec`]); see docs/lammps.md.
 pub const LAMMPS_DECK: &str = include_str!("../tests/lammps/bench_pushed_bed.in");
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn m(engine: &str, n: usize, t: usize, round: usize, rate: f64) -> Measurement {
+        Measurement {
+            engine: engine.into(),
+            particles: n,
+            threads: t,
+            steps: 1,
+            time_step: 1e-7,
+            skin: 1e-6,
+            seconds: 1.0,
+            particle_steps_per_second: rate,
+            peak_rss_bytes: None,
+            engine_bytes_per_particle: None,
+            contacts_per_particle: 2.0,
+            neighbor_pairs_per_particle: None,
+            rebuilds: None,
+            round,
+        }
+    }
+
+    #[test]
+    fn ratios_pair_the_engines_round_by_round() {
+        let ms = vec![
+            m("rakedem", 10, 1, 0, 4.0),
+            m("lammps", 10, 1, 0, 2.0),
+            m("rakedem", 10, 1, 1, 3.0),
+            m("lammps", 10, 1, 1, 1.0),
+            m("rakedem", 10, 1, 2, 5.0),
+            m("lammps", 10, 1, 2, 4.0),
+            // A thread count LAMMPS did not run has no ratio.
+            m("rakedem", 10, 2, 0, 6.0),
+        ];
+        let r = ratios(&ms);
+        assert_eq!(r.len(), 1);
+        let r = &r[0];
+        assert_eq!((r.particles, r.threads, r.rounds), (10, 1, 3));
+        assert_eq!(r.rakedem, [4.0, 3.0, 5.0]);
+        assert_eq!(r.lammps, [2.0, 1.0, 4.0]);
+        assert_eq!(r.of_medians, 2.0);
+        // Rounds: 4/2, 3/1, 5/4.
+        assert_eq!(r.per_round, [1.25, 3.0]);
+        // An even count's median is the mean of the middle two.
+        assert_eq!(spread(vec![4.0, 1.0, 2.0, 3.0]), [2.5, 1.0, 4.0]);
+        let t = ratio_table(&ratios(&ms));
+        assert!(t.contains("| 10 | 1 | 3 | 4.000e0 [3.000e0, 5.000e0] | 2.000e0 [1.000e0, 4.000e0] | 2.00× | 1.25–3.00× |"), "{t}");
+    }
+}

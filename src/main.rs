@@ -451,6 +451,10 @@ enum Command {
         /// Seed of the bed's particle sizes and positions.
         #[arg(long, default_value_t = 1)]
         seed: u64,
+        /// Rounds of every measurement, the engines alternating within each (with `--lammps`,
+        /// a table of rakedem's median over LAMMPS' and the ratio's range within a round).
+        #[arg(long, default_value_t = 1)]
+        repeat: usize,
     },
     /// Run the whole pipeline (every stage), then draw the figures and check the bands.
     All {
@@ -896,6 +900,7 @@ run: (cd {} && lmp -in in.rakedem -log log.lammps), or mpirun -np N lmp …; mea
             lammps,
             dir,
             seed,
+            repeat,
         } => {
             let opts = rakedem::bench::BenchOptions {
                 sizes,
@@ -904,9 +909,14 @@ run: (cd {} && lmp -in in.rakedem -log log.lammps), or mpirun -np N lmp …; mea
                 dir,
                 lammps,
                 seed,
+                repeat,
             };
             let ms = rakedem::bench::run(&opts)?;
             println!("{}", rakedem::bench::table(&ms));
+            let rs = rakedem::bench::ratios(&ms);
+            if !rs.is_empty() {
+                println!("{}", rakedem::bench::ratio_table(&rs));
+            }
             Ok(ExitCode::SUCCESS)
         }
         Command::BenchOne {
