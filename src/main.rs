@@ -393,6 +393,10 @@ enum Command {
         /// (pile_size_convergence) asks for more particles.
         #[arg(long)]
         profile_piles: bool,
+        /// Only list the simulations and their estimated time: the search's first round
+        /// (baseline and every screen) and every candidate's full design (the most it spends).
+        #[arg(long)]
+        dry_run: bool,
         #[command(flatten)]
         common: PipelineArgs,
         #[arg(long)]
@@ -817,6 +821,7 @@ fn run() -> Result<ExitCode> {
             full_design,
             pile_method,
             profile_piles,
+            dry_run,
             common,
             jobs,
         } => {
@@ -836,20 +841,27 @@ fn run() -> Result<ExitCode> {
             };
             let candidates = rakedem::commands::candidates(&candidates)?;
             let gamma_sigma_ln = discover::gamma_sigma_ln(&gamma_interval, gamma)?;
-            let r = discover::discover(
-                &ctx,
-                &rec,
-                &discover::DiscoverOptions {
-                    gamma,
-                    replicates,
-                    candidates,
-                    results: &common.results,
-                    workers: jobs.unwrap_or_else(rakedem::parallel::cores),
-                    gamma_sigma_ln,
-                    full_design,
-                },
-                &out,
-            )?;
+            let opts = discover::DiscoverOptions {
+                gamma,
+                replicates,
+                candidates,
+                results: &common.results,
+                workers: jobs.unwrap_or_else(rakedem::parallel::cores),
+                gamma_sigma_ln,
+                full_design,
+            };
+            if dry_run {
+                let d = discover::dry_run(&ctx, &rec, &opts)?;
+                println!(
+                    "The search's first round (the baseline's replicates and every candidate's \
+                     screen):\n\n{}\n\nEvery candidate's full design (the most the search can \
+                     spend):\n\n{}",
+                    d.screen.render(),
+                    d.full.render()
+                );
+                return Ok(ExitCode::SUCCESS);
+            }
+            let r = discover::discover(&ctx, &rec, &opts, &out)?;
             for l in &r.summary {
                 println!("{l}");
             }

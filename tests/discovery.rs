@@ -201,6 +201,30 @@ fn discover_names_each_concealed_mechanism_and_nothing_for_the_null() {
             assert!(pattern.contains("rake-45-75-profile"), "{pattern}");
         }
     }
+    // A dry run costs a discovery without running it: here every simulation is stored.
+    let dry = replicate(
+        &[
+            "discover",
+            dir.path()
+                .join("blind-rolling_resistance/recordings.yaml")
+                .to_str()
+                .unwrap(),
+            "--out",
+            dir.path().join("dry").to_str().unwrap(),
+            "--gamma",
+            "1e-4",
+            "--dry-run",
+        ],
+        &results,
+    );
+    assert!(
+        dry.contains("The search's first round")
+            && dry.contains("Every candidate's full design")
+            && dry.matches("total: 0 jobs to run (").count() == 2
+            && dry.contains(" cached), 0.00e0 particle-steps"),
+        "{dry}"
+    );
+    assert!(!dir.path().join("dry").exists(), "a dry run wrote a report");
     // Same seed, same bytes: a second conceal (its runs now come from the store) and a second
     // discover write identical files.
     let again = dir.path().join("again");

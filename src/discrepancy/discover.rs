@@ -700,6 +700,50 @@ pub fn discover(
     Ok(report)
 }
 
+/// What a discovery would cost before it runs (`replicate discover --dry-run`).
+pub struct DryRun {
+    /// The first round: the baseline's replicates and every candidate's screen (what the
+    /// budgeted search certainly runs).
+    pub screen: crate::pipeline::cost::Estimate,
+    /// Every candidate's full design: the most the search can spend.
+    pub full: crate::pipeline::cost::Estimate,
+}
+
+/// Costs a discovery without running it: the simulations of its first round and of the full
+/// design, stored ones counted as cached (`model::estimate`).
+pub fn dry_run(ctx: &Context, rec: &Recordings, o: &DiscoverOptions) -> Result<DryRun> {
+    let groups: Vec<Group> = model::groups(rec)?;
+    let numerics = Numerics {
+        rayleigh_fraction: ctx.pipe.file.rayleigh_fraction,
+    };
+    let candidates: Vec<Mechanism> = o
+        .candidates
+        .iter()
+        .copied()
+        .filter(|m| m.entry().available)
+        .collect();
+    let cost = |stage: Stage| -> Result<crate::pipeline::cost::Estimate> {
+        let plan = plan_runs(
+            &groups,
+            &candidates,
+            o.gamma,
+            o.replicates,
+            &vec![stage; candidates.len()],
+        );
+        Ok(model::estimate(
+            ctx, "discover", &groups, &plan.runs, &numerics, o.results, o.workers,
+        )?)
+    };
+    Ok(DryRun {
+        screen: cost(if o.full_design {
+            Stage::Full
+        } else {
+            Stage::Screen
+        })?,
+        full: cost(Stage::Full)?,
+    })
+}
+
 /// Data sets of the parametric bootstrap behind the threshold, and its N(0, 1) stream.
 const THRESHOLD_DRAWS: usize = 400;
 const THRESHOLD_SEED: u64 = 20261215;

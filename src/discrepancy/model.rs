@@ -72,6 +72,8 @@ pub enum ModelError {
     Store(#[from] StoreIoError),
     #[error(transparent)]
     Snapshot(#[from] SnapshotError),
+    #[error(transparent)]
+    Cost(#[from] crate::pipeline::cost::CostError),
 }
 
 type Result<T, E = ModelError> = std::result::Result<T, E>;
@@ -382,6 +384,51 @@ pub fn simulate(
     results: &Path,
     workers: usize,
 ) -> Result<Vec<Option<RunOutput>>> {
+    let keyed = keyed_runs(ctx, stage, groups, runs, numerics)?;
+    run_keyed(&ctx.profile_name, &keyed, results, workers)
+}
+
+/// What `simulate` would run and cost, without running it: the distinct jobs of `runs`, the
+/// stored ones marked cached, costed as a pipeline dry run is (`pipeline::cost::estimate`).
+pub fn estimate(
+    ctx: &Context,
+    stage: &str,
+    groups: &[Group],
+    runs: &[Run],
+    numerics: &Numerics,
+    results: &Path,
+    workers: usize,
+) -> Result<crate::pipeline::cost::Estimate> {
+    let store = Store::open_read(results);
+    let mut planned: Vec<crate::pipeline::cost::Planned> = Vec::new();
+    for k in keyed_runs(ctx, stage, groups, runs, numerics)? {
+        if planned.iter().any(|p| p.keyed.key == k.key) {
+            continue;
+        }
+        planned.push(crate::pipeline::cost::Planned {
+            cached: matches!(store.verify(&ctx.profile_name, stage, &k.key), Ok(true)),
+            keyed: k,
+            waits_for: Vec::new(),
+            wave: 0,
+        });
+    }
+    Ok(crate::pipeline::cost::estimate(
+        results,
+        &ctx.profile_name,
+        &[stage.to_string()],
+        workers,
+        &planned,
+    )?)
+}
+
+/// The runs as pipeline jobs, keyed with the command (`conceal`, `discover`) as the stage kind.
+fn keyed_runs(
+    ctx: &Context,
+    stage: &str,
+    groups: &[Group],
+    runs: &[Run],
+    numerics: &Numerics,
+) -> Result<Vec<Keyed>> {
     let mut keyed = Vec::with_capacity(runs.len());
     for r in runs {
         let g = &groups[r.group];
@@ -411,14 +458,12 @@ pub fn simulate(
         keyed.push(job);
     }
     // Keyed like pipeline jobs, with the command (`conceal`, `discover`) as the stage kind.
-    let keyed: Vec<Keyed> = keyed
+    Ok(keyed
         .into_iter()
         .map(|job| keyed_as(stage, &ctx.profile_name, job))
-        .collect();
-    run_keyed(&ctx.profile_name, &keyed, results, workers)
+        .collect())
 }
 
-/// Runs keyed jobs (those not in the store) and loads every result.
 fn run_keyed(
     profile: &str,
     jobs: &[Keyed],

@@ -485,7 +485,8 @@ impl Estimate {
                  its particles and steps do not depend on γ.",
             );
         }
-        let ps: f64 = todo.iter().map(|j| j.steps.particle_steps()).sum();
+        // A float sum starts at −0.0 (the identity of addition): + 0.0 prints nothing as 0.00e0.
+        let ps: f64 = todo.iter().map(|j| j.steps.particle_steps()).sum::<f64>() + 0.0;
         // One rate for every kind when they are the same measurement.
         let shared = self.rates.len() > 1 && self.rates.iter().all(|(_, r)| *r == self.rates[0].1);
         let rates: Vec<String> = self
