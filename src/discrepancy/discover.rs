@@ -179,6 +179,17 @@ pub struct DiscoverOptions<'a> {
     pub full_design: bool,
 }
 
+impl DiscoverOptions<'_> {
+    /// The candidates the catalog can simulate, in the order given.
+    fn available_candidates(&self) -> Vec<Mechanism> {
+        self.candidates
+            .iter()
+            .copied()
+            .filter(|m| m.entry().available)
+            .collect()
+    }
+}
+
 /// The standard deviation of ln γ from a calibrated 68 % interval `[LO, HI]` of γ [J/m²]
 /// (`--gamma-interval LO,HI`; empty: none given): σ = ln(HI/LO)/2. The interval must hold the
 /// calibrated `gamma`, about which the prior is centred.
@@ -566,12 +577,7 @@ pub fn discover(
         }
         s => s.map(|sigma_ln| Prior { sigma_ln }),
     };
-    let candidates: Vec<Mechanism> = o
-        .candidates
-        .iter()
-        .copied()
-        .filter(|m| m.entry().available)
-        .collect();
+    let candidates = o.available_candidates();
     // The budgeted search (module doc, 4.): screen every candidate, refine the open ones.
     let mut stages = vec![
         if o.full_design {
@@ -716,12 +722,7 @@ pub fn dry_run(ctx: &Context, rec: &Recordings, o: &DiscoverOptions) -> Result<D
     let numerics = Numerics {
         rayleigh_fraction: ctx.pipe.file.rayleigh_fraction,
     };
-    let candidates: Vec<Mechanism> = o
-        .candidates
-        .iter()
-        .copied()
-        .filter(|m| m.entry().available)
-        .collect();
+    let candidates = o.available_candidates();
     let cost = |stage: Stage| -> Result<crate::pipeline::cost::Estimate> {
         let plan = plan_runs(
             &groups,
