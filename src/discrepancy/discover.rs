@@ -275,7 +275,7 @@ pub struct CandidateReport {
     /// How far the candidate's design was run (`screen`: its mechanism on at one point only,
     /// a surface linear in θ; `full`: the 3 × 3 design). Absent for the γ-only rows.
     #[serde(skip_serializing_if = "Option::is_none")]
-    pub design: Option<Stage>,
+    pub design: Option<DesignStage>,
     /// The AIC of the candidate's screen, where it was refined afterwards.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub screen_criterion: Option<f64>,
@@ -284,7 +284,7 @@ pub struct CandidateReport {
 /// How far a candidate's design is run (module doc, 4.).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "snake_case")]
-pub enum Stage {
+pub enum DesignStage {
     /// θ = off at the three ℓ (the γ-only runs themselves) and θ = max at ℓ = 0: one new run
     /// per group, a surface linear in θ.
     Screen,
@@ -581,9 +581,9 @@ pub fn discover(
     // The budgeted search (module doc, 4.): screen every candidate, refine the open ones.
     let mut stages = vec![
         if o.full_design {
-            Stage::Full
+            DesignStage::Full
         } else {
-            Stage::Screen
+            DesignStage::Screen
         };
         candidates.len()
     ];
@@ -611,14 +611,14 @@ pub fn discover(
         )?;
         let criteria: Vec<f64> = fits.candidates.iter().map(|c| c.report.criterion).collect();
         for (ci, st) in stages.iter().enumerate() {
-            if *st == Stage::Screen {
+            if *st == DesignStage::Screen {
                 screens[ci] = Some(criteria[ci]);
             }
         }
         let slack = search_slack(&criteria, &stages, &screens);
         match next_to_refine(&criteria, &stages, slack) {
             Some(ci) => {
-                stages[ci] = Stage::Full;
+                stages[ci] = DesignStage::Full;
                 refined.push(candidates[ci].name().to_string());
             }
             None => break (plan, done, base, fits, slack),
@@ -626,7 +626,7 @@ pub fn discover(
     };
     for (c, (st, sc)) in fits.candidates.iter_mut().zip(stages.iter().zip(&screens)) {
         c.report.design = Some(*st);
-        c.report.screen_criterion = sc.filter(|_| *st == Stage::Full);
+        c.report.screen_criterion = sc.filter(|_| *st == DesignStage::Full);
     }
     let design = Design {
         points: &plan.points,
@@ -640,7 +640,7 @@ pub fn discover(
         screened: candidates
             .iter()
             .zip(&stages)
-            .filter(|(_, st)| **st == Stage::Screen)
+            .filter(|(_, st)| **st == DesignStage::Screen)
             .map(|(m, _)| m.name().to_string())
             .collect(),
         full_design_simulations: distinct_jobs(
@@ -650,7 +650,7 @@ pub fn discover(
                 &candidates,
                 o.gamma,
                 o.replicates,
-                &vec![Stage::Full; candidates.len()],
+                &vec![DesignStage::Full; candidates.len()],
             )
             .runs,
         ),
@@ -723,7 +723,7 @@ pub fn dry_run(ctx: &Context, rec: &Recordings, o: &DiscoverOptions) -> Result<D
         rayleigh_fraction: ctx.pipe.file.rayleigh_fraction,
     };
     let candidates = o.available_candidates();
-    let cost = |stage: Stage| -> Result<crate::pipeline::cost::Estimate> {
+    let cost = |stage: DesignStage| -> Result<crate::pipeline::cost::Estimate> {
         let plan = plan_runs(
             &groups,
             &candidates,
@@ -737,11 +737,11 @@ pub fn dry_run(ctx: &Context, rec: &Recordings, o: &DiscoverOptions) -> Result<D
     };
     Ok(DryRun {
         screen: cost(if o.full_design {
-            Stage::Full
+            DesignStage::Full
         } else {
-            Stage::Screen
+            DesignStage::Screen
         })?,
-        full: cost(Stage::Full)?,
+        full: cost(DesignStage::Full)?,
     })
 }
 
@@ -829,11 +829,11 @@ pub const SLACK_AIC: f64 = 10.0;
 /// The margin the search stops at: `SLACK_AIC` plus the largest AIC any refined candidate
 /// gained over its own screen (`screens`: each candidate's screened AIC, where it was
 /// screened), since an unrefined one may gain as much when refined.
-pub fn search_slack(criteria: &[f64], stages: &[Stage], screens: &[Option<f64>]) -> f64 {
+pub fn search_slack(criteria: &[f64], stages: &[DesignStage], screens: &[Option<f64>]) -> f64 {
     let gain = criteria
         .iter()
         .zip(stages.iter().zip(screens))
-        .filter(|(_, (st, _))| **st == Stage::Full)
+        .filter(|(_, (st, _))| **st == DesignStage::Full)
         .filter_map(|(c, (_, sc))| sc.map(|sc| sc - c))
         .fold(0.0, f64::max);
     SLACK_AIC + gain
@@ -844,24 +844,24 @@ pub fn search_slack(criteria: &[f64], stages: &[Stage], screens: &[Option<f64>])
 /// is less than `slack` above the best refined one's. So the search stops only when every
 /// candidate left at its screen trails a refined one by at least `slack`: the best candidate
 /// and every rival within `slack` of it have their full design.
-pub fn next_to_refine(criteria: &[f64], stages: &[Stage], slack: f64) -> Option<usize> {
-    let best_of = |st: Stage| {
+pub fn next_to_refine(criteria: &[f64], stages: &[DesignStage], slack: f64) -> Option<usize> {
+    let best_of = |st: DesignStage| {
         (0..criteria.len())
             .filter(|&i| stages[i] == st)
             .min_by(|&a, &b| criteria[a].total_cmp(&criteria[b]))
     };
-    let next = best_of(Stage::Screen)?;
-    match best_of(Stage::Full) {
+    let next = best_of(DesignStage::Screen)?;
+    match best_of(DesignStage::Full) {
         None => Some(next),
         Some(b) => (criteria[next] < criteria[b] + slack).then_some(next),
     }
 }
 
 /// Whether the design of a candidate at `stage` holds `p` (one of its full design's points).
-fn in_stage(p: &DesignPoint, stage: Stage) -> bool {
+fn in_stage(p: &DesignPoint, stage: DesignStage) -> bool {
     match stage {
-        Stage::Full => true,
-        Stage::Screen => {
+        DesignStage::Full => true,
+        DesignStage::Screen => {
             let max = p.family.map(|m| m.entry().parameters[0].max);
             !p.is_on() || (Some(p.theta) == max && p.ell == 0.0)
         }
@@ -877,7 +877,7 @@ pub fn plan_runs(
     candidates: &[Mechanism],
     gamma: f64,
     replicates: u64,
-    stages: &[Stage],
+    stages: &[DesignStage],
 ) -> RunPlan {
     let base = ModelPoint {
         gamma,
@@ -1845,8 +1845,8 @@ pub fn write_report(r: &Report, fits: &Fits, out: &Path) -> Result<()> {
             "| {} | {} | {} | {:.1} | {:.1} | {:.1} | {:.2} | {:.1} | {:.1} | {} | {} |\n",
             c.name,
             match c.design {
-                Some(Stage::Screen) => "screen",
-                Some(Stage::Full) => "full",
+                Some(DesignStage::Screen) => "screen",
+                Some(DesignStage::Full) => "full",
                 None => "–",
             },
             vals.join("; "),
@@ -2444,7 +2444,7 @@ mod tests {
 
     #[test]
     fn the_search_refines_the_best_screen_then_every_rival_within_the_slack() {
-        use Stage::{Full, Screen};
+        use DesignStage::{Full, Screen};
         // Nothing refined yet: the best screen (lowest AIC) first.
         assert_eq!(
             next_to_refine(&[30.0, 12.0, 25.0, 50.0], &[Screen; 4], 10.0),
@@ -2477,7 +2477,7 @@ mod tests {
 
     #[test]
     fn the_slack_grows_by_what_refining_gained() {
-        use Stage::{Full, Screen};
+        use DesignStage::{Full, Screen};
         // Refining took the first candidate from 14.5 to 11: 3.5 gained.
         let slack = search_slack(&[11.0, 30.0], &[Full, Screen], &[Some(14.5), Some(30.0)]);
         assert!((slack - (SLACK_AIC + 3.5)).abs() < 1e-12, "{slack}");
@@ -2491,23 +2491,23 @@ mod tests {
 
     #[test]
     fn a_screen_determines_a_surface_linear_in_theta_and_the_full_design_the_quadratic() {
-        let pts = |stage: Stage| -> Vec<DesignPoint> {
+        let pts = |stage: DesignStage| -> Vec<DesignPoint> {
             design_points(&[M])
                 .into_iter()
                 .filter(|p| p.family == Some(M) && in_stage(p, stage))
                 .collect()
         };
-        let screen = pts(Stage::Screen);
+        let screen = pts(DesignStage::Screen);
         // θ = off at the three ℓ (the γ-only runs) and θ = max at ℓ = 0.
         assert_eq!(screen.len(), 4);
         assert_eq!(screen.iter().filter(|p| p.is_on()).count(), 1);
         assert_eq!(surface::basis_terms(Some(M), screen.iter()), vec![1]);
         assert_eq!(
-            surface::basis_terms(Some(M), pts(Stage::Full).iter()),
+            surface::basis_terms(Some(M), pts(DesignStage::Full).iter()),
             vec![1, 3, 5]
         );
         // Two values of θ on at ℓ = 0: θ and θ², no θℓ.
-        let two: Vec<DesignPoint> = pts(Stage::Full)
+        let two: Vec<DesignPoint> = pts(DesignStage::Full)
             .into_iter()
             .filter(|p| p.ell == 0.0)
             .collect();
@@ -2529,9 +2529,9 @@ mod tests {
         let groups = [group(0.04), group(0.15)];
         // Fines draws other particles: its points with the tail on have seeds of their own.
         let cands = [M, Mechanism::Fines];
-        let plan = |st: [Stage; 2]| plan_runs(&groups, &cands, G0, 5, &st);
-        let screen = plan([Stage::Screen; 2]);
-        let full = plan([Stage::Full; 2]);
+        let plan = |st: [DesignStage; 2]| plan_runs(&groups, &cands, G0, 5, &st);
+        let screen = plan([DesignStage::Screen; 2]);
+        let full = plan([DesignStage::Full; 2]);
         let key = |r: &Run| {
             format!(
                 "{}|{:e}|{:?}|{}",
@@ -2559,7 +2559,7 @@ mod tests {
         assert_eq!(fines_on(&screen), fines_on(&full));
         assert!(fines_on(&screen).iter().all(|&k| k > 100));
         // Refining one candidate adds its five points on every group.
-        let one = plan([Stage::Full, Stage::Screen]);
+        let one = plan([DesignStage::Full, DesignStage::Screen]);
         assert_eq!(
             distinct_jobs(&groups, &one.runs),
             distinct_jobs(&groups, &screen.runs) + 2 * 5
