@@ -109,7 +109,7 @@ use std::path::Path;
 use super::catalog::Mechanism;
 use super::model::{self, Context, Group, ModelError, ModelPoint, Numerics, Run, RunOutput};
 use super::plot::PlotError;
-use super::recordings::{Observable, PileMethod, Recordings};
+use super::recordings::{Observable, Recordings};
 use super::residuals::{self, ResidualError, Simulated};
 use super::surface::{
     self, Design, DesignPoint, ELL, Key, Obs, Prior, Scatter, Spread, Surface, SurfaceError,
@@ -469,13 +469,7 @@ fn group_sizes(
                 experiment: g.experiment.clone(),
                 observations: g.observations.clone(),
                 particles: spec.particles(),
-                recorded_method: g.setup.method.map(|m| {
-                    match m {
-                        PileMethod::Funnel => "funnel",
-                        PileMethod::Cylinder => "cylinder",
-                    }
-                    .to_string()
-                }),
+                recorded_method: g.setup.method.map(|m| m.name().to_string()),
                 method,
                 converged_count,
             })

@@ -194,10 +194,7 @@ impl<'a> Context<'a> {
     /// lifted at 10 mm/s; the paper's funnel 50 mm over a 60 mm dish): the model's stand-in
     /// when every pile is simulated by `m` (`pile_method`).
     pub fn pour_method(&self, m: PileMethod) -> PourMethod {
-        let kind = match m {
-            PileMethod::Funnel => "funnel",
-            PileMethod::Cylinder => "cylinder",
-        };
+        let kind = m.name();
         let mut defined = self.pipe.file.stages.values().flat_map(|d| match d {
             StageDef::CalibrateGamma { method, .. } => vec![*method],
             StageDef::PileSizeConvergence { methods, .. } => methods.clone(),
@@ -464,6 +461,7 @@ fn keyed_runs(
         .collect())
 }
 
+/// Runs keyed jobs (those not in the store) and loads every result.
 fn run_keyed(
     profile: &str,
     jobs: &[Keyed],

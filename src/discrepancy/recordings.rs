@@ -225,6 +225,16 @@ pub enum PileMethod {
     Cylinder,
 }
 
+impl PileMethod {
+    /// Its name in recordings files and job labels: `funnel` or `cylinder`.
+    pub fn name(self) -> &'static str {
+        match self {
+            PileMethod::Funnel => "funnel",
+            PileMethod::Cylinder => "cylinder",
+        }
+    }
+}
+
 /// The set-up, where it differs from the default (every key optional). SI units.
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
