@@ -307,7 +307,23 @@ fn pile_size_data(
     let verdicts = c
         .series
         .iter()
-        .map(|x| format!("{} {} {}", x.range, x.method, n(x.verdict.converged_count)))
+        .map(|x| {
+            // Where a series has not converged, its last doubling's change in angle.
+            let last = x
+                .verdict
+                .comparisons
+                .last()
+                .filter(|_| x.verdict.converged_count.is_none())
+                .and_then(|c| Some((c.next, c.change?, c.sigma?)))
+                .map(|(b, d, sg)| format!(" ({d:+.1} ± {sg:.1}° up to {b})"))
+                .unwrap_or_default();
+            format!(
+                "{} {} {}{last}",
+                x.range,
+                x.method,
+                n(x.verdict.converged_count)
+            )
+        })
         .collect::<Vec<_>>()
         .join("; ");
     (table, series, format!("converged count: {verdicts}"))
@@ -1308,7 +1324,9 @@ mod tests {
         assert!(lines[1].ends_with(",1250.0,625.0"), "{}", lines[1]);
         let svg = std::fs::read_to_string(&files[1]).unwrap();
         assert!(
-            svg.contains("converged count: 45-75 cylinder 1250; 45-75 funnel none"),
+            svg.contains(
+                "converged count: 45-75 cylinder 1250; 45-75 funnel none (+4.0 ± 0.6° up to 2500)"
+            ),
             "caption"
         );
         assert!(svg.contains("45-75 µm, funnel, every seed piled from 1250"));

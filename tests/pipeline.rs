@@ -1008,7 +1008,12 @@ fn the_pile_size_summary_gives_each_series_its_converged_count_and_counts_failur
     assert_eq!((r.stats.piles, r.stats.failures.len()), (2, 1));
     let c = s.pile_size_convergence().unwrap();
     assert_eq!(c.surface_energy, 1.0e-4);
-    assert!(c.rule.contains("next larger"));
+    assert!(c.rule.contains("every larger count"));
+    assert!(
+        c.series
+            .iter()
+            .all(|x| x.verdict.largest_all_piled == Some(10000))
+    );
     let got: Vec<(&str, &str, Option<usize>, Option<usize>)> = c
         .series
         .iter()

@@ -107,7 +107,9 @@ use std::collections::{BTreeMap, BTreeSet};
 use std::path::Path;
 
 use super::catalog::Mechanism;
-use super::model::{self, Context, Group, ModelError, ModelPoint, Numerics, Run, RunOutput};
+use super::model::{
+    self, Context, Group, ModelError, ModelPoint, Numerics, PileRule, Run, RunOutput, StudyCount,
+};
 use super::plot::PlotError;
 use super::recordings::{Observable, Recordings};
 use super::residuals::{self, ResidualError, Simulated};
@@ -436,10 +438,10 @@ pub struct GroupSize {
     pub method: Option<String>,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub recorded_method: Option<String>,
-    /// A pile: the converged count of its size range and method in the pile-size study the
-    /// discovery followed (`None`: no study, or none converged there).
+    /// A pile: the least count the pile-size study asks of its size range and method, and
+    /// the rule that gave it (`None`: no study followed, or no count of it formed piles).
     #[serde(skip_serializing_if = "Option::is_none")]
-    pub converged_count: Option<usize>,
+    pub study: Option<StudyCount>,
 }
 
 /// The size of every group's simulations, and for piles their method and the pile-size rule.
@@ -461,17 +463,16 @@ fn group_sizes(
                 JobSpec::Drop(d) => Some(method_name(&d.method).to_string()),
                 JobSpec::Rake(_) => None,
             };
-            let converged_count = method.as_ref().and_then(|m| {
-                let r = ctx.range_name(&g.conditions)?;
-                ctx.min_pile.get(&(r, m.clone())).copied()
-            });
+            let study = method
+                .as_ref()
+                .and_then(|m| ctx.least_pile(ctx.range_name(&g.conditions).as_deref(), m));
             Ok(GroupSize {
                 experiment: g.experiment.clone(),
                 observations: g.observations.clone(),
                 particles: spec.particles(),
                 recorded_method: g.setup.method.map(|m| m.name().to_string()),
                 method,
-                converged_count,
+                study,
             })
         })
         .collect()
@@ -493,8 +494,9 @@ fn pile_notes(ctx: &Context, sizes: &[GroupSize]) -> Vec<String> {
                     g.observations.join(", "),
                     g.particles,
                     g.method.as_deref().unwrap_or(""),
-                    g.converged_count
-                        .map(|c| format!("; converged count {c}"))
+                    g.study
+                        .as_ref()
+                        .map(|c| format!("; {} {}", c.rule.describe(), c.count))
                         .unwrap_or_default()
                 )
             })
@@ -503,8 +505,14 @@ fn pile_notes(ctx: &Context, sizes: &[GroupSize]) -> Vec<String> {
     };
     match &ctx.pile_study {
         Some(p) => {
-            let (ruled, open): (Vec<&GroupSize>, Vec<&GroupSize>) =
-                piles.iter().partition(|g| g.converged_count.is_some());
+            let with = |rule: Option<PileRule>| -> Vec<&GroupSize> {
+                piles
+                    .iter()
+                    .copied()
+                    .filter(|g| g.study.as_ref().map(|c| c.rule) == rule)
+                    .collect()
+            };
+            let ruled = with(Some(PileRule::Converged));
             if !ruled.is_empty() {
                 notes.push(format!(
                     "Piles at least the converged count of the pile-size study \
@@ -512,11 +520,37 @@ fn pile_notes(ctx: &Context, sizes: &[GroupSize]) -> Vec<String> {
                     list(&ruled)
                 ));
             }
+            let open: Vec<&GroupSize> = with(Some(PileRule::NotConverged))
+                .into_iter()
+                .chain(with(Some(PileRule::OtherRange)))
+                .collect();
             if !open.is_empty() {
+                let why: Vec<String> = open
+                    .iter()
+                    .filter_map(|g| {
+                        let n = g.study.as_ref()?.note.as_ref()?;
+                        Some(format!("{}: {n}", g.observations.join(", ")))
+                    })
+                    .collect();
                 notes.push(format!(
-                    "No converged count in the pile-size study (profile {p}) for: {}; these \
+                    "Not converged in the pile-size study (profile {p}): {}. These angles are \
+                     those of piles of this size, not of a large pile: the part of a mismatch \
+                     that is the pile's size is not separated from missing physics, and a \
+                     fitted strength may absorb it.{}",
+                    list(&open),
+                    if why.is_empty() {
+                        String::new()
+                    } else {
+                        format!(" The study: {}.", why.join("; "))
+                    }
+                ));
+            }
+            let none = with(None);
+            if !none.is_empty() {
+                notes.push(format!(
+                    "No pile-forming count in the pile-size study (profile {p}) for: {}; these \
                      piles are the profile's size, and whether it is large enough is not known.",
-                    list(&open)
+                    list(&none)
                 ));
             }
         }
@@ -2566,13 +2600,18 @@ mod tests {
             &std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("pipeline.yaml"),
         )
         .unwrap();
-        let size = |obs: &str, n: usize, converged: Option<usize>| GroupSize {
+        let size = |obs: &str, n: usize, study: Option<StudyCount>| GroupSize {
             experiment: "repose".into(),
             observations: vec![obs.into()],
             particles: n,
             method: Some("cylinder".into()),
             recorded_method: Some("funnel".into()),
-            converged_count: converged,
+            study,
+        };
+        let count = |count, rule, note: Option<&str>| StudyCount {
+            count,
+            rule,
+            note: note.map(String::from),
         };
         let bed = GroupSize {
             experiment: "rake".into(),
@@ -2580,20 +2619,29 @@ mod tests {
             particles: 300,
             method: None,
             recorded_method: None,
-            converged_count: None,
+            study: None,
         };
         let mut ctx = Context::new(&pipe, "default").unwrap();
         // Raking alone: nothing to say.
         assert!(pile_notes(&ctx, std::slice::from_ref(&bed)).is_empty());
-        let sizes = [size("a", 5000, Some(5000)), size("b", 1000, None), bed];
+        let sizes = [
+            size("a", 5000, Some(count(5000, PileRule::Converged, None))),
+            size("b", 1000, None),
+            size(
+                "c",
+                4000,
+                Some(count(4000, PileRule::NotConverged, Some("still rising"))),
+            ),
+            bed,
+        ];
         let none = pile_notes(&ctx, &sizes);
         assert!(
-            none[0].starts_with("The pile-size study (pile_size_convergence) has no stored summary: the piles are the profile's size (a (5000 particles, cylinder; converged count 5000); b (1000 particles, cylinder))"),
+            none[0].starts_with("The pile-size study (pile_size_convergence) has no stored summary: the piles are the profile's size (a (5000 particles, cylinder; converged count 5000); b (1000 particles, cylinder); c (4000 particles, cylinder; not converged"),
             "{none:?}"
         );
         assert_eq!(
             none[1],
-            "Stand-in: recorded by funnel, simulated by cylinder (`--pile-method`): a; b."
+            "Stand-in: recorded by funnel, simulated by cylinder (`--pile-method`): a; b; c."
         );
         ctx.pile_study = Some("paper".into());
         let ruled = pile_notes(&ctx, &sizes);
@@ -2604,7 +2652,19 @@ mod tests {
         );
         assert!(
             ruled[1].starts_with(
-                "No converged count in the pile-size study (profile paper) for: b (1000 \
+                "Not converged in the pile-size study (profile paper): c (4000 particles, \
+                 cylinder; not converged: the largest count at which every seed formed a pile \
+                 4000). These angles are those of piles of this size"
+            ),
+            "{ruled:?}"
+        );
+        assert!(
+            ruled[1].ends_with(" The study: c: still rising."),
+            "{ruled:?}"
+        );
+        assert!(
+            ruled[2].starts_with(
+                "No pile-forming count in the pile-size study (profile paper) for: b (1000 \
                  particles, cylinder); these piles are the profile's size"
             ),
             "{ruled:?}"

@@ -138,6 +138,41 @@ pub struct Numerics {
     pub rayleigh_fraction: f64,
 }
 
+/// How a pile's least count follows the pile-size study (`Context::least_pile`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PileRule {
+    /// The series' converged count.
+    Converged,
+    /// The series has not converged: its largest count at which every seed formed a pile.
+    NotConverged,
+    /// The study has no series for this size range: the largest count it asks of a range of
+    /// the same pour method.
+    OtherRange,
+}
+
+impl PileRule {
+    pub fn describe(self) -> &'static str {
+        match self {
+            PileRule::Converged => "converged count",
+            PileRule::NotConverged => {
+                "not converged: the largest count at which every seed formed a pile"
+            }
+            PileRule::OtherRange => "the largest count the study asks of its ranges",
+        }
+    }
+}
+
+/// The least count of a pile under the pile-size study, the rule that gave it, and the
+/// study's note on its series (why it has not converged, with the last change in angle).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct StudyCount {
+    pub count: usize,
+    pub rule: PileRule,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub note: Option<String>,
+}
+
 /// Builds job specifications for recorded conditions on one profile.
 pub struct Context<'a> {
     pub pipe: &'a Pipeline,
@@ -147,9 +182,11 @@ pub struct Context<'a> {
     /// an effect outside the catalog that only `replicate conceal` plants. `None` otherwise.
     pub oversize: Option<f64>,
     /// The smallest pile the pile-size study allows per (size range, pour method kind): its
-    /// converged counts (`pipeline::pile_size_study`). A pile of that range and method is
-    /// simulated with at least this many particles; empty: the profile's counts.
-    pub min_pile: BTreeMap<(String, String), usize>,
+    /// converged count, or where the series has not converged its largest count at which
+    /// every seed formed a pile (`pipeline::pile_size_study`). A pile of that range and method
+    /// is simulated with at least this many particles; empty: the profile's counts.
+    /// A series in which no count formed a pile with every seed is kept as `None`.
+    pub min_pile: BTreeMap<(String, String), Option<StudyCount>>,
     /// The model's stand-in for every recorded pile: simulated by this method instead of the
     /// recorded one (`None`: as recorded). Reports state it.
     pub pile_method: Option<PourMethod>,
@@ -172,21 +209,60 @@ impl<'a> Context<'a> {
     }
 
     /// Follow the pile-size rule: every pile at least the converged count of its size range
-    /// and pour method (the study's series without one leave the profile's count). `profile`:
-    /// the profile the study ran in.
+    /// and pour method; where that series has not converged, its largest count at which every
+    /// seed formed a pile (the nearest to convergence the study has run; the report says the
+    /// angle is a finite-size one). A series without any pile-forming count leaves the
+    /// profile's count. `profile`: the profile the study ran in.
     pub fn with_pile_study(mut self, profile: &str, study: &PileSizeConvergence) -> Self {
         self.pile_study = Some(profile.to_string());
         self.min_pile = study
             .series
             .iter()
-            .filter_map(|x| {
-                Some((
-                    (x.range.clone(), x.method.clone()),
-                    x.verdict.converged_count?,
-                ))
+            .map(|x| {
+                let v = &x.verdict;
+                let c = match (v.converged_count, v.largest_all_piled) {
+                    (Some(n), _) => StudyCount {
+                        count: n,
+                        rule: PileRule::Converged,
+                        note: None,
+                    },
+                    (None, Some(n)) => StudyCount {
+                        count: n,
+                        rule: PileRule::NotConverged,
+                        note: v.note.clone(),
+                    },
+                    (None, None) => return ((x.range.clone(), x.method.clone()), None),
+                };
+                ((x.range.clone(), x.method.clone()), Some(c))
             })
             .collect();
         self
+    }
+
+    /// The least count the pile-size study asks of a pile of size range `range` (the
+    /// pipeline's name) poured by method kind `kind`: its series' count; for a range the study
+    /// did not run (or a single diameter), the largest count it asks of any range of that
+    /// method, since the study cannot say that a range between its own converges sooner.
+    /// `None`: no study followed, none of this method, or a series of this range and method
+    /// in which no count formed a pile with every seed.
+    pub fn least_pile(&self, range: Option<&str>, kind: &str) -> Option<StudyCount> {
+        if let Some(c) = range.and_then(|r| self.min_pile.get(&(r.to_string(), kind.to_string()))) {
+            return c.clone();
+        }
+        self.min_pile
+            .iter()
+            .filter_map(|((r, m), c)| Some((r, m, c.as_ref()?)))
+            .filter(|(_, m, _)| *m == kind)
+            .max_by_key(|(_, _, c)| c.count)
+            .map(|(r, _, c)| StudyCount {
+                count: c.count,
+                rule: PileRule::OtherRange,
+                note: Some(format!(
+                    "not in the pile-size study: the largest count it asks of a pile poured by \
+                     {kind} ({r}, {})",
+                    c.rule.describe()
+                )),
+            })
     }
 
     /// The pipeline's own pour method of kind `m` (calibrate_gamma's method, else one of the
@@ -323,10 +399,11 @@ impl<'a> Context<'a> {
             let method = self.pile_method.unwrap_or(recorded);
             let scaled = ((n as f64 * self.profile.drop.count_scale).round() as usize).max(1);
             let least = self
-                .size_range_name(&g.conditions)
-                .and_then(|r| self.min_pile.get(&(r, method_name(&method).to_string())))
-                .copied()
-                .unwrap_or(0);
+                .least_pile(
+                    self.size_range_name(&g.conditions).as_deref(),
+                    method_name(&method),
+                )
+                .map_or(0, |c| c.count);
             let count = scaled.max(least);
             let mut d = drop_spec(f, &self.profile, diameter, count, method, gamma, seed);
             d.rayleigh_fraction = numerics.rayleigh_fraction;
@@ -744,31 +821,34 @@ mod tests {
 
     #[test]
     fn piles_follow_the_pile_size_rule_and_the_stand_in() {
-        use super::{Context, Group, ModelPoint, Numerics};
+        use super::{Context, Group, ModelPoint, Numerics, PileRule};
         use crate::discrepancy::recordings::{Conditions, PileMethod, Setup};
         use crate::pipeline::config::Pipeline;
         use crate::pipeline::summary::{PileSizeConvergence, PileSizeSeries, SizeVerdict};
         let pipe =
             Pipeline::load(&std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("pipeline.yaml"))
                 .unwrap();
-        let series = |range: &str, method: &str, converged: Option<usize>| PileSizeSeries {
-            range: range.into(),
-            method: method.into(),
-            points: Vec::new(),
-            verdict: SizeVerdict {
-                converged_count: converged,
-                first_all_piled: None,
-                comparisons: Vec::new(),
-                note: None,
-            },
-        };
+        let series =
+            |range: &str, method: &str, converged: Option<usize>, largest| PileSizeSeries {
+                range: range.into(),
+                method: method.into(),
+                points: Vec::new(),
+                verdict: SizeVerdict {
+                    converged_count: converged,
+                    first_all_piled: None,
+                    largest_all_piled: largest,
+                    comparisons: Vec::new(),
+                    note: converged.is_none().then(|| "still rising".to_string()),
+                },
+            };
         let study = PileSizeConvergence {
             rule: String::new(),
             surface_energy: 1e-4,
             series: vec![
-                series("45-75", "cylinder", Some(5000)),
-                series("45-75", "funnel", None),
-                series("106-150", "cylinder", Some(500)),
+                series("45-75", "cylinder", Some(5000), Some(10000)),
+                series("45-75", "funnel", None, Some(4000)),
+                series("106-150", "funnel", None, None),
+                series("106-150", "cylinder", Some(500), Some(5000)),
             ],
         };
         let pile = |range: [f64; 2], method: Option<PileMethod>| Group {
@@ -801,10 +881,26 @@ mod tests {
             .with_pile_study("paper", &study);
         // The cylinder converged at 5,000: the pile grows to it.
         assert_eq!(n(&ruled, &pile(fine, Some(PileMethod::Cylinder))), 5000);
-        // No converged count for the funnel: the profile's count.
-        assert_eq!(n(&ruled, &pile(fine, Some(PileMethod::Funnel))), 2500);
+        // The funnel has not converged: its largest count at which every seed piled.
+        assert_eq!(n(&ruled, &pile(fine, Some(PileMethod::Funnel))), 4000);
+        let c = ruled.least_pile(Some("45-75"), "funnel").unwrap();
+        assert_eq!(
+            (c.rule, c.note.as_deref()),
+            (PileRule::NotConverged, Some("still rising"))
+        );
+        // No pile-forming count at all: the profile's count (1,000 at 106–150 µm).
+        assert_eq!(n(&ruled, &pile(coarse, Some(PileMethod::Funnel))), 1000);
+        assert_eq!(ruled.least_pile(Some("106-150"), "funnel"), None);
         // A converged count below the profile's never shrinks a pile.
         assert_eq!(n(&ruled, &pile(coarse, None)), 1000);
+        // A range the study did not run takes the largest count it asks of the method: the
+        // 75–106 µm funnel the 45–75 µm funnel's 4,000 (the profile's is 1,500).
+        let mid = [75e-6, 106e-6];
+        assert_eq!(n(&plain, &pile(mid, Some(PileMethod::Funnel))), 1500);
+        assert_eq!(n(&ruled, &pile(mid, Some(PileMethod::Funnel))), 4000);
+        let c = ruled.least_pile(Some("75-106"), "cylinder").unwrap();
+        assert_eq!((c.count, c.rule), (5000, PileRule::OtherRange));
+        assert!(c.note.unwrap().contains("(45-75, converged count)"));
         // The cylinder as the stand-in for a recorded funnel follows the cylinder's rule.
         let mut stand_in = ruled;
         stand_in.pile_method = Some(stand_in.pour_method(PileMethod::Cylinder));

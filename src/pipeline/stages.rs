@@ -131,41 +131,68 @@ fn drop_stats(rs: &[&JobResult]) -> DropStats {
 }
 
 /// The pile-size rule, in words (stored with the verdicts).
-pub const PILE_SIZE_RULE: &str = "the converged count is the smallest count whose seed-mean angle agrees with the next larger count's within their seed standard errors in quadrature (|change| <= sqrt(se1^2 + se2^2)) and at which every seed formed a pile; none: not converged at the largest count run";
+pub const PILE_SIZE_RULE: &str = "the converged count is the smallest count whose seed-mean angle agrees with that of every larger count run, each pair within their seed standard errors in quadrature (|change| <= sqrt(se1^2 + se2^2)), with every seed of it and of every larger count forming a pile; none: not converged at the largest count run, and discovery uses the largest count at which every seed formed a pile";
 
 /// The pile-size rule ([`PILE_SIZE_RULE`]) on one series of counts (any order; compared
-/// ascending): each count against the next larger, the converged count, and the smallest count
-/// at which every seed formed a pile. A count whose angle or seed error is missing (fewer than
-/// two piles) cannot agree with its neighbours.
+/// ascending): each count against the next larger, the converged count, and the smallest and
+/// largest counts at which every seed formed a pile. A count whose angle or seed error is
+/// missing (fewer than two piles) cannot agree with any other.
+///
+/// A count must agree with *every* larger one, not only the next: an angle that pauses for
+/// one doubling and then rises again (the 45–75 µm funnel of the paper-profile study: 9.3°,
+/// 9.5°, 12.7°, 15.8° at 625 to 5,000 particles) has not converged at the pause.
 pub fn converged_count(points: &[SizePoint]) -> SizeVerdict {
     let mut pts: Vec<&SizePoint> = points.iter().collect();
     pts.sort_by_key(|p| p.count);
     let all_piled = |p: &SizePoint| p.seeds > 0 && p.piles == p.seeds;
+    // |b − a| ≤ √(se_a² + se_b²), `None` where an angle or error is missing.
+    let agree = |a: &SizePoint, b: &SizePoint| {
+        let change = a.angle_deg.zip(b.angle_deg).map(|(x, y)| y - x);
+        let sigma = a
+            .angle_seed_se
+            .zip(b.angle_seed_se)
+            .map(|(x, y)| (x * x + y * y).sqrt());
+        (
+            change,
+            sigma,
+            change.zip(sigma).map(|(d, sg)| d.abs() <= sg),
+        )
+    };
     let comparisons: Vec<SizeComparison> = pts
         .windows(2)
         .map(|w| {
-            let (a, b) = (w[0], w[1]);
-            let change = a.angle_deg.zip(b.angle_deg).map(|(x, y)| y - x);
-            let sigma = a
-                .angle_seed_se
-                .zip(b.angle_seed_se)
-                .map(|(x, y)| (x * x + y * y).sqrt());
+            let (change, sigma, agrees) = agree(w[0], w[1]);
             SizeComparison {
-                count: a.count,
-                next: b.count,
+                count: w[0].count,
+                next: w[1].count,
                 change,
                 sigma,
-                agrees: change.zip(sigma).map(|(d, sg)| d.abs() <= sg),
-                all_piled: all_piled(a),
+                agrees,
+                all_piled: all_piled(w[0]),
             }
         })
         .collect();
-    let converged_count = comparisons
-        .iter()
-        .find(|c| c.agrees == Some(true) && c.all_piled)
-        .map(|c| c.count);
+    let converged_count = (0..pts.len().saturating_sub(1))
+        .find(|&i| {
+            all_piled(pts[i])
+                && pts[i + 1..]
+                    .iter()
+                    .all(|b| all_piled(b) && agree(pts[i], b).2 == Some(true))
+        })
+        .map(|i| pts[i].count);
     let first_all_piled = pts.iter().find(|p| all_piled(p)).map(|p| p.count);
+    let largest_all_piled = pts.iter().rev().find(|p| all_piled(p)).map(|p| p.count);
     let largest = pts.last().map_or(0, |p| p.count);
+    let last_step = comparisons
+        .last()
+        .and_then(|c| Some((c.count, c.next, c.change?, c.sigma?)))
+        .map(|(a, b, d, sg)| {
+            format!(
+                "; from {a} to {b} particles the angle moves by {d:+.2} ± {sg:.2}° ({:.1}σ)",
+                d / sg
+            )
+        })
+        .unwrap_or_default();
     let note = match converged_count {
         Some(_) => None,
         None if pts.len() < 2 => Some("fewer than two counts: nothing to compare".to_string()),
@@ -173,12 +200,13 @@ pub fn converged_count(points: &[SizePoint]) -> SizeVerdict {
             "no two adjacent counts both have a seed error (fewer than two piles at a count): the rule cannot decide; not converged at the largest count run ({largest} particles)"
         )),
         None => Some(format!(
-            "no count agrees with the next larger within their seed errors with every seed piled: not converged at the largest count run ({largest} particles)"
+            "no count agrees with every larger count within their seed errors with every seed piled: not converged at the largest count run ({largest} particles){last_step}"
         )),
     };
     SizeVerdict {
         converged_count,
         first_all_piled,
+        largest_all_piled,
         comparisons,
         note,
     }
@@ -773,7 +801,7 @@ mod tests {
     }
 
     #[test]
-    fn the_converged_count_is_the_first_that_agrees_with_the_next_within_the_seed_error() {
+    fn the_converged_count_is_the_first_that_agrees_with_every_larger_within_the_seed_error() {
         let se = Some(0.5); // σ of a pair: 0.5√2 = 0.707°
         let v = converged_count(&series(&[
             (Some(20.0), se, 3),
@@ -868,6 +896,38 @@ mod tests {
     }
 
     #[test]
+    fn a_pause_between_two_counts_is_not_convergence() {
+        // The paper-profile study's 45–75 µm funnel (seed means and errors rounded): 625 and
+        // 1,250 agree (0.17° against 0.60°), then the angle rises by 3.1° twice. 625 must agree
+        // with every larger count; it does not, and neither does any later one.
+        let v = converged_count(&series(&[
+            (Some(9.35), Some(0.38), 3),
+            (Some(9.52), Some(0.46), 3),
+            (Some(12.66), Some(0.14), 3),
+            (Some(15.77), Some(0.51), 3),
+        ]));
+        assert_eq!(v.comparisons[0].agrees, Some(true));
+        assert_eq!(v.converged_count, None);
+        assert_eq!(
+            (v.first_all_piled, v.largest_all_piled),
+            (Some(625), Some(5000))
+        );
+        let note = v.note.unwrap();
+        assert!(
+            note.contains("from 2500 to 5000 particles the angle moves by +3.11 ± 0.53° (5.9σ)"),
+            "{note}"
+        );
+        // Once the later counts agree too, the pause is the converged count.
+        let v = converged_count(&series(&[
+            (Some(9.35), Some(0.38), 3),
+            (Some(9.52), Some(0.46), 3),
+            (Some(9.60), Some(0.14), 3),
+            (Some(9.10), Some(0.51), 3),
+        ]));
+        assert_eq!(v.converged_count, Some(625));
+    }
+
+    #[test]
     fn a_count_that_lost_piles_cannot_be_the_converged_one() {
         // 625: no pile at all; 1250: 2 of 3 piles, agreeing with 2500 (0.1° against 0.28°) but
         // a failed pile disqualifies it; 2500 → 5000 jumps 2.9°; 5000 → 10000 agrees.
@@ -883,6 +943,7 @@ mod tests {
         assert!(!v.comparisons[1].all_piled);
         assert_eq!(v.converged_count, Some(5000));
         assert_eq!(v.first_all_piled, Some(2500));
+        assert_eq!(v.largest_all_piled, Some(10000));
         // Failures at every count: no pile-forming count at all.
         let v = converged_count(&series(&[
             (None, None, 0),

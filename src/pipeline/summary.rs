@@ -336,11 +336,16 @@ pub struct SizeComparison {
 /// The verdict of the pile-size rule on one series ([`super::stages::converged_count`]).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SizeVerdict {
-    /// The smallest count that agrees with the next larger count within their seed errors and
-    /// at which every seed formed a pile; `None`: not converged at the largest count run.
+    /// The smallest count that agrees with every larger count within their seed errors, with
+    /// every seed of it and of the larger counts forming a pile; `None`: not converged at the
+    /// largest count run.
     pub converged_count: Option<usize>,
     /// The smallest count at which every seed formed a pile (`None`: at none).
     pub first_all_piled: Option<usize>,
+    /// The largest count at which every seed formed a pile (`None`: at none): what discovery
+    /// simulates where the series has not converged.
+    #[serde(default)]
+    pub largest_all_piled: Option<usize>,
     /// Each count against the next larger, ascending.
     pub comparisons: Vec<SizeComparison>,
     /// Why there is no converged count.
