@@ -325,7 +325,11 @@ fn pile_size_data(
             )
         })
         .collect::<Vec<_>>()
-        .join("; ");
+        // Two series to a caption line.
+        .chunks(2)
+        .map(|c| c.join("; "))
+        .collect::<Vec<_>>()
+        .join(";\n");
     (table, series, format!("converged count: {verdicts}"))
 }
 
@@ -401,9 +405,12 @@ impl XY<'_> {
     fn draw(&self) -> DrawResult {
         let root = SVGBackend::new(&self.path, (760, 520)).into_drawing_area();
         root.fill(&WHITE)?;
-        // The caption: one line under the chart, or two (a second line after a '\n').
+        // The caption: one line under the chart, or more (one per '\n'), each 20 px.
         let lines: Vec<&str> = self.caption.lines().collect();
-        let (upper, lower) = root.split_vertically(if lines.len() > 1 { 478 } else { 490 });
+        let (upper, lower) = root.split_vertically(match lines.len() {
+            0 | 1 => 490,
+            n => 518 - 20 * n as i32,
+        });
         for (k, line) in lines.iter().enumerate() {
             lower.draw_text(
                 line,
