@@ -464,15 +464,8 @@ enum Command {
     All {
         #[command(flatten)]
         common: PipelineArgs,
-        /// Simulations at once (default: the number of cores).
-        #[arg(long)]
-        jobs: Option<usize>,
-        /// Rerun jobs even when their outputs are stored.
-        #[arg(long)]
-        force: bool,
-        /// Only list what would run, with each job's particle-steps and estimated time.
-        #[arg(long)]
-        dry_run: bool,
+        #[command(flatten)]
+        run: RunFlags,
         /// Fail if any job would have to run (every result must come from the store).
         #[arg(long)]
         require_cached: bool,
@@ -486,12 +479,8 @@ enum Command {
         stages: Vec<String>,
         #[command(flatten)]
         common: PipelineArgs,
-        #[arg(long)]
-        jobs: Option<usize>,
-        #[arg(long)]
-        force: bool,
-        #[arg(long)]
-        dry_run: bool,
+        #[command(flatten)]
+        run: RunFlags,
         /// Run only the jobs whose label contains this text (repeatable), e.g.
         /// `--only range=106-150`; a stage with jobs left out gets no summary yet.
         #[arg(long)]
@@ -619,21 +608,13 @@ fn run() -> Result<ExitCode> {
         }
         Command::All {
             common,
-            jobs,
-            force,
-            dry_run,
+            run,
             require_cached,
             exec,
         } => {
             let executor = exec.executor()?;
-            let ran = run_pipeline(
-                &common,
-                vec![],
-                (jobs, force, dry_run, require_cached),
-                vec![],
-                executor,
-            )?;
-            if dry_run {
+            let ran = run_pipeline(&common, vec![], &run, require_cached, vec![], executor)?;
+            if run.dry_run {
                 return Ok(ExitCode::SUCCESS);
             }
             if exec.detach {
@@ -654,20 +635,12 @@ fn run() -> Result<ExitCode> {
         Command::Run {
             stages,
             common,
-            jobs,
-            force,
-            dry_run,
+            run,
             only,
             exec,
         } => {
             let executor = exec.executor()?;
-            let ok = run_pipeline(
-                &common,
-                stages,
-                (jobs, force, dry_run, false),
-                only,
-                executor,
-            )?;
+            let ok = run_pipeline(&common, stages, &run, false, only, executor)?;
             Ok(if ok || exec.detach {
                 ExitCode::SUCCESS
             } else {
@@ -948,21 +921,34 @@ fn load_pipeline(a: &PipelineArgs) -> Result<pipeline::config::Pipeline> {
     Ok(pipeline::config::Pipeline::load(&a.pipeline)?)
 }
 
-/// `(jobs, force, dry_run, require_cached)` as the command line gives them.
-type RunFlags = (Option<usize>, bool, bool, bool);
+/// How `all` and `run` run their jobs.
+#[derive(clap::Args, Debug)]
+struct RunFlags {
+    /// Simulations at once (default: the number of cores).
+    #[arg(long)]
+    jobs: Option<usize>,
+    /// Rerun jobs even when their outputs are stored.
+    #[arg(long)]
+    force: bool,
+    /// Only list what would run, with each job's particle-steps and estimated time.
+    #[arg(long)]
+    dry_run: bool,
+}
 
 fn run_pipeline(
     a: &PipelineArgs,
     stages: Vec<String>,
-    (jobs, force, dry_run, require_cached): RunFlags,
+    run: &RunFlags,
+    require_cached: bool,
     only: Vec<String>,
     executor: pipeline::Executor,
 ) -> Result<bool> {
     let pipe = load_pipeline(a)?;
+    let dry_run = run.dry_run;
     let opts = pipeline::RunOptions {
         profile: a.profile.clone(),
-        jobs: jobs.unwrap_or_else(rakedem::parallel::cores),
-        force,
+        jobs: run.jobs.unwrap_or_else(rakedem::parallel::cores),
+        force: run.force,
         dry_run,
         stages,
         results: a.results.clone(),
