@@ -276,6 +276,13 @@ fn discover_names_each_concealed_mechanism_and_nothing_for_the_null() {
             .join("blind-rolling_resistance/report/report.json"),
     );
     assert_eq!(first["profile"], "ci");
+    // The simulations' own job time, from the store: the second discovery ran none of them,
+    // and reports the same time.
+    assert!(
+        first["simulation_seconds"]
+            .as_f64()
+            .is_some_and(|t| t > 0.0)
+    );
     assert!(first["sizes"].as_array().is_some_and(|g| {
         !g.is_empty()
             && g.iter()

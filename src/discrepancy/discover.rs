@@ -421,6 +421,10 @@ pub struct Report {
     /// Wall time of this discovery [s]: its simulations (stored ones cost nothing), fits and
     /// report. The one field that differs between two runs of the same discovery.
     pub wall_seconds: f64,
+    /// The wall time of its distinct simulations, each when it ran [s], summed over workers
+    /// (the store's manifests): what the simulations cost whenever they ran, so a discovery
+    /// resumed after a kill, or over runs that an earlier discovery stored, counts them all.
+    pub simulation_seconds: f64,
 }
 
 /// The size of one group's simulations (`report.json`).
@@ -725,6 +729,7 @@ pub fn discover(
         profile: ctx.profile_name.clone(),
         sizes,
         wall_seconds: 0.0,
+        simulation_seconds: done.simulation_seconds,
     };
     let report = Report {
         wall_seconds: started.elapsed().as_secs_f64(),
@@ -962,6 +967,8 @@ pub struct RunsDone {
     pub values: Vec<BTreeMap<(Observable, usize), f64>>,
     /// Distinct jobs among the runs.
     pub simulations: usize,
+    /// The wall time of the distinct runs that finished, each when it ran [s].
+    pub simulation_seconds: f64,
 }
 
 /// Runs a plan through the store (`model::simulate`) and reads what each run measures.
@@ -981,10 +988,19 @@ pub fn run(
         .zip(&results)
         .map(|(r, out)| model::run_values(rec, &groups[r.group], out))
         .collect::<Result<_, ModelError>>()?;
+    let mut dirs: Vec<(&Path, f64)> = results
+        .iter()
+        .flatten()
+        .map(|o| (o.dir.as_path(), o.seconds))
+        .collect();
+    dirs.sort_by(|a, b| a.0.cmp(b.0));
+    dirs.dedup_by(|a, b| a.0 == b.0);
+    let simulation_seconds = dirs.iter().map(|d| d.1).sum();
     Ok(RunsDone {
+        simulations: distinct_jobs(groups, runs),
+        simulation_seconds,
         results,
         values,
-        simulations: distinct_jobs(groups, runs),
     })
 }
 
@@ -1824,7 +1840,7 @@ pub fn write_report(r: &Report, fits: &Fits, out: &Path) -> Result<()> {
         md.push_str(&format!("{s}\n\n"));
     }
     md.push_str(&format!(
-        "Verdict: **{}**. {} observations; calibrated γ = {:.3e} J/m²; {} replicate seeds; {} simulations; profile `{}` ({}); {:.0} s.\n\n## Where the baseline misses\n\n",
+        "Verdict: **{}**. {} observations; calibrated γ = {:.3e} J/m²; {} replicate seeds; {} simulations; profile `{}` ({}); {:.0} s wall time, {:.0} s of simulation job time (each run when it ran).\n\n## Where the baseline misses\n\n",
         r.verdict,
         r.observations,
         r.calibrated_gamma,
@@ -1836,7 +1852,8 @@ pub fn write_report(r: &Report, fits: &Fits, out: &Path) -> Result<()> {
             .map(|g| format!("{} {}: {} particles", g.experiment, g.observations.join(", "), g.particles))
             .collect::<Vec<_>>()
             .join("; "),
-        r.wall_seconds
+        r.wall_seconds,
+        r.simulation_seconds
     ));
     for p in &r.pattern {
         md.push_str(&format!("- {p}\n"));
@@ -2227,6 +2244,7 @@ mod tests {
             profile: "test".into(),
             sizes: Vec::new(),
             wall_seconds: 0.0,
+            simulation_seconds: 0.0,
         };
         let dir = tempfile::tempdir().unwrap();
         write_report(&report, fits, dir.path()).unwrap();

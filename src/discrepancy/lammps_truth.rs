@@ -216,6 +216,8 @@ fn run_one(
     std::fs::write(&json, serde_json::to_string_pretty(&result)?).map_err(io(&json))?;
     Ok(RunOutput {
         result: JobResult::Rake(result),
+        // A truth run, never one of a discovery's simulations.
+        seconds: 0.0,
         dir,
         bed: Some((rake.length, rake.width)),
         clumps: Vec::new(),

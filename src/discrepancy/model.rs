@@ -594,6 +594,9 @@ fn run_keyed(
                     pipeline::load_result(&store, profile, k).map_err(ModelError::StoredResult)?;
                 Ok(Some(RunOutput {
                     result,
+                    seconds: store
+                        .manifest(profile, &k.job.stage, &k.key)
+                        .map_or(0.0, |m| m.seconds),
                     dir: store.job_dir(profile, &k.job.stage, &k.key),
                     bed: match &k.job.spec {
                         JobSpec::Rake(r) => Some((r.length, r.width)),
@@ -612,6 +615,8 @@ fn run_keyed(
 #[derive(Debug, Clone)]
 pub struct RunOutput {
     pub result: JobResult,
+    /// The job's wall time when it ran [s] (its manifest's), whenever that was.
+    pub seconds: f64,
     pub dir: std::path::PathBuf,
     pub bed: Option<(f64, f64)>,
     /// The run's rigid clumps (particle ids), regenerated from its spec: the particle
