@@ -1176,10 +1176,28 @@ pub fn pile_size_notes(pipe: &Pipeline, results: &Path, profile: &str) -> Vec<St
                 .find(|x| &x.range == r && x.method == kind);
             let verdict = match series.map(|x| x.verdict.converged_count) {
                 None => "not in the pile-size study".to_string(),
-                Some(None) => format!(
-                    "the pile-size study (profile {study_profile}) did not converge up to its \
-                     largest count"
-                ),
+                Some(None) => {
+                    let x = series.expect("matched Some");
+                    // The study's angle at this count, and at its largest, where it ran them.
+                    let at = |n: usize| {
+                        x.points
+                            .iter()
+                            .find(|p| p.count == n)
+                            .and_then(|p| Some((p.angle_deg?, p.angle_seed_se?)))
+                    };
+                    let largest = x.verdict.largest_all_piled;
+                    let compare = match (at(count), largest.and_then(|n| Some((n, at(n)?)))) {
+                        (Some((a, sa)), Some((n, (b, sb)))) if n > count => format!(
+                            ": there {a:.1} ± {sa:.1}° at {count} particles, {b:.1} ± {sb:.1}° at \
+                             {n}; its angles are finite-size values"
+                        ),
+                        _ => String::new(),
+                    };
+                    format!(
+                        "the pile-size study (profile {study_profile}) did not converge up to its \
+                         largest count{compare}"
+                    )
+                }
                 Some(Some(c)) if count >= c => format!(
                     "at or above the converged count {c} (pile-size study, profile \
                      {study_profile})"
@@ -1232,6 +1250,79 @@ pub fn report_table(reports: &[StageReport]) -> (String, bool) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A stored study in which 45–75 µm cylinder piles have not converged (18.1 ± 0.9° at
+    /// 2,500 particles, the default calibration's count, 20.6 ± 0.4° at 5,000) and 106–150 µm
+    /// ones converged at 625: each calibration pile of the default profile against it.
+    #[test]
+    fn pile_size_notes_compare_each_calibration_pile_with_the_study() {
+        use summary::{PileSizeConvergence, PileSizeSeries, SizePoint};
+        let pipe =
+            Pipeline::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("pipeline.yaml")).unwrap();
+        let dir = tempfile::tempdir().unwrap();
+        assert!(pile_size_notes(&pipe, dir.path(), "default").is_empty());
+        let point = |count, angle, se| SizePoint {
+            count,
+            angle_deg: Some(angle),
+            angle_seed_se: Some(se),
+            seeds: 3,
+            piles: 3,
+        };
+        let series = |range: &str, points: Vec<SizePoint>| PileSizeSeries {
+            range: range.into(),
+            method: "cylinder".into(),
+            verdict: stages::converged_count(&points),
+            points,
+        };
+        let study = PileSizeConvergence {
+            rule: stages::PILE_SIZE_RULE.into(),
+            surface_energy: 1e-4,
+            series: vec![
+                series(
+                    "45-75",
+                    vec![
+                        point(1250, 16.3, 1.1),
+                        point(2500, 18.1, 0.9),
+                        point(5000, 20.6, 0.4),
+                    ],
+                ),
+                series(
+                    "106-150",
+                    vec![point(625, 20.0, 0.5), point(1250, 20.2, 0.5)],
+                ),
+            ],
+        };
+        let s = Summary {
+            stage: "pile_size_convergence".into(),
+            kind: "pile_size_convergence".into(),
+            profile: "paper".into(),
+            rows: Vec::new(),
+            extra: serde_json::to_value(&study).unwrap(),
+            calibrated_gamma: None,
+            particles: vec![625, 1250, 2500, 5000],
+            seeds: vec![1, 2, 3],
+            job_keys: Vec::new(),
+            borrowed: BTreeMap::new(),
+            hash: String::new(),
+        };
+        let store = Store::open_write(dir.path()).unwrap();
+        let path = store.summary_path("paper", "pile_size_convergence");
+        std::fs::create_dir_all(path.parent().unwrap()).unwrap();
+        std::fs::write(&path, execute::summary_bytes(&s)).unwrap();
+        drop(store);
+        assert_eq!(
+            pile_size_notes(&pipe, dir.path(), "default"),
+            [
+                "calibrate_gamma (profile default) 45-75: 2500 particles, cylinder; the pile-size \
+                 study (profile paper) did not converge up to its largest count: there 18.1 ± \
+                 0.9° at 2500 particles, 20.6 ± 0.4° at 5000; its angles are finite-size values",
+                "calibrate_gamma (profile default) 75-106: 1500 particles, cylinder; not in the \
+                 pile-size study",
+                "calibrate_gamma (profile default) 106-150: 1000 particles, cylinder; at or above \
+                 the converged count 625 (pile-size study, profile paper)",
+            ]
+        );
+    }
 
     #[test]
     fn an_empty_store_has_no_summaries_and_says_what_to_run_for_gamma() {
