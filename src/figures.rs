@@ -11,7 +11,8 @@ use std::path::{Path, PathBuf};
 use crate::pipeline::check::PAPER_TABLE1;
 use crate::pipeline::key::ENGINE_FINGERPRINT;
 use crate::pipeline::summary::{
-    ContactAngles, Critical, DropRow, PileSizeConvergence, PileSizeRow, RakeRow, Summary,
+    ContactAngles, Critical, DropRow, PileSizeConvergence, PileSizeRow, PileSizeSeries, RakeRow,
+    SizeExtrapolation, Summary,
 };
 
 /// Why a figure or its CSV was not written. Each message includes the underlying error's text,
@@ -902,6 +903,35 @@ pub fn write_all(summaries: &BTreeMap<String, Summary>, dir: &Path) -> Result<Ve
         let csv = dir.join("pile_size_convergence.csv");
         write_csv(&csv, row_cols(&table, PSC_CSV))?;
         written.push(csv);
+        // Each series' large-pile angle under the three finite-size laws, where it has them.
+        let fits: Vec<(&PileSizeSeries, &SizeExtrapolation)> = c
+            .series
+            .iter()
+            .flat_map(|x| x.verdict.extrapolations.iter().map(move |e| (x, e)))
+            .collect();
+        if !fits.is_empty() {
+            let csv = dir.join("pile_size_extrapolation.csv");
+            let num = |name, f: fn(&SizeExtrapolation) -> f64| {
+                Col::Num(name, fits.iter().map(|(_, e)| Some(f(e))).collect())
+            };
+            write_csv(
+                &csv,
+                vec![
+                    Col::Text("range", fits.iter().map(|(x, _)| x.range.clone()).collect()),
+                    Col::Text(
+                        "method",
+                        fits.iter().map(|(x, _)| x.method.clone()).collect(),
+                    ),
+                    num("exponent", |e| e.exponent),
+                    num("angle_inf_deg", |e| e.angle_inf_deg),
+                    num("angle_inf_se_deg", |e| e.angle_inf_se_deg),
+                    num("slope_deg", |e| e.slope_deg),
+                    num("chi2", |e| e.chi2),
+                    num("dof", |e| e.dof as f64),
+                ],
+            )?;
+            written.push(csv);
+        }
         pile_size = Some((s, c, series, verdicts));
     }
     // The plot, where some count formed a pile (the CSV above says where none did).
@@ -1311,7 +1341,24 @@ mod tests {
             .collect();
         assert_eq!(
             names,
-            ["pile_size_convergence.csv", "pile_size_convergence.svg"]
+            [
+                "pile_size_convergence.csv",
+                "pile_size_extrapolation.csv",
+                "pile_size_convergence.svg"
+            ]
+        );
+        // The cylinder's three counts give one fit per law; the funnel's two angles none.
+        let fits = std::fs::read_to_string(&files[1]).unwrap();
+        let rows: Vec<&str> = fits.lines().collect();
+        assert_eq!(
+            rows[0],
+            "range,method,exponent,angle_inf_deg,angle_inf_se_deg,slope_deg,chi2,dof"
+        );
+        assert_eq!(rows.len(), 4, "{fits}");
+        assert!(
+            rows[1..]
+                .iter()
+                .all(|r| r.starts_with("45-75,cylinder,") && r.ends_with(",1.0"))
         );
         let csv = std::fs::read_to_string(&files[0]).unwrap();
         let lines: Vec<&str> = csv.lines().collect();
@@ -1329,7 +1376,7 @@ mod tests {
             "45-75,funnel,625.0,,,,3.0,0.0,3.0,0.5,100000.0,,1250.0"
         );
         assert!(lines[1].ends_with(",1250.0,625.0"), "{}", lines[1]);
-        let svg = std::fs::read_to_string(&files[1]).unwrap();
+        let svg = std::fs::read_to_string(&files[2]).unwrap();
         assert!(
             svg.contains(
                 "converged count: 45-75 cylinder 1250; 45-75 funnel none (+4.0 ± 0.6° up to 2500)"
@@ -1345,6 +1392,7 @@ mod tests {
             for p in &mut sr.points {
                 p.angle_deg = None;
             }
+            sr.verdict = converged_count(&sr.points);
         }
         none.extra = serde_json::to_value(&x).unwrap();
         let d2 = tempfile::tempdir().unwrap();

@@ -844,6 +844,7 @@ mod tests {
                     largest_all_piled: largest,
                     comparisons: Vec::new(),
                     note: converged.is_none().then(|| "still rising".to_string()),
+                    extrapolations: Vec::new(),
                 },
             };
         let study = PileSizeConvergence {

@@ -12,7 +12,7 @@ pub use super::summary::Summary;
 use super::summary::{
     Calibration, ContactAngles, Convergence, ConvergencePoint, Critical, DropStats, GapAnalysis,
     PileSizeConvergence, PileSizeSeries, RakeStats, RangeCalibration, RunLength, SizeComparison,
-    SizePoint, SizeVerdict, SweepHistograms, finite, into_row,
+    SizeExtrapolation, SizePoint, SizeVerdict, SweepHistograms, finite, into_row,
 };
 use crate::analysis::{self, gap};
 use crate::scenario::{DropResult, RakeResult};
@@ -203,13 +203,66 @@ pub fn converged_count(points: &[SizePoint]) -> SizeVerdict {
             "no count agrees with every larger count within their seed errors with every seed piled: not converged at the largest count run ({largest} particles){last_step}"
         )),
     };
+    // In ascending count, so that the sums, and so the bits, do not depend on the input order.
+    let sorted: Vec<SizePoint> = pts.iter().map(|&p| p.clone()).collect();
+    let extrapolations = EXTRAPOLATION_EXPONENTS
+        .iter()
+        .filter_map(|&p| extrapolate(&sorted, p))
+        .collect();
     SizeVerdict {
         converged_count,
         first_all_piled,
         largest_all_piled,
         comparisons,
         note,
+        extrapolations,
     }
+}
+
+/// The exponents of the finite-size laws a pile-size series is extrapolated with. 1/3 is first
+/// order in d/R (a boundary layer a few particles thick at the pile's foot and apex, its share
+/// of the slope ∝ d/R ∝ N^(−1/3)); 1/6 and 1/2 bracket it, so that the spread of θ∞ over the
+/// three says how far the counts run pin the large-pile angle.
+pub const EXTRAPOLATION_EXPONENTS: [f64; 3] = [1.0 / 6.0, 1.0 / 3.0, 0.5];
+
+/// Weighted least squares of the angles of `points` (those with an angle and a seed error,
+/// weights 1/se²) on x = N^(−p): θ(N) = θ∞ + b·x. The intercept's error is from the weights
+/// alone, √(Σw x² / D) with D = Σw·Σw x² − (Σw x)². `None` below three such points (no degree
+/// of freedom to judge the law by).
+pub fn extrapolate(points: &[SizePoint], p: f64) -> Option<SizeExtrapolation> {
+    let pts: Vec<(f64, f64, f64)> = points
+        .iter()
+        .filter_map(|q| {
+            let se = q.angle_seed_se.filter(|&e| e > 0.0)?;
+            Some(((q.count as f64).powf(-p), q.angle_deg?, 1.0 / (se * se)))
+        })
+        .collect();
+    if pts.len() < 3 {
+        return None;
+    }
+    let (mut sw, mut swx, mut swy, mut swxx, mut swxy) = (0.0, 0.0, 0.0, 0.0, 0.0);
+    for &(x, y, w) in &pts {
+        sw += w;
+        swx += w * x;
+        swy += w * y;
+        swxx += w * x * x;
+        swxy += w * x * y;
+    }
+    let d = sw * swxx - swx * swx;
+    let b = (sw * swxy - swx * swy) / d;
+    let a = (swxx * swy - swx * swxy) / d;
+    let chi2 = pts
+        .iter()
+        .map(|&(x, y, w)| w * (y - a - b * x).powi(2))
+        .sum();
+    Some(SizeExtrapolation {
+        exponent: p,
+        angle_inf_deg: a,
+        angle_inf_se_deg: (swxx / d).sqrt(),
+        slope_deg: b,
+        chi2,
+        dof: pts.len() - 2,
+    })
 }
 
 /// Builds the summary of a stage from its jobs and their results (same order).
@@ -893,6 +946,43 @@ mod tests {
         assert_eq!((v.converged_count, v.first_all_piled), (None, Some(625)));
         assert!(v.comparisons.iter().all(|c| c.agrees.is_none()));
         assert!(v.note.unwrap().contains("cannot decide"));
+    }
+
+    /// Angles on θ = 30 − 100·N^(−1/2) at N = 100, 400, 1,600 (x = 1/10, 1/20, 1/40), each
+    /// ± 1°: θ∞ = 30 exactly, χ² = 0, and Var θ∞ = Σx² / (3Σx² − (Σx)²) = 0.013125 / 0.00875
+    /// = 1.5. One degree more at N = 400 leaves χ² = δ²(1 − h) with the leverage h = 1/3 +
+    /// (x − x̄)²/Σ(x − x̄)² = 1/3 + 1/42 = 5/14, so χ² = 9/14.
+    #[test]
+    fn the_large_pile_angle_of_a_known_power_law() {
+        let at = |count, angle| SizePoint {
+            count,
+            angle_deg: Some(angle),
+            angle_seed_se: Some(1.0),
+            seeds: 3,
+            piles: 3,
+        };
+        let exact = [at(100, 20.0), at(400, 25.0), at(1600, 27.5)];
+        let e = extrapolate(&exact, 0.5).unwrap();
+        assert!((e.angle_inf_deg - 30.0).abs() < 1e-9, "{e:?}");
+        assert!((e.slope_deg + 100.0).abs() < 1e-7, "{e:?}");
+        assert!(e.chi2 < 1e-18 && e.dof == 1, "{e:?}");
+        assert!((e.angle_inf_se_deg - 1.5f64.sqrt()).abs() < 1e-12, "{e:?}");
+        let bumped = [at(100, 20.0), at(400, 26.0), at(1600, 27.5)];
+        let e = extrapolate(&bumped, 0.5).unwrap();
+        assert!((e.chi2 - 9.0 / 14.0).abs() < 1e-12, "{e:?}");
+        // Below three counts with an error: no fit; the verdict carries one per exponent.
+        let mut two = exact.to_vec();
+        two[1].angle_seed_se = None;
+        assert_eq!(extrapolate(&two, 0.5), None);
+        let v = converged_count(&exact);
+        assert_eq!(
+            v.extrapolations
+                .iter()
+                .map(|e| e.exponent)
+                .collect::<Vec<_>>(),
+            EXTRAPOLATION_EXPONENTS
+        );
+        assert!(converged_count(&two).extrapolations.is_empty());
     }
 
     #[test]

@@ -351,6 +351,27 @@ pub struct SizeVerdict {
     /// Why there is no converged count.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub note: Option<String>,
+    /// The large-pile angle extrapolated from the counts run, under finite-size laws of
+    /// three exponents ([`super::stages::extrapolate`]); empty below three counts with errors.
+    #[serde(default)]
+    pub extrapolations: Vec<SizeExtrapolation>,
+}
+
+/// A weighted least-squares fit of a series' angles to θ(N) = θ∞ + b·N^(−p): the angle of a
+/// pile of N particles approaching that of an infinite one as a power of the particle size
+/// over the pile's size (the dish and the pile grow with the powder volume, so d/R ∝ N^(−1/3)).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SizeExtrapolation {
+    /// The exponent p.
+    pub exponent: f64,
+    /// θ∞ [°] and its standard error from the seed errors (not scaled by χ²).
+    pub angle_inf_deg: f64,
+    pub angle_inf_se_deg: f64,
+    /// b [°].
+    pub slope_deg: f64,
+    /// Σ((θ − fit)/se)² and its degrees of freedom (counts − 2).
+    pub chi2: f64,
+    pub dof: usize,
 }
 
 /// The pile-size study of one size range and pour method.
