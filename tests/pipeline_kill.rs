@@ -156,6 +156,13 @@ fn a_job_killed_mid_run_continues_from_its_checkpoint_and_matches_an_uninterrupt
     assert!(out.status.success(), "{err}");
     assert!(err.contains("continuing from its checkpoint"), "{err}");
     assert_eq!(saved(&ckpts), 0, "committed jobs keep no checkpoint");
+    // Nor the record of their segments' time (`<key>.ckpt.seconds`).
+    let records: Vec<_> = std::fs::read_dir(&ckpts)
+        .unwrap()
+        .flatten()
+        .filter(|e| e.path().extension().is_some_and(|x| x == "seconds"))
+        .collect();
+    assert!(records.is_empty(), "left in .checkpoints: {records:?}");
 
     assert_same_as_a_clean_run(killed.path());
 }

@@ -38,6 +38,34 @@ pub enum ExecuteError {
     Io(#[from] std::io::Error),
     #[error(transparent)]
     Json(#[from] serde_json::Error),
+    /// The record of a job's earlier segments could not be written.
+    #[error(transparent)]
+    Atomic(#[from] crate::atomic::AtomicError),
+}
+
+/// A job's time before its last checkpoint, over the segments of it that a kill ended, kept
+/// beside the checkpoint (`<key>.ckpt.seconds`) so that its manifest gives the whole run's
+/// wall time, not its last segment's.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+struct Segments {
+    /// Seconds of the segments before the current one, each up to its last checkpoint.
+    prior: f64,
+    /// When the current segment started [s since the Unix epoch].
+    segment_start: f64,
+}
+
+/// The seconds the earlier segments of a job spent, up to the checkpoint it continues from:
+/// the record's `prior` plus its last segment's time from its start to the checkpoint's
+/// modification time (`saved`, s since the epoch). The time after a segment's last checkpoint
+/// is work the next segment redoes, so it counts once, there. No record (a checkpoint written
+/// before records were kept): 0, the old accounting.
+fn prior_seconds(record: Option<Segments>, saved: f64) -> f64 {
+    record.map_or(0.0, |r| r.prior + (saved - r.segment_start).max(0.0))
+}
+
+fn unix_seconds(t: std::time::SystemTime) -> f64 {
+    t.duration_since(std::time::UNIX_EPOCH)
+        .map_or(0.0, |d| d.as_secs_f64())
 }
 
 type Result<T, E = ExecuteError> = std::result::Result<T, E>;
@@ -90,6 +118,24 @@ pub fn execute(
             ck.path().display()
         );
     }
+    let record = ck.path().with_extension("ckpt.seconds");
+    let prior = if resumed {
+        let last: Option<Segments> = std::fs::read(&record)
+            .ok()
+            .and_then(|b| serde_json::from_slice(&b).ok());
+        let saved = std::fs::metadata(ck.path())
+            .and_then(|m| m.modified())
+            .map_or(0.0, unix_seconds);
+        prior_seconds(last, saved)
+    } else {
+        0.0
+    };
+    let segments = Segments {
+        prior,
+        segment_start: unix_seconds(std::time::SystemTime::now()),
+    };
+    let bytes = serde_json::to_vec(&segments)?;
+    crate::atomic::write(&record, |w| std::io::Write::write_all(w, &bytes))?;
     let run: Result<_, RunError> = pool.install(|| {
         Ok(match &k.job.spec {
             JobSpec::Drop(d) => {
@@ -113,7 +159,9 @@ pub fn execute(
         }
         Err(e) => return Err(e.into()),
     };
-    let seconds = started.elapsed().as_secs_f64();
+    // The whole run's wall time: this segment's and, where it continued from a checkpoint,
+    // the earlier segments' up to it.
+    let seconds = prior + started.elapsed().as_secs_f64();
     let result_bytes = serde_json::to_vec_pretty(&result)?;
     let mut outputs = BTreeMap::new();
     outputs.insert(
@@ -157,6 +205,10 @@ pub fn execute(
     )?;
     let dest = store.commit(&tmp, profile, &k.job.stage, &k.key)?;
     ck.remove()?;
+    match std::fs::remove_file(&record) {
+        Err(e) if e.kind() != std::io::ErrorKind::NotFound => return Err(e.into()),
+        _ => {}
+    }
     Ok((result, dest))
 }
 
@@ -186,4 +238,29 @@ pub fn summary_bytes(s: &Summary) -> Vec<u8> {
         serde_json::to_vec_pretty(&serde_json::to_value(s).expect("summary")).expect("summary");
     b.push(b'\n');
     b
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{Segments, prior_seconds};
+
+    #[test]
+    fn a_resumed_job_counts_its_earlier_segments_up_to_their_checkpoint() {
+        // A first segment from t = 1000 s checkpointed at 1090 s (and was killed later): 90 s.
+        let first = Segments {
+            prior: 0.0,
+            segment_start: 1000.0,
+        };
+        assert_eq!(prior_seconds(Some(first), 1090.0), 90.0);
+        // Its continuation from 1200 s, checkpointed at 1230 s: 90 + 30.
+        let second = Segments {
+            prior: 90.0,
+            segment_start: 1200.0,
+        };
+        assert_eq!(prior_seconds(Some(second), 1230.0), 120.0);
+        // A checkpoint older than the record's segment (a clock step) adds nothing; no record
+        // (a checkpoint from before records were kept) counts nothing.
+        assert_eq!(prior_seconds(Some(second), 1100.0), 90.0);
+        assert_eq!(prior_seconds(None, 1230.0), 0.0);
+    }
 }

@@ -29,7 +29,8 @@ pub struct Manifest {
     pub outputs: std::collections::BTreeMap<String, String>,
     /// SHA-256 of auxiliary files (the final snapshot), by name; may be absent on disk.
     pub artifacts: std::collections::BTreeMap<String, String>,
-    /// Wall time [s] and threads of the run.
+    /// Wall time [s] and threads of the run; a job continued from a checkpoint adds its
+    /// earlier segments' time, each up to its last checkpoint (`execute`).
     pub seconds: f64,
     pub threads: usize,
     /// Versions: rakedem, rustc target, engine fingerprint.
