@@ -174,13 +174,18 @@ stages:
     # How large must a pile be (#15 item 1)? The angle of repose against the particle count, the
     # dish radius growing with the powder volume (the drop module's rule, dish_radius unset), for
     # the lifted cylinder of calibrate_gamma and the paper's funnel, every seed of the profile.
-    # Rule: the converged count of a range and method is the smallest count whose seed-mean angle
-    # agrees with the next larger count's within their seed standard errors in quadrature
-    # (|change| <= sqrt(se1^2 + se2^2)) and at which every seed formed a pile; none: not
-    # converged at the largest count run. The summary also gives the smallest count at which
-    # every seed formed a pile (for the funnel: where it starts to form one). Figure
-    # pile_size_convergence.svg. calibrate_gamma and discovery are to use the converged count
-    # (their counts are not yet wired to it). The rule needs a seed error, i.e. two or more seeds
+    # Rule (stages::PILE_SIZE_RULE): the converged count of a range and method is the smallest
+    # count whose seed-mean angle agrees with that of *every* larger count run, each pair within
+    # their seed standard errors in quadrature (|change| <= sqrt(se1^2 + se2^2)), with every
+    # seed of it and of every larger count forming a pile; none: not converged at the largest
+    # count run. The summary also gives the smallest count at which every seed formed a pile
+    # (for the funnel: where it starts to form one) and the large-pile extrapolation. Figure
+    # pile_size_convergence.svg. Discovery follows the rule (README, "How large must a pile
+    # be?"): the converged count, else the largest count at which every seed piled; a range
+    # the study did not run takes the largest its method asks. calibrate_gamma keeps the
+    # paper's counts scaled by the profile (2,500 / 1,500 / 1,000 at default; its 45-75 um
+    # piles are the study's 2,500 piles, and `replicate check` prints the study's angle at the
+    # calibration's count and at 5,000). The rule needs a seed error, i.e. two or more seeds
     # per count: with one seed it cannot decide.
     profiles: [paper]        # the long-running profile; counts here are not scaled by it
     seeds: [1, 2, 3]         # the paper profile's one seed cannot give a seed error
