@@ -443,9 +443,14 @@ pub struct GroupSize {
     #[serde(skip_serializing_if = "Option::is_none")]
     pub recorded_method: Option<String>,
     /// A pile: the least count the pile-size study asks of its size range and method, and
-    /// the rule that gave it (`None`: no study followed, or no count of it formed piles).
+    /// the rule that gave it (`None`: no study followed, no count of it formed piles, or the
+    /// recording states its count).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub study: Option<StudyCount>,
+    /// A pile whose recording states its particle count (a simulation's): simulated at that
+    /// count, whatever the profile and the study say.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub recorded_count: Option<u64>,
 }
 
 /// The size of every group's simulations, and for piles their method and the pile-size rule.
@@ -467,8 +472,10 @@ fn group_sizes(
                 JobSpec::Drop(d) => Some(method_name(&d.method).to_string()),
                 JobSpec::Rake(_) => None,
             };
+            let recorded_count = g.setup.count.filter(|_| method.is_some());
             let study = method
                 .as_ref()
+                .filter(|_| recorded_count.is_none())
                 .and_then(|m| ctx.least_pile(ctx.range_name(&g.conditions).as_deref(), m));
             Ok(GroupSize {
                 experiment: g.experiment.clone(),
@@ -477,6 +484,7 @@ fn group_sizes(
                 recorded_method: g.setup.method.map(|m| m.name().to_string()),
                 method,
                 study,
+                recorded_count,
             })
         })
         .collect()
@@ -485,11 +493,27 @@ fn group_sizes(
 /// What the report says about the piles' size and method: the pile-size rule it followed (or
 /// that there is none to follow), and a stand-in for a recorded method.
 fn pile_notes(ctx: &Context, sizes: &[GroupSize]) -> Vec<String> {
-    let piles: Vec<&GroupSize> = sizes.iter().filter(|g| g.method.is_some()).collect();
-    if piles.is_empty() {
+    let all_piles: Vec<&GroupSize> = sizes.iter().filter(|g| g.method.is_some()).collect();
+    if all_piles.is_empty() {
         return Vec::new();
     }
     let mut notes = Vec::new();
+    let (recorded, piles): (Vec<&GroupSize>, Vec<&GroupSize>) = all_piles
+        .iter()
+        .copied()
+        .partition(|g| g.recorded_count.is_some());
+    if !recorded.is_empty() {
+        notes.push(format!(
+            "Piles at their recorded count (a simulation's pile: its angle is that of a pile of \
+             this size, so the model's pile has the same count; neither the profile's scaling \
+             nor the pile-size study applies): {}.",
+            recorded
+                .iter()
+                .map(|g| format!("{} ({} particles)", g.observations.join(", "), g.particles))
+                .collect::<Vec<_>>()
+                .join("; ")
+        ));
+    }
     let list = |gs: &[&GroupSize]| {
         gs.iter()
             .map(|g| {
@@ -507,8 +531,9 @@ fn pile_notes(ctx: &Context, sizes: &[GroupSize]) -> Vec<String> {
             .collect::<Vec<_>>()
             .join("; ")
     };
-    match &ctx.pile_study {
-        Some(p) => {
+    match (&ctx.pile_study, piles.is_empty()) {
+        (_, true) => {}
+        (Some(p), false) => {
             let with = |rule: Option<PileRule>| -> Vec<&GroupSize> {
                 piles
                     .iter()
@@ -558,14 +583,14 @@ fn pile_notes(ctx: &Context, sizes: &[GroupSize]) -> Vec<String> {
                 ));
             }
         }
-        None => notes.push(format!(
+        (None, false) => notes.push(format!(
             "The pile-size study (pile_size_convergence) has no stored summary: the piles are \
              the profile's size ({}), and whether it is large enough for an angle of repose to \
              mean something is not known.",
             list(&piles)
         )),
     }
-    let stand_in: Vec<&&GroupSize> = piles
+    let stand_in: Vec<&&GroupSize> = all_piles
         .iter()
         .filter(|g| {
             g.recorded_method
@@ -2625,6 +2650,7 @@ mod tests {
             method: Some("cylinder".into()),
             recorded_method: Some("funnel".into()),
             study,
+            recorded_count: None,
         };
         let count = |count, rule, note: Option<&str>| StudyCount {
             count,
@@ -2638,6 +2664,7 @@ mod tests {
             method: None,
             recorded_method: None,
             study: None,
+            recorded_count: None,
         };
         let mut ctx = Context::new(&pipe, "default").unwrap();
         // Raking alone: nothing to say.
@@ -2688,5 +2715,29 @@ mod tests {
             "{ruled:?}"
         );
         assert!(ruled.iter().all(|l| !l.contains("  ")), "{ruled:?}");
+        // A pile at its recorded count is said to be one, and left out of the study's notes;
+        // with only such piles the study is not mentioned.
+        let recorded = GroupSize {
+            method: Some("funnel".into()),
+            recorded_count: Some(10000),
+            ..size("d", 10000, None)
+        };
+        let mixed = pile_notes(&ctx, &[sizes[0].clone(), recorded.clone()]);
+        assert_eq!(
+            mixed[0],
+            "Piles at their recorded count (a simulation's pile: its angle is that of a pile of \
+             this size, so the model's pile has the same count; neither the profile's scaling \
+             nor the pile-size study applies): d (10000 particles)."
+        );
+        assert!(
+            mixed[1].starts_with("Piles at least the converged count"),
+            "{mixed:?}"
+        );
+        assert!(mixed[1].ends_with(": a (5000 particles, cylinder; converged count 5000)."));
+        assert_eq!(mixed.len(), 3, "{mixed:?}"); // and a's stand-in
+        ctx.pile_study = None;
+        let only = pile_notes(&ctx, std::slice::from_ref(&recorded));
+        assert_eq!(only.len(), 1, "{only:?}");
+        assert!(only[0].starts_with("Piles at their recorded count"));
     }
 }

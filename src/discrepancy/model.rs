@@ -397,14 +397,26 @@ impl<'a> Context<'a> {
                 },
             };
             let method = self.pile_method.unwrap_or(recorded);
-            let scaled = ((n as f64 * self.profile.drop.count_scale).round() as usize).max(1);
-            let least = self
-                .least_pile(
-                    self.size_range_name(&g.conditions).as_deref(),
-                    method_name(&method),
-                )
-                .map_or(0, |c| c.count);
-            let count = scaled.max(least);
+            // A recorded count (a simulation's pile: the paper's Table 1) is simulated as
+            // recorded, at every profile: an angle of repose depends on the pile's size (the
+            // pile-size study), so the recorded angle is that of a pile of this count, and a
+            // pile scaled by the profile or raised by the study would be another experiment.
+            // Otherwise the pipeline's count, scaled by the profile and raised to the least
+            // the pile-size study asks (`least_pile`).
+            let count = match g.setup.count {
+                Some(recorded) => recorded as usize,
+                None => {
+                    let scaled =
+                        ((n as f64 * self.profile.drop.count_scale).round() as usize).max(1);
+                    let least = self
+                        .least_pile(
+                            self.size_range_name(&g.conditions).as_deref(),
+                            method_name(&method),
+                        )
+                        .map_or(0, |c| c.count);
+                    scaled.max(least)
+                }
+            };
             let mut d = drop_spec(f, &self.profile, diameter, count, method, gamma, seed);
             d.rayleigh_fraction = numerics.rayleigh_fraction;
             JobSpec::Drop(Box::new(d))
@@ -907,6 +919,22 @@ mod tests {
         let c = ruled.least_pile(Some("75-106"), "cylinder").unwrap();
         assert_eq!((c.count, c.rule), (5000, PileRule::OtherRange));
         assert!(c.note.unwrap().contains("(45-75, converged count)"));
+        // A recorded count (a simulation's pile, as the paper's Table 1) is simulated as
+        // recorded: not scaled by the profile (10,000 × 0.25), not raised to the study's 4,000
+        // (3,000 at 45–75 µm), not capped by it (10,000 at 106–150 µm), at every profile.
+        let counted = |range, count| Group {
+            setup: Setup {
+                method: Some(PileMethod::Funnel),
+                count: Some(count),
+                ..Setup::default()
+            },
+            ..pile(range, None)
+        };
+        for ctx in [&plain, &ruled, &Context::new(&pipe, "ci").unwrap()] {
+            assert_eq!(n(ctx, &counted(fine, 10000)), 10000);
+            assert_eq!(n(ctx, &counted(fine, 3000)), 3000);
+            assert_eq!(n(ctx, &counted(coarse, 10000)), 10000);
+        }
         // The cylinder as the stand-in for a recorded funnel follows the cylinder's rule.
         let mut stand_in = ruled;
         stand_in.pile_method = Some(stand_in.pour_method(PileMethod::Cylinder));
