@@ -14,6 +14,12 @@
 //!   and threads, `result.json` the particles and steps; the median, because a job run beside
 //!   other work is slower and the store does not record the load); for a kind with no stored
 //!   job, a short measurement on the benchmark's bed ([`measure_rate`]).
+//! - **Typical.** A drop's bound is its `max_time`; most piles settle well before it. Where the
+//!   store holds drops of the same pour method (and, where it has them, the same size
+//!   distribution), the estimate also gives a *typical* time: each drop ending at the median
+//!   simulated time of the stored drops nearest to it in particle count ([`typical_end`]).
+//!   That is a reading of the past, not a bound: a larger pile, or a mechanism that slows
+//!   the pour, ends later.
 //! - **Schedule.** The local runner runs the stages in waves (a stage starts when the stages it
 //!   needs are done), each wave's jobs longest first on `--jobs` workers: the estimate is the sum
 //!   over waves of a longest-processing-time schedule ([`lpt_makespan`]).
@@ -332,6 +338,88 @@ pub struct JobCost {
     pub wave: usize,
     /// Estimated wall time [s] (0 when cached).
     pub seconds: f64,
+    /// A drop to run: its typical wall time [s], if it ended when the stored drops like it
+    /// did ([`typical_end`]); `None` for rakes, cached jobs, and drops with none like them.
+    pub typical_seconds: Option<f64>,
+}
+
+/// Where a stored drop ended: its pour method, size distribution, particles and simulated
+/// end time [s].
+#[derive(Debug, Clone, PartialEq)]
+pub struct DropEnd {
+    pub method: &'static str,
+    pub diameter: dem::DiameterDistribution,
+    pub particles: usize,
+    pub end: f64,
+}
+
+/// The drops stored for `profile` in `stages`, with where they ended.
+pub fn stored_drop_ends(store: &Store, stages: &[String], profile: &str) -> Vec<DropEnd> {
+    let mut out = Vec::new();
+    for s in stages {
+        for m in store.manifests_of(profile, s) {
+            let Some(JobSpec::Drop(d)) = m
+                .inputs
+                .get("job")
+                .and_then(|j| serde_json::from_value::<JobSpec>(j.clone()).ok())
+            else {
+                continue;
+            };
+            if m.key.len() < 16 {
+                continue;
+            }
+            let path = store.job_dir(profile, s, &m.key).join("result.json");
+            if let Some(JobResult::Drop(r)) = std::fs::read(&path)
+                .ok()
+                .and_then(|b| serde_json::from_slice::<JobResult>(&b).ok())
+                && r.simulated_time > 0.0
+            {
+                out.push(DropEnd {
+                    method: crate::pipeline::plan::method_name(&d.method),
+                    diameter: d.diameter.clone(),
+                    particles: r.particles,
+                    end: r.simulated_time,
+                });
+            }
+        }
+    }
+    out
+}
+
+/// The typical simulated end time [s] of a drop of `method`, `diameter` and `particles`: the
+/// median end of the stored drops of the same method and size distribution nearest to it in
+/// particle count (by |ln of the ratio|), else of those of the same method, with how many
+/// drops it is the median of. `None` when none has the method.
+pub fn typical_end(
+    ends: &[DropEnd],
+    method: &str,
+    diameter: &dem::DiameterDistribution,
+    particles: usize,
+) -> Option<(f64, usize)> {
+    let same_method: Vec<&DropEnd> = ends.iter().filter(|e| e.method == method).collect();
+    let same_size: Vec<&DropEnd> = same_method
+        .iter()
+        .copied()
+        .filter(|e| e.diameter == *diameter)
+        .collect();
+    let pool = if same_size.is_empty() {
+        same_method
+    } else {
+        same_size
+    };
+    let distance = |e: &DropEnd| {
+        (e.particles.max(1) as f64 / particles.max(1) as f64)
+            .ln()
+            .abs()
+    };
+    let nearest = pool.iter().map(|e| distance(e)).min_by(f64::total_cmp)?;
+    let ends: Vec<f64> = pool
+        .iter()
+        .filter(|e| distance(e) <= nearest + 1e-12)
+        .map(|e| e.end)
+        .collect();
+    let n = ends.len();
+    median(ends).map(|m| (m, n))
 }
 
 /// The cost of a run.
@@ -345,6 +433,9 @@ pub struct Estimate {
     pub rates: Vec<(Kind, Rate)>,
     /// Estimated wall time of the run [s] (sum over waves of the LPT makespan).
     pub seconds: f64,
+    /// The same with every drop that has a typical time at that time (the others at their
+    /// bound), and how many of the drops to run have one; `None` when none has.
+    pub typical: Option<(f64, usize)>,
 }
 
 /// Seconds a rate measurement may take.
@@ -361,7 +452,11 @@ pub fn estimate(
 ) -> Result<Estimate> {
     let workers = workers.max(1);
     let threads = crate::parallel::threads_per_worker(workers);
+    let store = Store::open_read(results);
+    let ends = stored_drop_ends(&store, stages, profile);
     let mut jobs = Vec::with_capacity(planned.len());
+    // Per job to run: the share of its bound's steps it typically takes.
+    let mut shares: Vec<Option<f64>> = Vec::with_capacity(planned.len());
     for p in planned {
         let k = &p.keyed.job;
         let steps = steps_of(&k.spec).map_err(|e| CostError::Costing {
@@ -369,6 +464,16 @@ pub fn estimate(
             label: k.label(),
             error: Box::new(e),
         })?;
+        shares.push(match &k.spec {
+            JobSpec::Drop(d) if !p.cached && steps.steps > 0 => typical_end(
+                &ends,
+                crate::pipeline::plan::method_name(&d.method),
+                &d.diameter,
+                steps.particles,
+            )
+            .map(|(end, _)| (steps_to(end, steps.dt) as f64 / steps.steps as f64).min(1.0)),
+            _ => None,
+        });
         jobs.push(JobCost {
             stage: k.stage.clone(),
             label: k.label(),
@@ -378,9 +483,9 @@ pub fn estimate(
             waits_for: p.waits_for.clone(),
             wave: p.wave,
             seconds: 0.0,
+            typical_seconds: None,
         });
     }
-    let store = Store::open_read(results);
     let mut rates: Vec<(Kind, Rate)> = Vec::new();
     let mut measured: Option<Rate> = None;
     for kind in [Kind::Drop, Kind::Rake] {
@@ -400,27 +505,39 @@ pub fn estimate(
         };
         rates.push((kind, rate));
     }
-    for j in jobs.iter_mut().filter(|j| !j.cached) {
+    for (j, share) in jobs.iter_mut().zip(&shares).filter(|(j, _)| !j.cached) {
         let r = &rates.iter().find(|(k, _)| *k == j.kind).expect("rate").1;
         j.seconds = j.steps.particle_steps() / r.per_second;
+        j.typical_seconds = share.map(|f| f * j.seconds);
     }
     let last_wave = jobs.iter().map(|j| j.wave).max().unwrap_or(0);
-    let seconds = (0..=last_wave)
-        .map(|w| {
-            let d: Vec<f64> = jobs
-                .iter()
-                .filter(|j| j.wave == w && !j.cached)
-                .map(|j| j.seconds)
-                .collect();
-            lpt_makespan(&d, workers)
-        })
-        .sum();
+    let makespan = |time: &dyn Fn(&JobCost) -> f64| -> f64 {
+        (0..=last_wave)
+            .map(|w| {
+                let d: Vec<f64> = jobs
+                    .iter()
+                    .filter(|j| j.wave == w && !j.cached)
+                    .map(time)
+                    .collect();
+                lpt_makespan(&d, workers)
+            })
+            .sum()
+    };
+    let seconds = makespan(&|j| j.seconds);
+    let typical_jobs = jobs.iter().filter(|j| j.typical_seconds.is_some()).count();
+    let typical = (typical_jobs > 0).then(|| {
+        (
+            makespan(&|j| j.typical_seconds.unwrap_or(j.seconds)),
+            typical_jobs,
+        )
+    });
     Ok(Estimate {
         jobs,
         workers,
         threads,
         rates,
         seconds,
+        typical,
     })
 }
 
@@ -531,6 +648,26 @@ impl Estimate {
             t.push_str(&format!(
                 " at {} particle-steps/s per worker",
                 rates.join(" and ")
+            ));
+        }
+        if let Some((typical, n)) = self.typical {
+            let drops = todo.iter().filter(|j| j.kind == Kind::Drop).count();
+            t.push_str(&format!(
+                "\ntypical: about {}, with {} drop{} ending when the stored drops of the same \
+                 pour method and size distribution nearest in particle count ended (their median \
+                 simulated time){}; a reading of past runs, not a bound",
+                human(typical),
+                if n == drops {
+                    format!("every one of the {n}")
+                } else {
+                    format!("{n} of the {drops}")
+                },
+                if drops == 1 { "" } else { "s" },
+                if n == drops {
+                    ""
+                } else {
+                    ", the others at their bound"
+                },
             ));
         }
         t
@@ -728,6 +865,137 @@ mod tests {
         assert_eq!(r2.source, RateSource::Stored { jobs: 1 });
         assert_eq!(stored_rate(&store, &stages, "ci", Kind::Rake, 1), None);
         assert_eq!(stored_rate(&store, &stages, "default", Kind::Drop, 1), None);
+    }
+
+    #[test]
+    fn a_typical_end_is_the_median_of_the_nearest_stored_drops_like_it() {
+        use crate::dem::DiameterDistribution::{Fixed, UniformNumber};
+        let fine = UniformNumber {
+            min: 45e-6,
+            max: 75e-6,
+        };
+        let coarse = UniformNumber {
+            min: 106e-6,
+            max: 150e-6,
+        };
+        let end = |method, diameter: &crate::dem::DiameterDistribution, particles, end| DropEnd {
+            method,
+            diameter: diameter.clone(),
+            particles,
+            end,
+        };
+        let ends = [
+            end("funnel", &fine, 5000, 0.20),
+            end("funnel", &fine, 5000, 0.26),
+            end("funnel", &fine, 5000, 0.23),
+            end("funnel", &fine, 2500, 0.16),
+            end("funnel", &coarse, 5000, 0.34),
+            end("cylinder", &fine, 5000, 0.19),
+        ];
+        // Same method, sizes and count: the median of the three 5,000-particle drops.
+        assert_eq!(typical_end(&ends, "funnel", &fine, 5000), Some((0.23, 3)));
+        // 3,000 particles is nearer 2,500 than 5,000 (|ln 5/6| < |ln 5/3|).
+        assert_eq!(typical_end(&ends, "funnel", &fine, 3000), Some((0.16, 1)));
+        // 10,000: the largest stored count.
+        assert_eq!(typical_end(&ends, "funnel", &fine, 10000), Some((0.23, 3)));
+        // The cylinder's own drop, never the funnel's.
+        assert_eq!(typical_end(&ends, "cylinder", &fine, 5000), Some((0.19, 1)));
+        // No stored drop of these sizes: the same method's nearest in count (four funnel
+        // drops of 5,000: 0.20, 0.23, 0.26, 0.34).
+        let mono = Fixed { value: 60e-6 };
+        let (t, n) = typical_end(&ends, "funnel", &mono, 5000).unwrap();
+        assert_eq!(n, 4);
+        assert!((t - 0.245).abs() < 1e-12, "{t}");
+        assert_eq!(typical_end(&ends[..5], "cylinder", &fine, 5000), None);
+    }
+
+    #[test]
+    fn the_estimate_gives_a_typical_time_from_where_stored_drops_ended() {
+        let p = pipe();
+        let jobs = ci_jobs(&p, "calibrate_gamma", 1e-4);
+        let planned: Vec<Planned> = jobs
+            .iter()
+            .take(2)
+            .map(|j| Planned {
+                keyed: super::super::execute::Keyed {
+                    key: "x".repeat(64),
+                    job: j.clone(),
+                    inputs: serde_json::Value::Null,
+                },
+                cached: false,
+                waits_for: Vec::new(),
+                wave: 0,
+            })
+            .collect();
+        let dir = tempfile::tempdir().unwrap();
+        // Without stored drops: no typical time.
+        let none = estimate(dir.path(), "ci", &["calibrate_gamma".into()], 1, &planned).unwrap();
+        assert_eq!(none.typical, None);
+        assert!(!none.render().contains("typical"));
+        // One stored drop of the first job's kind that ended at a quarter of its bound.
+        let JobSpec::Drop(d) = &planned[0].keyed.job.spec else {
+            panic!("calibrate_gamma runs drops")
+        };
+        let bound = steps_of(&planned[0].keyed.job.spec).unwrap();
+        let end = 0.25 * d.max_time.max(d.fill_time);
+        let job_dir = dir
+            .path()
+            .join("ci")
+            .join("calibrate_gamma")
+            .join("e".repeat(16));
+        std::fs::create_dir_all(&job_dir).unwrap();
+        let result = JobResult::Drop(crate::scenario::DropResult {
+            angle_deg: None,
+            spread_deg: None,
+            failure: None,
+            particles: bound.particles,
+            on_dish: 0,
+            removed: 0,
+            in_funnel: 0,
+            dish_radius: 1e-3,
+            simulated_time: end,
+            steps: steps_to(end, bound.dt),
+            time_step: bound.dt,
+        });
+        std::fs::write(
+            job_dir.join("result.json"),
+            serde_json::to_vec(&result).unwrap(),
+        )
+        .unwrap();
+        let m = super::super::store::Manifest {
+            key: "e".repeat(64),
+            stage: "calibrate_gamma".into(),
+            label: "stored".into(),
+            inputs: serde_json::json!({ "job": planned[0].keyed.job.spec }),
+            outputs: BTreeMap::new(),
+            artifacts: BTreeMap::new(),
+            seconds: 10.0,
+            threads: 1,
+            versions: BTreeMap::new(),
+        };
+        std::fs::write(
+            job_dir.join("manifest.json"),
+            serde_json::to_vec(&m).unwrap(),
+        )
+        .unwrap();
+        let e = estimate(dir.path(), "ci", &["calibrate_gamma".into()], 1, &planned).unwrap();
+        // Every drop of calibrate_gamma is poured the same way: both get a typical time, a
+        // quarter of their bound's at the first job's size distribution (to a step's rounding).
+        let (typical, n) = e.typical.unwrap();
+        assert_eq!(n, 2);
+        let t0 = e.jobs[0].typical_seconds.unwrap();
+        assert!((t0 / e.jobs[0].seconds - 0.25).abs() < 1e-3, "{t0}");
+        // One worker: the makespan is the sum.
+        let sum: f64 = e.jobs.iter().map(|j| j.typical_seconds.unwrap()).sum();
+        assert!((typical - sum).abs() < 1e-9 * sum);
+        assert!(typical < e.seconds);
+        assert!(
+            e.render().contains("typical: about ")
+                && e.render()
+                    .contains("with every one of the 2 drops ending when"),
+            "{}",
+            e.render()
+        );
     }
 
     #[test]
