@@ -555,13 +555,40 @@ fn draw(xy: XY) -> Result<()> {
     xy.draw().map_err(drawing(&xy.path))
 }
 
+/// The files written into a figure directory, in the order written.
+struct Files<'a> {
+    dir: &'a Path,
+    written: Vec<PathBuf>,
+}
+
+impl Files<'_> {
+    /// Writes `name` as the CSV of `cols`.
+    fn csv(&mut self, name: &str, cols: Vec<Col>) -> Result<()> {
+        let path = self.dir.join(name);
+        write_csv(&path, cols)?;
+        self.written.push(path);
+        Ok(())
+    }
+
+    /// Draws `name` with `draw`, given its path.
+    fn svg(&mut self, name: &str, draw: impl FnOnce(PathBuf) -> Result<()>) -> Result<()> {
+        let path = self.dir.join(name);
+        draw(path.clone())?;
+        self.written.push(path);
+        Ok(())
+    }
+}
+
 /// Draws every figure whose stage summary exists into `dir`; returns the files written.
 pub fn write_all(summaries: &BTreeMap<String, Summary>, dir: &Path) -> Result<Vec<PathBuf>> {
     std::fs::create_dir_all(dir).map_err(|error| FigureError::Dir {
         dir: dir.to_path_buf(),
         error,
     })?;
-    let mut written = Vec::new();
+    let mut files = Files {
+        dir,
+        written: Vec::new(),
+    };
 
     if let Some(s) = summaries.get("calibrate_gamma") {
         // Table 1 as CSV and as an SVG table, the paper's values beside ours.
@@ -576,20 +603,16 @@ pub fn write_all(summaries: &BTreeMap<String, Summary>, dir: &Path) -> Result<Ve
             .zip(&ranges)
             .map(|(g, r)| paper_angle(*g, r))
             .collect();
-        let csv = dir.join("table1_angle_of_repose.csv");
         let mut cols = row_cols(rows, TABLE1_CSV);
         cols.push(Col::Num("paper_deg", paper));
-        write_csv(&csv, cols)?;
-        written.push(csv);
-        let svg = dir.join("table1_angle_of_repose.svg");
-        draw_table1(s, &svg).map_err(drawing(&svg))?;
-        written.push(svg);
+        files.csv("table1_angle_of_repose.csv", cols)?;
+        files.svg("table1_angle_of_repose.svg", |p| {
+            draw_table1(s, &p).map_err(drawing(&p))
+        })?;
     }
     if let Some(s) = summaries.get("rake_size_ranges") {
         let rows = &s.rake_rows();
-        let csv = dir.join("fig09_area_ratio_vs_size.csv");
-        write_csv(&csv, row_cols(rows, FIG09_CSV))?;
-        written.push(csv);
+        files.csv("fig09_area_ratio_vs_size.csv", row_cols(rows, FIG09_CSV))?;
         let mut rows_by_d: Vec<&RakeRow> = rows
             .iter()
             .filter(|r| r.stats.mean_diameter.is_some())
@@ -620,42 +643,38 @@ pub fn write_all(summaries: &BTreeMap<String, Summary>, dir: &Path) -> Result<Ve
                 )
             })
             .unzip();
-        let svg = dir.join("fig09_area_ratio_vs_size.svg");
-        draw(XY {
-            path: svg.clone(),
-            title: "Fig. 9: area ratio vs mean particle size (v = 40 mm/s, gap 150 µm)",
-            xlabel: "mean particle diameter [µm]",
-            ylabel: "area ratio [-] (bars: seed std. error; bands: std over cells)",
-            caption: caption(s),
-            series: vec![
-                ("whole platform (the paper's definition)", BLUE, whole),
-                ("deposited region", GREEN, dep),
-            ],
-            bands: vec![
-                ("whole: std over 400×500 µm cells".into(), BLUE, whole_band),
-                ("deposited: std over cells".into(), GREEN, dep_band),
-            ],
-            reference: vec![],
-            vlines: vec![],
-            y_range: Some((0.0, 1.0)),
-            legend: None,
+        files.svg("fig09_area_ratio_vs_size.svg", |path| {
+            draw(XY {
+                path,
+                title: "Fig. 9: area ratio vs mean particle size (v = 40 mm/s, gap 150 µm)",
+                xlabel: "mean particle diameter [µm]",
+                ylabel: "area ratio [-] (bars: seed std. error; bands: std over cells)",
+                caption: caption(s),
+                series: vec![
+                    ("whole platform (the paper's definition)", BLUE, whole),
+                    ("deposited region", GREEN, dep),
+                ],
+                bands: vec![
+                    ("whole: std over 400×500 µm cells".into(), BLUE, whole_band),
+                    ("deposited: std over cells".into(), GREEN, dep_band),
+                ],
+                reference: vec![],
+                vlines: vec![],
+                y_range: Some((0.0, 1.0)),
+                legend: None,
+            })
         })?;
-        written.push(svg);
     }
     if let Some(s) = summaries.get("rake_speed_gap") {
         let rows = &s.rake_rows();
-        let csv = dir.join("fig10_speed_gap.csv");
-        write_csv(&csv, row_cols(rows, FIG10_CSV))?;
-        written.push(csv);
-        let svg = dir.join("fig10_speed_gap.svg");
-        draw_fig10(s, &svg).map_err(drawing(&svg))?;
-        written.push(svg);
+        files.csv("fig10_speed_gap.csv", row_cols(rows, FIG10_CSV))?;
+        files.svg("fig10_speed_gap.svg", |p| {
+            draw_fig10(s, &p).map_err(drawing(&p))
+        })?;
     }
     if let Some(s) = summaries.get("monodisperse_sweep") {
         let rows = &s.rake_rows();
-        let csv = dir.join("fig11_monodisperse_sweep.csv");
-        write_csv(&csv, row_cols(rows, FIG11_CSV))?;
-        written.push(csv);
+        files.csv("fig11_monodisperse_sweep.csv", row_cols(rows, FIG11_CSV))?;
         // (value, its seed standard error) of a row.
         type Get = fn(&RakeRow) -> (Option<f64>, Option<f64>);
         let series = |k: Get| -> Vec<(f64, f64, f64)> {
@@ -696,21 +715,21 @@ pub fn write_all(summaries: &BTreeMap<String, Summary>, dir: &Path) -> Result<Ve
                 None,
             ),
         ] {
-            let svg = dir.join(file);
-            draw(XY {
-                path: svg.clone(),
-                title,
-                xlabel: "particle diameter [µm] (v = 40 mm/s, gap 150 µm)",
-                ylabel,
-                caption: caption(s),
-                series: vec![("rakedem", BLUE, series(k))],
-                bands: vec![],
-                reference: vec![],
-                vlines: crit.clone(),
-                y_range: yr,
-                legend: None,
+            files.svg(file, |path| {
+                draw(XY {
+                    path,
+                    title,
+                    xlabel: "particle diameter [µm] (v = 40 mm/s, gap 150 µm)",
+                    ylabel,
+                    caption: caption(s),
+                    series: vec![("rakedem", BLUE, series(k))],
+                    bands: vec![],
+                    reference: vec![],
+                    vlines: crit.clone(),
+                    y_range: yr,
+                    legend: None,
+                })
             })?;
-            written.push(svg);
         }
     }
     if let Some(s) = summaries.get("contact_angles") {
@@ -719,20 +738,16 @@ pub fn write_all(summaries: &BTreeMap<String, Summary>, dir: &Path) -> Result<Ve
             .as_ref()
             .map(|a| a.histogram.clone())
             .unwrap_or_default();
-        let csv = dir.join("fig12_contact_angles.csv");
         let bins: Vec<(usize, u64)> = h.iter().copied().enumerate().collect();
-        write_csv(&csv, row_cols(&bins, FIG12_CSV))?;
-        written.push(csv);
-        let svg = dir.join("fig12_contact_angles.svg");
-        draw_fig12(s, angles.as_ref(), &h, &svg).map_err(drawing(&svg))?;
-        written.push(svg);
+        files.csv("fig12_contact_angles.csv", row_cols(&bins, FIG12_CSV))?;
+        files.svg("fig12_contact_angles.svg", |p| {
+            draw_fig12(s, angles.as_ref(), &h, &p).map_err(drawing(&p))
+        })?;
     }
     if let Some(s) = summaries.get("gap_analysis") {
         let ga = s.gap_analysis();
         let crit = ga.as_ref().map(|g| g.critical.clone()).unwrap_or_default();
-        let csv = dir.join("gap_analysis.csv");
-        write_csv(&csv, row_cols(&crit, GAP_CSV))?;
-        written.push(csv);
+        files.csv("gap_analysis.csv", row_cols(&crit, GAP_CSV))?;
         let tet: Vec<(f64, f64, f64)> = crit
             .iter()
             .map(|c| (c.gap * 1e6, c.tetrahedron * 1e6, 0.0))
@@ -758,21 +773,21 @@ pub fn write_all(summaries: &BTreeMap<String, Summary>, dir: &Path) -> Result<Ve
                 vec![(sweep_gap, 0.5 * (lo + hi) * 1e6, 0.5 * (hi - lo) * 1e6)],
             ));
         }
-        let svg = dir.join("gap_analysis.svg");
-        draw(XY {
-            path: svg.clone(),
-            title: "Critical diameter for a cluster to pass under the blade",
-            xlabel: "gap [µm]",
-            ylabel: "critical diameter [µm]",
-            caption: caption(s),
-            series,
-            bands: vec![],
-            reference: vec![("82.6".into(), 150.0, 82.6), ("80.4".into(), 150.0, 80.4)],
-            vlines: vec![],
-            y_range: None,
-            legend: None,
+        files.svg("gap_analysis.svg", |path| {
+            draw(XY {
+                path,
+                title: "Critical diameter for a cluster to pass under the blade",
+                xlabel: "gap [µm]",
+                ylabel: "critical diameter [µm]",
+                caption: caption(s),
+                series,
+                bands: vec![],
+                reference: vec![("82.6".into(), 150.0, 82.6), ("80.4".into(), 150.0, 80.4)],
+                vlines: vec![],
+                y_range: None,
+                legend: None,
+            })
         })?;
-        written.push(svg);
     }
     if let Some((s, c)) = summaries
         .get("timestep_convergence")
@@ -827,10 +842,7 @@ pub fn write_all(summaries: &BTreeMap<String, Summary>, dir: &Path) -> Result<Ve
                 series.push((format!("{}: {}", p.of, p.observable), pts));
             }
         }
-        let csv = dir.join("tsc_timestep_convergence.csv");
-        write_csv(&csv, row_cols(&rows, TSC_CSV))?;
-        written.push(csv);
-        let svg = dir.join("tsc_timestep_convergence.svg");
+        files.csv("tsc_timestep_convergence.csv", row_cols(&rows, TSC_CSV))?;
         let names: Vec<String> = series.iter().map(|s| s.0.clone()).collect();
         // The data in the lower half, the legend (one row per series) above it.
         let (lo, hi) = series
@@ -838,8 +850,9 @@ pub fn write_all(summaries: &BTreeMap<String, Summary>, dir: &Path) -> Result<Ve
             .flat_map(|s| s.1.iter().map(|p| (p.1 - p.2, p.1 + p.2)))
             .fold((-1.0f64, 1.0f64), |a, e| (a.0.min(e.0), a.1.max(e.1)));
         let span = hi - lo;
-        draw(XY {
-            path: svg.clone(),
+        files.svg("tsc_timestep_convergence.svg", |path| {
+            draw(XY {
+            path,
             title: "Time-step convergence: change from the smallest step",
             xlabel: "time step [Rayleigh times]",
             ylabel: "change / seed std. error at the stage's step",
@@ -889,8 +902,8 @@ pub fn write_all(summaries: &BTreeMap<String, Summary>, dir: &Path) -> Result<Ve
             vlines: vec![],
             y_range: Some((lo - 0.05 * span, hi + 1.15 * span)),
             legend: Some(SeriesLabelPosition::UpperRight),
+        })
         })?;
-        written.push(svg);
     }
     let mut pile_size = None;
     if let Some((s, c)) = summaries
@@ -900,9 +913,7 @@ pub fn write_all(summaries: &BTreeMap<String, Summary>, dir: &Path) -> Result<Ve
         .filter(|(_, c)| !c.series.is_empty())
     {
         let (table, series, verdicts) = pile_size_data(s.pile_size_rows(), &c);
-        let csv = dir.join("pile_size_convergence.csv");
-        write_csv(&csv, row_cols(&table, PSC_CSV))?;
-        written.push(csv);
+        files.csv("pile_size_convergence.csv", row_cols(&table, PSC_CSV))?;
         // Each series' large-pile angle under the three finite-size laws, where it has them.
         let fits: Vec<(&PileSizeSeries, &SizeExtrapolation)> = c
             .series
@@ -910,12 +921,11 @@ pub fn write_all(summaries: &BTreeMap<String, Summary>, dir: &Path) -> Result<Ve
             .flat_map(|x| x.verdict.extrapolations.iter().map(move |e| (x, e)))
             .collect();
         if !fits.is_empty() {
-            let csv = dir.join("pile_size_extrapolation.csv");
             let num = |name, f: fn(&SizeExtrapolation) -> f64| {
                 Col::Num(name, fits.iter().map(|(_, e)| Some(f(e))).collect())
             };
-            write_csv(
-                &csv,
+            files.csv(
+                "pile_size_extrapolation.csv",
                 vec![
                     Col::Text("range", fits.iter().map(|(x, _)| x.range.clone()).collect()),
                     Col::Text(
@@ -930,7 +940,6 @@ pub fn write_all(summaries: &BTreeMap<String, Summary>, dir: &Path) -> Result<Ve
                     num("dof", |e| e.dof as f64),
                 ],
             )?;
-            written.push(csv);
         }
         pile_size = Some((s, c, series, verdicts));
     }
@@ -938,46 +947,46 @@ pub fn write_all(summaries: &BTreeMap<String, Summary>, dir: &Path) -> Result<Ve
     if let Some((s, c, series, verdicts)) =
         pile_size.filter(|(_, _, series, _)| series.iter().any(|x| !x.1.is_empty()))
     {
-        let svg = dir.join("pile_size_convergence.svg");
-        draw(XY {
-            path: svg.clone(),
-            title: &format!(
-                "Angle of repose vs pile size (γ = {:.1e} J/m²)",
-                c.surface_energy
-            ),
-            xlabel: &{
-                let mut n: Vec<usize> = c
-                    .series
+        files.svg("pile_size_convergence.svg", |path| {
+            draw(XY {
+                path,
+                title: &format!(
+                    "Angle of repose vs pile size (γ = {:.1e} J/m²)",
+                    c.surface_energy
+                ),
+                xlabel: &{
+                    let mut n: Vec<usize> = c
+                        .series
+                        .iter()
+                        .flat_map(|x| x.points.iter().map(|p| p.count))
+                        .collect();
+                    n.sort_unstable();
+                    n.dedup();
+                    let ticks: Vec<String> = n
+                        .iter()
+                        .map(|&n| format!("{:.2}: {n}", (n as f64).log10()))
+                        .collect();
+                    format!("log₁₀ particle count ({})", ticks.join(", "))
+                },
+                ylabel: "angle of repose [°] (bars: seed std. error)",
+                caption: format!("{}\n{verdicts}", caption(s)),
+                series: series
                     .iter()
-                    .flat_map(|x| x.points.iter().map(|p| p.count))
-                    .collect();
-                n.sort_unstable();
-                n.dedup();
-                let ticks: Vec<String> = n
-                    .iter()
-                    .map(|&n| format!("{:.2}: {n}", (n as f64).log10()))
-                    .collect();
-                format!("log₁₀ particle count ({})", ticks.join(", "))
-            },
-            ylabel: "angle of repose [°] (bars: seed std. error)",
-            caption: format!("{}\n{verdicts}", caption(s)),
-            series: series
-                .iter()
-                .enumerate()
-                .map(|(i, (name, pts))| {
-                    let c = Palette99::pick(i).to_rgba();
-                    (name.as_str(), RGBColor(c.0, c.1, c.2), pts.clone())
-                })
-                .collect(),
-            bands: vec![],
-            reference: vec![],
-            vlines: vec![],
-            y_range: None,
-            legend: Some(SeriesLabelPosition::LowerRight),
+                    .enumerate()
+                    .map(|(i, (name, pts))| {
+                        let c = Palette99::pick(i).to_rgba();
+                        (name.as_str(), RGBColor(c.0, c.1, c.2), pts.clone())
+                    })
+                    .collect(),
+                bands: vec![],
+                reference: vec![],
+                vlines: vec![],
+                y_range: None,
+                legend: Some(SeriesLabelPosition::LowerRight),
+            })
         })?;
-        written.push(svg);
     }
-    Ok(written)
+    Ok(files.written)
 }
 
 /// The paper's Table 1 angle [°] at γ `g` (as printed) in size range `range`.
