@@ -46,7 +46,11 @@
 //!    every candidate whose screened AIC is less than a slack above the best refined one's
 //!    (`next_to_refine`). The slack is 10 in AIC (`SLACK_AIC`: "essentially no support"
 //!    for the worse model, Burnham & Anderson) plus the largest AIC any refined candidate
-//!    gained over its own screen (`search_slack`). It stops when every candidate left at its
+//!    gained over its own screen (`search_slack`). A screen that failed at some group (a run
+//!    the engine stopped, or one that measured nothing: a funnel that jams at the top of the
+//!    range forms no pile) is lowered first, once, to the middle of the range
+//!    (`DesignStage::LowScreen`), since a screen that measured nothing says nothing about the
+//!    mechanism (`budget.lowered` in the report). It stops when every candidate left at its
 //!    screen trails a refined one by at least the slack, so the named candidate and every
 //!    rival within 2 in AIC have their full design (a screen is never named). The threshold's
 //!    bootstrap uses each candidate's surface as far as it was run. `report.json` records what
@@ -117,6 +121,7 @@ use super::surface::{
     self, Design, DesignPoint, ELL, Key, Obs, Prior, Scatter, Spread, Surface, SurfaceError,
 };
 use crate::pipeline::plan::{JobSpec, method_name};
+use crate::pipeline::stages::JobResult;
 
 /// Why discovery cannot run or report. The transparent variants are the inner error unchanged.
 #[derive(Debug, thiserror::Error)]
@@ -275,7 +280,9 @@ pub struct CandidateReport {
     #[serde(skip_serializing_if = "Option::is_none")]
     pub gamma_shift_sigma: Option<f64>,
     /// How far the candidate's design was run (`screen`: its mechanism on at one point only,
-    /// a surface linear in θ; `full`: the 3 × 3 design). Absent for the γ-only rows.
+    /// the top of its range, a surface linear in θ; `low_screen`: the same at the middle of
+    /// the range, the top having failed; `full`: the 3 × 3 design). Absent for the γ-only
+    /// rows.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub design: Option<DesignStage>,
     /// The AIC of the candidate's screen, where it was refined afterwards.
@@ -290,8 +297,28 @@ pub enum DesignStage {
     /// θ = off at the three ℓ (the γ-only runs themselves) and θ = max at ℓ = 0: one new run
     /// per group, a surface linear in θ.
     Screen,
+    /// The screen at the middle of the range (θ = (off + max)/2 at ℓ = 0) instead of its top,
+    /// where a run at the top failed (a funnel that jams forms no pile, so the screen there
+    /// measured nothing): one more run per group, a surface linear in θ. The search lowers a
+    /// screen once.
+    LowScreen,
     /// The full 3 × 3 design: five more runs per group, the surface quadratic in θ with θℓ.
     Full,
+}
+
+impl DesignStage {
+    /// A screen (at the top of the range or lowered), not the full design.
+    pub fn is_screen(self) -> bool {
+        matches!(self, DesignStage::Screen | DesignStage::LowScreen)
+    }
+}
+
+/// A screen the search lowered to the middle of the range (`report.json`), and the runs at
+/// the top of the range that failed.
+#[derive(Debug, Clone, Serialize)]
+pub struct LoweredScreen {
+    pub candidate: String,
+    pub failed: Vec<String>,
 }
 
 /// What the budgeted search spent (`report.json`).
@@ -304,6 +331,9 @@ pub struct Budget {
     pub refined: Vec<String>,
     /// The candidates left at their screen.
     pub screened: Vec<String>,
+    /// The screens lowered to the middle of their range, because a run at the top failed.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub lowered: Vec<LoweredScreen>,
     /// Distinct simulations the full 3 × 3 design of every candidate would have needed.
     pub full_design_simulations: usize,
 }
@@ -646,6 +676,7 @@ pub fn discover(
     ];
     let mut screens: Vec<Option<f64>> = vec![None; candidates.len()];
     let mut refined: Vec<String> = Vec::new();
+    let mut lowered: Vec<LoweredScreen> = Vec::new();
     let (plan, done, base, mut fits, slack) = loop {
         let plan = plan_runs(&groups, &candidates, o.gamma, o.replicates, &stages);
         let done = run(ctx, rec, &groups, &plan, &numerics, o.results, o.workers)?;
@@ -666,9 +697,27 @@ pub fn discover(
             o.gamma,
             prior,
         )?;
+        // A screen at the top of the range that failed somewhere measured nothing there:
+        // screen at the middle instead, before anything is decided on the screens.
+        let failed_tops: Vec<usize> = (0..candidates.len())
+            .filter(|&ci| {
+                stages[ci] == DesignStage::Screen
+                    && !fits.candidates[ci].report.failed_design_runs.is_empty()
+            })
+            .collect();
+        if !failed_tops.is_empty() {
+            for ci in failed_tops {
+                stages[ci] = DesignStage::LowScreen;
+                lowered.push(LoweredScreen {
+                    candidate: candidates[ci].name().to_string(),
+                    failed: fits.candidates[ci].report.failed_design_runs.clone(),
+                });
+            }
+            continue;
+        }
         let criteria: Vec<f64> = fits.candidates.iter().map(|c| c.report.criterion).collect();
         for (ci, st) in stages.iter().enumerate() {
-            if *st == DesignStage::Screen {
+            if st.is_screen() {
                 screens[ci] = Some(criteria[ci]);
             }
         }
@@ -697,9 +746,10 @@ pub fn discover(
         screened: candidates
             .iter()
             .zip(&stages)
-            .filter(|(_, st)| **st == DesignStage::Screen)
+            .filter(|(_, st)| st.is_screen())
             .map(|(m, _)| m.name().to_string())
             .collect(),
+        lowered,
         full_design_simulations: distinct_jobs(
             &groups,
             &plan_runs(
@@ -903,13 +953,13 @@ pub fn search_slack(criteria: &[f64], stages: &[DesignStage], screens: &[Option<
 /// candidate left at its screen trails a refined one by at least `slack`: the best candidate
 /// and every rival within `slack` of it have their full design.
 pub fn next_to_refine(criteria: &[f64], stages: &[DesignStage], slack: f64) -> Option<usize> {
-    let best_of = |st: DesignStage| {
+    let best_of = |keep: &dyn Fn(DesignStage) -> bool| {
         (0..criteria.len())
-            .filter(|&i| stages[i] == st)
+            .filter(|&i| keep(stages[i]))
             .min_by(|&a, &b| criteria[a].total_cmp(&criteria[b]))
     };
-    let next = best_of(DesignStage::Screen)?;
-    match best_of(DesignStage::Full) {
+    let next = best_of(&|st| st.is_screen())?;
+    match best_of(&|st| st == DesignStage::Full) {
         None => Some(next),
         Some(b) => (criteria[next] < criteria[b] + slack).then_some(next),
     }
@@ -922,6 +972,14 @@ fn in_stage(p: &DesignPoint, stage: DesignStage) -> bool {
         DesignStage::Screen => {
             let max = p.family.map(|m| m.entry().parameters[0].max);
             !p.is_on() || (Some(p.theta) == max && p.ell == 0.0)
+        }
+        // The middle θ exactly as `design_points` computes it.
+        DesignStage::LowScreen => {
+            let mid = p.family.map(|m| {
+                let q = &m.entry().parameters[0];
+                0.5 * (q.off + q.max)
+            });
+            !p.is_on() || (Some(p.theta) == mid && p.ell == 0.0)
         }
     }
 }
@@ -1253,8 +1311,14 @@ pub fn fit(
         .collect::<Result<Vec<_>>>()?;
     let mut fits = fit_on_surfaces(obs, groups.len(), gamma, prior, null, surfaces);
     for c in &mut fits.candidates {
-        (c.report.failed_design_runs, c.report.untested_conditions) =
-            failed_runs(groups, design.points, design_results, c.mechanism, gamma);
+        (c.report.failed_design_runs, c.report.untested_conditions) = failed_runs(
+            groups,
+            design.points,
+            design_results,
+            design.values,
+            c.mechanism,
+            gamma,
+        );
     }
     Ok(fits)
 }
@@ -1399,12 +1463,15 @@ fn fit_family(
     }
 }
 
-/// A candidate's design runs that failed ("parameter, γ, conditions"), and the conditions
-/// where none of its runs with the mechanism on succeeded.
+/// A candidate's design runs that failed ("parameter, γ, conditions: why"), and the conditions
+/// where none of its runs with the mechanism on succeeded. A run fails when the engine stopped
+/// it, or when it measured none of its group's observables (a funnel that jammed forms no
+/// pile: its surface there has nothing to fit, which is not the same as no effect).
 fn failed_runs(
     groups: &[Group],
     points: &[DesignPoint],
     design_results: &[Option<RunOutput>],
+    design_values: &[BTreeMap<(Observable, usize), f64>],
     m: Mechanism,
     gamma: f64,
 ) -> (Vec<String>, Vec<String>) {
@@ -1418,14 +1485,26 @@ fn failed_runs(
                 continue;
             }
             let t = pt.theta;
-            if design_results[pi * groups.len() + gi].is_none() {
+            let at = pi * groups.len() + gi;
+            let why = match &design_results[at] {
+                None => Some("the engine stopped it".to_string()),
+                Some(_) if !design_values[at].is_empty() => None,
+                Some(out) => Some(match &out.result {
+                    JobResult::Drop(d) => d
+                        .failure
+                        .clone()
+                        .unwrap_or_else(|| "no pile formed".to_string()),
+                    JobResult::Rake(_) => "it measured none of the recorded observables".into(),
+                }),
+            };
+            if let Some(why) = why {
                 let gamma = if g.gamma_is_set() {
                     String::new()
                 } else {
                     format!("γ = {:.3e} J/m², ", gamma * pt.ell.exp())
                 };
                 let line = format!(
-                    "{} = {t}, {gamma}{}",
+                    "{} = {t}, {gamma}{}: {why}",
                     p.name,
                     residuals::conditions_in_words(&g.conditions)
                 );
@@ -1892,6 +1971,13 @@ pub fn write_report(r: &Report, fits: &Fits, out: &Path) -> Result<()> {
             b.slack,
             if b.screened.is_empty() { "none".to_string() } else { b.screened.join(", ") },
         ));
+        for l in &b.lowered {
+            md.push_str(&format!(
+                "\n{}: its screen at the top of its range measured nothing at {}, so it was screened at the middle of its range instead.\n",
+                l.candidate,
+                l.failed.join("; "),
+            ));
+        }
     }
     md.push_str("\n## Candidates, ranked by AIC\n\n| candidate | design | fitted values (interval) | χ² before | χ² after | Δχ² | held-out RMS z | AIC | BIC | acceptable | at the edge of the range |\n|---|---|---|---|---|---|---|---|---|---|---|\n");
     for c in r
@@ -1916,6 +2002,7 @@ pub fn write_report(r: &Report, fits: &Fits, out: &Path) -> Result<()> {
             c.name,
             match c.design {
                 Some(DesignStage::Screen) => "screen",
+                Some(DesignStage::LowScreen) => "screen at mid-range",
                 Some(DesignStage::Full) => "full",
                 None => "–",
             },
@@ -2544,6 +2631,20 @@ mod tests {
         );
         // Everything refined: settled.
         assert_eq!(next_to_refine(&[12.0, 20.0], &[Full, Full], 10.0), None);
+        // A screen lowered to mid-range is a screen like any other.
+        use DesignStage::LowScreen;
+        assert_eq!(
+            next_to_refine(&[12.0, 30.0], &[LowScreen, Screen], 10.0),
+            Some(0)
+        );
+        assert_eq!(
+            next_to_refine(&[12.0, 19.0], &[Full, LowScreen], 10.0),
+            Some(1)
+        );
+        assert_eq!(
+            next_to_refine(&[12.0, 25.0], &[Full, LowScreen], 10.0),
+            None
+        );
     }
 
     #[test]
@@ -2584,6 +2685,86 @@ mod tests {
             .collect();
         assert_eq!(surface::basis_terms(Some(M), two.iter()), vec![1, 3]);
         assert_eq!(surface::basis_terms(None, screen.iter()), vec![0, 2, 4]);
+        // The lowered screen: the same, with θ on at the middle of the range (μ_r = 0.15).
+        let low = pts(DesignStage::LowScreen);
+        assert_eq!(low.len(), 4);
+        let on: Vec<&DesignPoint> = low.iter().filter(|p| p.is_on()).collect();
+        assert_eq!(on.len(), 1);
+        assert_eq!((on[0].theta, on[0].ell), (0.15, 0.0));
+        assert_eq!(surface::basis_terms(Some(M), low.iter()), vec![1]);
+    }
+
+    /// A design run that ran but measured nothing (a funnel that jammed: no pile, no angle)
+    /// is a failed run with its reason, like one the engine stopped; where every run with the
+    /// mechanism on failed, the candidate is untested.
+    #[test]
+    fn a_run_that_measured_nothing_is_a_failed_run() {
+        let group = |lo: f64, hi: f64| Group {
+            experiment: "repose".into(),
+            conditions: Conditions {
+                range: Some([lo, hi]),
+                ..Conditions::default()
+            },
+            setup: Setup::default(),
+            observations: Vec::new(),
+        };
+        let groups = [group(45e-6, 75e-6), group(106e-6, 150e-6)];
+        let points: Vec<DesignPoint> = design_points(&[M])
+            .into_iter()
+            .filter(|p| in_stage(p, DesignStage::Screen))
+            .collect();
+        let drop = |failure: Option<&str>| {
+            Some(RunOutput {
+                result: JobResult::Drop(crate::scenario::DropResult {
+                    angle_deg: failure.is_none().then_some(20.0),
+                    spread_deg: None,
+                    failure: failure.map(String::from),
+                    particles: 5000,
+                    on_dish: 0,
+                    removed: 0,
+                    in_funnel: 0,
+                    dish_radius: 1e-3,
+                    simulated_time: 0.3,
+                    steps: 1,
+                    time_step: 1e-6,
+                }),
+                seconds: 1.0,
+                dir: std::path::PathBuf::new(),
+                bed: None,
+                clumps: Vec::new(),
+            })
+        };
+        let angle = |v: f64| BTreeMap::from([((Observable::AngleOfRepose, 0), v)]);
+        let mut results = Vec::new();
+        let mut values = Vec::new();
+        for p in &points {
+            for g in 0..groups.len() {
+                // The screen run jams the funnel on the fine range; everything else piles.
+                if p.is_on() && g == 0 {
+                    results.push(drop(Some("the funnel jammed: 1009 particles still in it")));
+                    values.push(BTreeMap::new());
+                } else {
+                    results.push(drop(None));
+                    values.push(angle(20.0));
+                }
+            }
+        }
+        let (failed, untested) = failed_runs(&groups, &points, &results, &values, M, G0);
+        assert_eq!(failed.len(), 1, "{failed:?}");
+        assert!(
+            failed[0].starts_with("mu_r = 0.3, γ = 1.000e-4 J/m², 45–75 µm")
+                && failed[0].ends_with(": the funnel jammed: 1009 particles still in it"),
+            "{failed:?}"
+        );
+        assert_eq!(untested.len(), 1, "{untested:?}");
+        // The engine stopping a run is said so.
+        let on = points.iter().position(|p| p.is_on()).unwrap();
+        results[on * 2 + 1] = None;
+        values[on * 2 + 1] = BTreeMap::new();
+        let (failed, untested) = failed_runs(&groups, &points, &results, &values, M, G0);
+        assert_eq!(failed.len(), 2);
+        assert!(failed[1].ends_with(": the engine stopped it"), "{failed:?}");
+        assert_eq!(untested.len(), 2);
     }
 
     #[test]
