@@ -71,7 +71,8 @@
 //!      the edge of its box, and, with a calibration prior, it lies within 2 σ of the
 //!      calibrated γ;
 //!    - `not_explained`: otherwise (in particular when the best candidate above the threshold
-//!      fits acceptably but is at the edge in θ: it is not named).
+//!      fits acceptably but is at the edge in θ: it is not named); the summary then names the
+//!      simulated measurement where the two leading candidates differ most (`separation`).
 //!
 //!    *Edge of the range.* A fitted value is at the edge when its grid minimum is an end point
 //!    of the range explored (χ² still falls towards it; one of the 61 grid points inside, χ²
@@ -1826,6 +1827,29 @@ pub fn decide(
             ("not_explained", None, BTreeMap::new())
         }
     };
+    // Not explained: the measurement, among those simulated, that would best tell the two
+    // leading candidates apart (issue #15, item 5).
+    if verdict == "not_explained"
+        && separations.is_empty()
+        && let [first, second, ..] = reports.as_slice()
+    {
+        let (a, b) = (
+            explanation(&fits.candidates, first, gamma),
+            explanation(&fits.candidates, second, gamma),
+        );
+        if let Some((d, line)) = separation(rec, groups, &base.spread, &a, &b, gamma) {
+            separations.push(if d < 1.0 {
+                format!(
+                    "No measurement simulated here tells the leading candidates, {} and {}, \
+                     apart: at their fitted values they differ by at most {d:.1} simulation \
+                     spreads (at {}); a measurement of another kind is needed.",
+                    first.name, second.name, line.where_
+                )
+            } else {
+                format!("The leading candidates: {}", line.text)
+            });
+        }
+    }
     summary.extend(separations.iter().cloned());
     let separating = separations.into_iter().next();
     if !not_reproduced.is_empty() {
@@ -1897,9 +1921,31 @@ fn separating_measurement(
     b: &Explanation,
     g0: f64,
 ) -> String {
+    separation(rec, groups, spread, a, b, g0)
+        .map(|(_, s)| s.text)
+        .unwrap_or_default()
+}
+
+/// Where two explanations differ most: the sentence, and the measurement and condition alone.
+struct Separation {
+    text: String,
+    where_: String,
+}
+
+/// The measurement (among those simulated: the baseline's spread keys) where two fitted
+/// explanations differ most, in units of the simulation's replicate spread (at least the
+/// measurement noise of its observable), with that distance.
+fn separation(
+    rec: &Recordings,
+    groups: &[Group],
+    spread: &BTreeMap<Key, Spread>,
+    a: &Explanation,
+    b: &Explanation,
+    g0: f64,
+) -> Option<(f64, Separation)> {
     let (sa, ta, ga) = (a.surface, a.theta, a.gamma);
     let (sb, tb, gb) = (b.surface, b.theta, b.gamma);
-    let mut best: Option<(f64, String)> = None;
+    let mut best: Option<(f64, Separation)> = None;
     for (&(gi, obs, j), sp) in spread {
         let floor = super::conceal::noise(obs);
         let s = sp.sd.max(floor);
@@ -1910,26 +1956,23 @@ fn separating_measurement(
         let yb = sb.eval(&(gi, obs, j), tb, lb);
         let d = (ya - yb).abs() / s;
         if best.as_ref().is_none_or(|(x, _)| d > *x) {
-            best = Some((
-                d,
-                format!(
-                    "To separate {} from {}: measure {} at {} ({} predicts {ya:.4}, {} {yb:.4}; \
-                     {d:.1} simulation spreads apart).",
-                    a.name,
-                    b.name,
-                    match model::curve_x(rec, &groups[gi]).ok().flatten() {
-                        Some(x) if obs.is_curve() =>
-                            format!("{} at x = {:.3e} m", obs.name(), x[j]),
-                        _ => obs.name().to_string(),
-                    },
-                    residuals::conditions_in_words(&groups[gi].conditions),
-                    a.name,
-                    b.name
-                ),
-            ));
+            let where_ = format!(
+                "{} at {}",
+                match model::curve_x(rec, &groups[gi]).ok().flatten() {
+                    Some(x) if obs.is_curve() => format!("{} at x = {:.3e} m", obs.name(), x[j]),
+                    _ => obs.name().to_string(),
+                },
+                residuals::conditions_in_words(&groups[gi].conditions),
+            );
+            let text = format!(
+                "To separate {} from {}: measure {where_} ({} predicts {ya:.4}, {} {yb:.4}; \
+                 {d:.1} simulation spreads apart).",
+                a.name, b.name, a.name, b.name
+            );
+            best = Some((d, Separation { text, where_ }));
         }
     }
-    best.map(|b| b.1).unwrap_or_default()
+    best
 }
 
 // ---------------------------------------------------------------- report
@@ -2175,6 +2218,103 @@ mod tests {
 
     fn mu_r(r: &CandidateReport) -> f64 {
         r.parameters[M.entry().parameters[0].name].value
+    }
+
+    /// Two candidates, neither fitting: the verdict is `not_explained`, and the summary names
+    /// the simulated measurement where the two leading candidates, at their fitted values,
+    /// differ most.
+    #[test]
+    fn not_explained_names_the_measurement_that_separates_the_leading_candidates() {
+        // Observation 0 measures ℓ; 1–3 are recorded at 5, far beyond what either reaches.
+        let obs: Vec<Obs> = (0..4)
+            .map(|j| Obs {
+                id: format!("o{j}"),
+                key: key(j),
+                recorded: if j == 0 { 0.0 } else { 5.0 },
+                sigma: if j == 0 { 0.05 } else { 0.01 },
+                gamma_set: false,
+            })
+            .collect();
+        let in_ell = [0.0, 0.0, 1.0, 0.0, 0.0, 0.0];
+        let in_theta = [0.0, 1.0, 0.0, 0.0, 0.0, 0.0];
+        let null = Surface {
+            coef: (0..4)
+                .map(|j| (key(j), if j == 0 { in_ell } else { [0.0; 6] }))
+                .collect(),
+            theta: None,
+        };
+        // Rolling resistance (μ_r ≤ 0.3) moves observations 1–3 by θ; wall friction (r ≤ 1)
+        // moves 1 and 2 by θ and leaves 3.
+        let surface = |m: Mechanism, moves: &[usize]| {
+            let p = &m.entry().parameters[0];
+            Surface {
+                coef: (0..4)
+                    .map(|j| {
+                        let c = match j {
+                            0 => in_ell,
+                            j if moves.contains(&j) => in_theta,
+                            _ => [0.0; 6],
+                        };
+                        (key(j), c)
+                    })
+                    .collect(),
+                theta: Some((p.off.min(p.min), p.max)),
+            }
+        };
+        let wall = Mechanism::WallFriction;
+        let fits = fit_on_surfaces(
+            obs,
+            1,
+            G0,
+            None,
+            null,
+            vec![
+                (M, surface(M, &[1, 2, 3]), Scatter::new()),
+                (wall, surface(wall, &[1, 2]), Scatter::new()),
+            ],
+        );
+        let spread: BTreeMap<Key, Spread> = (0..4)
+            .map(|j| {
+                let sp = Spread {
+                    mean: 0.0,
+                    sd: 0.01,
+                    seed1: 0.0,
+                };
+                (key(j), sp)
+            })
+            .collect();
+        let d = decide_with(&fits, spread.clone());
+        assert_eq!(d.verdict, "not_explained");
+        // Both end at the top of their ranges: wall friction (1 at observations 1 and 2, 0 at
+        // 3) leads rolling resistance (0.3 at each); they differ most at observation 1 (the
+        // first of the two 0.7 apart): 70 spreads.
+        let sep = d.separating.as_deref().unwrap();
+        assert!(
+            sep.starts_with(
+                "The leading candidates: To separate wall_friction from rolling_resistance: \
+                 measure area_ratio at "
+            ) && sep.contains("wall_friction predicts 1.0000, rolling_resistance 0.3000; 70.0 simulation spreads apart"),
+            "{sep}"
+        );
+        assert_eq!(d.summary.last().map(String::as_str), Some(sep));
+        // Spreads so wide that no simulated measurement tells them apart: said so.
+        let wide: BTreeMap<Key, Spread> = spread
+            .into_iter()
+            .map(|(k, mut sp)| {
+                sp.sd = 1.0;
+                (k, sp)
+            })
+            .collect();
+        let d = decide_with(&fits, wide);
+        let sep = d.separating.unwrap();
+        assert!(
+            sep.starts_with(
+                "No measurement simulated here tells the leading candidates, wall_friction and \
+                 rolling_resistance, apart: at their fitted values they differ by at most 0.7 \
+                 simulation spreads (at area_ratio at "
+            ),
+            "{sep}"
+        );
     }
 
     #[test]
