@@ -1643,14 +1643,14 @@ pub fn decide(
                 .filter(|r| r.acceptable && r.criterion - best.criterion < 2.0)
                 .collect();
             if let Some(rival) = rivals.first() {
-                separations.push(separating_measurement(
+                separations.push(separating_text(separation(
                     rec,
                     groups,
                     &base.spread,
                     &explanation(&fits.candidates, best, gamma),
                     &explanation(&fits.candidates, rival, gamma),
                     gamma,
-                ));
+                )));
                 summary.push(format!(
                     "{} and {} explain the recordings equally (AIC {:.1} vs {:.1}).",
                     best.name, rival.name, best.criterion, rival.criterion
@@ -1664,7 +1664,7 @@ pub fn decide(
                 .filter(|f| f.acceptable && f.criterion - best.criterion < 2.0)
             {
                 let g = fitted_gamma(free).unwrap_or(gamma);
-                separations.push(separating_measurement(
+                separations.push(separating_text(separation(
                     rec,
                     groups,
                     &base.spread,
@@ -1676,7 +1676,7 @@ pub fn decide(
                         gamma: g,
                     },
                     gamma,
-                ));
+                )));
                 summary.push(format!(
                     "{} and {GAMMA_MOVING} to {g:.3e} J/m² ({:.1} σ from the calibrated value: \
                      the old physics refitted without the calibration's prior) explain the \
@@ -1911,19 +1911,9 @@ fn explanation<'a>(
     }
 }
 
-/// The observable and condition where two fitted explanations differ most, in units of the
-/// simulation's replicate spread.
-fn separating_measurement(
-    rec: &Recordings,
-    groups: &[Group],
-    spread: &BTreeMap<Key, Spread>,
-    a: &Explanation,
-    b: &Explanation,
-    g0: f64,
-) -> String {
-    separation(rec, groups, spread, a, b, g0)
-        .map(|(_, s)| s.text)
-        .unwrap_or_default()
+/// The sentence of [`separation`] ("To separate a from b: measure …"), empty without one.
+fn separating_text(s: Option<(f64, Separation)>) -> String {
+    s.map(|(_, s)| s.text).unwrap_or_default()
 }
 
 /// Where two explanations differ most: the sentence, and the measurement and condition alone.
@@ -2161,8 +2151,13 @@ mod tests {
         case_with(theta, ell, None)
     }
 
-    /// `case` with the calibration's prior `prior`.
-    fn case_with(theta: f64, ell: f64, prior: Option<Prior>) -> Fits {
+    /// The surface terms y = ℓ and y = θ.
+    const IN_ELL: [f64; 6] = [0.0, 0.0, 1.0, 0.0, 0.0, 0.0];
+    const IN_THETA: [f64; 6] = [0.0, 1.0, 0.0, 0.0, 0.0, 0.0];
+
+    /// The four observations of `case` (0 recorded at `ell`, 1–3 at `theta`) and the γ-only
+    /// surface (y = ℓ at observation 0, 0 elsewhere).
+    fn observed(theta: f64, ell: f64) -> (Vec<Obs>, Surface) {
         let obs: Vec<Obs> = (0..4)
             .map(|j| Obs {
                 id: format!("o{j}"),
@@ -2172,14 +2167,19 @@ mod tests {
                 gamma_set: false,
             })
             .collect();
-        let in_ell = [0.0, 0.0, 1.0, 0.0, 0.0, 0.0];
-        let in_theta = [0.0, 1.0, 0.0, 0.0, 0.0, 0.0];
         let null = Surface {
             coef: (0..4)
-                .map(|j| (key(j), if j == 0 { in_ell } else { [0.0; 6] }))
+                .map(|j| (key(j), if j == 0 { IN_ELL } else { [0.0; 6] }))
                 .collect(),
             theta: None,
         };
+        (obs, null)
+    }
+
+    /// `case` with the calibration's prior `prior`.
+    fn case_with(theta: f64, ell: f64, prior: Option<Prior>) -> Fits {
+        let (obs, null) = observed(theta, ell);
+        let (in_ell, in_theta) = (IN_ELL, IN_THETA);
         let p = &M.entry().parameters[0];
         let cand = Surface {
             coef: (0..4)
@@ -2226,23 +2226,7 @@ mod tests {
     #[test]
     fn not_explained_names_the_measurement_that_separates_the_leading_candidates() {
         // Observation 0 measures ℓ; 1–3 are recorded at 5, far beyond what either reaches.
-        let obs: Vec<Obs> = (0..4)
-            .map(|j| Obs {
-                id: format!("o{j}"),
-                key: key(j),
-                recorded: if j == 0 { 0.0 } else { 5.0 },
-                sigma: if j == 0 { 0.05 } else { 0.01 },
-                gamma_set: false,
-            })
-            .collect();
-        let in_ell = [0.0, 0.0, 1.0, 0.0, 0.0, 0.0];
-        let in_theta = [0.0, 1.0, 0.0, 0.0, 0.0, 0.0];
-        let null = Surface {
-            coef: (0..4)
-                .map(|j| (key(j), if j == 0 { in_ell } else { [0.0; 6] }))
-                .collect(),
-            theta: None,
-        };
+        let (obs, null) = observed(5.0, 0.0);
         // Rolling resistance (μ_r ≤ 0.3) moves observations 1–3 by θ; wall friction (r ≤ 1)
         // moves 1 and 2 by θ and leaves 3.
         let surface = |m: Mechanism, moves: &[usize]| {
@@ -2251,8 +2235,8 @@ mod tests {
                 coef: (0..4)
                     .map(|j| {
                         let c = match j {
-                            0 => in_ell,
-                            j if moves.contains(&j) => in_theta,
+                            0 => IN_ELL,
+                            j if moves.contains(&j) => IN_THETA,
                             _ => [0.0; 6],
                         };
                         (key(j), c)
