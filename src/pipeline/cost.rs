@@ -29,7 +29,7 @@ use std::time::{Duration, Instant};
 
 use super::execute::Keyed;
 use super::job::{JobResult, JobSpec};
-use super::store::Store;
+use super::store::{Manifest, Store};
 use crate::bench::BenchError;
 use crate::dem::{self, EngineError, SimulationSpec, TimeStep};
 use crate::scenario::{RakeSpec, SpecError};
@@ -194,25 +194,16 @@ pub fn stored_rate(
     threads: usize,
 ) -> Option<Rate> {
     let mut rates = Vec::new();
-    for s in stages {
-        for m in store.manifests_of(profile, s) {
-            if m.threads != threads || !(m.seconds > 0.0) || m.key.len() < 16 {
-                continue;
-            }
-            let path = store.job_dir(profile, s, &m.key).join("result.json");
-            let Some(r) = std::fs::read(&path)
-                .ok()
-                .and_then(|b| serde_json::from_slice::<JobResult>(&b).ok())
-            else {
-                continue;
-            };
-            let (k, particles, steps) = match r {
-                JobResult::Drop(d) => (Kind::Drop, d.particles, d.steps),
-                JobResult::Rake(x) => (Kind::Rake, x.particles, x.steps),
-            };
-            if k == kind && particles > 0 && steps > 0 {
-                rates.push(particles as f64 * steps as f64 / m.seconds);
-            }
+    for (m, r) in stored_jobs(store, stages, profile) {
+        if m.threads != threads || !(m.seconds > 0.0) {
+            continue;
+        }
+        let (k, particles, steps) = match r {
+            JobResult::Drop(d) => (Kind::Drop, d.particles, d.steps),
+            JobResult::Rake(x) => (Kind::Rake, x.particles, x.steps),
+        };
+        if k == kind && particles > 0 && steps > 0 {
+            rates.push(particles as f64 * steps as f64 / m.seconds);
         }
     }
     let jobs = rates.len();
@@ -220,6 +211,26 @@ pub fn stored_rate(
         per_second,
         source: RateSource::Stored { jobs },
     })
+}
+
+/// The jobs stored for `profile` in `stages` that have a readable result: manifest and result.
+fn stored_jobs(store: &Store, stages: &[String], profile: &str) -> Vec<(Manifest, JobResult)> {
+    let mut out = Vec::new();
+    for s in stages {
+        for m in store.manifests_of(profile, s) {
+            if m.key.len() < 16 {
+                continue;
+            }
+            let path = store.job_dir(profile, s, &m.key).join("result.json");
+            if let Some(r) = std::fs::read(&path)
+                .ok()
+                .and_then(|b| serde_json::from_slice::<JobResult>(&b).ok())
+            {
+                out.push((m, r));
+            }
+        }
+    }
+    out
 }
 
 fn median(mut v: Vec<f64>) -> Option<f64> {
@@ -355,47 +366,37 @@ pub struct DropEnd {
 
 /// The drops stored for `profile` in `stages`, with where they ended.
 pub fn stored_drop_ends(store: &Store, stages: &[String], profile: &str) -> Vec<DropEnd> {
-    let mut out = Vec::new();
-    for s in stages {
-        for m in store.manifests_of(profile, s) {
-            let Some(JobSpec::Drop(d)) = m
+    stored_jobs(store, stages, profile)
+        .into_iter()
+        .filter_map(|(m, r)| {
+            let JobResult::Drop(r) = r else { return None };
+            let JobSpec::Drop(d) = m
                 .inputs
                 .get("job")
-                .and_then(|j| serde_json::from_value::<JobSpec>(j.clone()).ok())
+                .and_then(|j| serde_json::from_value::<JobSpec>(j.clone()).ok())?
             else {
-                continue;
+                return None;
             };
-            if m.key.len() < 16 {
-                continue;
-            }
-            let path = store.job_dir(profile, s, &m.key).join("result.json");
-            if let Some(JobResult::Drop(r)) = std::fs::read(&path)
-                .ok()
-                .and_then(|b| serde_json::from_slice::<JobResult>(&b).ok())
-                && r.simulated_time > 0.0
-            {
-                out.push(DropEnd {
-                    method: crate::pipeline::plan::method_name(&d.method),
-                    diameter: d.diameter.clone(),
-                    particles: r.particles,
-                    end: r.simulated_time,
-                });
-            }
-        }
-    }
-    out
+            (r.simulated_time > 0.0).then(|| DropEnd {
+                method: crate::pipeline::plan::method_name(&d.method),
+                diameter: d.diameter.clone(),
+                particles: r.particles,
+                end: r.simulated_time,
+            })
+        })
+        .collect()
 }
 
 /// The typical simulated end time [s] of a drop of `method`, `diameter` and `particles`: the
 /// median end of the stored drops of the same method and size distribution nearest to it in
-/// particle count (by |ln of the ratio|), else of those of the same method, with how many
-/// drops it is the median of. `None` when none has the method.
+/// particle count (by |ln of the ratio|), else of those of the same method. `None` when none
+/// has the method.
 pub fn typical_end(
     ends: &[DropEnd],
     method: &str,
     diameter: &dem::DiameterDistribution,
     particles: usize,
-) -> Option<(f64, usize)> {
+) -> Option<f64> {
     let same_method: Vec<&DropEnd> = ends.iter().filter(|e| e.method == method).collect();
     let same_size: Vec<&DropEnd> = same_method
         .iter()
@@ -413,13 +414,12 @@ pub fn typical_end(
             .abs()
     };
     let nearest = pool.iter().map(|e| distance(e)).min_by(f64::total_cmp)?;
-    let ends: Vec<f64> = pool
-        .iter()
-        .filter(|e| distance(e) <= nearest + 1e-12)
-        .map(|e| e.end)
-        .collect();
-    let n = ends.len();
-    median(ends).map(|m| (m, n))
+    median(
+        pool.iter()
+            .filter(|e| distance(e) <= nearest + 1e-12)
+            .map(|e| e.end)
+            .collect(),
+    )
 }
 
 /// The cost of a run.
@@ -471,7 +471,7 @@ pub fn estimate(
                 &d.diameter,
                 steps.particles,
             )
-            .map(|(end, _)| (steps_to(end, steps.dt) as f64 / steps.steps as f64).min(1.0)),
+            .map(|end| (steps_to(end, steps.dt) as f64 / steps.steps as f64).min(1.0)),
             _ => None,
         });
         jobs.push(JobCost {
@@ -893,18 +893,17 @@ mod tests {
             end("cylinder", &fine, 5000, 0.19),
         ];
         // Same method, sizes and count: the median of the three 5,000-particle drops.
-        assert_eq!(typical_end(&ends, "funnel", &fine, 5000), Some((0.23, 3)));
+        assert_eq!(typical_end(&ends, "funnel", &fine, 5000), Some(0.23));
         // 3,000 particles is nearer 2,500 than 5,000 (|ln 5/6| < |ln 5/3|).
-        assert_eq!(typical_end(&ends, "funnel", &fine, 3000), Some((0.16, 1)));
+        assert_eq!(typical_end(&ends, "funnel", &fine, 3000), Some(0.16));
         // 10,000: the largest stored count.
-        assert_eq!(typical_end(&ends, "funnel", &fine, 10000), Some((0.23, 3)));
+        assert_eq!(typical_end(&ends, "funnel", &fine, 10000), Some(0.23));
         // The cylinder's own drop, never the funnel's.
-        assert_eq!(typical_end(&ends, "cylinder", &fine, 5000), Some((0.19, 1)));
-        // No stored drop of these sizes: the same method's nearest in count (four funnel
-        // drops of 5,000: 0.20, 0.23, 0.26, 0.34).
+        assert_eq!(typical_end(&ends, "cylinder", &fine, 5000), Some(0.19));
+        // No stored drop of these sizes: the same method's nearest in count, the median of the
+        // four funnel drops of 5,000 (0.20, 0.23, 0.26, 0.34).
         let mono = Fixed { value: 60e-6 };
-        let (t, n) = typical_end(&ends, "funnel", &mono, 5000).unwrap();
-        assert_eq!(n, 4);
+        let t = typical_end(&ends, "funnel", &mono, 5000).unwrap();
         assert!((t - 0.245).abs() < 1e-12, "{t}");
         assert_eq!(typical_end(&ends[..5], "cylinder", &fine, 5000), None);
     }
