@@ -702,8 +702,7 @@ pub fn discover(
         // screen at the middle instead, before anything is decided on the screens.
         let failed_tops: Vec<usize> = (0..candidates.len())
             .filter(|&ci| {
-                stages[ci] == DesignStage::Screen
-                    && !fits.candidates[ci].report.failed_design_runs.is_empty()
+                stages[ci] == DesignStage::Screen && !fits.candidates[ci].failed_on.is_empty()
             })
             .collect();
         if !failed_tops.is_empty() {
@@ -711,7 +710,7 @@ pub fn discover(
                 stages[ci] = DesignStage::LowScreen;
                 lowered.push(LoweredScreen {
                     candidate: candidates[ci].name().to_string(),
-                    failed: fits.candidates[ci].report.failed_design_runs.clone(),
+                    failed: fits.candidates[ci].failed_on.clone(),
                 });
             }
             continue;
@@ -1273,6 +1272,9 @@ pub struct CandidateFit {
     pub surface: Surface,
     pub scatter: Scatter,
     pub report: CandidateReport,
+    /// The report's failed design runs that had the mechanism on (the search lowers a screen
+    /// whose top failed; a failed θ = off run is the γ-only run's, not the screen's).
+    pub failed_on: Vec<String>,
 }
 
 /// Every family fitted: the γ-only refit and each candidate, in the order given.
@@ -1312,7 +1314,7 @@ pub fn fit(
         .collect::<Result<Vec<_>>>()?;
     let mut fits = fit_on_surfaces(obs, groups.len(), gamma, prior, null, surfaces);
     for c in &mut fits.candidates {
-        (c.report.failed_design_runs, c.report.untested_conditions) = failed_runs(
+        let f = failed_runs(
             groups,
             design.points,
             design_results,
@@ -1320,6 +1322,8 @@ pub fn fit(
             c.mechanism,
             gamma,
         );
+        (c.report.failed_design_runs, c.report.untested_conditions) = (f.lines, f.untested);
+        c.failed_on = f.on;
     }
     Ok(fits)
 }
@@ -1356,6 +1360,7 @@ fn fit_on_surfaces(
                 .collect();
             r.delta_chi2 = gamma_only.misfit_after - r.misfit_after;
             CandidateFit {
+                failed_on: Vec::new(),
                 mechanism: m,
                 surface: s,
                 scatter,
@@ -1475,9 +1480,10 @@ fn failed_runs(
     design_values: &[BTreeMap<(Observable, usize), f64>],
     m: Mechanism,
     gamma: f64,
-) -> (Vec<String>, Vec<String>) {
+) -> FailedRuns {
     let p = &m.entry().parameters[0];
     let mut failed = Vec::new();
+    let mut on = Vec::new();
     let mut untested = Vec::new();
     for (gi, g) in groups.iter().enumerate() {
         let mut on_ok = 0;
@@ -1509,6 +1515,9 @@ fn failed_runs(
                     p.name,
                     residuals::conditions_in_words(&g.conditions)
                 );
+                if pt.is_on() && !on.contains(&line) {
+                    on.push(line.clone());
+                }
                 if !failed.contains(&line) {
                     failed.push(line);
                 }
@@ -1520,7 +1529,21 @@ fn failed_runs(
             untested.push(residuals::conditions_in_words(&g.conditions));
         }
     }
-    (failed, untested)
+    FailedRuns {
+        lines: failed,
+        untested,
+        on,
+    }
+}
+
+/// A candidate's failed design runs ([`failed_runs`]).
+struct FailedRuns {
+    /// Every failed run, "parameter, γ, conditions: why".
+    lines: Vec<String>,
+    /// Conditions where no run with the mechanism on succeeded.
+    untested: Vec<String>,
+    /// The lines of the failed runs that had the mechanism on.
+    on: Vec<String>,
 }
 
 // ---------------------------------------------------------------- surrogate error
@@ -2873,8 +2896,10 @@ mod tests {
                 }
             }
         }
-        let (failed, untested) = failed_runs(&groups, &points, &results, &values, M, G0);
+        let f = failed_runs(&groups, &points, &results, &values, M, G0);
+        let (failed, untested) = (&f.lines, &f.untested);
         assert_eq!(failed.len(), 1, "{failed:?}");
+        assert_eq!(&f.on, failed);
         assert!(
             failed[0].starts_with("mu_r = 0.3, γ = 1.000e-4 J/m², 45–75 µm")
                 && failed[0].ends_with(": the funnel jammed: 1009 particles still in it"),
@@ -2885,10 +2910,31 @@ mod tests {
         let on = points.iter().position(|p| p.is_on()).unwrap();
         results[on * 2 + 1] = None;
         values[on * 2 + 1] = BTreeMap::new();
-        let (failed, untested) = failed_runs(&groups, &points, &results, &values, M, G0);
-        assert_eq!(failed.len(), 2);
-        assert!(failed[1].ends_with(": the engine stopped it"), "{failed:?}");
-        assert_eq!(untested.len(), 2);
+        let f = failed_runs(&groups, &points, &results, &values, M, G0);
+        assert_eq!(f.lines.len(), 2);
+        assert!(
+            f.lines[1].ends_with(": the engine stopped it"),
+            "{:?}",
+            f.lines
+        );
+        assert_eq!(f.untested.len(), 2);
+        assert_eq!(f.on, f.lines);
+        // A γ-only run (θ = off) that formed no pile is the candidate's failed run too, but
+        // not its screen's: the search would not lower it for that.
+        let off = points
+            .iter()
+            .position(|p| p.family == Some(M) && !p.is_on() && p.ell == 0.0)
+            .unwrap();
+        results[off * 2 + 1] = drop(Some("the funnel jammed: 3 particles still in it"));
+        values[off * 2 + 1] = BTreeMap::new();
+        let f = failed_runs(&groups, &points, &results, &values, M, G0);
+        assert_eq!(f.lines.len(), 3, "{:?}", f.lines);
+        assert_eq!(f.on.len(), 2);
+        assert!(
+            f.lines.iter().any(|l| l.starts_with("mu_r = 0, ")),
+            "{:?}",
+            f.lines
+        );
     }
 
     #[test]
