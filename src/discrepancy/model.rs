@@ -9,8 +9,9 @@
 //!
 //! Set-up keys are applied as the pipeline's scenarios understand them: the pile method and its
 //! dimensionless sizes (a funnel's height over the dish diameter, a cylinder's radius over the
-//! dish radius, the lift speed), and the particle count, scaled by the profile like every count.
-//! Absolute lab sizes (a 60 mm dish) are kept only as those ratios: a simulation of the whole
+//! dish radius, the lift speed), and the particle count: a raking count scaled by the profile
+//! like every count (unless the box is recorded too), a pile's count simulated as recorded
+//! (its angle is that of a pile of that size). Absolute lab sizes (a 60 mm dish) are kept only as those ratios: a simulation of the whole
 //! lab pile is what the profiles exist to avoid.
 
 use serde::{Deserialize, Serialize};
@@ -313,7 +314,8 @@ impl<'a> Context<'a> {
         }
     }
 
-    /// The paper-scale count for a group, before the profile's scaling.
+    /// The paper-scale count for a group (the recorded count, else the pipeline's), before the
+    /// profile's scaling.
     fn paper_count(&self, g: &Group) -> Result<usize> {
         if let Some(n) = g.setup.count {
             return Ok(n as usize);
