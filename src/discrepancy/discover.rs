@@ -48,12 +48,22 @@
 //!    for the worse model, Burnham & Anderson) plus the largest AIC any refined candidate
 //!    gained over its own screen (`search_slack`). A screen that failed at some group (a run
 //!    the engine stopped, or one that measured nothing: a funnel that jams at the top of the
-//!    range forms no pile) is lowered first, once, to the middle of the range
-//!    (`DesignStage::LowScreen`), since a screen that measured nothing says nothing about the
-//!    mechanism (`budget.lowered` in the report). It stops when every candidate left at its
+//!    range forms no pile) says nothing about the mechanism there, so before anything is
+//!    decided the candidate's range is cut to its lower half and screened at its new top
+//!    (`DesignStage::LowScreen`; at most `MAX_LOWERINGS` times, `budget.lowered` in the
+//!    report). From then on the candidate is explored on the cut range only: its full design
+//!    is the 3 × 3 design on it and its fit never reaches into the part that failed, so a
+//!    value pinned at the cut top is reported as such. It stops when every candidate left at its
 //!    screen trails a refined one by at least the slack, so the named candidate and every
-//!    rival within 2 in AIC have their full design (a screen is never named). The threshold's
-//!    bootstrap uses each candidate's surface as far as it was run. `report.json` records what
+//!    rival within 2 in AIC have their full design (a screen is never named); or as soon as
+//!    no candidate could become an acceptable fit (`reach_of_screens`): a refined one by its
+//!    fit, a screened one by the least χ² its surface could reach if each observable responds
+//!    monotonically across the range and refining found the effect anywhere up to
+//!    `REACH_ALLOWANCE` × its screen's (`surface::reach_chi2`). Without an acceptable
+//!    candidate the verdict rests on the γ-only fit alone, which the screens have in full, so
+//!    no refinement could change it (`budget.settled_at_screens`; `--full-design` makes no
+//!    such assumption). The threshold's bootstrap uses each candidate's surface as far as it
+//!    was run. `report.json` records what
 //!    was refined, the slack and the full design's cost (`budget`); `--full-design` runs the
 //!    full design of every candidate at once. Every run is cached in the store, so a discovery
 //!    killed mid-way reruns nothing it finished, and a second one on the same conditions
@@ -298,10 +308,10 @@ pub enum DesignStage {
     /// θ = off at the three ℓ (the γ-only runs themselves) and θ = max at ℓ = 0: one new run
     /// per group, a surface linear in θ.
     Screen,
-    /// The screen at the middle of the range (θ = (off + max)/2 at ℓ = 0) instead of its top,
-    /// where a run at the top failed (a funnel that jams forms no pile, so the screen there
-    /// measured nothing): one more run per group, a surface linear in θ. The search lowers a
-    /// screen once.
+    /// The screen of a range cut to its lower half (θ = the new top at ℓ = 0), where a run at
+    /// the old top failed (a funnel that jams forms no pile, so the screen there measured
+    /// nothing): one more run per group, a surface linear in θ. The search cuts a range at
+    /// most `MAX_LOWERINGS` times.
     LowScreen,
     /// The full 3 × 3 design: five more runs per group, the surface quadratic in θ with θℓ.
     Full,
@@ -314,12 +324,59 @@ impl DesignStage {
     }
 }
 
-/// A screen the search lowered to the middle of the range (`report.json`), and the runs at
-/// the top of the range that failed.
+/// A screen the search lowered (`report.json`): the candidate's range was cut from
+/// [off, `from`] to [off, `to`], because the runs `failed` at `from` failed.
 #[derive(Debug, Clone, Serialize)]
 pub struct LoweredScreen {
     pub candidate: String,
+    pub from: f64,
+    pub to: f64,
     pub failed: Vec<String>,
+}
+
+/// How often the search may halve a candidate's range whose screen failed: to a half, then
+/// a quarter of the catalog's range. A mechanism that fails even at a quarter of its range
+/// is left untested where it failed (its model there is the γ-only one, and the report says
+/// so) rather than explored at strengths too weak to matter.
+pub const MAX_LOWERINGS: usize = 2;
+
+/// Cuts the range of every screened candidate whose screen failed somewhere (`failed_on`: its
+/// failed runs with the mechanism on) to its lower half, at most `MAX_LOWERINGS` times, and
+/// screens it at the new top (`DesignStage::LowScreen`); returns what it cut. A candidate at
+/// its full design, or cut as often as allowed, is left as it is.
+pub fn lower_failed_screens(
+    candidates: &[Mechanism],
+    failed_on: &[&[String]],
+    stages: &mut [DesignStage],
+    tops: &mut [f64],
+    lowerings: &mut [usize],
+) -> Vec<LoweredScreen> {
+    let mut cut = Vec::new();
+    for ci in 0..candidates.len() {
+        if !(stages[ci].is_screen() && lowerings[ci] < MAX_LOWERINGS && !failed_on[ci].is_empty()) {
+            continue;
+        }
+        let off = candidates[ci].entry().parameters[0].off;
+        let from = tops[ci];
+        tops[ci] = 0.5 * (off + from);
+        lowerings[ci] += 1;
+        stages[ci] = DesignStage::LowScreen;
+        cut.push(LoweredScreen {
+            candidate: candidates[ci].name().to_string(),
+            from,
+            to: tops[ci],
+            failed: failed_on[ci].to_vec(),
+        });
+    }
+    cut
+}
+
+/// The catalog's top of each candidate's range: where the search starts.
+pub fn catalog_tops(candidates: &[Mechanism]) -> Vec<f64> {
+    candidates
+        .iter()
+        .map(|m| m.entry().parameters[0].max)
+        .collect()
 }
 
 /// What the budgeted search spent (`report.json`).
@@ -332,11 +389,77 @@ pub struct Budget {
     pub refined: Vec<String>,
     /// The candidates left at their screen.
     pub screened: Vec<String>,
-    /// The screens lowered to the middle of their range, because a run at the top failed.
+    /// The screens lowered (their ranges cut to the lower half), because a run at the top failed.
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub lowered: Vec<LoweredScreen>,
+    /// Where the search stopped because no candidate could become an acceptable fit
+    /// (`reach_of_screens`): each candidate's bound, refined or screened; empty otherwise.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub settled_at_screens: Vec<Reach>,
     /// Distinct simulations the full 3 × 3 design of every candidate would have needed.
     pub full_design_simulations: usize,
+}
+
+/// Whether a candidate could still become an acceptable fit (`reach_of_screens`).
+#[derive(Debug, Clone, Serialize)]
+pub struct Reach {
+    pub candidate: String,
+    /// The least χ² it could reach: a screened candidate's bound (`surface::reach_chi2`), a
+    /// refined one's own χ².
+    pub chi2: f64,
+    /// The largest χ² an acceptable fit may have at its degrees of freedom (Wilson–Hilferty
+    /// z = 3.09).
+    pub acceptable_below: f64,
+    pub could_fit: bool,
+}
+
+/// What a refined surface may find of a mechanism's effect, anywhere in the box, as a
+/// multiple of what its screen measured (`surface::reach_chi2`): the screen runs the top of
+/// the range at the calibrated γ only, so it sees neither a response that peaks inside the
+/// range nor how the effect changes with γ; twice the screen's effect allows for either being
+/// as large as the effect itself.
+pub const REACH_ALLOWANCE: f64 = 2.0;
+
+/// The χ² at which a fit with `dof` degrees of freedom stops being acceptable: the inverse of
+/// the Wilson–Hilferty z at 3.09 (p = 0.001).
+pub fn acceptable_chi2(dof: usize) -> f64 {
+    let k = dof.max(1) as f64;
+    let a = 2.0 / (9.0 * k);
+    k * (1.0 - a + 3.09 * a.sqrt()).powi(3)
+}
+
+/// Whether each candidate could still become an acceptable fit: a refined one as its fit
+/// says, a screened one if its bound (`surface::reach_chi2` with `REACH_ALLOWANCE`) is
+/// acceptable. The verdict needs an acceptable candidate to name one (`found`) or to refuse
+/// one pinned at an edge; without one it rests on the γ-only fit alone, which the screens
+/// already have in full. So when no candidate could fit, refining cannot change the verdict,
+/// and the search stops (`budget.settled_at_screens`).
+pub fn reach_of_screens(fits: &Fits, stages: &[DesignStage]) -> Vec<Reach> {
+    let prior = surface::acting(&fits.obs, fits.prior);
+    let nobs = fits.obs.len() + usize::from(prior.is_some());
+    let k = 1 + usize::from(fits.obs.iter().any(|o| !o.gamma_set));
+    let limit = acceptable_chi2(nobs.saturating_sub(k).max(1));
+    fits.candidates
+        .iter()
+        .zip(stages)
+        .map(|(c, st)| {
+            let chi2 = if st.is_screen() {
+                surface::reach_chi2(&fits.obs, &fits.null, &c.surface, REACH_ALLOWANCE)
+            } else {
+                c.report.misfit_after
+            };
+            Reach {
+                candidate: c.mechanism.name().to_string(),
+                chi2,
+                acceptable_below: limit,
+                could_fit: if st.is_screen() {
+                    chi2 <= limit
+                } else {
+                    c.report.acceptable
+                },
+            }
+        })
+        .collect()
 }
 
 /// The calibration's prior on γ (`report.json`): ln γ ~ N(ln `gamma`, `sigma_ln`²), its 68 %
@@ -678,8 +801,12 @@ pub fn discover(
     let mut screens: Vec<Option<f64>> = vec![None; candidates.len()];
     let mut refined: Vec<String> = Vec::new();
     let mut lowered: Vec<LoweredScreen> = Vec::new();
+    // The top of each candidate's range as explored (cut where a screen failed).
+    let mut tops = catalog_tops(&candidates);
+    let mut lowerings = vec![0usize; candidates.len()];
+    let mut settled: Vec<Reach> = Vec::new();
     let (plan, done, base, mut fits, slack) = loop {
-        let plan = plan_runs(&groups, &candidates, o.gamma, o.replicates, &stages);
+        let plan = plan_runs(&groups, &candidates, o.gamma, o.replicates, &stages, &tops);
         let done = run(ctx, rec, &groups, &plan, &numerics, o.results, o.workers)?;
         let base = baseline(rec, &groups, &done.values, o.replicates)?;
         let design = Design {
@@ -698,21 +825,22 @@ pub fn discover(
             o.gamma,
             prior,
         )?;
-        // A screen at the top of the range that failed somewhere measured nothing there:
-        // screen at the middle instead, before anything is decided on the screens.
-        let failed_tops: Vec<usize> = (0..candidates.len())
-            .filter(|&ci| {
-                stages[ci] == DesignStage::Screen && !fits.candidates[ci].failed_on.is_empty()
-            })
+        // A screen that failed somewhere measured nothing there: cut the candidate's range to
+        // its lower half and screen at the new top, before anything is decided on the screens.
+        let failed_on: Vec<&[String]> = fits
+            .candidates
+            .iter()
+            .map(|c| c.failed_on.as_slice())
             .collect();
-        if !failed_tops.is_empty() {
-            for ci in failed_tops {
-                stages[ci] = DesignStage::LowScreen;
-                lowered.push(LoweredScreen {
-                    candidate: candidates[ci].name().to_string(),
-                    failed: fits.candidates[ci].failed_on.clone(),
-                });
-            }
+        let cut = lower_failed_screens(
+            &candidates,
+            &failed_on,
+            &mut stages,
+            &mut tops,
+            &mut lowerings,
+        );
+        if !cut.is_empty() {
+            lowered.extend(cut);
             continue;
         }
         let criteria: Vec<f64> = fits.candidates.iter().map(|c| c.report.criterion).collect();
@@ -722,6 +850,12 @@ pub fn discover(
             }
         }
         let slack = search_slack(&criteria, &stages, &screens);
+        // No candidate can become an acceptable fit: no refinement can change the verdict.
+        let reach = reach_of_screens(&fits, &stages);
+        if !reach.is_empty() && reach.iter().all(|r| !r.could_fit) {
+            settled = reach;
+            break (plan, done, base, fits, slack);
+        }
         match next_to_refine(&criteria, &stages, slack) {
             Some(ci) => {
                 stages[ci] = DesignStage::Full;
@@ -749,7 +883,8 @@ pub fn discover(
             .filter(|(_, st)| st.is_screen())
             .map(|(m, _)| m.name().to_string())
             .collect(),
-        lowered,
+        lowered: lowered.clone(),
+        settled_at_screens: settled,
         full_design_simulations: distinct_jobs(
             &groups,
             &plan_runs(
@@ -758,6 +893,7 @@ pub fn discover(
                 o.gamma,
                 o.replicates,
                 &vec![DesignStage::Full; candidates.len()],
+                &catalog_tops(&candidates),
             )
             .runs,
         ),
@@ -776,6 +912,27 @@ pub fn discover(
     );
     surrogate_error(&mut fits, &design, o.gamma)?;
     let mut decision = decide(rec, &groups, &base, &fits, threshold, o.gamma);
+    // A range the search cut: the fit never reached above its new top.
+    for (m, &top) in candidates.iter().zip(&tops) {
+        let p = &m.entry().parameters[0];
+        if top < p.max {
+            let failed: Vec<&str> = lowered
+                .iter()
+                .filter(|l| l.candidate == m.name())
+                .flat_map(|l| l.failed.iter().map(String::as_str))
+                .collect();
+            decision.summary.push(format!(
+                "{} is explored on [{}, {}] only, cut from the catalog's [{}, {}] because runs                  above it measured nothing ({}): a fit of it at {} is pinned at the edge of what                  the model can run, not of the catalog's range.",
+                m.name(),
+                short(p.off.min(p.min)),
+                short(top),
+                short(p.off.min(p.min)),
+                short(p.max),
+                failed.join("; "),
+                short(top)
+            ));
+        }
+    }
     let sizes = group_sizes(ctx, &groups, &numerics, o.gamma)?;
     decision.summary.extend(pile_notes(ctx, &sizes));
     let report = Report {
@@ -838,6 +995,7 @@ pub fn dry_run(ctx: &Context, rec: &Recordings, o: &DiscoverOptions) -> Result<D
             o.gamma,
             o.replicates,
             &vec![stage; candidates.len()],
+            &catalog_tops(&candidates),
         );
         Ok(model::estimate(
             ctx, "discover", &groups, &plan.runs, &numerics, o.results, o.workers,
@@ -873,8 +1031,9 @@ pub struct RunPlan {
 }
 
 /// The 3 × 3 design in (θ, ℓ) of γ only and of each candidate: θ at off, the middle and the
-/// top of its range (γ only: 0), ℓ at −ln 2, 0 and ln 2.
-pub fn design_points(candidates: &[Mechanism]) -> Vec<DesignPoint> {
+/// top of its range as explored (`tops`, one per candidate: the catalog's, or cut where a
+/// screen failed; γ only: 0), ℓ at −ln 2, 0 and ln 2.
+pub fn design_points(candidates: &[Mechanism], tops: &[f64]) -> Vec<DesignPoint> {
     let ells = [-ELL, 0.0, ELL];
     let mut points: Vec<DesignPoint> = ells
         .iter()
@@ -884,9 +1043,9 @@ pub fn design_points(candidates: &[Mechanism]) -> Vec<DesignPoint> {
             ell,
         })
         .collect();
-    for &m in candidates {
+    for (&m, &top) in candidates.iter().zip(tops) {
         let p = &m.entry().parameters[0];
-        for theta in [p.off, 0.5 * (p.off + p.max), p.max] {
+        for theta in [p.off, 0.5 * (p.off + top), top] {
             for ell in ells {
                 points.push(DesignPoint {
                     family: Some(m),
@@ -965,35 +1124,29 @@ pub fn next_to_refine(criteria: &[f64], stages: &[DesignStage], slack: f64) -> O
     }
 }
 
-/// Whether the design of a candidate at `stage` holds `p` (one of its full design's points).
-fn in_stage(p: &DesignPoint, stage: DesignStage) -> bool {
+/// Whether the design of a candidate at `stage`, on a range whose top is `top`, holds `p`
+/// (one of its full design's points): a screen (at the catalog's top or a cut one) is θ = off
+/// and θ = top at ℓ = 0.
+fn in_stage(p: &DesignPoint, stage: DesignStage, top: f64) -> bool {
     match stage {
         DesignStage::Full => true,
-        DesignStage::Screen => {
-            let max = p.family.map(|m| m.entry().parameters[0].max);
-            !p.is_on() || (Some(p.theta) == max && p.ell == 0.0)
-        }
-        // The middle θ exactly as `design_points` computes it.
-        DesignStage::LowScreen => {
-            let mid = p.family.map(|m| {
-                let q = &m.entry().parameters[0];
-                0.5 * (q.off + q.max)
-            });
-            !p.is_on() || (Some(p.theta) == mid && p.ell == 0.0)
+        DesignStage::Screen | DesignStage::LowScreen => {
+            !p.is_on() || (p.theta == top && p.ell == 0.0)
         }
     }
 }
 
 /// The baseline's `replicates` seeds of every group, then the design of γ only and of each
 /// candidate on every group: its screen or its full 3 × 3 design (`stages`, one per
-/// candidate). A point keeps the seed it has in the full design, so refining a candidate only
-/// adds runs.
+/// candidate) on its range as explored (`tops`). A point keeps the seed it has in the full
+/// design, so refining a candidate only adds runs.
 pub fn plan_runs(
     groups: &[Group],
     candidates: &[Mechanism],
     gamma: f64,
     replicates: u64,
     stages: &[DesignStage],
+    tops: &[f64],
 ) -> RunPlan {
     let base = ModelPoint {
         gamma,
@@ -1009,7 +1162,7 @@ pub fn plan_runs(
             });
         }
     }
-    let full = design_points(candidates);
+    let full = design_points(candidates, tops);
     let seeds = design_seeds(&full);
     let (points, seeds): (Vec<DesignPoint>, Vec<u64>) = full
         .into_iter()
@@ -1021,7 +1174,7 @@ pub fn plan_runs(
                     .iter()
                     .position(|c| *c == m)
                     .expect("a candidate");
-                in_stage(p, stages[ci])
+                in_stage(p, stages[ci], tops[ci])
             }
         })
         .unzip();
@@ -1428,11 +1581,13 @@ fn fit_family(
     if let Some(m) = fam {
         let p = &m.entry().parameters[0];
         if let Some(edge) = surface::theta_edge(s, t, p.off) {
+            // The range as explored: the catalog's, or cut where a screen failed.
+            let (lo, hi) = s.theta.unwrap_or((p.off.min(p.min), p.max));
             at_edge.push(EdgeFlag {
                 parameter: p.name.into(),
                 value: t,
                 edge,
-                range: [p.off.min(p.min), p.max],
+                range: [lo, hi],
                 unit: p.unit.into(),
             });
         }
@@ -1568,7 +1723,7 @@ pub fn surrogate_error(fits: &mut Fits, design: &Design, gamma: f64) -> Result<(
     )?;
     widen_parameters(&mut fits.gamma_only, None, &optima[0], gamma);
     for (c, opt) in fits.candidates.iter_mut().zip(&optima[1..]) {
-        widen_parameters(&mut c.report, Some(c.mechanism), opt, gamma);
+        widen_parameters(&mut c.report, Some((c.mechanism, &c.surface)), opt, gamma);
     }
     // Where the prior acts, the last optima are γ only's without it.
     if let Some(free) = &mut fits.gamma_free {
@@ -1578,10 +1733,11 @@ pub fn surrogate_error(fits: &mut Fits, design: &Design, gamma: f64) -> Result<(
     Ok(())
 }
 
-/// Widens a row's intervals by its family's surrogate optima `opt` (θ, ℓ): γ in ℓ, θ as it is.
+/// Widens a row's intervals by its family's surrogate optima `opt` (θ, ℓ): γ in ℓ, θ as it is,
+/// within the family's θ box (its surface's: the range as explored).
 fn widen_parameters(
     r: &mut CandidateReport,
-    fam: Option<Mechanism>,
+    fam: Option<(Mechanism, &Surface)>,
     opt: &[(f64, f64)],
     gamma: f64,
 ) {
@@ -1591,12 +1747,12 @@ fn widen_parameters(
         let (lo, hi) = surface::widen(to(f.value), (to(f.lo), to(f.hi)), samples, (-ELL, ELL));
         (f.lo, f.hi) = (gamma * lo.exp(), gamma * hi.exp());
     }
-    if let Some(m) = fam {
+    if let Some((m, s)) = fam {
         let p = &m.entry().parameters[0];
         if let Some(f) = r.parameters.get_mut(p.name) {
             let samples = opt.iter().map(|x| x.0).collect();
-            (f.lo, f.hi) =
-                surface::widen(f.value, (f.lo, f.hi), samples, (p.off.min(p.min), p.max));
+            let bounds = s.theta.unwrap_or((p.off.min(p.min), p.max));
+            (f.lo, f.hi) = surface::widen(f.value, (f.lo, f.hi), samples, bounds);
         }
     }
 }
@@ -2027,11 +2183,24 @@ pub fn write_report(r: &Report, fits: &Fits, out: &Path) -> Result<()> {
             b.slack,
             if b.screened.is_empty() { "none".to_string() } else { b.screened.join(", ") },
         ));
+        if !b.settled_at_screens.is_empty() {
+            md.push_str(&format!(
+                "\nThe search stopped before refining further: no candidate could become an acceptable fit (χ² ≤ {:.1} at its degrees of freedom), so no refinement could change the verdict. The least χ² each could reach, a screened one allowing its mechanism up to {REACH_ALLOWANCE} × its screen's effect anywhere in the γ box: {}.\n",
+                b.settled_at_screens[0].acceptable_below,
+                b.settled_at_screens
+                    .iter()
+                    .map(|r| format!("{} {:.1}", r.candidate, r.chi2))
+                    .collect::<Vec<_>>()
+                    .join(", "),
+            ));
+        }
         for l in &b.lowered {
             md.push_str(&format!(
-                "\n{}: its screen at the top of its range measured nothing at {}, so it was screened at the middle of its range instead.\n",
+                "\n{}: its screen at {} measured nothing at {}, so its range was cut to its lower half, up to {}, and it was screened there; it is explored on the cut range only.\n",
                 l.candidate,
+                short(l.from),
                 l.failed.join("; "),
+                short(l.to),
             ));
         }
     }
@@ -2058,7 +2227,7 @@ pub fn write_report(r: &Report, fits: &Fits, out: &Path) -> Result<()> {
             c.name,
             match c.design {
                 Some(DesignStage::Screen) => "screen",
-                Some(DesignStage::LowScreen) => "screen at mid-range",
+                Some(DesignStage::LowScreen) => "screen, range cut",
                 Some(DesignStage::Full) => "full",
                 None => "–",
             },
@@ -2795,6 +2964,70 @@ mod tests {
     }
 
     #[test]
+    fn a_failed_screen_is_cut_to_the_lower_half_of_its_range_at_most_twice() {
+        use DesignStage::{Full, LowScreen, Screen};
+        let cands = [M, Mechanism::Clumps];
+        let jam = vec!["mu_r = 0.3, 45–75 µm: the funnel jammed".to_string()];
+        let none: Vec<String> = Vec::new();
+        let mut stages = [Screen, Screen];
+        let mut tops = catalog_tops(&cands);
+        let mut n = [0, 0];
+        let cut = |stages: &mut [DesignStage], tops: &mut [f64], n: &mut [usize]| {
+            lower_failed_screens(&cands, &[&jam, &none], stages, tops, n)
+        };
+        // Rolling resistance jams at 0.3: cut to [0, 0.15]; clumps formed its piles: untouched.
+        let first = cut(&mut stages, &mut tops, &mut n);
+        assert_eq!(first.len(), 1);
+        assert_eq!(
+            (first[0].candidate.as_str(), first[0].from, first[0].to),
+            ("rolling_resistance", 0.3, 0.15)
+        );
+        assert_eq!(first[0].failed, jam);
+        assert_eq!(stages, [LowScreen, Screen]);
+        assert_eq!(tops, [0.15, 0.6]);
+        // Failing at 0.15 too: a quarter of the range, then no further.
+        assert_eq!(cut(&mut stages, &mut tops, &mut n)[0].to, 0.075);
+        assert!(cut(&mut stages, &mut tops, &mut n).is_empty());
+        assert_eq!((tops[0], n[0]), (0.075, MAX_LOWERINGS));
+        // A refined candidate whose runs fail is not cut: the search no longer screens it.
+        let (mut st, mut tp, mut k) = ([Full, Screen], catalog_tops(&cands), [0, 0]);
+        assert!(cut(&mut st, &mut tp, &mut k).is_empty());
+        assert_eq!(tp, catalog_tops(&cands));
+    }
+
+    #[test]
+    fn the_search_is_settled_when_no_candidate_could_become_an_acceptable_fit() {
+        use DesignStage::{Full, Screen};
+        for k in [1, 2, 10, 100] {
+            let z = residuals::wilson_hilferty(acceptable_chi2(k), k);
+            assert!((z - 3.09).abs() < 1e-9, "{k}: {z}");
+        }
+        // Recorded at θ = 0.1 inside the range [0, 0.3]: the screen reaches it exactly.
+        let inside = reach_of_screens(&case(0.1, 0.0), &[Screen]);
+        assert_eq!(inside.len(), 1);
+        assert!(inside[0].could_fit && inside[0].chi2 < 1e-12);
+        // At θ = 0.5, beyond the range: its own fit is pinned at 0.3 and unacceptable, but
+        // twice the screen's effect (up to 0.6) could reach it, so it is not settled.
+        let beyond = case(0.5, 0.0);
+        assert!(!beyond.candidates[0].report.acceptable);
+        assert!(reach_of_screens(&beyond, &[Screen])[0].could_fit);
+        // At θ = 1: 0.4 beyond the envelope at each of the three θ observations (σ = 0.01).
+        let far = case(1.0, 0.0);
+        let r = &reach_of_screens(&far, &[Screen])[0];
+        assert!(
+            (r.chi2 - 3.0 * (0.4f64 / 0.01).powi(2)).abs() < 1e-6,
+            "{}",
+            r.chi2
+        );
+        assert!(!r.could_fit && r.chi2 > r.acceptable_below);
+        // The verdict there is not_explained, whatever refining would find: it names no one.
+        assert_eq!(decide_on(&far).verdict, "not_explained");
+        // A refined candidate counts as its own fit says.
+        assert!(!reach_of_screens(&far, &[Full])[0].could_fit);
+        assert!(reach_of_screens(&case(0.1, 0.0), &[Full])[0].could_fit);
+    }
+
+    #[test]
     fn the_slack_grows_by_what_refining_gained() {
         use DesignStage::{Full, Screen};
         // Refining took the first candidate from 14.5 to 11: 3.5 gained.
@@ -2810,12 +3043,14 @@ mod tests {
 
     #[test]
     fn a_screen_determines_a_surface_linear_in_theta_and_the_full_design_the_quadratic() {
-        let pts = |stage: DesignStage| -> Vec<DesignPoint> {
-            design_points(&[M])
+        let top = M.entry().parameters[0].max;
+        let pts_on = |stage: DesignStage, top: f64| -> Vec<DesignPoint> {
+            design_points(&[M], &[top])
                 .into_iter()
-                .filter(|p| p.family == Some(M) && in_stage(p, stage))
+                .filter(|p| p.family == Some(M) && in_stage(p, stage, top))
                 .collect()
         };
+        let pts = |stage: DesignStage| pts_on(stage, top);
         let screen = pts(DesignStage::Screen);
         // θ = off at the three ℓ (the γ-only runs) and θ = max at ℓ = 0.
         assert_eq!(screen.len(), 4);
@@ -2832,13 +3067,19 @@ mod tests {
             .collect();
         assert_eq!(surface::basis_terms(Some(M), two.iter()), vec![1, 3]);
         assert_eq!(surface::basis_terms(None, screen.iter()), vec![0, 2, 4]);
-        // The lowered screen: the same, with θ on at the middle of the range (μ_r = 0.15).
-        let low = pts(DesignStage::LowScreen);
+        // The lowered screen: the same on the range cut to its lower half, θ on at its new
+        // top (μ_r = 0.15); its full design is the 3 × 3 one on [0, 0.15].
+        let low = pts_on(DesignStage::LowScreen, 0.15);
         assert_eq!(low.len(), 4);
         let on: Vec<&DesignPoint> = low.iter().filter(|p| p.is_on()).collect();
         assert_eq!(on.len(), 1);
         assert_eq!((on[0].theta, on[0].ell), (0.15, 0.0));
         assert_eq!(surface::basis_terms(Some(M), low.iter()), vec![1]);
+        let cut_full = pts_on(DesignStage::Full, 0.15);
+        let mut thetas: Vec<f64> = cut_full.iter().map(|p| p.theta).collect();
+        thetas.dedup();
+        assert_eq!(thetas, vec![0.0, 0.075, 0.15]);
+        assert_eq!(cut_full.len(), 9);
     }
 
     /// A design run that ran but measured nothing (a funnel that jammed: no pile, no angle)
@@ -2856,9 +3097,10 @@ mod tests {
             observations: Vec::new(),
         };
         let groups = [group(45e-6, 75e-6), group(106e-6, 150e-6)];
-        let points: Vec<DesignPoint> = design_points(&[M])
+        let top = M.entry().parameters[0].max;
+        let points: Vec<DesignPoint> = design_points(&[M], &[top])
             .into_iter()
-            .filter(|p| in_stage(p, DesignStage::Screen))
+            .filter(|p| in_stage(p, DesignStage::Screen, top))
             .collect();
         let drop = |failure: Option<&str>| {
             Some(RunOutput {
@@ -2951,7 +3193,8 @@ mod tests {
         let groups = [group(0.04), group(0.15)];
         // Fines draws other particles: its points with the tail on have seeds of their own.
         let cands = [M, Mechanism::Fines];
-        let plan = |st: [DesignStage; 2]| plan_runs(&groups, &cands, G0, 5, &st);
+        let plan =
+            |st: [DesignStage; 2]| plan_runs(&groups, &cands, G0, 5, &st, &catalog_tops(&cands));
         let screen = plan([DesignStage::Screen; 2]);
         let full = plan([DesignStage::Full; 2]);
         let key = |r: &Run| {

@@ -219,6 +219,45 @@ pub fn ell_edge(ell: f64) -> Option<f64> {
     }
 }
 
+/// The least χ² a screened candidate could reach once refined, if each observable responds to
+/// the mechanism monotonically across the explored range and by at most `allowance` × what
+/// its screen measured, at every γ in the box (the screen sees neither the response's curve
+/// nor how it changes with γ; the allowance stands in for both). Per observation, the values
+/// the refined surface could then take form an envelope: at each ℓ of the grid (ℓ = 0 where γ
+/// is a setting), from the γ-only value `null` to it plus `allowance` × the screen's effect
+/// at either end of its θ box. The bound adds each observation's squared distance to its
+/// envelope in units of its σ (which already holds the design runs' own error), each at its
+/// own best ℓ, so it is below the χ² of any refined surface inside the envelope.
+pub fn reach_chi2(obs: &[Obs], null: &Surface, screen: &Surface, allowance: f64) -> f64 {
+    let Some((lo, hi)) = screen.theta else {
+        return chi2(obs, null, 0.0, 0.0, None);
+    };
+    obs.iter()
+        .map(|o| {
+            let ells: Vec<f64> = if o.gamma_set {
+                vec![0.0]
+            } else {
+                (0..GRID).map(grid_ell).collect()
+            };
+            ells.into_iter()
+                .map(|l| {
+                    let g = null.eval(&o.key, 0.0, l);
+                    let ends = [lo, hi].map(|t| g + allowance * (screen.eval(&o.key, t, l) - g));
+                    let (a, b) = (g.min(ends[0]).min(ends[1]), g.max(ends[0]).max(ends[1]));
+                    let d = if o.recorded < a {
+                        a - o.recorded
+                    } else if o.recorded > b {
+                        o.recorded - b
+                    } else {
+                        0.0
+                    };
+                    (d / o.sigma).powi(2)
+                })
+                .fold(f64::INFINITY, f64::min)
+        })
+        .sum()
+}
+
 /// An interval (lo, hi).
 pub type Interval = (f64, f64);
 
@@ -512,12 +551,24 @@ impl Design<'_> {
             .filter(|(_, (_, dof))| *dof > 0)
             .map(|(o, (ss, dof))| (o, (ss / dof as f64).sqrt().max(1.0)))
             .collect();
+        // The θ box: the catalog's lower end up to the highest θ the family's points reach
+        // (the catalog's top, or the top of a range the search cut where a screen failed),
+        // so that no fit reaches into a part of the range that was not run.
+        let top = idx
+            .iter()
+            .map(|&i| self.points[i].theta)
+            .fold(f64::NEG_INFINITY, f64::max);
         Ok((
             Surface {
                 coef,
                 theta: family.map(|m| {
                     let p = &m.entry().parameters[0];
-                    (p.off.min(p.min), p.max)
+                    let hi = if top.is_finite() && top > p.off {
+                        top
+                    } else {
+                        p.max
+                    };
+                    (p.off.min(p.min), hi)
                 }),
             },
             factor,
@@ -915,5 +966,88 @@ mod tests {
             .unwrap();
         let (_, t, l) = minimise(&o, &cand, None, None);
         assert!(optima[1].iter().all(|&x| x == (t, l)));
+    }
+    #[test]
+    fn a_cut_range_bounds_the_surface_and_pins_a_fit_at_its_new_top() {
+        // The full design of a range the search cut to [0, 0.15] (its screen at 0.3 failed):
+        // the candidate adds 2θ to γ only, exactly. Recordings made at θ = 0.25, beyond the
+        // cut, are fitted at the cut top and flagged there, not extrapolated into (0.15, 0.3].
+        let m = Mechanism::RollingResistance;
+        let null_f = |l: f64| 1.0 + 2.0 * l + l * l;
+        let cand_f = |t: f64, l: f64| null_f(l) + 2.0 * t;
+        let mut points = Vec::new();
+        for l in [-ELL, 0.0, ELL] {
+            points.push(DesignPoint {
+                family: None,
+                theta: 0.0,
+                ell: l,
+            });
+        }
+        for t in [0.0, 0.075, 0.15] {
+            for l in [-ELL, 0.0, ELL] {
+                points.push(DesignPoint {
+                    family: Some(m),
+                    theta: t,
+                    ell: l,
+                });
+            }
+        }
+        let values: Vec<BTreeMap<(Observable, usize), f64>> = points
+            .iter()
+            .map(|pt| {
+                let y = match pt.family {
+                    None => null_f(pt.ell),
+                    Some(_) => cand_f(pt.theta, pt.ell),
+                };
+                [((K.1, K.2), y)].into_iter().collect()
+            })
+            .collect();
+        let spread: BTreeMap<Key, Spread> = [(
+            K,
+            Spread {
+                mean: 1.0,
+                sd: 0.0,
+                seed1: 1.0,
+            },
+        )]
+        .into_iter()
+        .collect();
+        let design = Design {
+            points: &points,
+            spread: &spread,
+            values: &values,
+            groups: 1,
+        };
+        let (null, _) = design.fit_surface(None, None, None).unwrap();
+        let (cand, _) = design.fit_surface(Some(m), Some(&null), None).unwrap();
+        assert_eq!(cand.theta, Some((0.0, 0.15)));
+        // γ held at the calibration (a setting), so only θ moves.
+        let o = [obs(K, cand_f(0.25, 0.0), 0.01, true)];
+        let (c, t, _) = minimise(&o, &cand, None, None);
+        assert!((t - 0.15).abs() < 1e-12, "{t}");
+        assert_eq!(theta_edge(&cand, t, 0.0), Some(0.15));
+        // What is left is the 2 × 0.1 the cut range cannot reach, in units of σ, squared.
+        assert!((c - (0.2f64 / 0.01).powi(2)).abs() < 1e-6 * c, "{c}");
+    }
+    #[test]
+    fn the_reach_of_a_screen_is_the_envelope_its_effect_allows() {
+        // γ only: y = 10 + ℓ; the screen adds 2θ on θ ∈ [0, 0.5] (effect 1 at the top).
+        let null = surface([(K, [10.0, 0.0, 1.0, 0.0, 0.0, 0.0])], None);
+        let screen = surface([(K, [10.0, 2.0, 1.0, 0.0, 0.0, 0.0])], Some((0.0, 0.5)));
+        // γ a setting (ℓ = 0): the envelope with allowance 2 is [10, 12].
+        let at = |r: f64| reach_chi2(&[obs(K, r, 0.5, true)], &null, &screen, 2.0);
+        assert_eq!(at(11.5), 0.0);
+        assert!((at(13.0) - 4.0).abs() < 1e-12); // 1 above the envelope, σ = 0.5
+        assert!((at(9.0) - 4.0).abs() < 1e-12); // 1 below it
+        // γ free: ℓ up to ln 2 lifts the envelope's top to 12 + ln 2.
+        let free = reach_chi2(&[obs(K, 13.0, 0.5, false)], &null, &screen, 2.0);
+        assert!((free - ((1.0 - ELL) / 0.5).powi(2)).abs() < 1e-9, "{free}");
+        // The bound is never above the χ² of a surface inside the envelope, here the screen's
+        // own minimum, nor above γ only's.
+        let o = [obs(K, 13.0, 0.5, false), obs(K, 9.5, 0.5, true)];
+        let (c, _, _) = minimise(&o, &screen, None, None);
+        let (c0, _, _) = minimise(&o, &null, None, None);
+        let r = reach_chi2(&o, &null, &screen, 2.0);
+        assert!(r <= c + 1e-12 && r <= c0 + 1e-12, "{r} {c} {c0}");
     }
 }
