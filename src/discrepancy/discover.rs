@@ -332,6 +332,51 @@ pub struct LoweredScreen {
     pub from: f64,
     pub to: f64,
     pub failed: Vec<String>,
+    /// What the screen at `from` measured at the groups where it did not fail.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub measured: Vec<String>,
+}
+
+/// What a candidate's screen at θ = `top` (ℓ = 0) measured, group by group, where it measured
+/// anything: "conditions: observable = value".
+pub fn screen_values(
+    groups: &[Group],
+    points: &[DesignPoint],
+    values: &[BTreeMap<(Observable, usize), f64>],
+    m: Mechanism,
+    top: f64,
+) -> Vec<String> {
+    let Some(pi) = points
+        .iter()
+        .position(|p| p.family == Some(m) && p.is_on() && p.theta == top && p.ell == 0.0)
+    else {
+        return Vec::new();
+    };
+    groups
+        .iter()
+        .enumerate()
+        .filter_map(|(gi, g)| {
+            let v = &values[pi * groups.len() + gi];
+            (!v.is_empty()).then(|| {
+                let vals: Vec<String> = v
+                    .iter()
+                    .map(|((o, j), x)| {
+                        let at = if *j > 0 {
+                            format!("[{j}]")
+                        } else {
+                            String::new()
+                        };
+                        format!("{}{at} = {}", o.name(), short(*x))
+                    })
+                    .collect();
+                format!(
+                    "{}: {}",
+                    residuals::conditions_in_words(&g.conditions),
+                    vals.join(", ")
+                )
+            })
+        })
+        .collect()
 }
 
 /// How often the search may halve a candidate's range whose screen failed: to a half, then
@@ -366,6 +411,7 @@ pub fn lower_failed_screens(
             from,
             to: tops[ci],
             failed: failed_on[ci].to_vec(),
+            measured: Vec::new(),
         });
     }
     cut
@@ -832,7 +878,8 @@ pub fn discover(
             .iter()
             .map(|c| c.failed_on.as_slice())
             .collect();
-        let cut = lower_failed_screens(
+        let before = tops.clone();
+        let mut cut = lower_failed_screens(
             &candidates,
             &failed_on,
             &mut stages,
@@ -840,6 +887,20 @@ pub fn discover(
             &mut lowerings,
         );
         if !cut.is_empty() {
+            // What the failed screens measured where they did not fail: a cut range can hide
+            // a strength that matches some groups.
+            for l in &mut cut {
+                let ci = candidates.iter().position(|m| m.name() == l.candidate);
+                if let Some(ci) = ci {
+                    l.measured = screen_values(
+                        &groups,
+                        &plan.points,
+                        &done.values[plan.first_design_run..],
+                        candidates[ci],
+                        before[ci],
+                    );
+                }
+            }
             lowered.extend(cut);
             continue;
         }
@@ -916,20 +977,36 @@ pub fn discover(
     for (m, &top) in candidates.iter().zip(&tops) {
         let p = &m.entry().parameters[0];
         if top < p.max {
-            let failed: Vec<&str> = lowered
+            let mine: Vec<&LoweredScreen> =
+                lowered.iter().filter(|l| l.candidate == m.name()).collect();
+            let failed: Vec<&str> = mine
                 .iter()
-                .filter(|l| l.candidate == m.name())
                 .flat_map(|l| l.failed.iter().map(String::as_str))
                 .collect();
+            let measured: Vec<String> = mine
+                .iter()
+                .filter(|l| !l.measured.is_empty())
+                .map(|l| format!("at {}, {}", short(l.from), l.measured.join("; ")))
+                .collect();
             decision.summary.push(format!(
-                "{} is explored on [{}, {}] only, cut from the catalog's [{}, {}] because runs                  above it measured nothing ({}): a fit of it at {} is pinned at the edge of what                  the model can run, not of the catalog's range.",
+                "{} is explored on [{}, {}] only, cut from the catalog's [{}, {}] because runs \
+                 above it measured nothing ({}): a fit of it at {} is pinned at the edge of what \
+                 the model can run, not of the catalog's range.{}",
                 m.name(),
                 short(p.off.min(p.min)),
                 short(top),
                 short(p.off.min(p.min)),
                 short(p.max),
                 failed.join("; "),
-                short(top)
+                short(top),
+                if measured.is_empty() {
+                    String::new()
+                } else {
+                    format!(
+                        " Above the cut, where its runs did form a measurement: {}.",
+                        measured.join("; ")
+                    )
+                }
             ));
         }
     }
@@ -2196,11 +2273,20 @@ pub fn write_report(r: &Report, fits: &Fits, out: &Path) -> Result<()> {
         }
         for l in &b.lowered {
             md.push_str(&format!(
-                "\n{}: its screen at {} measured nothing at {}, so its range was cut to its lower half, up to {}, and it was screened there; it is explored on the cut range only.\n",
+                "\n{}: its screen at {} measured nothing at {}, so its range was cut to its lower half, up to {}, and it was screened there; it is explored on the cut range only.{}\n",
                 l.candidate,
                 short(l.from),
                 l.failed.join("; "),
                 short(l.to),
+                if l.measured.is_empty() {
+                    String::new()
+                } else {
+                    format!(
+                        " Where it did not fail, the screen at {} measured: {}.",
+                        short(l.from),
+                        l.measured.join("; ")
+                    )
+                },
             ));
         }
     }
@@ -3138,6 +3224,12 @@ mod tests {
                 }
             }
         }
+        // What the screen measured where it did not jam: the coarse range's pile.
+        assert_eq!(
+            screen_values(&groups, &points, &values, M, 0.3),
+            vec!["106–150 µm: angle_of_repose = 20".to_string()]
+        );
+        assert!(screen_values(&groups, &points, &values, M, 0.15).is_empty());
         let f = failed_runs(&groups, &points, &results, &values, M, G0);
         let (failed, untested) = (&f.lines, &f.untested);
         assert_eq!(failed.len(), 1, "{failed:?}");
