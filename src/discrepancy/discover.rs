@@ -851,9 +851,17 @@ pub fn discover(
     let mut tops = catalog_tops(&candidates);
     let mut lowerings = vec![0usize; candidates.len()];
     let mut settled: Vec<Reach> = Vec::new();
+    // Every simulation any round used, and each finished one's job time: a screen cut away
+    // is no longer in the last plan, but it was run.
+    let mut spent_jobs: BTreeSet<String> = BTreeSet::new();
+    let mut spent_seconds: BTreeMap<std::path::PathBuf, f64> = BTreeMap::new();
     let (plan, done, base, mut fits, slack) = loop {
         let plan = plan_runs(&groups, &candidates, o.gamma, o.replicates, &stages, &tops);
         let done = run(ctx, rec, &groups, &plan, &numerics, o.results, o.workers)?;
+        spent_jobs.extend(job_keys(&groups, &plan.runs));
+        for out in done.results.iter().flatten() {
+            spent_seconds.insert(out.dir.clone(), out.seconds);
+        }
         let base = baseline(rec, &groups, &done.values, o.replicates)?;
         let design = Design {
             points: &plan.points,
@@ -1031,14 +1039,14 @@ pub fn discover(
         separating_measurement: decision.separating,
         edge_candidate: decision.edge_candidate,
         not_reproduced: base.not_reproduced,
-        simulations: done.simulations,
+        simulations: spent_jobs.len(),
         budget,
         calibrated_gamma: o.gamma,
         replicates: o.replicates,
         profile: ctx.profile_name.clone(),
         sizes,
         wall_seconds: 0.0,
-        simulation_seconds: done.simulation_seconds,
+        simulation_seconds: spent_seconds.values().sum(),
     };
     let report = Report {
         wall_seconds: started.elapsed().as_secs_f64(),
@@ -1319,6 +1327,11 @@ pub fn run(
 
 /// The distinct jobs among `runs`: where a group sets γ, the model's γ does not enter its job.
 pub fn distinct_jobs(groups: &[Group], runs: &[Run]) -> usize {
+    job_keys(groups, runs).len()
+}
+
+/// One key per distinct job among `runs` (`distinct_jobs`).
+pub fn job_keys(groups: &[Group], runs: &[Run]) -> BTreeSet<String> {
     runs.iter()
         .map(|r| {
             let gamma = if groups[r.group].gamma_is_set() {
@@ -1328,8 +1341,7 @@ pub fn distinct_jobs(groups: &[Group], runs: &[Run]) -> usize {
             };
             format!("{}|{gamma:e}|{:?}|{}", r.group, r.model.mechanism, r.seed)
         })
-        .collect::<BTreeSet<String>>()
-        .len()
+        .collect()
 }
 
 // ---------------------------------------------------------------- baseline and locate
@@ -1892,6 +1904,8 @@ pub fn decide(
     let mut summary = Vec::new();
     let mut edge_candidate = None;
     let mut separations: Vec<String> = Vec::new();
+    // A measurement already recorded cannot separate two fits to it.
+    let recorded: BTreeSet<Key> = fits.obs.iter().map(|o| o.key).collect();
     let (verdict, mechanism, parameters) = match above.first() {
         Some(best) if best.acceptable && theta_at_edge(best).is_none() => {
             let rivals: Vec<&&CandidateReport> = above[1..]
@@ -1899,14 +1913,19 @@ pub fn decide(
                 .filter(|r| r.acceptable && r.criterion - best.criterion < 2.0)
                 .collect();
             if let Some(rival) = rivals.first() {
-                separations.push(separating_text(separation(
-                    rec,
-                    groups,
-                    &base.spread,
-                    &explanation(&fits.candidates, best, gamma),
-                    &explanation(&fits.candidates, rival, gamma),
-                    gamma,
-                )));
+                separations.push(separating_text(
+                    separation(
+                        rec,
+                        groups,
+                        &base.spread,
+                        &recorded,
+                        &explanation(&fits.candidates, best, gamma),
+                        &explanation(&fits.candidates, rival, gamma),
+                        gamma,
+                    ),
+                    &best.name,
+                    &rival.name,
+                ));
                 summary.push(format!(
                     "{} and {} explain the recordings equally (AIC {:.1} vs {:.1}).",
                     best.name, rival.name, best.criterion, rival.criterion
@@ -1920,19 +1939,24 @@ pub fn decide(
                 .filter(|f| f.acceptable && f.criterion - best.criterion < 2.0)
             {
                 let g = fitted_gamma(free).unwrap_or(gamma);
-                separations.push(separating_text(separation(
-                    rec,
-                    groups,
-                    &base.spread,
-                    &explanation(&fits.candidates, best, gamma),
-                    &Explanation {
-                        name: GAMMA_MOVING,
-                        surface: &fits.null,
-                        theta: 0.0,
-                        gamma: g,
-                    },
-                    gamma,
-                )));
+                separations.push(separating_text(
+                    separation(
+                        rec,
+                        groups,
+                        &base.spread,
+                        &recorded,
+                        &explanation(&fits.candidates, best, gamma),
+                        &Explanation {
+                            name: GAMMA_MOVING,
+                            surface: &fits.null,
+                            theta: 0.0,
+                            gamma: g,
+                        },
+                        gamma,
+                    ),
+                    &best.name,
+                    GAMMA_MOVING,
+                ));
                 summary.push(format!(
                     "{} and {GAMMA_MOVING} to {g:.3e} J/m² ({:.1} σ from the calibrated value: \
                      the old physics refitted without the calibration's prior) explain the \
@@ -2093,18 +2117,21 @@ pub fn decide(
             explanation(&fits.candidates, first, gamma),
             explanation(&fits.candidates, second, gamma),
         );
-        if let Some((d, line)) = separation(rec, groups, &base.spread, &a, &b, gamma) {
-            separations.push(if d < 1.0 {
-                format!(
+        separations.push(
+            match separation(rec, groups, &base.spread, &recorded, &a, &b, gamma) {
+                Some((d, line)) if d < 1.0 => format!(
                     "No measurement simulated here tells the leading candidates, {} and {}, \
                      apart: at their fitted values they differ by at most {d:.1} simulation \
                      spreads (at {}); a measurement of another kind is needed.",
                     first.name, second.name, line.where_
-                )
-            } else {
-                format!("The leading candidates: {}", line.text)
-            });
-        }
+                ),
+                Some((_, line)) => format!("The leading candidates: {}", line.text),
+                None => format!(
+                    "The leading candidates: {}",
+                    separating_text(None, &first.name, &second.name)
+                ),
+            },
+        );
     }
     summary.extend(separations.iter().cloned());
     let separating = separations.into_iter().next();
@@ -2168,8 +2195,15 @@ fn explanation<'a>(
 }
 
 /// The sentence of [`separation`] ("To separate a from b: measure …"), empty without one.
-fn separating_text(s: Option<(f64, Separation)>) -> String {
-    s.map(|(_, s)| s.text).unwrap_or_default()
+/// The sentence of a separation, or, where every measurement simulated is recorded already,
+/// that one of another kind is needed to tell `a` from `b`.
+fn separating_text(s: Option<(f64, Separation)>, a: &str, b: &str) -> String {
+    s.map(|(_, s)| s.text).unwrap_or_else(|| {
+        format!(
+            "Every measurement simulated here is recorded already, so none can tell {a} from \
+             {b} further: a measurement of another kind is needed."
+        )
+    })
 }
 
 /// Where two explanations differ most: the sentence, and the measurement and condition alone.
@@ -2178,13 +2212,16 @@ struct Separation {
     where_: String,
 }
 
-/// The measurement (among those simulated: the baseline's spread keys) where two fitted
+/// The measurement (among those simulated, the baseline's spread keys, and not `recorded`
+/// already: a recorded one is what both explanations were fitted to) where two fitted
 /// explanations differ most, in units of the simulation's replicate spread (at least the
-/// measurement noise of its observable), with that distance.
+/// measurement noise of its observable), with that distance. `None` when every measurement
+/// simulated is recorded.
 fn separation(
     rec: &Recordings,
     groups: &[Group],
     spread: &BTreeMap<Key, Spread>,
+    recorded: &BTreeSet<Key>,
     a: &Explanation,
     b: &Explanation,
     g0: f64,
@@ -2192,7 +2229,7 @@ fn separation(
     let (sa, ta, ga) = (a.surface, a.theta, a.gamma);
     let (sb, tb, gb) = (b.surface, b.theta, b.gamma);
     let mut best: Option<(f64, Separation)> = None;
-    for (&(gi, obs, j), sp) in spread {
+    for (&(gi, obs, j), sp) in spread.iter().filter(|(k, _)| !recorded.contains(k)) {
         let floor = super::conceal::noise(obs);
         let s = sp.sd.max(floor);
         let set = groups[gi].gamma_is_set();
@@ -2506,11 +2543,12 @@ mod tests {
         // Observation 0 measures ℓ; 1–3 are recorded at 5, far beyond what either reaches.
         let (obs, null) = observed(5.0, 0.0);
         // Rolling resistance (μ_r ≤ 0.3) moves observations 1–3 by θ; wall friction (r ≤ 1)
-        // moves 1 and 2 by θ and leaves 3.
+        // moves 1 and 2 by θ and leaves 3. Two measurements are simulated but not recorded:
+        // 4, which both move by θ, and 5, which only rolling resistance moves.
         let surface = |m: Mechanism, moves: &[usize]| {
             let p = &m.entry().parameters[0];
             Surface {
-                coef: (0..4)
+                coef: (0..6)
                     .map(|j| {
                         let c = match j {
                             0 => IN_ELL,
@@ -2531,11 +2569,11 @@ mod tests {
             None,
             null,
             vec![
-                (M, surface(M, &[1, 2, 3]), Scatter::new()),
-                (wall, surface(wall, &[1, 2]), Scatter::new()),
+                (M, surface(M, &[1, 2, 3, 4, 5]), Scatter::new()),
+                (wall, surface(wall, &[1, 2, 4]), Scatter::new()),
             ],
         );
-        let spread: BTreeMap<Key, Spread> = (0..4)
+        let spread: BTreeMap<Key, Spread> = (0..6)
             .map(|j| {
                 let sp = Spread {
                     mean: 0.0,
@@ -2548,8 +2586,8 @@ mod tests {
         let d = decide_with(&fits, spread.clone());
         assert_eq!(d.verdict, "not_explained");
         // Both end at the top of their ranges: wall friction (1 at observations 1 and 2, 0 at
-        // 3) leads rolling resistance (0.3 at each); they differ most at observation 1 (the
-        // first of the two 0.7 apart): 70 spreads.
+        // 3) leads rolling resistance (0.3 at each). They differ most at 1 and 2 (0.7 apart),
+        // but those are recorded, so fitted to; among the unrecorded ones, at 4: 70 spreads.
         let sep = d.separating.as_deref().unwrap();
         assert!(
             sep.starts_with(
@@ -2559,6 +2597,19 @@ mod tests {
             "{sep}"
         );
         assert_eq!(d.summary.last().map(String::as_str), Some(sep));
+        // Only the recorded measurements simulated: none can separate them further.
+        let recorded_only: BTreeMap<Key, Spread> = spread
+            .iter()
+            .filter(|(k, _)| k.2 < 4)
+            .map(|(k, v)| (*k, *v))
+            .collect();
+        let sep = decide_with(&fits, recorded_only).separating.unwrap();
+        assert_eq!(
+            sep,
+            "The leading candidates: Every measurement simulated here is recorded already, so \
+             none can tell wall_friction from rolling_resistance further: a measurement of \
+             another kind is needed."
+        );
         // Spreads so wide that no simulated measurement tells them apart: said so.
         let wide: BTreeMap<Key, Spread> = spread
             .into_iter()
@@ -3315,6 +3366,23 @@ mod tests {
         };
         assert_eq!(fines_on(&screen), fines_on(&full));
         assert!(fines_on(&screen).iter().all(|&k| k > 100));
+        // A range cut after its screen failed: the cut screen replaces the old one in the
+        // plan, but both were run, so the rounds together used one more job per group.
+        let cut = plan_runs(
+            &groups,
+            &cands,
+            G0,
+            5,
+            &[DesignStage::LowScreen, DesignStage::Screen],
+            &[0.15, Mechanism::Fines.entry().parameters[0].max],
+        );
+        assert_eq!(
+            distinct_jobs(&groups, &cut.runs),
+            distinct_jobs(&groups, &screen.runs)
+        );
+        let mut both = job_keys(&groups, &screen.runs);
+        both.extend(job_keys(&groups, &cut.runs));
+        assert_eq!(both.len(), distinct_jobs(&groups, &screen.runs) + 2);
         // Refining one candidate adds its five points on every group.
         let one = plan([DesignStage::Full, DesignStage::Screen]);
         assert_eq!(
