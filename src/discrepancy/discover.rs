@@ -532,9 +532,23 @@ pub struct EdgeFlag {
     /// The range explored: the mechanism's [min(off, min), max], or γ's [γ/2, 2γ].
     pub range: [f64; 2],
     pub unit: String,
+    /// Whether `range` is the catalog's cut where a screen failed: above it the model's runs
+    /// failed, so a wider range cannot simply be simulated.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub range_cut: bool,
 }
 
 impl EdgeFlag {
+    /// What would have to change to move it off the edge.
+    pub fn remedy(&self) -> &'static str {
+        if self.range_cut {
+            "the model's runs failed above it (the range was cut there), so a wider range cannot \
+             be simulated as set up"
+        } else {
+            "a wider range must be simulated"
+        }
+    }
+
     /// Whether it is the surface energy's (else the mechanism's parameter).
     pub fn is_gamma(&self) -> bool {
         self.parameter == SURFACE_ENERGY
@@ -1655,6 +1669,7 @@ fn fit_family(
                 edge: gamma * edge.exp(),
                 range: [gamma * (-ELL).exp(), gamma * ELL.exp()],
                 unit: "J/m^2".into(),
+                range_cut: false,
             });
         }
         parameters.insert(
@@ -1678,6 +1693,7 @@ fn fit_family(
                 edge,
                 range: [lo, hi],
                 unit: p.unit.into(),
+                range_cut: edge == hi && hi < p.max,
             });
         }
         parameters.insert(
@@ -1987,15 +2003,15 @@ pub fn decide(
             summary.push(format!(
                 "Not named: {} fits best (Δχ² = {:.1} against the γ-only refit, threshold {:.1} \
                  from the simulation's own noise; χ² {:.1} → {:.1} for {} observations), but its \
-                 {}: pinned there, it is not a finding. A wider range must be simulated before \
-                 it can be named.",
+                 {}: pinned there, it is not a finding; {} before it can be named.",
                 best.name,
                 best.delta_chi2,
                 threshold,
                 chi2_before,
                 best.misfit_after,
                 nobs,
-                e.describe()
+                e.describe(),
+                e.remedy()
             ));
             edge_candidate = Some(EdgeCandidate {
                 name: best.name.clone(),
@@ -2086,9 +2102,10 @@ pub fn decide(
                 .and_then(|b| theta_at_edge(b).map(|e| (b, e)))
             {
                 summary.push(format!(
-                    "{}'s {}: a wider range might fit better.",
+                    "{}'s {}: a wider range might fit better, but {}.",
                     b.name,
-                    e.describe()
+                    e.describe(),
+                    e.remedy()
                 ));
             }
             if let (Some(p), Some(free)) = (prior, fits.gamma_free.as_ref())
@@ -2290,11 +2307,15 @@ pub fn write_report(r: &Report, fits: &Fits, out: &Path) -> Result<()> {
     }
     if let Some(b) = &r.budget {
         md.push_str(&format!(
-            "\n## What the search spent\n\n{} simulations against {} for every candidate's full 3 × 3 design. Every candidate was screened (its mechanism on at the top of its range, at the calibrated γ: a surface linear in its parameter); refined to the full design, in this order: {}; left at the screen, trailing the best refined candidate by at least {:.1} in AIC: {}.\n",
+            "\n## What the search spent\n\n{} simulations against {} for every candidate's full 3 × 3 design. Every candidate was screened (its mechanism on at the top of its range, at the calibrated γ: a surface linear in its parameter); refined to the full design, in this order: {}; left at the screen{}: {}.\n",
             r.simulations,
             b.full_design_simulations,
             if b.refined.is_empty() { "none".to_string() } else { b.refined.join(", ") },
-            b.slack,
+            if b.settled_at_screens.is_empty() {
+                format!(", trailing the best refined candidate by at least {:.1} in AIC", b.slack)
+            } else {
+                String::new()
+            },
             if b.screened.is_empty() { "none".to_string() } else { b.screened.join(", ") },
         ));
         if !b.settled_at_screens.is_empty() {
@@ -2646,6 +2667,7 @@ mod tests {
                 edge: 0.3,
                 range: [0.0, 0.3],
                 unit: "-".into(),
+                range_cut: false,
             }]
         );
         let d = decide_on(&fits);
@@ -2658,8 +2680,26 @@ mod tests {
         let s = d.summary.join(" ");
         assert!(
             s.contains("mu_r = 0.3, at the upper end of the range explored [0, 0.3]")
-                && s.contains("A wider range must be simulated")
+                && s.contains("a wider range must be simulated before it can be named")
                 && s.contains(&format!("Δχ² = {:.1}", c.delta_chi2)),
+            "{s}"
+        );
+        // The same on a range the search cut to [0, 0.15] (runs above it failed): pinned at
+        // the cut top, which a wider range cannot simply move.
+        let (obs, null) = observed(0.152, 0.0);
+        let cut = Surface {
+            coef: (0..4)
+                .map(|j| (key(j), if j == 0 { IN_ELL } else { IN_THETA }))
+                .collect(),
+            theta: Some((0.0, 0.15)),
+        };
+        let fits = fit_on_surfaces(obs, 1, G0, None, null, vec![(M, cut, Scatter::new())]);
+        let e = &fits.candidates[0].report.at_edge[0];
+        assert!(e.range_cut && e.range == [0.0, 0.15], "{e:?}");
+        let s = decide_on(&fits).summary.join(" ");
+        assert!(
+            s.contains("mu_r = 0.15, at the upper end of the range explored [0, 0.15]")
+                && s.contains("the model's runs failed above it (the range was cut there)"),
             "{s}"
         );
         // One grid step below the top (0.295) is inside: χ² rises towards the end.
