@@ -1922,6 +1922,13 @@ pub fn decide(
     let mut separations: Vec<String> = Vec::new();
     // A measurement already recorded cannot separate two fits to it.
     let recorded: BTreeSet<Key> = fits.obs.iter().map(|o| o.key).collect();
+    let separate = |a: &Explanation, b: &Explanation| {
+        separating_text(
+            separation(rec, groups, &base.spread, &recorded, a, b, gamma),
+            a.name,
+            b.name,
+        )
+    };
     let (verdict, mechanism, parameters) = match above.first() {
         Some(best) if best.acceptable && theta_at_edge(best).is_none() => {
             let rivals: Vec<&&CandidateReport> = above[1..]
@@ -1929,18 +1936,9 @@ pub fn decide(
                 .filter(|r| r.acceptable && r.criterion - best.criterion < 2.0)
                 .collect();
             if let Some(rival) = rivals.first() {
-                separations.push(separating_text(
-                    separation(
-                        rec,
-                        groups,
-                        &base.spread,
-                        &recorded,
-                        &explanation(&fits.candidates, best, gamma),
-                        &explanation(&fits.candidates, rival, gamma),
-                        gamma,
-                    ),
-                    &best.name,
-                    &rival.name,
+                separations.push(separate(
+                    &explanation(&fits.candidates, best, gamma),
+                    &explanation(&fits.candidates, rival, gamma),
                 ));
                 summary.push(format!(
                     "{} and {} explain the recordings equally (AIC {:.1} vs {:.1}).",
@@ -1955,23 +1953,14 @@ pub fn decide(
                 .filter(|f| f.acceptable && f.criterion - best.criterion < 2.0)
             {
                 let g = fitted_gamma(free).unwrap_or(gamma);
-                separations.push(separating_text(
-                    separation(
-                        rec,
-                        groups,
-                        &base.spread,
-                        &recorded,
-                        &explanation(&fits.candidates, best, gamma),
-                        &Explanation {
-                            name: GAMMA_MOVING,
-                            surface: &fits.null,
-                            theta: 0.0,
-                            gamma: g,
-                        },
-                        gamma,
-                    ),
-                    &best.name,
-                    GAMMA_MOVING,
+                separations.push(separate(
+                    &explanation(&fits.candidates, best, gamma),
+                    &Explanation {
+                        name: GAMMA_MOVING,
+                        surface: &fits.null,
+                        theta: 0.0,
+                        gamma: g,
+                    },
                 ));
                 summary.push(format!(
                     "{} and {GAMMA_MOVING} to {g:.3e} J/m² ({:.1} σ from the calibrated value: \

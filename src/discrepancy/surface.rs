@@ -896,6 +896,77 @@ mod tests {
         assert_eq!(threshold(&o, &null, &[&null], draws, seed, None), 1.0);
     }
 
+    /// A design's owned parts, for `Design` to borrow.
+    struct Exact {
+        points: Vec<DesignPoint>,
+        values: Vec<BTreeMap<(Observable, usize), f64>>,
+        spread: BTreeMap<Key, Spread>,
+    }
+
+    impl Exact {
+        fn design(&self) -> Design<'_> {
+            Design {
+                points: &self.points,
+                spread: &self.spread,
+                values: &self.values,
+                groups: 1,
+            }
+        }
+    }
+
+    /// The exact design values of a known surface on one group: γ only's three points give
+    /// `null_f(ℓ)`, the candidate's at `thetas` × the three ℓ give `cand_f(θ, ℓ)`; the
+    /// baseline's replicates agree exactly (sd 0, mean = seed 1), so nothing is shifted.
+    fn exact_design(
+        m: Mechanism,
+        thetas: [f64; 3],
+        null_f: impl Fn(f64) -> f64,
+        cand_f: impl Fn(f64, f64) -> f64,
+    ) -> Exact {
+        let mut points = Vec::new();
+        for l in [-ELL, 0.0, ELL] {
+            points.push(DesignPoint {
+                family: None,
+                theta: 0.0,
+                ell: l,
+            });
+        }
+        for t in thetas {
+            for l in [-ELL, 0.0, ELL] {
+                points.push(DesignPoint {
+                    family: Some(m),
+                    theta: t,
+                    ell: l,
+                });
+            }
+        }
+        let values = points
+            .iter()
+            .map(|pt| {
+                let y = match pt.family {
+                    None => null_f(pt.ell),
+                    Some(_) => cand_f(pt.theta, pt.ell),
+                };
+                [((K.1, K.2), y)].into_iter().collect()
+            })
+            .collect();
+        let spread = [(
+            K,
+            Spread {
+                mean: 1.0,
+                sd: 0.0,
+                seed1: 1.0,
+            },
+        )]
+        .into_iter()
+        .collect();
+        Exact {
+            points,
+            values,
+            spread,
+        }
+    }
+
     #[test]
     fn nested_surfaces_through_an_exact_design() {
         // Design values of a known surface on one group: γ only y = 1 + 2ℓ + ℓ², the candidate
@@ -907,49 +978,8 @@ mod tests {
         let p = m.entry().parameters[0].clone();
         let null_f = |l: f64| 1.0 + 2.0 * l + l * l;
         let cand_f = |t: f64, l: f64| null_f(l) + 0.5 * t - t * t + 0.3 * t * l;
-        let mut points = Vec::new();
-        for l in [-ELL, 0.0, ELL] {
-            points.push(DesignPoint {
-                family: None,
-                theta: 0.0,
-                ell: l,
-            });
-        }
-        for t in [p.off, 0.5 * (p.off + p.max), p.max] {
-            for l in [-ELL, 0.0, ELL] {
-                points.push(DesignPoint {
-                    family: Some(m),
-                    theta: t,
-                    ell: l,
-                });
-            }
-        }
-        let values: Vec<BTreeMap<(Observable, usize), f64>> = points
-            .iter()
-            .map(|pt| {
-                let y = match pt.family {
-                    None => null_f(pt.ell),
-                    Some(_) => cand_f(pt.theta, pt.ell),
-                };
-                [((K.1, K.2), y)].into_iter().collect()
-            })
-            .collect();
-        let spread: BTreeMap<Key, Spread> = [(
-            K,
-            Spread {
-                mean: 1.0,
-                sd: 0.0,
-                seed1: 1.0,
-            },
-        )]
-        .into_iter()
-        .collect();
-        let design = Design {
-            points: &points,
-            spread: &spread,
-            values: &values,
-            groups: 1,
-        };
+        let exact = exact_design(m, [p.off, 0.5 * (p.off + p.max), p.max], null_f, cand_f);
+        let design = exact.design();
         let (null, _) = design.fit_surface(None, None, None).unwrap();
         let (cand, scatter) = design.fit_surface(Some(m), Some(&null), None).unwrap();
         assert_eq!(null.theta, None);
@@ -975,49 +1005,8 @@ mod tests {
         let m = Mechanism::RollingResistance;
         let null_f = |l: f64| 1.0 + 2.0 * l + l * l;
         let cand_f = |t: f64, l: f64| null_f(l) + 2.0 * t;
-        let mut points = Vec::new();
-        for l in [-ELL, 0.0, ELL] {
-            points.push(DesignPoint {
-                family: None,
-                theta: 0.0,
-                ell: l,
-            });
-        }
-        for t in [0.0, 0.075, 0.15] {
-            for l in [-ELL, 0.0, ELL] {
-                points.push(DesignPoint {
-                    family: Some(m),
-                    theta: t,
-                    ell: l,
-                });
-            }
-        }
-        let values: Vec<BTreeMap<(Observable, usize), f64>> = points
-            .iter()
-            .map(|pt| {
-                let y = match pt.family {
-                    None => null_f(pt.ell),
-                    Some(_) => cand_f(pt.theta, pt.ell),
-                };
-                [((K.1, K.2), y)].into_iter().collect()
-            })
-            .collect();
-        let spread: BTreeMap<Key, Spread> = [(
-            K,
-            Spread {
-                mean: 1.0,
-                sd: 0.0,
-                seed1: 1.0,
-            },
-        )]
-        .into_iter()
-        .collect();
-        let design = Design {
-            points: &points,
-            spread: &spread,
-            values: &values,
-            groups: 1,
-        };
+        let exact = exact_design(m, [0.0, 0.075, 0.15], null_f, cand_f);
+        let design = exact.design();
         let (null, _) = design.fit_surface(None, None, None).unwrap();
         let (cand, _) = design.fit_surface(Some(m), Some(&null), None).unwrap();
         assert_eq!(cand.theta, Some((0.0, 0.15)));
