@@ -1300,10 +1300,6 @@ pub struct RunsDone {
     pub results: Vec<Option<RunOutput>>,
     /// What each run measures: scalars, and the height profile on its recorded x.
     pub values: Vec<BTreeMap<(Observable, usize), f64>>,
-    /// Distinct jobs among the runs.
-    pub simulations: usize,
-    /// The wall time of the distinct runs that finished, each when it ran [s].
-    pub simulation_seconds: f64,
 }
 
 /// Runs a plan through the store (`model::simulate`) and reads what each run measures.
@@ -1323,20 +1319,7 @@ pub fn run(
         .zip(&results)
         .map(|(r, out)| model::run_values(rec, &groups[r.group], out))
         .collect::<Result<_, ModelError>>()?;
-    let mut dirs: Vec<(&Path, f64)> = results
-        .iter()
-        .flatten()
-        .map(|o| (o.dir.as_path(), o.seconds))
-        .collect();
-    dirs.sort_by(|a, b| a.0.cmp(b.0));
-    dirs.dedup_by(|a, b| a.0 == b.0);
-    let simulation_seconds = dirs.iter().map(|d| d.1).sum();
-    Ok(RunsDone {
-        simulations: distinct_jobs(groups, runs),
-        simulation_seconds,
-        results,
-        values,
-    })
+    Ok(RunsDone { results, values })
 }
 
 /// The distinct jobs among `runs`: where a group sets γ, the model's γ does not enter its job.
