@@ -900,7 +900,6 @@ pub fn discover(
             .iter()
             .map(|c| c.failed_on.as_slice())
             .collect();
-        let before = tops.clone();
         let mut cut = lower_failed_screens(
             &candidates,
             &failed_on,
@@ -919,7 +918,7 @@ pub fn discover(
                         &plan.points,
                         &done.values[plan.first_design_run..],
                         candidates[ci],
-                        before[ci],
+                        l.from,
                     );
                 }
             }
