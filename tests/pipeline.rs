@@ -776,7 +776,7 @@ fn pile_size_convergence_runs_every_range_method_count_and_seed_in_paper_only() 
             ) => {
                 assert_eq!((radius_ratio, lift_speed), (0.5, 0.01))
             }
-            ("funnel", PourMethod::Funnel { drop_ratio }) => assert_eq!(drop_ratio, 0.8333),
+            ("funnel", PourMethod::Funnel { drop_ratio, .. }) => assert_eq!(drop_ratio, 0.8333),
             (m, spec) => panic!("param {m} for {spec:?}"),
         }
         assert_eq!(j.params.len(), 3);

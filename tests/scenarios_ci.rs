@@ -1,7 +1,7 @@
 //! The paper's experiments at `ci` scale: what must hold physically (mass accounted for, the
 //! blade sweeps the whole platform, no particle below the platform, the pile forms on the dish).
 
-use rakedem::dem::{DiameterDistribution, Material};
+use rakedem::dem::{DiameterDistribution, Material, WallShape};
 use rakedem::scenario::{DropSpec, PourMethod, RakeSpec};
 
 fn ti64(gamma: f64) -> Material {
@@ -112,6 +112,7 @@ fn funnel_pile_forms_on_the_dish() {
         count: 600,
         method: PourMethod::Funnel {
             drop_ratio: 50.0 / 60.0,
+            outlet_diameters: 8.0,
         },
         dish_radius: None,
         fill_time: 0.05,
@@ -137,6 +138,43 @@ fn funnel_pile_forms_on_the_dish() {
 
 /// 400 particles of 106–150 µm in a cylinder lifted off the dish at 10 mm/s, powder and steel
 /// at surface energy `gamma` [J/m²], run to at most `max_time` [s].
+#[test]
+fn the_funnel_outlet_is_its_width_in_largest_diameters() {
+    let spec = |outlet_diameters: f64| DropSpec {
+        powder: ti64(1.0e-4),
+        steel: steel(),
+        wall_contact: Default::default(),
+        satellites: None,
+        diameter: DiameterDistribution::UniformNumber {
+            min: 106e-6,
+            max: 150e-6,
+        },
+        count: 600,
+        method: PourMethod::Funnel {
+            drop_ratio: 50.0 / 60.0,
+            outlet_diameters,
+        },
+        dish_radius: None,
+        fill_time: 0.05,
+        max_time: 0.6,
+        seed: 2,
+        rayleigh_fraction: 0.2,
+        contact: Default::default(),
+    };
+    // The funnel is the third wall (dish, lip, funnel); its lower rim is the outlet.
+    for w in [8.0, 16.0] {
+        let sim = spec(w).simulation_spec().unwrap();
+        match sim.walls[2].shape {
+            WallShape::Revolved { rho0, .. } => {
+                assert!((rho0 - 0.5 * w * 150e-6).abs() < 1e-15, "{w}: {rho0}")
+            }
+            ref s => panic!("{s:?}"),
+        }
+    }
+    let err = spec(0.5).simulation_spec().unwrap_err().to_string();
+    assert!(err.contains("method.outlet_diameters is 0.5"), "{err}");
+}
+
 fn cylinder_pile(gamma: f64, max_time: f64) -> DropSpec {
     DropSpec {
         powder: ti64(gamma),
@@ -198,11 +236,25 @@ fn a_plug_lifted_with_the_cylinder_is_reported_and_ends_the_run() {
     assert_eq!(alive + r.removed, r.particles);
     assert!(r.angle_deg.is_none());
     let failure = r.failure.expect("a reason");
+    assert!(2 * r.on_dish < r.particles, "{} on the dish", r.on_dish);
+    // The message accounts for every particle not on the dish, and most of them rose.
+    let count_before = |what: &str| -> usize {
+        let head = &failure[..failure.find(what).unwrap_or_else(|| panic!("{failure}"))];
+        head.trim_end().rsplit(' ').next().unwrap().parse().unwrap()
+    };
+    let (rose, fell) = (
+        count_before(" rose with the cylinder"),
+        count_before(" fell off the dish"),
+    );
     assert!(
-        failure.starts_with("the powder rose with the cylinder"),
+        failure.starts_with(&format!(
+            "only {} of {} particles stayed on the dish",
+            r.on_dish, r.particles
+        )),
         "{failure}"
     );
-    assert!(2 * r.on_dish < r.particles, "{} on the dish", r.on_dish);
+    assert_eq!(rose + fell + r.on_dish, r.particles, "{failure}");
+    assert!(rose > fell, "{failure}");
     assert!(
         r.simulated_time < 0.5 * spec.max_time,
         "ended at {} s",

@@ -43,11 +43,20 @@ impl From<&crate::snapshot::SnapshotRow> for Sphere {
 
 /// The live particles of a simulation as spheres.
 pub fn spheres_of(sim: &crate::dem::Simulation) -> Vec<Sphere> {
+    indexed_spheres_of(sim).1
+}
+
+/// The live particles of a simulation: their indices in the simulation, and their spheres in
+/// the same order.
+pub fn indexed_spheres_of(sim: &crate::dem::Simulation) -> (Vec<usize>, Vec<Sphere>) {
     (0..sim.len())
         .filter(|&i| sim.alive()[i])
-        .map(|i| Sphere {
-            c: sim.positions()[i].into(),
-            r: sim.radii()[i],
+        .map(|i| {
+            let s = Sphere {
+                c: sim.positions()[i].into(),
+                r: sim.radii()[i],
+            };
+            (i, s)
         })
-        .collect()
+        .unzip()
 }

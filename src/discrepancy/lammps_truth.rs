@@ -26,7 +26,7 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 use super::model::{Context, Group, ModelError, Numerics, Run, RunOutput};
-use crate::analysis::{Region, Sphere, measure_bed};
+use crate::analysis::Sphere;
 use crate::lammps::{ExportError, ExportOptions, export_spec};
 use crate::pipeline::plan::JobSpec;
 use crate::pipeline::stages::JobResult;
@@ -233,37 +233,14 @@ pub fn measure(
     generated: usize,
     export: &crate::lammps::Export,
 ) -> Result<RakeResult> {
-    let region = Region {
-        x0: 0.0,
-        x1: rake.length,
-        y0: 0.0,
-        y1: rake.width,
-    };
-    let bed = measure_bed(spheres, &region, rake.gap)?;
-    let mean_d = 2.0 * spheres.iter().map(|s| s.r).sum::<f64>() / spheres.len().max(1) as f64;
-    let lowest = spheres
-        .iter()
-        .map(|s| (s.c[2] - s.r) / (2.0 * s.r))
-        .fold(f64::INFINITY, f64::min);
-    Ok(RakeResult {
-        area_ratio_mean: bed.area.mean,
-        area_ratio_std: bed.area.std,
-        volume_fraction_mean: bed.volume.mean,
-        volume_fraction_std: bed.volume.std,
-        mean_z_over_d: bed.mean_z_over_d,
-        cells: [bed.area.nx, bed.area.ny],
-        deposited: bed.deposited,
+    let end = crate::scenario::rake::RunEnd {
         particles: generated,
-        in_bed: bed.particles,
         removed: generated.saturating_sub(spheres.len()),
-        lowest_bottom_over_d: lowest,
         blade_rear_final: f64::NAN,
-        contact_angle_histogram: Vec::new(),
-        contact_angle_peak_deg: None,
-        contact_angle_samples: 0,
-        mean_diameter: mean_d,
+        angles: None,
         steps: export.steps,
         time_step: export.time_step,
         jams: Vec::new(),
-    })
+    };
+    Ok(RakeResult::measure(rake, spheres, end)?)
 }

@@ -282,6 +282,7 @@ impl<'a> Context<'a> {
             .unwrap_or(match m {
                 PileMethod::Funnel => PourMethod::Funnel {
                     drop_ratio: 50.0 / 60.0,
+                    outlet_diameters: crate::scenario::drop::DEFAULT_OUTLET_DIAMETERS,
                 },
                 PileMethod::Cylinder => PourMethod::Cylinder {
                     radius_ratio: 0.5,
@@ -387,11 +388,18 @@ impl<'a> Context<'a> {
             let s = &g.setup;
             let recorded = match s.method {
                 None => default_method,
+                // The height scales with the dish; the outlet is kept at its recorded width
+                // in particle diameters (arching depends on that ratio, not on the dish).
                 Some(PileMethod::Funnel) => PourMethod::Funnel {
                     drop_ratio: match (s.funnel_height, s.dish_radius) {
                         (Some(h), Some(r)) => h / (2.0 * r),
                         _ => 50.0 / 60.0,
                     },
+                    outlet_diameters: s
+                        .funnel_outlet
+                        .map_or(crate::scenario::drop::DEFAULT_OUTLET_DIAMETERS, |w| {
+                            w / diameter.max_diameter()
+                        }),
                 },
                 Some(PileMethod::Cylinder) => PourMethod::Cylinder {
                     radius_ratio: s.cylinder_radius_ratio.unwrap_or(0.5),
@@ -937,6 +945,29 @@ mod tests {
             assert_eq!(n(ctx, &counted(fine, 3000)), 3000);
             assert_eq!(n(ctx, &counted(coarse, 10000)), 10000);
         }
+        // A recorded outlet keeps its width in largest diameters (1.2 mm over 75 µm: 16); the
+        // model's funnel is 8 largest diameters wide without one.
+        let outlet = |ctx: &Context, w: Option<f64>| {
+            let g = Group {
+                setup: Setup {
+                    method: Some(PileMethod::Funnel),
+                    funnel_outlet: w,
+                    ..Setup::default()
+                },
+                ..pile(fine, None)
+            };
+            match ctx.spec(&g, &model, &numerics, 1).unwrap() {
+                crate::pipeline::plan::JobSpec::Drop(d) => match d.method {
+                    crate::scenario::PourMethod::Funnel {
+                        outlet_diameters, ..
+                    } => outlet_diameters,
+                    m => panic!("{m:?}"),
+                },
+                j => panic!("{j:?}"),
+            }
+        };
+        assert!((outlet(&ruled, Some(1.2e-3)) - 16.0).abs() < 1e-12);
+        assert_eq!(outlet(&ruled, None), 8.0);
         // The cylinder as the stand-in for a recorded funnel follows the cylinder's rule.
         let mut stand_in = ruled;
         stand_in.pile_method = Some(stand_in.pour_method(PileMethod::Cylinder));

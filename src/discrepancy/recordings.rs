@@ -19,6 +19,8 @@
 //!     setup:                              # optional, where the set-up differs from the default
 //!       method: funnel                    # or cylinder (repose only)
 //!       funnel_height: 0.05               # [m] (repose only; with method: funnel)
+//!       funnel_outlet: 2.5e-3             # [m] outlet diameter; the model keeps it in particle
+//!                                         #   diameters (default 8 largest diameters)
 //!       dish_radius: 0.03                 # [m] (repose only)
 //!     value: 25.6                         # scalar observables ...
 //!     uncertainty: 0.7                    # ... one standard deviation, same unit, > 0
@@ -242,7 +244,9 @@ pub struct Setup {
     /// Funnel or lifted cylinder (repose only).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub method: Option<PileMethod>,
-    /// Diameter of the funnel's outlet [m] (repose, `method: funnel`).
+    /// Diameter of the funnel's outlet [m] (repose, `method: funnel`). The model's funnel keeps
+    /// it at the same width in largest particle diameters (arching depends on that ratio); when
+    /// absent, 8 largest diameters.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub funnel_outlet: Option<f64>,
     /// Height of the funnel's outlet above the dish [m] (repose, `method: funnel`).

@@ -10,8 +10,8 @@
 //!   fixed-base pile does not depend on the pile's size once it is tens of diameters wide.
 //!   The dish has a lip one largest diameter high at its rim (a petri dish's rim, cut down), so
 //!   that the first particles to arrive stay and the base of the pile is fixed at the rim.
-//! - **funnel**: a 60° cone (30° half-angle from the axis) whose outlet radius is 4 largest
-//!   diameters (an outlet 8 diameters wide: free-flowing powders pass, strongly cohesive ones
+//! - **funnel**: a 60° cone (30° half-angle from the axis) whose outlet is `outlet_diameters`
+//!   largest diameters wide (default 8: free-flowing powders pass, strongly cohesive ones
 //!   arch, which is reported, not hidden), holding the whole powder; its outlet sits
 //!   `drop_ratio` × dish diameter above the dish (the experiment's 50 mm over 60 mm: 0.83).
 //! - **filling**: particles generated on a lattice above the funnel fall into it onto a plug at
@@ -33,8 +33,8 @@ use std::f64::consts::PI;
 use super::checkpoint::{self, Checkpointer};
 use crate::analysis::{self, ReposeOptions};
 use crate::dem::{
-    self, ContactModel, DiameterDistribution, Domain, Material, PairOverride, ParticleInit,
-    Placement, Satellites, Simulation, SimulationSpec, TimeStep, V3, Wall, WallShape,
+    self, ContactModel, DiameterDistribution, Domain, Material, PairOverride, Satellites,
+    Simulation, SimulationSpec, V3, Wall, WallShape,
 };
 
 /// How the pile is made.
@@ -46,6 +46,11 @@ pub enum PourMethod {
         /// Outlet height over the dish diameter (experiment: 50 mm / 60 mm).
         #[serde(default = "default_drop_ratio")]
         drop_ratio: f64,
+        /// Outlet diameter in largest particle diameters (default 8). Whether a powder arches
+        /// in an outlet depends on the outlet's width in particle diameters, not on the dish's
+        /// scale, so a real funnel's outlet maps onto the model's by this ratio.
+        #[serde(default = "default_outlet_diameters")]
+        outlet_diameters: f64,
     },
     /// A cylinder standing on the dish, lifted off it.
     Cylinder {
@@ -60,6 +65,11 @@ pub enum PourMethod {
 
 fn default_drop_ratio() -> f64 {
     50.0 / 60.0
+}
+/// The model funnel's outlet width in largest diameters ([`PourMethod::Funnel`]).
+pub const DEFAULT_OUTLET_DIAMETERS: f64 = 8.0;
+fn default_outlet_diameters() -> f64 {
+    DEFAULT_OUTLET_DIAMETERS
 }
 fn default_cyl_ratio() -> f64 {
     0.5
@@ -181,8 +191,11 @@ impl DropSpec {
             .dish_radius
             .unwrap_or_else(|| (3.0 * v_bulk / (1.3 * PI * 40f64.to_radians().tan())).cbrt());
         let (outlet_z, outlet_r, top_r, top_z) = match self.method {
-            PourMethod::Funnel { drop_ratio } => {
-                let outlet_r = 4.0 * dmax;
+            PourMethod::Funnel {
+                drop_ratio,
+                outlet_diameters,
+            } => {
+                let outlet_r = 0.5 * outlet_diameters * dmax;
                 let oz = drop_ratio * 2.0 * dish_r;
                 // Frustum with a 30° half-angle holding 1.5 × the bulk volume.
                 let t = 30f64.to_radians().tan();
@@ -229,30 +242,25 @@ impl DropSpec {
         if self.count == 0 {
             return Err(super::SpecError::NoParticles);
         }
+        if let PourMethod::Funnel {
+            outlet_diameters, ..
+        } = self.method
+            && !(outlet_diameters >= 1.0 && outlet_diameters.is_finite())
+        {
+            return Err(super::SpecError::Outlet(outlet_diameters));
+        }
         let g = self.geometry();
         let dmax = self.diameter.max_diameter();
         if g.dish_r < 5.0 * dmax {
             return Err(super::SpecError::SmallDish { radius: g.dish_r });
         }
-        let (block, clumps) = dem::generate_clumped_block(
+        let powder = super::powder_block(
             self.count,
             &self.diameter,
-            g.fill_lo,
-            g.fill_hi,
-            Placement::Lattice,
+            (g.fill_lo, g.fill_hi),
             self.seed,
             self.satellites.as_ref(),
         )?;
-        let particles = block
-            .into_iter()
-            .map(|(p, r)| ParticleInit {
-                material: 0,
-                radius: r,
-                position: p,
-                velocity: V3::zeros(),
-                angular_velocity: V3::zeros(),
-            })
-            .collect();
         let dish = Wall::fixed(
             WallShape::Revolved {
                 axis_x: 0.0,
@@ -321,27 +329,20 @@ impl DropSpec {
             }
         }
         let reach = g.dish_r.max(g.top_r) + 4.0 * dmax;
-        Ok(SimulationSpec {
-            materials: vec![self.powder.clone(), self.steel.clone()],
-            overrides: vec![((0, 1), self.wall_contact.clone())],
-            contact: self.contact,
-            gravity: V3::new(0.0, 0.0, -9.81),
-            domain: Domain {
-                min: V3::new(-reach, -reach, -2.0 * g.dish_r),
-                max: V3::new(reach, reach, g.fill_hi.z + 4.0 * dmax + g.top_z),
-                periodic: [false; 3],
-            },
-            particles,
+        let domain = Domain {
+            min: V3::new(-reach, -reach, -2.0 * g.dish_r),
+            max: V3::new(reach, reach, g.fill_hi.z + 4.0 * dmax + g.top_z),
+            periodic: [false; 3],
+        };
+        let materials =
+            super::PowderOnSteel::new(&self.powder, &self.steel, &self.wall_contact, self.contact);
+        Ok(materials.spec(
+            self.rayleigh_fraction,
+            domain,
+            powder,
             walls,
-            remove_below: Some(-g.dish_r),
-            time_step: TimeStep::Auto {
-                fraction: self.rayleigh_fraction,
-            },
-            skin: None,
-            max_overlap_fraction: 0.2,
-            allow_initial_overlap: false,
-            clumps,
-        })
+            Some(-g.dish_r),
+        ))
     }
 
     /// Runs the experiment and measures the pile.
@@ -389,14 +390,7 @@ impl DropSpec {
                     // rest. Powder adhering to the wall is carried up and touches nothing on
                     // the dish: counting it kept cohesive piles running to `max_time` after
                     // they had formed (its height, and its speed, are the cylinder's).
-                    let alive: Vec<usize> = (0..s.len()).filter(|&i| s.alive()[i]).collect();
-                    let spheres: Vec<analysis::Sphere> = alive
-                        .iter()
-                        .map(|&i| analysis::Sphere {
-                            c: s.positions()[i].into(),
-                            r: s.radii()[i],
-                        })
-                        .collect();
+                    let (alive, spheres) = analysis::indexed_spheres_of(s);
                     let on = analysis::repose::supported_mask(&spheres, 0.0);
                     let (mut top, mut kinetic, mut count) = (0.0f64, 0.0, 0usize);
                     for ((&i, sp), _) in alive.iter().zip(&spheres).zip(&on).filter(|x| *x.1) {
@@ -444,21 +438,19 @@ impl DropSpec {
             PourMethod::Funnel { .. } => check(&sim).0,
             PourMethod::Cylinder { .. } => 0,
         };
-        let on_dish: Vec<analysis::Sphere> = analysis::spheres_of(&sim)
-            .into_iter()
-            // The pile: below the funnel's outlet, or below the lifted cylinder's lower edge
-            // (powder adhering to the cylinder is carried up with it and is not part of the
-            // pile), and not fallen off the dish.
-            .filter(|s| {
-                let below = match self.method {
-                    PourMethod::Funnel { .. } => s.c[2] < g.outlet_z - s.r,
-                    PourMethod::Cylinder { lift_speed, .. } => {
-                        s.c[2] + s.r < lift_speed * (sim.time() - self.fill_time).max(0.0)
-                    }
-                };
-                below && s.c[2] > -s.r
-            })
-            .collect();
+        // The pile: below the funnel's outlet, or below the lifted cylinder's lower edge
+        // (powder adhering to the cylinder is carried up with it and is not part of the pile),
+        // and not fallen off the dish.
+        let below = |s: &analysis::Sphere| match self.method {
+            PourMethod::Funnel { .. } => s.c[2] < g.outlet_z - s.r,
+            PourMethod::Cylinder { lift_speed, .. } => {
+                s.c[2] + s.r < lift_speed * (sim.time() - self.fill_time).max(0.0)
+            }
+        };
+        let (on_dish, above): (Vec<analysis::Sphere>, Vec<analysis::Sphere>) =
+            analysis::spheres_of(&sim).into_iter().partition(below);
+        let on_dish: Vec<analysis::Sphere> =
+            on_dish.into_iter().filter(|s| s.c[2] > -s.r).collect();
         let (angle, spread, failure) = if in_funnel * 100 > sim.len() {
             (
                 None,
@@ -475,9 +467,12 @@ impl DropSpec {
                 None,
                 None,
                 Some(format!(
-                    "the powder rose with the cylinder: {} of {} particles stayed on the dish",
+                    "only {} of {} particles stayed on the dish: {} rose with the cylinder, {} \
+                     fell off the dish",
                     on_dish.len(),
-                    sim.len()
+                    sim.len(),
+                    above.len(),
+                    sim.len() - on_dish.len() - above.len()
                 )),
             )
         } else {

@@ -57,6 +57,12 @@ pub enum SpecError {
     /// A dish radius [m] below 5 largest diameters.
     #[error("dish radius {radius:.3e} m is less than 5 largest diameters: more particles needed")]
     SmallDish { radius: f64 },
+    /// A funnel outlet narrower than one largest diameter, or not a number.
+    #[error(
+        "method.outlet_diameters is {0}: the funnel's outlet width in largest particle \
+         diameters must be a finite number of at least 1 (default 8)"
+    )]
+    Outlet(f64),
     /// The particles cannot be generated in their region.
     #[error(transparent)]
     Generate(#[from] GenerateError),

@@ -17,8 +17,8 @@ use super::checkpoint::{self, Checkpointer};
 use super::measure_bed;
 use crate::analysis::{self, ContactAngles, Region};
 use crate::dem::{
-    self, ContactModel, DiameterDistribution, Domain, Material, PairOverride, ParticleInit,
-    Placement, Satellites, Simulation, SimulationSpec, TimeStep, V3, Wall, WallShape,
+    self, ContactModel, DiameterDistribution, Domain, Material, PairOverride, Satellites,
+    Simulation, SimulationSpec, V3, Wall, WallShape,
 };
 
 /// A raking run. SI units.
@@ -249,6 +249,74 @@ pub struct RakeResult {
     pub jams: Vec<dem::JamEvent>,
 }
 
+/// How a raking run ended, besides its final bed: what [`RakeResult::measure`] does not read
+/// from the spheres.
+#[derive(Debug, Clone)]
+pub struct RunEnd {
+    /// Particles generated, and those removed off the end of the box (or lost).
+    pub particles: usize,
+    pub removed: usize,
+    /// Final x of the blade's rear face [m] (NaN when not known).
+    pub blade_rear_final: f64,
+    /// The contact angles sampled in front of the blade and the number of samples; `None` when
+    /// none were sampled (a state another engine made).
+    pub angles: Option<(ContactAngles, u64)>,
+    /// Steps and time step [s].
+    pub steps: u64,
+    pub time_step: f64,
+    pub jams: Vec<dem::JamEvent>,
+}
+
+impl RakeResult {
+    /// The measures of a raking run's end on `spheres` (every particle left in the box): the bed
+    /// on the platform `[0, length] × [0, width]` with the gap as layer height, the mean
+    /// diameter and the lowest particle, beside what `end` reports.
+    pub fn measure(
+        rake: &RakeSpec,
+        spheres: &[analysis::Sphere],
+        end: RunEnd,
+    ) -> Result<RakeResult, analysis::MeasureError> {
+        let region = Region {
+            x0: 0.0,
+            x1: rake.length,
+            y0: 0.0,
+            y1: rake.width,
+        };
+        let bed = measure_bed(spheres, &region, rake.gap)?;
+        let mean_d = 2.0 * spheres.iter().map(|s| s.r).sum::<f64>() / spheres.len().max(1) as f64;
+        let lowest = spheres
+            .iter()
+            .map(|s| (s.c[2] - s.r) / (2.0 * s.r))
+            .fold(f64::INFINITY, f64::min);
+        let (contact_angle_histogram, contact_angle_peak_deg, contact_angle_samples) =
+            match end.angles {
+                Some((a, samples)) => (a.histogram.clone(), a.peak_deg(), samples),
+                None => (Vec::new(), None, 0),
+            };
+        Ok(RakeResult {
+            area_ratio_mean: bed.area.mean,
+            area_ratio_std: bed.area.std,
+            volume_fraction_mean: bed.volume.mean,
+            volume_fraction_std: bed.volume.std,
+            mean_z_over_d: bed.mean_z_over_d,
+            cells: [bed.area.nx, bed.area.ny],
+            deposited: bed.deposited,
+            particles: end.particles,
+            in_bed: bed.particles,
+            removed: end.removed,
+            lowest_bottom_over_d: lowest,
+            blade_rear_final: end.blade_rear_final,
+            contact_angle_histogram,
+            contact_angle_peak_deg,
+            contact_angle_samples,
+            mean_diameter: mean_d,
+            steps: end.steps,
+            time_step: end.time_step,
+            jams: end.jams,
+        })
+    }
+}
+
 impl RakeSpec {
     fn check(&self) -> Result<(), super::SpecError> {
         super::check_materials(&self.powder, &self.steel, &self.diameter)?;
@@ -300,25 +368,13 @@ impl RakeSpec {
         let dmax = self.diameter.max_diameter();
         let t = self.blade_thickness;
         let heap = self.heap_length();
-        let (block, clumps) = dem::generate_clumped_block(
+        let powder = super::powder_block(
             self.count,
             &self.diameter,
-            V3::new(0.0, 0.0, 0.0),
-            V3::new(heap, self.width, self.heap_height),
-            Placement::Lattice,
+            (V3::zeros(), V3::new(heap, self.width, self.heap_height)),
             self.seed,
             self.satellites.as_ref(),
         )?;
-        let particles = block
-            .into_iter()
-            .map(|(p, r)| ParticleInit {
-                material: 0,
-                radius: r,
-                position: p,
-                velocity: V3::zeros(),
-                angular_velocity: V3::zeros(),
-            })
-            .collect();
         let x_end = self.length + t + 2.0 * dmax;
         let mut blade = Wall::fixed(
             WallShape::Blade {
@@ -351,27 +407,14 @@ impl RakeSpec {
             ),
             blade,
         ];
-        Ok(SimulationSpec {
-            materials: vec![self.powder.clone(), self.steel.clone()],
-            overrides: vec![((0, 1), self.wall_contact.clone())],
-            contact: self.contact,
-            gravity: V3::new(0.0, 0.0, -9.81),
-            domain: Domain {
-                min: V3::new(-t - 2.0 * dmax, 0.0, -dmax),
-                max: V3::new(x_end + dmax.max(heap), self.width, self.height + heap),
-                periodic: [false, true, false],
-            },
-            particles,
-            walls,
-            remove_below: None,
-            time_step: TimeStep::Auto {
-                fraction: self.rayleigh_fraction,
-            },
-            skin: None,
-            max_overlap_fraction: 0.2,
-            allow_initial_overlap: false,
-            clumps,
-        })
+        let domain = Domain {
+            min: V3::new(-t - 2.0 * dmax, 0.0, -dmax),
+            max: V3::new(x_end + dmax.max(heap), self.width, self.height + heap),
+            periodic: [false, true, false],
+        };
+        let materials =
+            super::PowderOnSteel::new(&self.powder, &self.steel, &self.wall_contact, self.contact);
+        Ok(materials.spec(self.rayleigh_fraction, domain, powder, walls, None))
     }
 
     /// Total simulated time [s]: settling plus the blade's travel.
@@ -425,21 +468,7 @@ impl RakeSpec {
             on_sample(&sim);
             at.next += self.sample_interval;
         }
-        let (angles, samples) = (at.angles, at.samples);
-        let region = Region {
-            x0: 0.0,
-            x1: self.length,
-            y0: 0.0,
-            y1: self.width,
-        };
-        let all = analysis::spheres_of(&sim);
-        let bed = measure_bed(&all, &region, self.gap)?;
-        let mean_d = 2.0 * all.iter().map(|s| s.r).sum::<f64>() / all.len().max(1) as f64;
-        let lowest = all
-            .iter()
-            .map(|s| (s.c[2] - s.r) / (2.0 * s.r))
-            .fold(f64::INFINITY, f64::min);
-        let blade_rear = sim
+        let blade_rear_final = sim
             .walls()
             .iter()
             .find_map(|w| match w.shape {
@@ -449,28 +478,17 @@ impl RakeSpec {
                 _ => None,
             })
             .unwrap_or(f64::NAN);
+        let end = RunEnd {
+            particles: sim.len(),
+            removed: sim.removed() + sim.lost(),
+            blade_rear_final,
+            angles: Some((at.angles, at.samples)),
+            steps: sim.steps(),
+            time_step: sim.dt(),
+            jams: sim.jams().to_vec(),
+        };
         Ok((
-            RakeResult {
-                area_ratio_mean: bed.area.mean,
-                area_ratio_std: bed.area.std,
-                volume_fraction_mean: bed.volume.mean,
-                volume_fraction_std: bed.volume.std,
-                mean_z_over_d: bed.mean_z_over_d,
-                cells: [bed.area.nx, bed.area.ny],
-                deposited: bed.deposited,
-                particles: sim.len(),
-                in_bed: bed.particles,
-                removed: sim.removed() + sim.lost(),
-                lowest_bottom_over_d: lowest,
-                blade_rear_final: blade_rear,
-                contact_angle_peak_deg: angles.peak_deg(),
-                contact_angle_histogram: angles.histogram.clone(),
-                contact_angle_samples: samples,
-                mean_diameter: mean_d,
-                steps: sim.steps(),
-                time_step: sim.dt(),
-                jams: sim.jams().to_vec(),
-            },
+            RakeResult::measure(self, &analysis::spheres_of(&sim), end)?,
             sim,
         ))
     }
