@@ -98,49 +98,10 @@ fn raking_sweeps_the_platform_and_accounts_for_every_particle() {
     assert!(r.jams.is_empty(), "{:?}", r.jams);
 }
 
-#[test]
-fn funnel_pile_forms_on_the_dish() {
-    let spec = DropSpec {
-        powder: ti64(1.0e-4),
-        steel: steel(),
-        wall_contact: Default::default(),
-        satellites: None,
-        diameter: DiameterDistribution::UniformNumber {
-            min: 106e-6,
-            max: 150e-6,
-        },
-        count: 600,
-        method: PourMethod::Funnel {
-            drop_ratio: 50.0 / 60.0,
-            outlet_diameters: 8.0,
-        },
-        dish_radius: None,
-        fill_time: 0.05,
-        max_time: 0.6,
-        seed: 2,
-        rayleigh_fraction: 0.2,
-        contact: Default::default(),
-    };
-    let (r, sim) = spec.run(|_| {}).unwrap();
-    // Mass accounted for: on the dish, removed below it, or still in the funnel.
-    let alive = sim.alive().iter().filter(|a| **a).count();
-    assert_eq!(alive + r.removed, r.particles);
-    assert_eq!(r.in_funnel, 0, "the funnel should have emptied");
-    assert!(
-        r.on_dish > r.particles / 2,
-        "only {} of {} on the dish",
-        r.on_dish,
-        r.particles
-    );
-    let angle = r.angle_deg.expect("a pile");
-    assert!(angle > 0.0 && angle < 60.0, "{angle}");
-}
-
-/// 400 particles of 106–150 µm in a cylinder lifted off the dish at 10 mm/s, powder and steel
-/// at surface energy `gamma` [J/m²], run to at most `max_time` [s].
-#[test]
-fn the_funnel_outlet_is_its_width_in_largest_diameters() {
-    let spec = |outlet_diameters: f64| DropSpec {
+/// 600 particles of 106–150 µm at 0.1 mJ/m² poured through the paper's funnel (50 mm over a
+/// 60 mm dish, scaled) with an outlet `outlet_diameters` largest diameters wide.
+fn funnel_pile(outlet_diameters: f64) -> DropSpec {
+    DropSpec {
         powder: ti64(1.0e-4),
         steel: steel(),
         wall_contact: Default::default(),
@@ -160,10 +121,31 @@ fn the_funnel_outlet_is_its_width_in_largest_diameters() {
         seed: 2,
         rayleigh_fraction: 0.2,
         contact: Default::default(),
-    };
+    }
+}
+
+#[test]
+fn funnel_pile_forms_on_the_dish() {
+    let (r, sim) = funnel_pile(8.0).run(|_| {}).unwrap();
+    // Mass accounted for: on the dish, removed below it, or still in the funnel.
+    let alive = sim.alive().iter().filter(|a| **a).count();
+    assert_eq!(alive + r.removed, r.particles);
+    assert_eq!(r.in_funnel, 0, "the funnel should have emptied");
+    assert!(
+        r.on_dish > r.particles / 2,
+        "only {} of {} on the dish",
+        r.on_dish,
+        r.particles
+    );
+    let angle = r.angle_deg.expect("a pile");
+    assert!(angle > 0.0 && angle < 60.0, "{angle}");
+}
+
+#[test]
+fn the_funnel_outlet_is_its_width_in_largest_diameters() {
     // The funnel is the third wall (dish, lip, funnel); its lower rim is the outlet.
     for w in [8.0, 16.0] {
-        let sim = spec(w).simulation_spec().unwrap();
+        let sim = funnel_pile(w).simulation_spec().unwrap();
         match sim.walls[2].shape {
             WallShape::Revolved { rho0, .. } => {
                 assert!((rho0 - 0.5 * w * 150e-6).abs() < 1e-15, "{w}: {rho0}")
@@ -171,10 +153,12 @@ fn the_funnel_outlet_is_its_width_in_largest_diameters() {
             ref s => panic!("{s:?}"),
         }
     }
-    let err = spec(0.5).simulation_spec().unwrap_err().to_string();
+    let err = funnel_pile(0.5).simulation_spec().unwrap_err().to_string();
     assert!(err.contains("method.outlet_diameters is 0.5"), "{err}");
 }
 
+/// 400 particles of 106–150 µm in a cylinder lifted off the dish at 10 mm/s, powder and steel
+/// at surface energy `gamma` [J/m²], run to at most `max_time` [s].
 fn cylinder_pile(gamma: f64, max_time: f64) -> DropSpec {
     DropSpec {
         powder: ti64(gamma),
