@@ -3260,6 +3260,7 @@ mod tests {
                     on_dish: 0,
                     removed: 0,
                     in_funnel: 0,
+                    on_funnel_wall: 0,
                     dish_radius: 1e-3,
                     simulated_time: 0.3,
                     steps: 1,

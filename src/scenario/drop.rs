@@ -16,11 +16,14 @@
 //!   `drop_ratio` × dish diameter above the dish (the experiment's 50 mm over 60 mm: 0.83).
 //! - **filling**: particles generated on a lattice above the funnel fall into it onto a plug at
 //!   the outlet; the plug is removed at `fill_time`.
-//! - **end**: when every particle has left the funnel and the rms speed has fallen below 5 mm/s
-//!   (the pile no longer changes; free-rolling spheres keep creeping on the dish), when no
-//!   particle has left the funnel for 50 ms (it has arched), or at `max_time`. Particles that roll
-//!   off the dish are removed at a floor one dish radius below it and counted. With more than
-//!   1 % of the powder left in the funnel the pile is incomplete and no angle is reported.
+//! - **end**: when every particle has left the funnel's bore and the rms speed has fallen below
+//!   5 mm/s (the pile no longer changes; free-rolling spheres keep creeping on the dish), when no
+//!   particle has left the bore for 50 ms (it has arched), or at `max_time`. Powder within one
+//!   largest diameter of the cone is a film adhering to the wall, not in the bore: cohesive,
+//!   rolling-resistant powder leaves one, and it does not block the outlet (it is counted as
+//!   `on_funnel_wall`). Particles that roll off the dish are removed at a floor one dish radius
+//!   below it and counted. With more than 1 % of the powder held in the bore the pile is
+//!   incomplete and no angle is reported.
 //! - **cylinder method**: a cylinder of `cylinder_radius` standing on the dish, filled the same
 //!   way, lifted at `lift_speed` from `fill_time`; it has left the pile when its bottom edge is
 //!   above every particle that rests on the dish directly or through contacts (powder adhering
@@ -142,11 +145,20 @@ pub struct DropResult {
     pub on_dish: usize,
     pub removed: usize,
     pub in_funnel: usize,
+    /// Of `in_funnel`, the particles within one largest diameter of the funnel's wall: a film
+    /// adhering to the cone, which does not block the outlet (only the rest, held in the bore,
+    /// is a jam). Not written when 0.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub on_funnel_wall: usize,
     /// Dish radius [m], simulated time [s], steps, time step [s].
     pub dish_radius: f64,
     pub simulated_time: f64,
     pub steps: u64,
     pub time_step: f64,
+}
+
+fn is_zero(n: &usize) -> bool {
+    *n == 0
 }
 
 /// Derived geometry of a drop run [m].
@@ -345,6 +357,32 @@ impl DropSpec {
         ))
     }
 
+    /// The particles still in the funnel (above its outlet): those held in its bore, and those
+    /// within one largest diameter of its cone (a film adhering to the wall). A jam is powder
+    /// held across the bore (an arch or a plug); a film on the wall does not block the outlet
+    /// and leaves a complete pile below it. The film is told apart by the gap between a
+    /// particle's surface and the cone, measured normal to the cone (extended below the rim
+    /// for particles in the outlet's plane).
+    fn retained(&self, g: &Geometry, s: &Simulation) -> (usize, usize) {
+        let dmax = self.diameter.max_diameter();
+        let (tan, cos) = (30f64.to_radians().tan(), 30f64.to_radians().cos());
+        let (mut bore, mut wall) = (0, 0);
+        for i in (0..s.len()).filter(|&i| s.alive()[i]) {
+            let (p, r) = (s.positions()[i], s.radii()[i]);
+            if p.z <= g.outlet_z - r {
+                continue;
+            }
+            let cone = g.outlet_r + (p.z - g.outlet_z) * tan;
+            let gap = (cone - p.x.hypot(p.y)) * cos - r;
+            if gap < dmax {
+                wall += 1;
+            } else {
+                bore += 1;
+            }
+        }
+        (bore, wall)
+    }
+
     /// Runs the experiment and measures the pile.
     pub fn run(
         &self,
@@ -378,9 +416,7 @@ impl DropSpec {
         let check = |s: &Simulation| -> (usize, bool) {
             match self.method {
                 PourMethod::Funnel { .. } => (
-                    (0..s.len())
-                        .filter(|&i| s.alive()[i] && s.positions()[i].z > g.outlet_z - s.radii()[i])
-                        .count(),
+                    self.retained(&g, s).0,
                     s.energies().kinetic_translational < rest(n),
                 ),
                 PourMethod::Cylinder { lift_speed, .. } => {
@@ -434,10 +470,11 @@ impl DropSpec {
                 break;
             }
         }
-        let in_funnel = match self.method {
-            PourMethod::Funnel { .. } => check(&sim).0,
-            PourMethod::Cylinder { .. } => 0,
+        let (in_bore, on_funnel_wall) = match self.method {
+            PourMethod::Funnel { .. } => self.retained(&g, &sim),
+            PourMethod::Cylinder { .. } => (0, 0),
         };
+        let in_funnel = in_bore + on_funnel_wall;
         // The pile: below the funnel's outlet, or below the lifted cylinder's lower edge
         // (powder adhering to the cylinder is carried up with it and is not part of the pile),
         // and not fallen off the dish.
@@ -451,12 +488,13 @@ impl DropSpec {
             analysis::spheres_of(&sim).into_iter().partition(below);
         let on_dish: Vec<analysis::Sphere> =
             on_dish.into_iter().filter(|s| s.c[2] > -s.r).collect();
-        let (angle, spread, failure) = if in_funnel * 100 > sim.len() {
+        let (angle, spread, failure) = if in_bore * 100 > sim.len() {
             (
                 None,
                 None,
                 Some(format!(
-                    "the funnel jammed: {in_funnel} particles still in it at t = {:.3} s",
+                    "the funnel jammed: {in_bore} particles held in its bore ({on_funnel_wall} \
+                     more on its wall) at t = {:.3} s",
                     sim.time()
                 )),
             )
@@ -496,6 +534,7 @@ impl DropSpec {
                 on_dish: on_dish.len(),
                 removed: sim.removed() + sim.lost(),
                 in_funnel,
+                on_funnel_wall,
                 dish_radius: g.dish_r,
                 simulated_time: sim.time(),
                 steps: sim.steps(),
@@ -503,5 +542,77 @@ impl DropSpec {
             },
             sim,
         ))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Five spheres placed by hand in the paper's funnel (outlet 8 largest diameters): on the
+    /// cone, half a largest diameter off it, 1.5 largest diameters off it, on the axis, and
+    /// below the outlet. The first two are the wall's film, the next two are in the bore, the
+    /// last is out of the funnel.
+    #[test]
+    fn powder_on_the_cone_is_film_and_powder_across_the_bore_is_a_jam() {
+        let ti64 = Material {
+            density: 4430.0,
+            youngs_modulus: 1.0e7,
+            poisson_ratio: 0.34,
+            restitution: 0.5,
+            friction: 0.5,
+            rolling_friction: 0.0,
+            surface_energy: 1.0e-4,
+        };
+        let d = DropSpec {
+            powder: ti64.clone(),
+            steel: ti64,
+            wall_contact: PairOverride::default(),
+            diameter: DiameterDistribution::UniformNumber {
+                min: 100e-6,
+                max: 100e-6,
+            },
+            satellites: None,
+            count: 2000,
+            method: PourMethod::Funnel {
+                drop_ratio: default_drop_ratio(),
+                outlet_diameters: DEFAULT_OUTLET_DIAMETERS,
+            },
+            dish_radius: None,
+            fill_time: default_fill_time(),
+            max_time: default_max_time(),
+            seed: 1,
+            rayleigh_fraction: default_rayleigh_fraction(),
+            contact: ContactModel::default(),
+        };
+        let (g, r, dmax) = (d.geometry(), 50e-6, 100e-6);
+        let (tan, cos) = (30f64.to_radians().tan(), 30f64.to_radians().cos());
+        // A centre whose surface is `gap` from the cone at height `h` above the outlet, on the
+        // x axis.
+        let off_cone = |h: f64, gap: f64| {
+            let z = g.outlet_z + h;
+            V3::new(g.outlet_r + h * tan - (gap + r) / cos, 0.0, z)
+        };
+        let at = [
+            off_cone(5.0 * dmax, 0.01 * dmax),
+            off_cone(10.0 * dmax, 0.5 * dmax),
+            off_cone(15.0 * dmax, 1.5 * dmax),
+            V3::new(0.0, 0.0, g.outlet_z + 20.0 * dmax),
+            V3::new(0.0, 0.0, g.outlet_z - 3.0 * dmax),
+        ];
+        let mut spec = d.simulation_spec().unwrap();
+        spec.particles = at
+            .iter()
+            .map(|&position| dem::ParticleInit {
+                material: 0,
+                radius: r,
+                position,
+                velocity: V3::zeros(),
+                angular_velocity: V3::zeros(),
+            })
+            .collect();
+        spec.clumps.clear();
+        let sim = Simulation::new(spec).unwrap();
+        assert_eq!(d.retained(&g, &sim), (2, 2));
     }
 }
