@@ -139,3 +139,35 @@ fn replicate_sim_writes_identical_bytes_for_one_and_two_threads() {
     let dump = std::fs::read_to_string(a.path().join("dump.lammpstrj")).unwrap();
     assert!(dump.starts_with("ITEM: TIMESTEP\n0\n"));
 }
+
+/// The outlet test's scenario files (`examples/outlet/`, README: paper-experiment) are the
+/// paper-experiment discovery's μ_r = 0.15 funnel piles with the outlet at 16 largest
+/// diameters: they parse, make an engine specification, and say so.
+#[test]
+fn the_outlet_test_files_are_funnel_piles_with_a_16_diameter_outlet() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/outlet");
+    let mut n = 0;
+    for e in std::fs::read_dir(dir).unwrap() {
+        let path = e.unwrap().path();
+        if path.extension().is_none_or(|x| x != "yaml") {
+            continue;
+        }
+        let (_, parsed) = scenario::read_any(&path).unwrap();
+        let scenario::AnyScenario::Drop(d) = parsed else {
+            panic!("{}: not kind: drop", path.display());
+        };
+        assert_eq!(
+            d.method,
+            scenario::PourMethod::Funnel {
+                drop_ratio: 50.0 / 60.0,
+                outlet_diameters: 16.0
+            },
+            "{}",
+            path.display()
+        );
+        assert_eq!((d.count, d.powder.rolling_friction), (5000, 0.15));
+        d.simulation_spec().unwrap();
+        n += 1;
+    }
+    assert_eq!(n, 3);
+}
