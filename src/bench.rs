@@ -75,15 +75,7 @@ const BLADE_THICKNESS: f64 = 1.0e-4;
 
 /// Ti-6Al-4V and steel as the benchmark uses them.
 pub fn materials() -> Vec<Material> {
-    let ti = Material {
-        density: 4430.0,
-        youngs_modulus: 1.0e7,
-        poisson_ratio: 0.34,
-        restitution: 0.5,
-        friction: 0.5,
-        rolling_friction: 0.0,
-        surface_energy: 1.0e-4,
-    };
+    let ti = Material::ti64(1.0e-4);
     // Steel with the particles' elastic constants, as LAMMPS mixes a wall (bench_bed.in).
     let steel = Material {
         density: 7900.0,

@@ -696,13 +696,8 @@ mod tests {
 
     fn powder(gamma: f64) -> dem::Material {
         dem::Material {
-            density: 4430.0,
-            youngs_modulus: 1.0e7,
-            poisson_ratio: 0.34,
-            restitution: 0.5,
-            friction: 0.5,
             rolling_friction: 0.2,
-            surface_energy: gamma,
+            ..dem::Material::ti64(gamma)
         }
     }
 

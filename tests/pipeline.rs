@@ -29,15 +29,8 @@ fn first_job(profile: &str) -> Job {
 fn golden_job() -> Job {
     use rakedem::dem::{ContactModel, DiameterDistribution, Material};
     use rakedem::scenario::{DropSpec, PourMethod};
-    let ti = Material {
-        density: 4430.0,
-        youngs_modulus: 1.0e7,
-        poisson_ratio: 0.34,
-        restitution: 0.5,
-        friction: 0.5,
-        rolling_friction: 0.0,
-        surface_energy: 1.0e-4,
-    };
+    // Material::ti64's values are pinned by the golden key below.
+    let ti = Material::ti64(1.0e-4);
     let spec = DropSpec {
         powder: ti.clone(),
         steel: Material {

@@ -5,15 +5,7 @@ use rakedem::dem::{DiameterDistribution, Material, WallShape};
 use rakedem::scenario::{DropSpec, PourMethod, RakeSpec};
 
 fn ti64(gamma: f64) -> Material {
-    Material {
-        density: 4430.0,
-        youngs_modulus: 1.0e7,
-        poisson_ratio: 0.34,
-        restitution: 0.5,
-        friction: 0.5,
-        rolling_friction: 0.0,
-        surface_energy: gamma,
-    }
+    Material::ti64(gamma)
 }
 
 fn steel() -> Material {

@@ -46,6 +46,21 @@ pub struct Material {
 }
 
 impl Material {
+    /// The project's Ti-6Al-4V powder (`pipeline.yaml`'s `powder`) at surface energy γ [J/m²]:
+    /// ρ = 4430 kg/m³, the modulus reduced to 10 MPa (the paper's step implies it), ν = 0.34,
+    /// e = 0.5, μ = 0.5, no rolling friction.
+    pub fn ti64(surface_energy: f64) -> Material {
+        Material {
+            density: 4430.0,
+            youngs_modulus: 1.0e7,
+            poisson_ratio: 0.34,
+            restitution: 0.5,
+            friction: 0.5,
+            rolling_friction: 0.0,
+            surface_energy,
+        }
+    }
+
     /// Shear modulus G = E/(2(1+ν)) [Pa].
     pub fn shear_modulus(&self) -> f64 {
         self.youngs_modulus / (2.0 * (1.0 + self.poisson_ratio))
@@ -223,15 +238,7 @@ mod tests {
     use super::*;
 
     fn ti() -> Material {
-        Material {
-            density: 4430.0,
-            youngs_modulus: 1.0e7,
-            poisson_ratio: 0.34,
-            restitution: 0.5,
-            friction: 0.5,
-            rolling_friction: 0.0,
-            surface_energy: 1.0e-4,
-        }
+        Material::ti64(1.0e-4)
     }
 
     #[test]

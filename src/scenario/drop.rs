@@ -555,18 +555,9 @@ mod tests {
     /// last is out of the funnel.
     #[test]
     fn powder_on_the_cone_is_film_and_powder_across_the_bore_is_a_jam() {
-        let ti64 = Material {
-            density: 4430.0,
-            youngs_modulus: 1.0e7,
-            poisson_ratio: 0.34,
-            restitution: 0.5,
-            friction: 0.5,
-            rolling_friction: 0.0,
-            surface_energy: 1.0e-4,
-        };
         let d = DropSpec {
-            powder: ti64.clone(),
-            steel: ti64,
+            powder: Material::ti64(1.0e-4),
+            steel: Material::ti64(1.0e-4),
             wall_contact: PairOverride::default(),
             diameter: DiameterDistribution::UniformNumber {
                 min: 100e-6,

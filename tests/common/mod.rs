@@ -7,13 +7,9 @@ use rakedem::dem::{
 
 pub fn ti64(e: f64, mu: f64, gamma: f64) -> Material {
     Material {
-        density: 4430.0,
-        youngs_modulus: 1.0e7,
-        poisson_ratio: 0.34,
         restitution: e,
         friction: mu,
-        rolling_friction: 0.0,
-        surface_energy: gamma,
+        ..Material::ti64(gamma)
     }
 }
 
