@@ -18,6 +18,14 @@ struct BlockOut {
     loads: Vec<WallLoad>,
 }
 
+/// A listed pair that may be in contact: its entry and separation (pass 1 of the pair loop).
+#[derive(Clone, Copy, Default)]
+struct Near {
+    e: u32,
+    dvec: V3,
+    r2: f64,
+}
+
 /// One contact of particle i with a partner (a particle or a wall), the same routine for both:
 /// the JKR hysteresis decides whether it exists (a broken contact loses its history), the
 /// overlap diagnostics are updated, and the contact law runs. `r_min` is the smaller radius.
@@ -121,6 +129,7 @@ impl Simulation {
                     };
                     let st = &mut out.stats;
                     let (p0, w0) = (pb[b], wb[b]);
+                    let mut near: Vec<Near> = Vec::new();
                     for k in 0..force.len() {
                         let i = b * BLOCK + k;
                         let mut f = V3::zeros();
@@ -132,19 +141,36 @@ impl Simulation {
                         }
                         let (ri, mi, xi) = (radius[i], mass[i], pos[i]);
                         let mat_i = material[i] as usize;
-                        for e in pairs.row(i) {
+                        // Pass 1, without a data-dependent branch: the row's pairs that are
+                        // in contact or were (a JKR contact survives in tension), with their
+                        // separation. Pass 2 runs the contact law on those only, in row order,
+                        // so every sum is as it would be in one pass.
+                        let row = pairs.row(i);
+                        if near.len() < row.len() {
+                            near.resize(row.len(), Near::default());
+                        }
+                        let mut nn = 0;
+                        for e in row {
+                            let j = pairs.partner[e] as usize;
+                            let dvec = per.delta(&xi, &pos[j]);
+                            let radsum = ri + radius[j];
+                            let r2 = dvec.norm_squared();
+                            near[nn] = Near {
+                                e: e as u32,
+                                dvec,
+                                r2,
+                            };
+                            nn += ((r2 < radsum * radsum) | hist[e - p0].touching()) as usize;
+                        }
+                        for c in &near[..nn] {
+                            let e = c.e as usize;
                             let j = pairs.partner[e] as usize;
                             let le = e - p0;
                             let h = &mut hist[le];
-                            let dvec = per.delta(&xi, &pos[j]);
+                            let dvec = c.dvec;
                             let (rj, mj) = (radius[j], mass[j]);
                             let radsum = ri + rj;
-                            let r2 = dvec.norm_squared();
-                            if r2 >= radsum * radsum && !h.touching() {
-                                react[le] = Reaction::default();
-                                continue;
-                            }
-                            let r = r2.sqrt();
+                            let r = c.r2.sqrt();
                             let g = ContactGeometry {
                                 normal: dvec * (1.0 / r),
                                 delta: radsum - r,
