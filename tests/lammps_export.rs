@@ -10,6 +10,7 @@
 
 mod common;
 use common::lmp_available;
+use rakedem::scenario::Experiment;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
@@ -56,7 +57,7 @@ fn exported_raking_run_in_lammps_measures_like_a_rakedem_replicate() {
         else {
             panic!("not a rake scenario")
         };
-        let (r, _) = spec.run(|_| {}).unwrap();
+        let (r, _) = spec.run().unwrap();
         area.push(r.area_ratio_mean);
         zd.push(r.mean_z_over_d.unwrap());
     }

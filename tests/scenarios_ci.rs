@@ -2,7 +2,7 @@
 //! blade sweeps the whole platform, no particle below the platform, the pile forms on the dish).
 
 use rakedem::dem::{DiameterDistribution, Material, WallShape};
-use rakedem::scenario::{DropSpec, PourMethod, RakeSpec};
+use rakedem::scenario::{DropSpec, Experiment, PourMethod, RakeSpec};
 
 fn ti64(gamma: f64) -> Material {
     Material::ti64(gamma)
@@ -53,7 +53,7 @@ fn raking_sweeps_the_platform_and_accounts_for_every_particle() {
         0.15,
         1.5e-4,
     );
-    let (r, sim) = spec.run(|_| {}).unwrap();
+    let (r, sim) = spec.run().unwrap();
     // The blade's rear face passed the platform's end.
     assert!(
         r.blade_rear_final >= spec.length,
@@ -118,7 +118,7 @@ fn funnel_pile(outlet_diameters: f64) -> DropSpec {
 
 #[test]
 fn funnel_pile_forms_on_the_dish() {
-    let (r, sim) = funnel_pile(8.0).run(|_| {}).unwrap();
+    let (r, sim) = funnel_pile(8.0).run().unwrap();
     // Mass accounted for: on the dish, removed below it, or still in the funnel.
     let alive = sim.alive().iter().filter(|a| **a).count();
     assert_eq!(alive + r.removed, r.particles);
@@ -186,7 +186,7 @@ fn lifted_cylinder_pile_forms_on_the_dish() {
     // particles the difference between 0 and 1 mJ/m² is within the run-to-run noise.)
     for gamma in [0.0, 1.0e-3] {
         let spec = cylinder_pile(gamma, 0.3);
-        let (r, sim) = spec.run(|_| {}).unwrap();
+        let (r, sim) = spec.run().unwrap();
         let alive = sim.alive().iter().filter(|a| **a).count();
         assert_eq!(alive + r.removed, r.particles);
         assert!(
@@ -207,7 +207,7 @@ fn a_plug_lifted_with_the_cylinder_is_reported_and_ends_the_run() {
     // `max_time`, because the rising plug kept the rms speed at the cylinder's), and says why
     // no angle is given.
     let spec = cylinder_pile(1.0e-2, 0.45);
-    let (r, sim) = spec.run(|_| {}).unwrap();
+    let (r, sim) = spec.run().unwrap();
     let alive = sim.alive().iter().filter(|a| **a).count();
     assert_eq!(alive + r.removed, r.particles);
     assert!(r.angle_deg.is_none());

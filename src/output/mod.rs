@@ -13,7 +13,7 @@ use std::time::Instant;
 use serde::Serialize;
 
 use crate::dem::{Simulation, WallShape};
-use crate::scenario::{CheckpointError, FileError, RunError, Scenario};
+use crate::scenario::{CheckpointError, Experiment, FileError, RunError, Scenario};
 pub use crate::snapshot::{
     SNAPSHOT_HEADER, SnapshotError, SnapshotRow, read_lammps_dump, read_particles, read_snapshot,
 };
@@ -506,13 +506,13 @@ pub fn run_file(path: &Path, out: &Path, o: &SimOptions) -> Result<SimReport> {
         AnyScenario::Explicit(f) => *f,
         AnyScenario::Rake(spec) => {
             let (result, sim) = spec
-                .run_checkpointed(ck.as_mut(), |_| {})
+                .run_checkpointed(ck.as_mut())
                 .map_err(|e| running(e.into()))?;
             return finish_experiment(out, &sim, &result, ck.as_ref());
         }
         AnyScenario::Drop(spec) => {
             let (result, sim) = spec
-                .run_checkpointed(ck.as_mut(), |_| {})
+                .run_checkpointed(ck.as_mut())
                 .map_err(|e| running(e.into()))?;
             return finish_experiment(out, &sim, &result, ck.as_ref());
         }

@@ -685,6 +685,7 @@ mod tests {
     use super::*;
     use crate::pipeline::config::Pipeline;
     use crate::pipeline::plan;
+    use crate::scenario::Experiment;
     use std::collections::BTreeMap;
     use std::path::Path;
 
@@ -736,7 +737,7 @@ mod tests {
         let sim = dem::Simulation::new(r.simulation_spec().unwrap()).unwrap();
         assert_eq!(est.dt, sim.dt());
         assert_eq!(est.particles, sim.len());
-        let (res, sim) = r.run(|_| {}).unwrap();
+        let (res, sim) = r.run().unwrap();
         assert!(est.steps > 5000, "{} steps", est.steps);
         assert_eq!(est.steps, res.steps, "estimated vs run");
         assert_eq!(est.steps, sim.steps());
@@ -759,7 +760,7 @@ mod tests {
         short.fill_time = 1e-3;
         short.max_time = 3e-3;
         let bound = steps_of(&JobSpec::Drop(Box::new(short.clone()))).unwrap();
-        let (res, _) = short.run(|_| {}).unwrap();
+        let (res, _) = short.run().unwrap();
         assert_eq!(bound.steps, res.steps);
     }
 

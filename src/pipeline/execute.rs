@@ -11,7 +11,7 @@ use super::job::{Job, JobResult, JobSpec};
 use super::key;
 use super::store::{self, Manifest, Store, StoreIoError};
 use super::summary::Summary;
-use crate::scenario::{CheckpointError, RunError};
+use crate::scenario::{CheckpointError, Experiment, RunError};
 
 /// Why a job could not be run into the store, or its stored result not read. A variant that
 /// wraps another error says its text in its own message and does not also give it as its
@@ -139,11 +139,11 @@ pub fn execute(
     let run: Result<_, RunError> = pool.install(|| {
         Ok(match &k.job.spec {
             JobSpec::Drop(d) => {
-                let (r, s) = d.run_checkpointed(Some(&mut ck), |_| {})?;
+                let (r, s) = d.run_checkpointed(Some(&mut ck))?;
                 (JobResult::Drop(r), s)
             }
             JobSpec::Rake(r) => {
-                let (x, s) = r.run_checkpointed(Some(&mut ck), |_| {})?;
+                let (x, s) = r.run_checkpointed(Some(&mut ck))?;
                 (JobResult::Rake(x), s)
             }
         })

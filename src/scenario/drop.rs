@@ -382,21 +382,16 @@ impl DropSpec {
         }
         (bore, wall)
     }
+}
 
-    /// Runs the experiment and measures the pile.
-    pub fn run(
-        &self,
-        on_progress: impl FnMut(&Simulation),
-    ) -> Result<(DropResult, Simulation), super::RunError> {
-        self.run_checkpointed(None, on_progress)
-    }
+impl super::Experiment for DropSpec {
+    type Outcome = DropResult;
 
-    /// [`DropSpec::run`] with checkpoints (see [`super::checkpoint`]); the result is bitwise
-    /// that of an uninterrupted run.
-    pub fn run_checkpointed(
+    /// Runs the pour, continued from the checkpoint if there is one (see [`super::checkpoint`]),
+    /// and measures the pile; the result is bitwise that of an uninterrupted run.
+    fn run_checkpointed(
         &self,
         mut ck: Option<&mut Checkpointer>,
-        mut on_progress: impl FnMut(&Simulation),
     ) -> Result<(DropResult, Simulation), super::RunError> {
         let spec = self.simulation_spec()?;
         let g = self.geometry();
@@ -452,7 +447,6 @@ impl DropSpec {
                 .get_or_insert((sim.time() + 5e-3).min(self.max_time));
             checkpoint::advance(&mut sim, t, &mut ck, &at)?;
             at.target = None;
-            on_progress(&sim);
             if sim.time() + 0.5 * sim.dt() >= self.max_time {
                 break;
             }

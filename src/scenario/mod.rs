@@ -17,6 +17,27 @@ pub mod file;
 pub mod rake;
 
 pub use checkpoint::Checkpointer;
+
+use crate::dem::Simulation;
+
+/// A scenario that runs to its measurement: a pour ([`DropSpec`]) or a raking ([`RakeSpec`]).
+pub trait Experiment {
+    /// What the run measures.
+    type Outcome;
+
+    /// Runs the experiment from the start, or from `ck`'s checkpoint if it holds one, saving new
+    /// checkpoints as they fall due ([`checkpoint`]); the result is bitwise that of an
+    /// uninterrupted run.
+    fn run_checkpointed(
+        &self,
+        ck: Option<&mut Checkpointer>,
+    ) -> Result<(Self::Outcome, Simulation), RunError>;
+
+    /// Runs the experiment from the start, without checkpoints.
+    fn run(&self) -> Result<(Self::Outcome, Simulation), RunError> {
+        self.run_checkpointed(None)
+    }
+}
 pub use drop::{DropResult, DropSpec, PourMethod};
 pub use error::{BedScenarioError, CheckpointError, FileError, RunError, SpecError};
 pub use file::{KeyError, Scenario, SimFile, parse};

@@ -423,23 +423,17 @@ impl RakeSpec {
             + (self.length + 2.0 * self.blade_thickness + 2.0 * self.diameter.max_diameter())
                 / self.speed
     }
+}
 
-    /// Runs the experiment and measures the bed. `on_sample` sees the simulation at every
-    /// contact-angle sample (for progress reporting).
-    pub fn run(
-        &self,
-        on_sample: impl FnMut(&Simulation),
-    ) -> Result<(RakeResult, Simulation), super::RunError> {
-        self.run_checkpointed(None, on_sample)
-    }
+impl super::Experiment for RakeSpec {
+    type Outcome = RakeResult;
 
-    /// [`RakeSpec::run`] with checkpoints: continued from the checkpoint if there is one, saving
-    /// new ones as they fall due ([`super::checkpoint`]). The result is bitwise that of an
+    /// Runs the settling and the blade's pass, continued from the checkpoint if there is one
+    /// (see [`super::checkpoint`]), and measures the bed; the result is bitwise that of an
     /// uninterrupted run.
-    pub fn run_checkpointed(
+    fn run_checkpointed(
         &self,
         mut ck: Option<&mut Checkpointer>,
-        mut on_sample: impl FnMut(&Simulation),
     ) -> Result<(RakeResult, Simulation), super::RunError> {
         let spec = self.simulation_spec()?;
         let dmax = self.diameter.max_diameter();
@@ -465,7 +459,6 @@ impl RakeSpec {
                 analysis::angles::CONTACT_TOLERANCE,
             ));
             at.samples += 1;
-            on_sample(&sim);
             at.next += self.sample_interval;
         }
         let blade_rear_final = sim
