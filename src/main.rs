@@ -625,7 +625,9 @@ fn run() -> Result<ExitCode> {
                 return Ok(ExitCode::SUCCESS);
             }
             draw_figures(&common)?;
-            let bands_ok = check(&common, std::path::Path::new("bands.yaml"))?;
+            let bands = std::path::Path::new("bands.yaml");
+            let bands_ok = check(&common, bands)?;
+            write_report(&common, bands)?;
             Ok(if ran && bands_ok {
                 ExitCode::SUCCESS
             } else {
@@ -711,16 +713,7 @@ fn run() -> Result<ExitCode> {
             ExitCode::FAILURE
         }),
         Command::Report { common, bands } => {
-            let page = rakedem::report::write_report(
-                &common.profile,
-                &rakedem::report::ReportPaths {
-                    pipeline: &common.pipeline,
-                    results: &common.results,
-                    figures: &common.figures_dir(),
-                    bands: &bands,
-                },
-            )?;
-            eprintln!("wrote {}", page.display());
+            write_report(&common, &bands)?;
             Ok(ExitCode::SUCCESS)
         }
         Command::Measure { kind } => {
@@ -982,6 +975,21 @@ fn draw_figures(a: &PipelineArgs) -> Result<()> {
         files.len(),
         a.figures_dir().display()
     );
+    Ok(())
+}
+
+/// Writes the profile's report page (`figures/<profile>/index.html`).
+fn write_report(a: &PipelineArgs, bands: &std::path::Path) -> Result<()> {
+    let page = rakedem::report::write_report(
+        &a.profile,
+        &rakedem::report::ReportPaths {
+            pipeline: &a.pipeline,
+            results: &a.results,
+            figures: &a.figures_dir(),
+            bands,
+        },
+    )?;
+    eprintln!("wrote {}", page.display());
     Ok(())
 }
 
