@@ -66,6 +66,12 @@ pub fn write(
         path: path.to_path_buf(),
         error,
     })?;
+    sync_parent(path)
+}
+
+/// Fsyncs the directory that holds `path`, so that a rename into it (of a file or of a whole
+/// directory) survives a crash.
+pub fn sync_parent(path: &Path) -> Result<(), AtomicError> {
     let dir = match path.parent() {
         Some(d) if !d.as_os_str().is_empty() => d,
         _ => Path::new("."),
@@ -75,6 +81,5 @@ pub fn write(
         .map_err(|error| AtomicError::SyncDir {
             dir: dir.to_path_buf(),
             error,
-        })?;
-    Ok(())
+        })
 }

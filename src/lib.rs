@@ -23,14 +23,23 @@
 //! | [`bench`] | the engine benchmark | `dem`, `output` |
 //! | [`pipeline`] | stages, jobs, cache keys, the store, executors, bands, run costs | `dem`, `analysis`, `scenario`, `output`, `bench`, `atomic`, `digest`, `parallel`, `yaml` |
 //! | [`figures`] | SVG + CSV of the stage summaries | `pipeline`, `atomic` |
-//! | [`discrepancy`] | recordings, concealment, discovery | `dem`, `scenario`, `output`, `parallel`, `yaml`, `pipeline`, `figures` |
-//! | [`report`] | the report page `figures/<profile>/index.html` | `pipeline`, `figures`, `atomic` |
+//! | [`discrepancy`] | recordings, concealment, discovery | `dem`, `snapshot`, `analysis`, `scenario`, `output`, `lammps`, `atomic`, `digest`, `parallel`, `yaml`, `pipeline`, `figures` |
+//! | [`report`] | the report page `figures/<profile>/index.html` | `pipeline`, `atomic` |
 //! | [`commands`] | what the discovery commands print and parse | `discrepancy` |
 //!
-//! Inside [`pipeline`], each file and the files it may use: `config`, `job`, `summary` (none);
+//! Inside [`pipeline`], each file and the files it may use: `job`, `summary` (none); `config`,
 //! `key` (`job`); `store` (`key`); `plan`, `stages` (`config`, `job`, `summary`); `check`
 //! (`summary`); `execute` (`config`, `job`, `key`, `store`, `summary`); `slurm` (`execute`, `job`,
 //! `key`, `store`); `cost` (`execute`, `job`, `store`); the runner `pipeline/mod.rs` (all of them).
+//!
+//! Inside [`discrepancy`]: `noise`, `recordings` (none); `catalog`, `residuals` (`recordings`);
+//! `surface` (`catalog`, `noise`, `recordings`); `model` (`catalog`, `recordings`, `residuals`);
+//! `lammps_truth` (`model`, `residuals`); `plot` (none); `conceal` (`catalog`, `lammps_truth`,
+//! `model`, `noise`, `recordings`, `residuals`); `discover` (`catalog`, `model`, `plot`,
+//! `recordings`, `residuals`, `surface`); `discrepancy/mod.rs` only declares and re-exports.
+//!
+//! Tests may reach further: `scenario`'s checkpoint test writes its bed with [`bench`], and
+//! `report`'s tests draw their figures with [`figures`].
 
 // `!(x > 0.0)` is deliberate throughout: unlike `x <= 0.0` it also rejects NaN.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]

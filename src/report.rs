@@ -80,7 +80,7 @@ pub fn write_report(profile: &str, paths: &ReportPaths) -> Result<PathBuf> {
     // a lender has none yet, the page says so in its section.
     let sums = crate::pipeline::planning_summaries(&pipe, paths.results, profile)
         .unwrap_or_else(|_| crate::pipeline::summaries(&pipe, paths.results, profile));
-    let bands = check::load(paths.bands)?;
+    let bands = check::load(paths.bands, &crate::pipeline::bands_known(&pipe))?;
     let store = Store::open_read(paths.results);
     let html = page(&Inputs {
         pipe: &pipe,
@@ -874,7 +874,11 @@ mod tests {
 
     fn render(figures: &Path, results: &Path, sums: &BTreeMap<String, Summary>) -> Result<String> {
         let pipe = Pipeline::load(&repo().join("pipeline.yaml")).unwrap();
-        let bands = check::load(&repo().join("bands.yaml")).unwrap();
+        let bands = check::load(
+            &repo().join("bands.yaml"),
+            &crate::pipeline::bands_known(&pipe),
+        )
+        .unwrap();
         let store = Store::open_read(results);
         page(&Inputs {
             pipe: &pipe,
@@ -967,7 +971,11 @@ mod tests {
             pipe.file.profiles["paper"].borrow["calibrate_gamma"],
             "default"
         );
-        let bands = check::load(&repo().join("bands.yaml")).unwrap();
+        let bands = check::load(
+            &repo().join("bands.yaml"),
+            &crate::pipeline::bands_known(&pipe),
+        )
+        .unwrap();
         let store = Store::open_read(&results);
         let page_of = |sums: &BTreeMap<String, Summary>| {
             page(&Inputs {

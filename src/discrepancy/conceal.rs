@@ -25,18 +25,9 @@ use super::recordings::{
 /// a transparent variant is the inner error unchanged.
 #[derive(Debug, thiserror::Error)]
 pub enum ConcealError {
-    /// The design file cannot be read.
-    #[error("reading {}: {error}", .path.display())]
-    ReadDesign {
-        path: PathBuf,
-        error: std::io::Error,
-    },
-    /// The design file does not fit the design format (the key path and the parser's message).
-    #[error("{}: {error}", .path.display())]
-    Design {
-        path: PathBuf,
-        error: crate::yaml::YamlError,
-    },
+    /// The design file cannot be read, or does not fit the design format.
+    #[error(transparent)]
+    Design(#[from] crate::yaml::FileError),
     /// A mechanism that is neither in the catalog nor one of the effects outside it.
     #[error(
         "{0}, `none`, `{OUTSIDE_RESTITUTION}` or `{OUTSIDE_OVERSIZE}` (effects outside \
@@ -109,22 +100,6 @@ pub const OUTSIDE_OVERSIZE: &str = "oversize";
 
 /// The time-step fraction of truth runs (discovery uses the pipeline's).
 pub const TRUTH_RAYLEIGH_FRACTION: f64 = 0.15;
-
-/// Measurement noise (one standard deviation) added to each recorded value.
-pub fn noise(obs: Observable) -> f64 {
-    match obs {
-        Observable::AngleOfRepose => 0.5,
-        Observable::AreaRatio | Observable::AreaRatioSpread => 0.01,
-        Observable::VolumeFraction => 0.005,
-        Observable::MeanZOverD => 0.02,
-        // Image analysis of the layer: 1 µm on the mean of some hundred particles sized at
-        // about 1 µm per pixel (calibration, focus and edge detection).
-        Observable::LayerMeanDiameter => 1.0e-6,
-        // A profilometer scan of the bed: 5 µm, a tenth of the finest particles.
-        Observable::HeightProfile => 5.0e-6,
-        Observable::BalanceMass => f64::NAN,
-    }
-}
 
 /// One designed observation: what to record under which conditions.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -203,14 +178,7 @@ pub fn default_design() -> Design {
 /// Loads a design file (YAML `observations: [{id, observable, conditions, setup, x}]`; `x`, the
 /// positions to record, for a curve only).
 pub fn load_design(path: &Path) -> Result<Design> {
-    let text = std::fs::read_to_string(path).map_err(|error| ConcealError::ReadDesign {
-        path: path.to_path_buf(),
-        error,
-    })?;
-    crate::yaml::from_str(&text).map_err(|error| ConcealError::Design {
-        path: path.to_path_buf(),
-        error,
-    })
+    Ok(crate::yaml::load(path)?)
 }
 
 /// What `truth.yaml` holds.
@@ -297,11 +265,11 @@ pub fn conceal(ctx: &Context, o: &ConcealOptions, out: &Path) -> Result<Truth> {
                     conditions: d.conditions.clone(),
                     setup: d.setup.clone(),
                     value: (!curve).then_some(0.0),
-                    uncertainty: (!curve).then_some(noise(d.observable)),
+                    uncertainty: (!curve).then_some(d.observable.measurement_noise()),
                     curve: d.x.as_ref().map(|x| Curve {
                         x: x.clone(),
                         y: vec![0.0; x.len()],
-                        uncertainty: CurveUncertainty::Same(noise(d.observable)),
+                        uncertainty: CurveUncertainty::Same(d.observable.measurement_noise()),
                     }),
                     unit: d.observable.unit().to_string(),
                     source: String::new(),
@@ -352,14 +320,14 @@ pub fn conceal(ctx: &Context, o: &ConcealOptions, out: &Path) -> Result<Truth> {
             conditions: groups[gi].conditions.clone(),
         });
     }
-    let mut gauss = super::normal_stream(o.seed);
+    let mut gauss = super::noise::normal_stream(o.seed);
     let mut kept = Vec::new();
     for (gi, g) in groups.iter().enumerate() {
         // What the run measures, as discovery reads it (scalars at point 0, curve points).
         let values = model::run_values(&rec, g, &results[gi])?;
         for id in &g.observations {
             let obs = rec.observations.iter_mut().find(|x| &x.id == id).unwrap();
-            let sigma = noise(obs.observable);
+            let sigma = obs.observable.measurement_noise();
             if let Some(c) = obs.curve.as_mut() {
                 for (j, y) in c.y.iter_mut().enumerate() {
                     *y = values[&(obs.observable, j)] + sigma * gauss();
@@ -430,8 +398,8 @@ pub fn conceal(ctx: &Context, o: &ConcealOptions, out: &Path) -> Result<Truth> {
         seeds_used: vec![seed],
         noise: Observable::ALL
             .iter()
-            .filter(|x| noise(**x).is_finite())
-            .map(|x| (x.name().to_string(), noise(*x)))
+            .filter(|x| x.measurement_noise().is_finite())
+            .map(|x| (x.name().to_string(), x.measurement_noise()))
             .collect(),
         profile: ctx.profile_name.clone(),
         engine: if o.lammps.is_some() {

@@ -131,8 +131,7 @@ use super::residuals::{self, ResidualError, Simulated};
 use super::surface::{
     self, Design, DesignPoint, ELL, Key, Obs, Prior, Scatter, Spread, Surface, SurfaceError,
 };
-use crate::pipeline::plan::{JobSpec, method_name};
-use crate::pipeline::stages::JobResult;
+use crate::pipeline::job::{JobResult, JobSpec, method_name};
 
 /// Why discovery cannot run or report. The transparent variants are the inner error unchanged.
 #[derive(Debug, thiserror::Error)]
@@ -839,57 +838,167 @@ pub fn discover(
     let numerics = Numerics {
         rayleigh_fraction: ctx.pipe.file.rayleigh_fraction,
     };
+    let prior = checked_prior(o)?;
+    let candidates = o.available_candidates();
+    // Runs, baseline and locate, fit: the budgeted search (module doc, 4.).
+    let mut s = search(ctx, rec, &groups, &numerics, o, &candidates, prior)?;
+    for (c, (st, sc)) in s
+        .fits
+        .candidates
+        .iter_mut()
+        .zip(s.stages.iter().zip(&s.screens))
+    {
+        c.report.design = Some(*st);
+        c.report.screen_criterion = sc.filter(|_| *st == DesignStage::Full);
+    }
+    let budget = (!o.full_design).then(|| budget(&s, &groups, &candidates, o));
+    // Threshold: a parametric bootstrap of the simulation's own noise.
+    let threshold = surface::threshold(
+        &s.fits.obs,
+        &s.fits.null,
+        &s.fits
+            .candidates
+            .iter()
+            .map(|c| &c.surface)
+            .collect::<Vec<_>>(),
+        THRESHOLD_DRAWS,
+        THRESHOLD_SEED,
+        prior,
+    );
+    let design = Design {
+        points: &s.plan.points,
+        spread: &s.base.spread,
+        values: &s.done.values[s.plan.first_design_run..],
+        groups: groups.len(),
+    };
+    surrogate_error(&mut s.fits, &design, o.gamma)?;
+    // Decide.
+    let mut decision = decide(rec, &groups, &s.base, &s.fits, threshold, o.gamma);
+    decision
+        .summary
+        .extend(cut_range_notes(&candidates, &s.tops, &s.lowered));
+    let sizes = group_sizes(ctx, &groups, &numerics, o.gamma)?;
+    decision.summary.extend(pile_notes(ctx, &sizes));
+    // Report.
+    let report = Report {
+        verdict: decision.verdict.into(),
+        mechanism: decision.mechanism,
+        parameters: decision.parameters,
+        candidates: decision.ranked,
+        gamma_only: s.fits.gamma_only.clone(),
+        gamma_free: s.fits.gamma_free.clone(),
+        gamma_prior: prior.map(|p| GammaPrior {
+            gamma: o.gamma,
+            sigma_ln: p.sigma_ln,
+            interval: [o.gamma * (-p.sigma_ln).exp(), o.gamma * p.sigma_ln.exp()],
+        }),
+        threshold_delta_chi2: threshold,
+        observations: s.fits.obs.len(),
+        pattern: s.base.pattern,
+        summary: decision.summary,
+        separating_measurement: decision.separating,
+        edge_candidate: decision.edge_candidate,
+        not_reproduced: s.base.not_reproduced,
+        simulations: s.spent_jobs.len(),
+        budget,
+        calibrated_gamma: o.gamma,
+        replicates: o.replicates,
+        profile: ctx.profile_name.clone(),
+        sizes,
+        wall_seconds: started.elapsed().as_secs_f64(),
+        simulation_seconds: s.spent_seconds.values().sum(),
+    };
+    write_report(&report, &s.fits, out)?;
+    Ok(report)
+}
+
+/// The options' replicate count checked, and γ's prior where `--gamma-interval` gives one.
+fn checked_prior(o: &DiscoverOptions) -> Result<Option<Prior>> {
     if o.replicates < 2 {
         return Err(DiscoverError::Replicates);
     }
-    let prior = match o.gamma_sigma_ln {
+    match o.gamma_sigma_ln {
         Some(sigma) if !(sigma.is_finite() && sigma > 0.0) => {
-            return Err(DiscoverError::PriorSigma { sigma });
+            Err(DiscoverError::PriorSigma { sigma })
         }
-        s => s.map(|sigma_ln| Prior { sigma_ln }),
+        s => Ok(s.map(|sigma_ln| Prior { sigma_ln })),
+    }
+}
+
+/// Where the budgeted search ended: its last round's runs, baseline and fits, and what every
+/// round spent and decided on the way.
+struct Search {
+    plan: RunPlan,
+    done: RunsDone,
+    base: Baseline,
+    fits: Fits,
+    slack: f64,
+    /// Each candidate's design: screened or refined (the full 3 × 3 design).
+    stages: Vec<DesignStage>,
+    /// Each candidate's criterion on its screen, where it was screened.
+    screens: Vec<Option<f64>>,
+    /// The candidates refined, in order.
+    refined: Vec<String>,
+    /// The screens that failed and were lowered.
+    lowered: Vec<LoweredScreen>,
+    /// The top of each candidate's range as explored (cut where a screen failed).
+    tops: Vec<f64>,
+    /// Why the search stopped at the screens (empty: it did not).
+    settled: Vec<Reach>,
+    /// Every simulation any round used, and each finished one's job time: a screen cut away
+    /// is no longer in the last plan, but it was run.
+    spent_jobs: BTreeSet<String>,
+    spent_seconds: BTreeMap<std::path::PathBuf, f64>,
+}
+
+/// The budgeted search (module doc, 4.): screen every candidate (or, with `--full-design`,
+/// run every full design), lower the screens that failed, and refine the candidates still
+/// open until the decision is settled. Each round runs its plan (the store keeps what earlier
+/// rounds ran), takes the baseline and fits every candidate.
+fn search(
+    ctx: &Context,
+    rec: &Recordings,
+    groups: &[Group],
+    numerics: &Numerics,
+    o: &DiscoverOptions,
+    candidates: &[Mechanism],
+    prior: Option<Prior>,
+) -> Result<Search> {
+    let first = if o.full_design {
+        DesignStage::Full
+    } else {
+        DesignStage::Screen
     };
-    let candidates = o.available_candidates();
-    // The budgeted search (module doc, 4.): screen every candidate, refine the open ones.
-    let mut stages = vec![
-        if o.full_design {
-            DesignStage::Full
-        } else {
-            DesignStage::Screen
-        };
-        candidates.len()
-    ];
+    let mut stages = vec![first; candidates.len()];
     let mut screens: Vec<Option<f64>> = vec![None; candidates.len()];
     let mut refined: Vec<String> = Vec::new();
     let mut lowered: Vec<LoweredScreen> = Vec::new();
-    // The top of each candidate's range as explored (cut where a screen failed).
-    let mut tops = catalog_tops(&candidates);
+    let mut tops = catalog_tops(candidates);
     let mut lowerings = vec![0usize; candidates.len()];
     let mut settled: Vec<Reach> = Vec::new();
-    // Every simulation any round used, and each finished one's job time: a screen cut away
-    // is no longer in the last plan, but it was run.
     let mut spent_jobs: BTreeSet<String> = BTreeSet::new();
     let mut spent_seconds: BTreeMap<std::path::PathBuf, f64> = BTreeMap::new();
-    let (plan, done, base, mut fits, slack) = loop {
-        let plan = plan_runs(&groups, &candidates, o.gamma, o.replicates, &stages, &tops);
-        let done = run(ctx, rec, &groups, &plan, &numerics, o.results, o.workers)?;
-        spent_jobs.extend(job_keys(&groups, &plan.runs));
+    let (plan, done, base, fits, slack) = loop {
+        let plan = plan_runs(groups, candidates, o.gamma, o.replicates, &stages, &tops);
+        let done = run(ctx, rec, groups, &plan, numerics, o.results, o.workers)?;
+        spent_jobs.extend(job_keys(groups, &plan.runs));
         for out in done.results.iter().flatten() {
             spent_seconds.insert(out.dir.clone(), out.seconds);
         }
-        let base = baseline(rec, &groups, &done.values, o.replicates)?;
+        let base = baseline(rec, groups, &done.values, o.replicates)?;
         let design = Design {
             points: &plan.points,
             spread: &base.spread,
             values: &done.values[plan.first_design_run..],
             groups: groups.len(),
         };
-        let obs = fit_observations(rec, &groups, &base, o.replicates);
+        let obs = fit_observations(rec, groups, &base, o.replicates);
         let fits = fit(
-            &groups,
+            groups,
             &design,
             &done.results[plan.first_design_run..],
             obs,
-            &candidates,
+            candidates,
             o.gamma,
             prior,
         )?;
@@ -901,7 +1010,7 @@ pub fn discover(
             .map(|c| c.failed_on.as_slice())
             .collect();
         let mut cut = lower_failed_screens(
-            &candidates,
+            candidates,
             &failed_on,
             &mut stages,
             &mut tops,
@@ -914,7 +1023,7 @@ pub fn discover(
                 let ci = candidates.iter().position(|m| m.name() == l.candidate);
                 if let Some(ci) = ci {
                     l.measured = screen_values(
-                        &groups,
+                        groups,
                         &plan.points,
                         &done.values[plan.first_design_run..],
                         candidates[ci],
@@ -946,56 +1055,59 @@ pub fn discover(
             None => break (plan, done, base, fits, slack),
         }
     };
-    for (c, (st, sc)) in fits.candidates.iter_mut().zip(stages.iter().zip(&screens)) {
-        c.report.design = Some(*st);
-        c.report.screen_criterion = sc.filter(|_| *st == DesignStage::Full);
-    }
-    let design = Design {
-        points: &plan.points,
-        spread: &base.spread,
-        values: &done.values[plan.first_design_run..],
-        groups: groups.len(),
-    };
-    let budget = (!o.full_design).then(|| Budget {
+    Ok(Search {
+        plan,
+        done,
+        base,
+        fits,
         slack,
+        stages,
+        screens,
         refined,
+        lowered,
+        tops,
+        settled,
+        spent_jobs,
+        spent_seconds,
+    })
+}
+
+/// What the budgeted search spent and decided, against what the full design would cost.
+fn budget(s: &Search, groups: &[Group], candidates: &[Mechanism], o: &DiscoverOptions) -> Budget {
+    Budget {
+        slack: s.slack,
+        refined: s.refined.clone(),
         screened: candidates
             .iter()
-            .zip(&stages)
+            .zip(&s.stages)
             .filter(|(_, st)| st.is_screen())
             .map(|(m, _)| m.name().to_string())
             .collect(),
-        lowered: lowered.clone(),
-        settled_at_screens: settled,
+        lowered: s.lowered.clone(),
+        settled_at_screens: s.settled.clone(),
         full_design_simulations: distinct_jobs(
-            &groups,
+            groups,
             &plan_runs(
-                &groups,
-                &candidates,
+                groups,
+                candidates,
                 o.gamma,
                 o.replicates,
                 &vec![DesignStage::Full; candidates.len()],
-                &catalog_tops(&candidates),
+                &catalog_tops(candidates),
             )
             .runs,
         ),
-    });
-    let threshold = surface::threshold(
-        &fits.obs,
-        &fits.null,
-        &fits
-            .candidates
-            .iter()
-            .map(|c| &c.surface)
-            .collect::<Vec<_>>(),
-        THRESHOLD_DRAWS,
-        THRESHOLD_SEED,
-        prior,
-    );
-    surrogate_error(&mut fits, &design, o.gamma)?;
-    let mut decision = decide(rec, &groups, &base, &fits, threshold, o.gamma);
-    // A range the search cut: the fit never reached above its new top.
-    for (m, &top) in candidates.iter().zip(&tops) {
+    }
+}
+
+/// A sentence for every range the search cut: the fit never reached above its new top.
+fn cut_range_notes(
+    candidates: &[Mechanism],
+    tops: &[f64],
+    lowered: &[LoweredScreen],
+) -> Vec<String> {
+    let mut notes = Vec::new();
+    for (m, &top) in candidates.iter().zip(tops) {
         let p = &m.entry().parameters[0];
         if top < p.max {
             let mine: Vec<&LoweredScreen> =
@@ -1009,7 +1121,7 @@ pub fn discover(
                 .filter(|l| !l.measured.is_empty())
                 .map(|l| format!("at {}, {}", short(l.from), l.measured.join("; ")))
                 .collect();
-            decision.summary.push(format!(
+            notes.push(format!(
                 "{} is explored on [{}, {}] only, cut from the catalog's [{}, {}] because runs \
                  above it measured nothing ({}): a fit of it at {} is pinned at the edge of what \
                  the model can run, not of the catalog's range.{}",
@@ -1031,42 +1143,7 @@ pub fn discover(
             ));
         }
     }
-    let sizes = group_sizes(ctx, &groups, &numerics, o.gamma)?;
-    decision.summary.extend(pile_notes(ctx, &sizes));
-    let report = Report {
-        verdict: decision.verdict.into(),
-        mechanism: decision.mechanism,
-        parameters: decision.parameters,
-        candidates: decision.ranked,
-        gamma_only: fits.gamma_only.clone(),
-        gamma_free: fits.gamma_free.clone(),
-        gamma_prior: prior.map(|p| GammaPrior {
-            gamma: o.gamma,
-            sigma_ln: p.sigma_ln,
-            interval: [o.gamma * (-p.sigma_ln).exp(), o.gamma * p.sigma_ln.exp()],
-        }),
-        threshold_delta_chi2: threshold,
-        observations: fits.obs.len(),
-        pattern: base.pattern,
-        summary: decision.summary,
-        separating_measurement: decision.separating,
-        edge_candidate: decision.edge_candidate,
-        not_reproduced: base.not_reproduced,
-        simulations: spent_jobs.len(),
-        budget,
-        calibrated_gamma: o.gamma,
-        replicates: o.replicates,
-        profile: ctx.profile_name.clone(),
-        sizes,
-        wall_seconds: 0.0,
-        simulation_seconds: spent_seconds.values().sum(),
-    };
-    let report = Report {
-        wall_seconds: started.elapsed().as_secs_f64(),
-        ..report
-    };
-    write_report(&report, &fits, out)?;
-    Ok(report)
+    notes
 }
 
 /// What a discovery would cost before it runs (`replicate discover --dry-run`).
@@ -2218,7 +2295,7 @@ fn separation(
     let (sb, tb, gb) = (b.surface, b.theta, b.gamma);
     let mut best: Option<(f64, Separation)> = None;
     for (&(gi, obs, j), sp) in spread.iter().filter(|(k, _)| !recorded.contains(k)) {
-        let floor = super::conceal::noise(obs);
+        let floor = obs.measurement_noise();
         let s = sp.sd.max(floor);
         let set = groups[gi].gamma_is_set();
         let la = if set { 0.0 } else { (ga / g0).ln() };
@@ -3141,6 +3218,88 @@ mod tests {
         let (mut st, mut tp, mut k) = ([Full, Screen], catalog_tops(&cands), [0, 0]);
         assert!(cut(&mut st, &mut tp, &mut k).is_empty());
         assert_eq!(tp, catalog_tops(&cands));
+    }
+
+    #[test]
+    fn a_cut_range_is_named_with_its_failed_runs_and_what_they_measured() {
+        let cands = [M, Mechanism::Clumps];
+        let lowered = vec![
+            LoweredScreen {
+                candidate: "rolling_resistance".into(),
+                from: 0.3,
+                to: 0.15,
+                failed: vec!["mu_r = 0.3, 45–75 µm: the funnel jammed".into()],
+                measured: vec!["106–150 µm: angle_of_repose = 31.2".into()],
+            },
+            LoweredScreen {
+                candidate: "rolling_resistance".into(),
+                from: 0.15,
+                to: 0.075,
+                failed: vec!["mu_r = 0.15, 45–75 µm: the funnel jammed".into()],
+                measured: vec![],
+            },
+        ];
+        // Rolling resistance cut to a quarter of [0, 0.3]; clumps at its catalog top.
+        let tops = [0.075, catalog_tops(&cands)[1]];
+        let notes = cut_range_notes(&cands, &tops, &lowered);
+        assert_eq!(notes.len(), 1, "{notes:?}");
+        let n = &notes[0];
+        assert!(
+            n.starts_with(
+                "rolling_resistance is explored on [0, 0.075] only, cut from the catalog's [0, 0.3]"
+            ),
+            "{n}"
+        );
+        assert!(
+            n.contains("mu_r = 0.3, 45–75 µm: the funnel jammed; mu_r = 0.15, 45–75 µm"),
+            "{n}"
+        );
+        assert!(
+            n.contains("a fit of it at 0.075 is pinned at the edge"),
+            "{n}"
+        );
+        assert!(
+            n.ends_with(
+                "where its runs did form a measurement: at 0.3, 106–150 µm: angle_of_repose = 31.2."
+            ),
+            "{n}"
+        );
+        // Nothing cut: nothing said.
+        assert!(cut_range_notes(&cands, &catalog_tops(&cands), &[]).is_empty());
+    }
+
+    #[test]
+    fn checked_prior_refuses_one_replicate_first_then_a_sigma_not_finite_and_positive() {
+        let opts = |replicates: u64, gamma_sigma_ln: Option<f64>| DiscoverOptions {
+            gamma: 1e-4,
+            replicates,
+            candidates: vec![],
+            results: Path::new("unused"),
+            workers: 1,
+            gamma_sigma_ln,
+            full_design: false,
+        };
+        assert!(checked_prior(&opts(5, None)).unwrap().is_none());
+        assert_eq!(
+            checked_prior(&opts(5, Some(0.35)))
+                .unwrap()
+                .unwrap()
+                .sigma_ln,
+            0.35
+        );
+        for bad in [0.0, -1.0, f64::NAN, f64::INFINITY] {
+            assert!(matches!(
+                checked_prior(&opts(5, Some(bad))),
+                Err(DiscoverError::PriorSigma { .. })
+            ));
+        }
+        // The replicates are checked first: a bad σ beside them is not what is reported.
+        for sigma in [None, Some(f64::NAN)] {
+            assert!(matches!(
+                checked_prior(&opts(1, sigma)),
+                Err(DiscoverError::Replicates)
+            ));
+        }
     }
 
     #[test]

@@ -28,8 +28,7 @@ use std::process::Command;
 use super::model::{Context, Group, ModelError, Numerics, Run, RunOutput};
 use crate::analysis::Sphere;
 use crate::lammps::{ExportError, ExportOptions, export_spec};
-use crate::pipeline::plan::JobSpec;
-use crate::pipeline::stages::JobResult;
+use crate::pipeline::job::{JobResult, JobSpec};
 use crate::scenario::RakeResult;
 
 /// Why a LAMMPS truth run cannot be made.

@@ -23,10 +23,8 @@ use super::recordings::{Conditions, Observable, Observation, PileMethod, Recordi
 use crate::dem::DiameterDistribution;
 use crate::output::SnapshotError;
 use crate::pipeline::config::{Pipeline, Profile, StageDef, UnknownProfile};
-use crate::pipeline::plan::{
-    Job, JobSpec, area_scale, drop_spec, mean_volume_uniform, method_name, rake_spec,
-};
-use crate::pipeline::stages::JobResult;
+use crate::pipeline::job::{Job, JobResult, JobSpec, method_name};
+use crate::pipeline::plan::{area_scale, drop_spec, mean_volume_uniform, rake_spec};
 use crate::pipeline::store::{Store, StoreIoError};
 use crate::pipeline::summary::PileSizeConvergence;
 use crate::pipeline::{self, ExecuteError, Keyed, keyed_as};
@@ -207,6 +205,22 @@ impl<'a> Context<'a> {
             pile_method: None,
             pile_study: None,
         })
+    }
+
+    /// Follow the pile-size study stored in `results` ([`crate::pipeline::pile_size_study`]),
+    /// where there is one; otherwise leave the profile's pile sizes.
+    pub fn with_stored_pile_study(self, results: &std::path::Path) -> Self {
+        match crate::pipeline::pile_size_study(self.pipe, results) {
+            Some((p, study)) => self.with_pile_study(&p, &study),
+            None => self,
+        }
+    }
+
+    /// Simulate every recorded pile by `method` instead of the recorded one (`None`: as
+    /// recorded), the pipeline's own definition of that method.
+    pub fn with_pile_method(mut self, method: Option<PileMethod>) -> Self {
+        self.pile_method = method.map(|m| self.pour_method(m));
+        self
     }
 
     /// Follow the pile-size rule: every pile at least the converged count of its size range
@@ -957,7 +971,7 @@ mod tests {
                 ..pile(fine, None)
             };
             match ctx.spec(&g, &model, &numerics, 1).unwrap() {
-                crate::pipeline::plan::JobSpec::Drop(d) => match d.method {
+                crate::pipeline::job::JobSpec::Drop(d) => match d.method {
                     crate::scenario::PourMethod::Funnel {
                         outlet_diameters, ..
                     } => outlet_diameters,

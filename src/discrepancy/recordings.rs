@@ -113,6 +113,23 @@ pub enum Observable {
 }
 
 impl Observable {
+    /// The measurement noise (one standard deviation) of a recorded value of this observable:
+    /// what concealment adds to each recorded value, and the floor of a spread in discovery.
+    pub fn measurement_noise(self) -> f64 {
+        match self {
+            Observable::AngleOfRepose => 0.5,
+            Observable::AreaRatio | Observable::AreaRatioSpread => 0.01,
+            Observable::VolumeFraction => 0.005,
+            Observable::MeanZOverD => 0.02,
+            // Image analysis of the layer: 1 µm on the mean of some hundred particles sized at
+            // about 1 µm per pixel (calibration, focus and edge detection).
+            Observable::LayerMeanDiameter => 1.0e-6,
+            // A profilometer scan of the bed: 5 µm, a tenth of the finest particles.
+            Observable::HeightProfile => 5.0e-6,
+            Observable::BalanceMass => f64::NAN,
+        }
+    }
+
     /// Every observable, in file order of the documentation.
     pub const ALL: [Observable; 8] = [
         Observable::AngleOfRepose,
@@ -405,14 +422,7 @@ fn yaml_error(e: crate::yaml::YamlError, text: &str, name: &str) -> RecordingsEr
     {
         message.truncate(i);
     }
-    // yaml_serde may start its message with the path, or with its parent's for an unknown key;
-    // do not say it twice.
-    if let Some((head, tail)) = message.split_once(": ")
-        && !head.contains(' ')
-        && full_path.starts_with(head)
-    {
-        message = tail.to_string();
-    }
+    // (`crate::yaml::from_str` has taken the key path off the front of the message.)
     if key.is_empty() {
         // A missing field is reported at its parent: name the field itself.
         key = backticked_after(&message, "missing field ").unwrap_or_else(|| {
@@ -645,6 +655,14 @@ impl Observation {
         if !v.is_finite() {
             return Err(broken("value", format!("{v} is not a finite number")));
         }
+        // What no measured angle can be (a unit slip, a lost sign). Fractions are not bounded:
+        // a recorded fraction carries its measurement noise, which may cross 0 or 1.
+        if obs == Observable::AngleOfRepose && !(v > 0.0 && v < 90.0) {
+            return Err(broken(
+                "value",
+                format!("{v} is not an angle of repose in degrees: it must lie in (0, 90)"),
+            ));
+        }
         match self.uncertainty {
             None => Err(broken(
                 "uncertainty",
@@ -662,6 +680,9 @@ impl Observation {
     }
 
     fn validate_conditions(&self) -> Result<(), Broken> {
+        /// The largest diameter a recording may name [m]: a centimetre, two orders above any
+        /// powder-bed powder, so a diameter given in µm instead of m is caught.
+        const MAX_DIAMETER: f64 = 1e-2;
         let obs = self.observable;
         let c = &self.conditions;
         match (c.range, c.diameter) {
@@ -686,6 +707,15 @@ impl Observation {
                         format!("[{lo:e}, {hi:e}] must be positive diameters in metres"),
                     ));
                 }
+                if hi > MAX_DIAMETER {
+                    return Err(broken(
+                        "conditions.range",
+                        format!(
+                            "[{lo:e}, {hi:e}] m is not a powder's sieve range: diameters are in \
+                             metres, e.g. [45.0e-6, 75.0e-6] for 45–75 µm"
+                        ),
+                    ));
+                }
                 if !(lo < hi) {
                     return Err(broken(
                         "conditions.range",
@@ -698,6 +728,15 @@ impl Observation {
                     return Err(broken(
                         "conditions.diameter",
                         format!("{d:e} must be a positive diameter in metres"),
+                    ));
+                }
+                if d > MAX_DIAMETER {
+                    return Err(broken(
+                        "conditions.diameter",
+                        format!(
+                            "{d:e} m is not a powder particle's diameter: diameters are in \
+                             metres, e.g. 80.0e-6 for 80 µm"
+                        ),
                     ));
                 }
             }

@@ -325,7 +325,7 @@ pub fn threshold(
     prior: Option<Prior>,
 ) -> f64 {
     let (_, _, l0) = minimise(obs, null, None, prior);
-    let mut gauss = super::normal_stream(seed);
+    let mut gauss = super::noise::normal_stream(seed);
     let mut maxima = Vec::new();
     for _ in 0..draws {
         let fake: Vec<Obs> = obs
@@ -588,7 +588,7 @@ impl Design<'_> {
         seed: u64,
         prior: Option<Prior>,
     ) -> Result<Vec<Vec<(f64, f64)>>> {
-        let mut normal = super::normal_stream(seed);
+        let mut normal = super::noise::normal_stream(seed);
         let free = acting(obs, prior).is_some();
         let mut optima: Vec<Vec<(f64, f64)>> =
             vec![Vec::new(); candidates.len() + 1 + usize::from(free)];
@@ -885,7 +885,7 @@ mod tests {
         let cand = surface([(K, [0.0, 1.0, 0.0, 0.0, 0.0, 0.0])], Some((-5.0, 5.0)));
         let o = [obs(K, 0.3, 1.0, true)];
         let (draws, seed) = (400, 7);
-        let mut gauss = crate::discrepancy::normal_stream(seed);
+        let mut gauss = crate::discrepancy::noise::normal_stream(seed);
         let g2: Vec<f64> = (0..draws).map(|_| gauss().powi(2)).collect();
         assert!(g2.iter().all(|x| *x < 25.0));
         let q = percentile(g2, 0.99).max(1.0);

@@ -378,7 +378,7 @@ pub fn stored_drop_ends(store: &Store, stages: &[String], profile: &str) -> Vec<
                 return None;
             };
             (r.simulated_time > 0.0).then(|| DropEnd {
-                method: crate::pipeline::plan::method_name(&d.method),
+                method: super::job::method_name(&d.method),
                 diameter: d.diameter.clone(),
                 particles: r.particles,
                 end: r.simulated_time,
@@ -467,7 +467,7 @@ pub fn estimate(
         shares.push(match &k.spec {
             JobSpec::Drop(d) if !p.cached && steps.steps > 0 => typical_end(
                 &ends,
-                crate::pipeline::plan::method_name(&d.method),
+                super::job::method_name(&d.method),
                 &d.diameter,
                 steps.particles,
             )
@@ -694,7 +694,7 @@ mod tests {
     }
 
     /// The jobs of a stage of the `ci` profile, its upstream summaries at γ = `gamma`.
-    fn ci_jobs(p: &Pipeline, stage: &str, gamma: f64) -> Vec<plan::Job> {
+    fn ci_jobs(p: &Pipeline, stage: &str, gamma: f64) -> Vec<crate::pipeline::job::Job> {
         let profile = p.profile("ci").unwrap();
         let mut up = BTreeMap::new();
         for n in p.file.stages[stage].needs() {

@@ -1,11 +1,14 @@
 //! Expanding stages into jobs (one simulation each) for a profile, given the summaries of the
-//! stages they read.
+//! stages they read. The job builders ([`rake_spec`], [`drop_spec`]) and the scalings they use
+//! ([`area_scale`], [`mean_volume_uniform`]) are public on purpose: discovery
+//! (`discrepancy::model`) builds a recorded condition's job with them, so it runs exactly as the
+//! pipeline's job of that condition would.
 
 use std::collections::BTreeMap;
 use std::f64::consts::PI;
 
 use super::config::{ConfigError, Gamma, PAPER_BOX, Pipeline, PipelineFile, Profile, StageDef};
-pub use super::job::{Job, JobSpec};
+use super::job::{Job, JobSpec, method_name, params_match};
 use super::summary::Summary;
 use crate::dem::{DiameterDistribution, PairOverride};
 use crate::scenario::{DropSpec, PourMethod, RakeSpec};
@@ -22,30 +25,23 @@ pub enum PlanError {
     )]
     NoCalibration { stage: String },
     /// A representative job of `timestep_convergence` matches no job of its stage.
-    #[error(
-        "stages.{stage}.jobs[{index}]: no job of `{of}` has the params {params} (see `replicate status` for its jobs' conditions)"
-    )]
-    NoSuchJob {
-        stage: String,
-        index: usize,
-        of: String,
-        params: String,
-    },
+    #[error(transparent)]
+    NoSuchJob(Box<NoSuchJob>),
 }
 
-/// Whether a job's params include every one of `want` (numbers equal to 1e-9 relative).
-pub fn params_match(
-    have: &BTreeMap<String, serde_json::Value>,
-    want: &BTreeMap<String, serde_json::Value>,
-) -> bool {
-    want.iter().all(|(k, w)| match (have.get(k), w) {
-        (Some(h), w) if h == w => true,
-        (Some(h), w) => match (h.as_f64(), w.as_f64()) {
-            (Some(a), Some(b)) => (a - b).abs() <= 1e-9 * a.abs().max(b.abs()),
-            _ => false,
-        },
-        (None, _) => false,
-    })
+/// A representative job of `timestep_convergence` that matches no job of its stage.
+#[derive(Debug, thiserror::Error)]
+#[error(
+    "{file}:{line}: stages.{stage}.jobs[{index}]: no job of `{of}` has the params {params}; give the params of one of its jobs (`replicate status` lists their conditions)"
+)]
+pub struct NoSuchJob {
+    /// The pipeline file and the line of the entry (`-` where it cannot be found).
+    pub file: String,
+    pub line: String,
+    pub stage: String,
+    pub index: usize,
+    pub of: String,
+    pub params: String,
 }
 
 /// Mean particle volume of diameters uniform by number in [a, b]: (π/6)(b⁴ − a⁴)/(4(b − a)) [m³].
@@ -143,14 +139,6 @@ pub fn drop_spec(
         seed,
         rayleigh_fraction: f.rayleigh_fraction,
         contact: f.contact,
-    }
-}
-
-/// The kind of a pour method as a job param and a label: `cylinder` or `funnel`.
-pub fn method_name(m: &PourMethod) -> &'static str {
-    match m {
-        PourMethod::Cylinder { .. } => "cylinder",
-        PourMethod::Funnel { .. } => "funnel",
     }
 }
 
@@ -346,12 +334,18 @@ pub fn expand(
                     .filter(|j| params_match(&j.params, &r.params))
                     .collect();
                 if chosen.is_empty() {
-                    return Err(PlanError::NoSuchJob {
+                    return Err(PlanError::NoSuchJob(Box::new(NoSuchJob {
+                        file: pipe.path.display().to_string(),
+                        line: super::config::line_of(
+                            &pipe.text,
+                            &format!("stages.{stage}.jobs[{index}]"),
+                        )
+                        .map_or("-".into(), |l| l.to_string()),
                         stage: stage.to_string(),
                         index,
                         of: r.stage.clone(),
                         params: serde_json::to_string(&r.params).unwrap_or_default(),
-                    });
+                    })));
                 }
                 for j in &chosen {
                     for &by in refinements {
@@ -419,30 +413,4 @@ pub fn expand(
         }
     }
     Ok(Some(jobs))
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use serde_json::json;
-
-    #[test]
-    fn params_match_numbers_to_rounding_and_text_exactly() {
-        let have: BTreeMap<String, serde_json::Value> = [
-            ("range".to_string(), json!("106-150")),
-            ("gamma".to_string(), json!(1.0e-4)),
-            ("seed".to_string(), json!(2)),
-        ]
-        .into_iter()
-        .collect();
-        let want = |k: &str, v: serde_json::Value| -> BTreeMap<String, serde_json::Value> {
-            [(k.to_string(), v)].into_iter().collect()
-        };
-        assert!(params_match(&have, &want("gamma", json!(0.0001 + 1e-18))));
-        assert!(params_match(&have, &want("range", json!("106-150"))));
-        assert!(!params_match(&have, &want("range", json!("75-106"))));
-        assert!(!params_match(&have, &want("gamma", json!(1.1e-4))));
-        assert!(!params_match(&have, &want("speed", json!(0.04))));
-        assert!(params_match(&have, &BTreeMap::new()));
-    }
 }

@@ -6,13 +6,11 @@ use serde_json::Value;
 use std::collections::BTreeMap;
 
 use super::config::{Pipeline, StageDef};
-pub use super::job::JobResult;
-use super::job::{Job, JobSpec};
-pub use super::summary::Summary;
+use super::job::{Job, JobResult, JobSpec};
 use super::summary::{
     Calibration, ContactAngles, Convergence, ConvergencePoint, Critical, DropStats, GapAnalysis,
     PileSizeConvergence, PileSizeSeries, RakeStats, RangeCalibration, RunLength, SizeComparison,
-    SizeExtrapolation, SizePoint, SizeVerdict, SweepHistograms, finite, into_row,
+    SizeExtrapolation, SizePoint, SizeVerdict, StepRow, Summary, SweepHistograms, finite, into_row,
 };
 use crate::analysis::{self, gap};
 use crate::scenario::{DropResult, RakeResult};
@@ -530,7 +528,7 @@ pub fn summarise(
                     continue;
                 };
                 for row in &u.rows {
-                    if super::plan::params_match(row, &r.params) {
+                    if super::job::params_match(row, &r.params) {
                         let mut row = row.clone();
                         row.insert("of".into(), r.stage.as_str().into());
                         row.insert("rayleigh_fraction".into(), fraction.into());
@@ -633,45 +631,64 @@ pub fn summarise(
     s
 }
 
-/// The observables of a convergence row: (field, its seed standard error's field).
 /// A change below this fraction of the value is below what these measurements resolve (the
 /// mean z/d of a single layer moves by 1e-5 between steps with seed errors of 1e-6): it does
 /// not lower a stage's step, and the convergence figure leaves such observables to its CSV.
 const RESOLUTION: f64 = 1e-3;
 
-const CONVERGED: &[(&str, &str)] = &[
-    ("angle_deg", "angle_seed_se"),
-    ("area_ratio", "area_ratio_seed_se"),
-    ("volume_fraction", "volume_fraction_seed_se"),
-    ("mean_z_over_d", "mean_z_over_d_seed_se"),
-    ("deposited_area_ratio", "deposited_area_ratio_seed_se"),
+/// A converged observable of a time-step row: its value and its seed standard error.
+type Measured = fn(&StepRow) -> (Option<f64>, Option<f64>);
+
+const CONVERGED: &[(&str, Measured)] = &[
+    ("angle_deg", |r| (r.drop.angle_deg, r.drop.angle_seed_se)),
+    ("area_ratio", |r| {
+        (r.rake.area_ratio, r.rake.area_ratio_seed_se)
+    }),
+    ("volume_fraction", |r| {
+        (r.rake.volume_fraction, r.rake.volume_fraction_seed_se)
+    }),
+    ("mean_z_over_d", |r| {
+        (r.rake.mean_z_over_d, r.rake.mean_z_over_d_seed_se)
+    }),
+    ("deposited_area_ratio", |r| {
+        (
+            r.rake.deposited_area_ratio,
+            r.rake.deposited_area_ratio_seed_se,
+        )
+    }),
 ];
 
 /// Each representative job's observables against the time step (rows of timestep_convergence:
 /// one per job and fraction, with `of` and `rayleigh_fraction` among their params).
 /// `steps` holds each reference's stage's own step, `pipeline_fraction` the file's. A change
 /// counts against the step only above [`RESOLUTION`] of the value as well as above the seed
-/// error.
+/// error. A row is matched to its reference by the reference's params (keys of
+/// `pipeline.yaml`), and read through [`StepRow`].
 fn convergence_points(
     rows: &[BTreeMap<String, Value>],
     refs: &[super::config::ConvergenceJob],
     steps: &[f64],
     pipeline_fraction: f64,
 ) -> Convergence {
-    let num = |r: &BTreeMap<String, Value>, k: &str| r.get(k).and_then(Value::as_f64);
+    let typed: Vec<(&BTreeMap<String, Value>, StepRow)> = rows
+        .iter()
+        .filter_map(|r| Some((r, StepRow::from_row(r)?)))
+        .collect();
+    let fraction = |t: &StepRow| t.step.rayleigh_fraction;
     let mut points = Vec::new();
     for (r, &step) in refs.iter().zip(steps) {
-        let mut mine: Vec<&BTreeMap<String, Value>> = rows
+        let mut mine: Vec<&StepRow> = typed
             .iter()
-            .filter(|row| {
-                row.get("of").and_then(Value::as_str) == Some(r.stage.as_str())
-                    && super::plan::params_match(row, &r.params)
+            .filter(|(row, t)| {
+                t.step.of.as_deref() == Some(r.stage.as_str())
+                    && super::job::params_match(row, &r.params)
             })
+            .map(|(_, t)| t)
             .collect();
         mine.sort_by(|a, b| {
-            num(b, "rayleigh_fraction")
+            fraction(b)
                 .unwrap_or(0.0)
-                .total_cmp(&num(a, "rayleigh_fraction").unwrap_or(0.0))
+                .total_cmp(&fraction(a).unwrap_or(0.0))
         });
         let conditions = r
             .params
@@ -679,14 +696,15 @@ fn convergence_points(
             .map(|(k, v)| format!("{k}={}", v.as_str().map_or(v.to_string(), str::to_string)))
             .collect::<Vec<_>>()
             .join(" ");
-        for (obs, se) in CONVERGED {
-            if !mine.iter().any(|row| num(row, obs).is_some()) {
+        for (obs, measured) in CONVERGED {
+            if !mine.iter().any(|t| measured(t).0.is_some()) {
                 continue;
             }
             let values: Vec<(f64, Option<f64>, Option<f64>)> = mine
                 .iter()
-                .filter_map(|row| {
-                    Some((num(row, "rayleigh_fraction")?, num(row, obs), num(row, se)))
+                .filter_map(|t| {
+                    let (v, se) = measured(t);
+                    Some((fraction(t)?, v, se))
                 })
                 .collect();
             let at = |f: f64| values.iter().find(|v| (v.0 - f).abs() < 1e-12);

@@ -287,9 +287,19 @@ impl Store {
     }
 
     /// Moves a completed temporary job directory into place (replacing a stale one).
+    ///
+    /// What can fail comes before the rename, so that an error means the job is not in place:
+    /// the job directory's entries are synced (its files are, by `write_hashed`), and so is
+    /// the stage directory's entry in the profile's (new with a stage's first job). After the
+    /// rename the job is committed; a failed fsync of the stage directory then only means the
+    /// rename might not survive a power cut (a kill cannot undo it), so it is a warning, and the
+    /// caller goes on to remove the job's checkpoint.
     pub fn commit(&self, tmp: &Path, profile: &str, stage: &str, key: &str) -> Result<PathBuf> {
         let dest = self.job_dir(profile, stage, key);
-        fs::create_dir_all(dest.parent().unwrap())?;
+        let stage_dir = dest.parent().unwrap();
+        fs::create_dir_all(stage_dir)?;
+        File::open(tmp).and_then(|d| d.sync_all())?;
+        crate::atomic::sync_parent(stage_dir)?;
         if dest.exists() {
             let trash = self.tmp.join(format!(
                 "old.{}.{}.{}",
@@ -305,6 +315,9 @@ impl Store {
             to: dest.clone(),
             error,
         })?;
+        if let Err(e) = crate::atomic::sync_parent(&dest) {
+            eprintln!("warning: job {} is in place, but {e}", dest.display());
+        }
         Ok(dest)
     }
 

@@ -3,7 +3,8 @@
 //!
 //! On disk a row is one JSON object (the job's conditions and the measurements, keys sorted) and
 //! `extra` is a stage-specific object. In code they are typed: a drop row is a [`DropRow`], a
-//! raking row a [`RakeRow`], a pile-size row a [`PileSizeRow`], and `extra` a [`Calibration`],
+//! raking row a [`RakeRow`], a pile-size row a [`PileSizeRow`], a time-step row a [`StepRow`],
+//! and `extra` a [`Calibration`],
 //! [`SweepHistograms`], [`ContactAngles`], [`GapAnalysis`], [`Convergence`] or
 //! [`PileSizeConvergence`]; the readers ([`Summary::drop_rows`], …) and
 //! [`into_row`] convert, so a reader uses fields and never a key string.
@@ -179,6 +180,38 @@ pub struct PileSizeRow {
     pub stats: DropStats,
     #[serde(flatten)]
     pub run: RunLength,
+}
+
+/// The step of a timestep_convergence row (besides the job's own params): the stage whose
+/// representative job it is, and its time step as a fraction of the Rayleigh time.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct StepAt {
+    pub of: Option<String>,
+    pub rayleigh_fraction: Option<f64>,
+}
+
+/// A timestep_convergence row, typed: its step, and its measurements read as a drop row's and
+/// as a raking row's (a row is one or the other; the fields of the other kind stay `None`).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct StepRow {
+    pub step: StepAt,
+    pub drop: DropStats,
+    pub rake: RakeStats,
+}
+
+impl StepRow {
+    /// Reads one row of a timestep_convergence summary; `None` where a field has the wrong
+    /// type, so that such a row is left out, as every typed reader of rows here leaves out a
+    /// row that does not read (`Summary::drop_rows` and the others).
+    pub fn from_row(row: &BTreeMap<String, Value>) -> Option<StepRow> {
+        let value = Value::Object(row.clone().into_iter().collect());
+        Some(StepRow {
+            step: serde_json::from_value(value.clone()).ok()?,
+            drop: serde_json::from_value(value.clone()).ok()?,
+            rake: serde_json::from_value(value).ok()?,
+        })
+    }
 }
 
 /// A summary row: the job's params with the measurements `stats` added (a measurement wins over
@@ -457,6 +490,38 @@ impl Summary {
 mod tests {
     use super::*;
     use serde_json::json;
+
+    #[test]
+    fn a_step_row_reads_its_step_and_its_kind_and_a_mistyped_row_is_left_out() {
+        let row = |pairs: &[(&str, Value)]| -> BTreeMap<String, Value> {
+            pairs
+                .iter()
+                .map(|(k, v)| (k.to_string(), v.clone()))
+                .collect()
+        };
+        let pile = StepRow::from_row(&row(&[
+            ("of", json!("calibrate_gamma")),
+            ("rayleigh_fraction", json!(0.1)),
+            ("angle_deg", json!(21.5)),
+            ("seeds", json!(3)),
+        ]))
+        .unwrap();
+        assert_eq!(pile.step.of.as_deref(), Some("calibrate_gamma"));
+        assert_eq!(pile.step.rayleigh_fraction, Some(0.1));
+        assert_eq!(pile.drop.angle_deg, Some(21.5));
+        assert_eq!(pile.rake.area_ratio, None);
+        let bed = StepRow::from_row(&row(&[
+            ("of", json!("rake_size_ranges")),
+            ("rayleigh_fraction", json!(0.05)),
+            ("area_ratio", json!(0.42)),
+        ]))
+        .unwrap();
+        assert_eq!(bed.rake.area_ratio, Some(0.42));
+        assert_eq!(bed.drop.angle_deg, None);
+        // A count that is not a count: the row does not read, as in `Summary::drop_rows`.
+        let mistyped = row(&[("of", json!("calibrate_gamma")), ("seeds", json!(2.5))]);
+        assert!(StepRow::from_row(&mistyped).is_none());
+    }
 
     #[test]
     fn a_row_is_its_params_and_stats_and_reads_back_typed() {
