@@ -77,7 +77,7 @@ profiles:
     seeds: [1]
   default:
     description: >-
-      The main job, under an hour on 2 cores: raking on a 16 mm x 1 mm platform (2/15 of the
+      The main job, 1.3-2 h on 2 cores from an empty store (seconds on the committed one): raking on a 16 mm x 1 mm platform (2/15 of the
       paper's area; 1,333 / 533 / 400 particles; 40 x 2 cells), drops with 1/4 of the paper's
       counts (2,500 / 1,500 / 1,000), each at most 0.45 s (the cylinder clears the pile by 0.25 s). Keeps sizes, surface energies, speeds, gaps and the powder
       per platform area; loses the length over which a bed forms (so the edge effects of the

@@ -91,10 +91,10 @@ struct ExecutorArgs {
     #[arg(long)]
     partition: Option<String>,
     /// Slurm: tasks of one array running at once (`--array=…%N`).
-    #[arg(long, default_value_t = 16)]
+    #[arg(long, default_value_t = 16, value_parser = at_least_one)]
     max_parallel: usize,
     /// Slurm: CPUs per task (`--cpus-per-task`), all used as threads of the job.
-    #[arg(long, default_value_t = 1)]
+    #[arg(long, default_value_t = 1, value_parser = at_least_one)]
     cpus_per_task: usize,
     /// Slurm: a further sbatch argument, e.g. `--sbatch-arg=--time=2-00:00:00` (repeatable).
     #[arg(long = "sbatch-arg", allow_hyphen_values = true)]
@@ -103,7 +103,7 @@ struct ExecutorArgs {
     #[arg(long)]
     detach: bool,
     /// Slurm: seconds between polls of the store and squeue.
-    #[arg(long, default_value_t = 2.0)]
+    #[arg(long, default_value_t = 2.0, value_parser = positive_seconds)]
     poll: f64,
 }
 
@@ -146,6 +146,35 @@ fn numbers<const N: usize>(s: &str, expected: &str) -> Result<[f64; N], String> 
         .collect::<Result<_, _>>()?;
     v.try_into()
         .map_err(|_| format!("`{s}`: expected {expected}"))
+}
+
+/// A count of at least one (workers, Slurm tasks, CPUs): 0 is refused, not read as 1.
+fn at_least_one(s: &str) -> Result<usize, String> {
+    match s.parse::<usize>() {
+        Ok(n) if n >= 1 => Ok(n),
+        Ok(_) => Err("must be at least 1".into()),
+        Err(e) => Err(format!("{e}: a whole number of at least 1")),
+    }
+}
+
+/// Discovery's replicate seeds: at least 2, since the baseline's spread is estimated from them.
+fn replicates(s: &str) -> Result<u64, String> {
+    match s.parse::<u64>() {
+        Ok(n) if n >= 2 => Ok(n),
+        Ok(_) => {
+            Err("must be at least 2: the baseline's seed spread needs two seeds (default 5)".into())
+        }
+        Err(e) => Err(format!("{e}: a whole number of at least 2")),
+    }
+}
+
+/// A positive, finite number of seconds.
+fn positive_seconds(s: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(x) if x > 0.0 && x.is_finite() => Ok(x),
+        Ok(_) => Err("must be a number of seconds > 0".into()),
+        Err(e) => Err(format!("{e}: a number of seconds > 0")),
+    }
 }
 
 fn pair(s: &str) -> Result<[f64; 2], String> {
@@ -355,7 +384,7 @@ enum Command {
         lammps_binary: PathBuf,
         #[command(flatten)]
         common: PipelineArgs,
-        #[arg(long)]
+        #[arg(long, value_parser = at_least_one)]
         jobs: Option<usize>,
     },
     /// Locate the mismatch between recordings and the model, fit candidate physics, decide.
@@ -370,7 +399,7 @@ enum Command {
         gamma: Option<f64>,
         /// Replicate seeds of the baseline (5: the spread of 3 is too uncertain, with 2
         /// degrees of freedom, and made sound fits look unacceptable in DISCOVERY.md).
-        #[arg(long, default_value_t = 5)]
+        #[arg(long, default_value_t = 5, value_parser = replicates)]
         replicates: u64,
         /// Candidates (catalog names); default: every available one.
         #[arg(long, value_delimiter = ',')]
@@ -399,7 +428,7 @@ enum Command {
         dry_run: bool,
         #[command(flatten)]
         common: PipelineArgs,
-        #[arg(long)]
+        #[arg(long, value_parser = at_least_one)]
         jobs: Option<usize>,
     },
     /// Check a recordings file (measured observations for discovery) and list what it holds.
@@ -538,7 +567,7 @@ enum Command {
         #[command(flatten)]
         common: PipelineArgs,
         /// The bands file.
-        #[arg(long, default_value = "bands.yaml")]
+        #[arg(long, default_value = pipeline::BANDS_FILE)]
         bands: PathBuf,
     },
     /// Write the report page <figures>/index.html: profile and scale, Table 1, the band table
@@ -547,7 +576,7 @@ enum Command {
         #[command(flatten)]
         common: PipelineArgs,
         /// The bands file.
-        #[arg(long, default_value = "bands.yaml")]
+        #[arg(long, default_value = pipeline::BANDS_FILE)]
         bands: PathBuf,
     },
     /// Measure a snapshot (the columns of final.csv) and print JSON. SI units in and out.
@@ -625,7 +654,7 @@ fn run() -> Result<ExitCode> {
                 return Ok(ExitCode::SUCCESS);
             }
             draw_figures(&common)?;
-            let bands = std::path::Path::new("bands.yaml");
+            let bands = std::path::Path::new(pipeline::BANDS_FILE);
             let bands_ok = check(&common, bands)?;
             write_report(&common, bands)?;
             Ok(if ran && bands_ok {
@@ -746,10 +775,8 @@ fn run() -> Result<ExitCode> {
             use rakedem::discrepancy::{conceal, model};
             let pipe = load_pipeline(&common)?;
             let ctx = model::Context::new(&pipe, &common.profile)?;
-            let gamma = match gamma {
-                Some(g) => g,
-                None => pipeline::calibrated_gamma(&pipe, &common.results, &common.profile)?,
-            };
+            let gamma =
+                pipeline::gamma_or_calibrated(gamma, &pipe, &common.results, &common.profile)?;
             let design = match design {
                 Some(p) => conceal::load_design(&p)?,
                 None => conceal::default_design(),
@@ -794,17 +821,13 @@ fn run() -> Result<ExitCode> {
             use rakedem::discrepancy::{discover, model};
             let pipe = load_pipeline(&common)?;
             let mut ctx = model::Context::new(&pipe, &common.profile)?;
-            if !profile_piles
-                && let Some((p, study)) = pipeline::pile_size_study(&pipe, &common.results)
-            {
-                ctx = ctx.with_pile_study(&p, &study);
+            if !profile_piles {
+                ctx = ctx.with_stored_pile_study(&common.results);
             }
-            ctx.pile_method = pile_method.map(|m| ctx.pour_method(m.into()));
+            let ctx = ctx.with_pile_method(pile_method.map(Into::into));
             let rec = rakedem::discrepancy::load(&recordings)?;
-            let gamma = match gamma {
-                Some(g) => g,
-                None => pipeline::calibrated_gamma(&pipe, &common.results, &common.profile)?,
-            };
+            let gamma =
+                pipeline::gamma_or_calibrated(gamma, &pipe, &common.results, &common.profile)?;
             let candidates = rakedem::commands::candidates(&candidates)?;
             let gamma_sigma_ln = discover::gamma_sigma_ln(&gamma_interval, gamma)?;
             let opts = discover::DiscoverOptions {
@@ -910,15 +933,18 @@ run: (cd {} && lmp -in in.rakedem -log log.lammps), or mpirun -np N lmp …; mea
     }
 }
 
+/// The pipeline file, with `--profile` checked against its profiles (the error lists them).
 fn load_pipeline(a: &PipelineArgs) -> Result<pipeline::config::Pipeline> {
-    Ok(pipeline::config::Pipeline::load(&a.pipeline)?)
+    let pipe = pipeline::config::Pipeline::load(&a.pipeline)?;
+    pipe.profile(&a.profile)?;
+    Ok(pipe)
 }
 
 /// How `all` and `run` run their jobs.
 #[derive(clap::Args, Debug)]
 struct RunFlags {
     /// Simulations at once (default: the number of cores).
-    #[arg(long)]
+    #[arg(long, value_parser = at_least_one)]
     jobs: Option<usize>,
     /// Rerun jobs even when their outputs are stored.
     #[arg(long)]
@@ -995,38 +1021,12 @@ fn write_report(a: &PipelineArgs, bands: &std::path::Path) -> Result<()> {
 
 fn check(a: &PipelineArgs, bands: &std::path::Path) -> Result<bool> {
     let pipe = load_pipeline(a)?;
-    // A borrowed stage is judged on the summary the profile's jobs read.
-    let sums = pipeline::planning_summaries(&pipe, &a.results, &a.profile)?;
-    let b = pipeline::check::load(bands)?;
-    let out = pipeline::check::evaluate(&b, &a.profile, &sums);
-    let lent: Vec<String> = sums
-        .values()
-        .filter(|s| s.profile != a.profile)
-        .map(|s| format!("{} from profile {}", s.stage, s.profile))
-        .collect();
-    println!(
-        "check of profile {} ({} stage summaries{}):\n{}",
-        a.profile,
-        sums.len(),
-        if lent.is_empty() {
-            String::new()
-        } else {
-            format!("; {}", lent.join(", "))
-        },
-        pipeline::check::table(&out)
-    );
-    let notes = pipeline::pile_size_notes(&pipe, &a.results, &a.profile);
-    if !notes.is_empty() {
-        println!("pile-size rule (a finding, not a band):");
-        for n in &notes {
-            println!("  {n}");
-        }
+    let r = pipeline::check_profile(&pipe, &a.results, &a.profile, bands)?;
+    println!("{}", r.text);
+    if !r.failed.is_empty() {
+        eprintln!("bands failed: {}", r.failed.join(", "));
     }
-    let failed = pipeline::check::failed(&out);
-    if !failed.is_empty() {
-        eprintln!("bands failed: {}", failed.join(", "));
-    }
-    Ok(failed.is_empty())
+    Ok(r.failed.is_empty())
 }
 
 fn main() -> ExitCode {

@@ -14,15 +14,77 @@ pub struct YamlError {
     pub line: Option<usize>,
 }
 
-/// Deserialises YAML text into `T`, naming the key path of any error.
+/// A YAML file that cannot be read, or whose text does not fit its type (the key path and the
+/// parser's message); both name the file.
+#[derive(Debug, thiserror::Error)]
+pub enum FileError {
+    /// The file cannot be read.
+    #[error("reading {}: {error}", .path.display())]
+    Read {
+        path: std::path::PathBuf,
+        error: std::io::Error,
+    },
+    /// The text does not fit the type.
+    #[error("{}: {error}", .path.display())]
+    Yaml {
+        path: std::path::PathBuf,
+        error: YamlError,
+    },
+}
+
+/// Reads a YAML file into `T`: [`from_str`] of its text, the file named in every error. (The
+/// pipeline, scenario and recordings files keep their own loaders: their errors also carry the
+/// line of an unknown key or the observation it belongs to.)
+pub fn load<T: DeserializeOwned>(path: &std::path::Path) -> Result<T, FileError> {
+    let text = std::fs::read_to_string(path).map_err(|error| FileError::Read {
+        path: path.to_path_buf(),
+        error,
+    })?;
+    from_str(&text).map_err(|error| FileError::Yaml {
+        path: path.to_path_buf(),
+        error,
+    })
+}
+
+/// Deserialises YAML text into `T`, naming the key path of any error. The text is parsed as
+/// YAML first, so that a syntax error (a bad indent, an unclosed bracket) is reported as itself
+/// at its line, not as the type error the typed pass would meet before reaching it (a key
+/// indented too far reads as a missing field of its parent). The message does not repeat the
+/// key path (or its parent's) that the parser puts in front of it.
 pub fn from_str<T: DeserializeOwned>(text: &str) -> Result<T, YamlError> {
+    if text.lines().all(|l| {
+        let t = l.trim();
+        t.is_empty() || t.starts_with('#')
+    }) {
+        return Err(YamlError {
+            key: ".".into(),
+            message: "the file is empty (only blank lines and comments)".into(),
+            line: None,
+        });
+    }
+    if let Err(e) = serde_yaml::from_str::<serde_yaml::Value>(text) {
+        return Err(YamlError {
+            key: ".".into(),
+            message: format!("not valid YAML: {e}"),
+            line: e.location().map(|l| l.line()),
+        });
+    }
     let de = serde_yaml::Deserializer::from_str(text);
     serde_path_to_error::deserialize(de).map_err(|e| {
         let key = e.path().to_string();
         let inner = e.into_inner();
+        let mut message = inner.to_string();
+        // yaml_serde starts its message with the path, or with its parent's for an unknown
+        // key: the key is said once, in `key`.
+        if let Some((head, tail)) = message.split_once(": ")
+            && !head.contains(' ')
+            && key.starts_with(head)
+        {
+            message = tail.to_string();
+        }
         YamlError {
+            message,
             key,
-            message: inner.to_string(),
             line: inner.location().map(|l| l.line()),
         }
     })
@@ -41,8 +103,16 @@ pub fn line_of(text: &str, path: &str) -> Option<usize> {
     }
     let lines: Vec<&str> = text.lines().collect();
     let (mut from, mut indent_min, mut found) = (0usize, 0usize, None);
-    for (name, idx) in parts {
+    for (depth, (name, idx)) in parts.into_iter().enumerate() {
         let mut hit = None;
+        // A key of a flow map on its parent's line (`method: {method: funnel, drop_ratio: 1}`).
+        if depth > 0
+            && (lines[from].contains(&format!("{{{name}:"))
+                || lines[from].contains(&format!(", {name}:")))
+        {
+            found = Some(from);
+            continue;
+        }
         for (k, l) in lines.iter().enumerate().skip(from) {
             let t = l.trim_start();
             if t.starts_with('#') || t.is_empty() {
@@ -54,6 +124,8 @@ pub fn line_of(text: &str, path: &str) -> Option<usize> {
             }
             if ind >= indent_min
                 && (t.starts_with(&format!("{name}:"))
+                    || t.starts_with(&format!("\"{name}\":"))
+                    || t.starts_with(&format!("'{name}':"))
                     || t.contains(&format!(" {name}:"))
                     || t.contains(&format!("{{{name}:")))
             {
@@ -106,6 +178,25 @@ mod tests {
     }
 
     #[test]
+    fn a_syntax_error_is_reported_as_itself_at_its_line_and_a_type_error_names_its_key_once() {
+        // `gaps` indented one space too far: YAML's error at line 3, not "missing field".
+        let text = "a:\n  gaps:\n   - 1.0\n  - 2.0\n";
+        let e = from_str::<Outer>(text).unwrap_err();
+        assert_eq!(e.key, ".");
+        assert!(e.message.starts_with("not valid YAML: "), "{}", e.message);
+        assert_eq!(e.line, Some(4), "{}", e.message);
+        let e = from_str::<Outer>("# nothing here\n\n").unwrap_err();
+        assert_eq!(
+            e.message,
+            "the file is empty (only blank lines and comments)"
+        );
+        let e = from_str::<Outer>("a:\n  gaps: [1.0, x]\n").unwrap_err();
+        assert_eq!(e.key, "a.gaps[1]");
+        assert!(!e.message.contains("a.gaps"), "{}", e.message);
+        assert!(e.message.starts_with("invalid type"), "{}", e.message);
+    }
+
+    #[test]
     fn an_error_names_its_key_and_line() {
         let text = "a:\n  gaps:\n    - 1.0\n    - x\n";
         let e = from_str::<Outer>(text).unwrap_err();
@@ -114,6 +205,13 @@ mod tests {
         assert_eq!(line_of(text, "a.gaps[1]"), Some(4));
         assert_eq!(line_of(text, "a.gaps"), Some(2));
         assert_eq!(line_of(text, "b"), None);
+        let flow = "s:\n  method: {method: cylinder, lift_speed: 0.01}\n  after: 1\n";
+        assert_eq!(line_of(flow, "s.method.lift_speed"), Some(2));
+        assert_eq!(line_of(flow, "s.method.method"), Some(2));
+        assert_eq!(line_of(flow, "s.after"), Some(3));
+        let quoted = "e:\n  \"45-75\": [25.6, 0.7]\n  '75-106': [26.2, 0.2]\n";
+        assert_eq!(line_of(quoted, "e.45-75"), Some(2));
+        assert_eq!(line_of(quoted, "e.75-106"), Some(3));
     }
 
     #[test]

@@ -2,8 +2,9 @@
 //! with file, line and key, the store's lock, atomic moves and hash verification.
 
 use rakedem::pipeline::config::Pipeline;
+use rakedem::pipeline::job::{Job, JobSpec, params_match};
 use rakedem::pipeline::key::{self, job_key};
-use rakedem::pipeline::plan::{self, Job, JobSpec};
+use rakedem::pipeline::plan;
 use rakedem::pipeline::store::{self, Manifest, Store};
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -166,6 +167,57 @@ fn bad_pipeline_files_name_file_line_and_key() {
             "stages.monodisperse_sweep.diameters[0]",
             "diameters: [1500.0e-6,",
         ),
+        // Values that read but mean nothing physical.
+        (
+            "    count: 10000                                             # paper, for its 60 x 2 mm box",
+            "    count: 0",
+            "stages.rake_speed_gap.count: must be a positive particle count",
+            "    count: 0",
+        ),
+        (
+            "lift_speed: 0.01}",
+            "lift_speed: -0.01}",
+            "stages.calibrate_gamma.method.lift_speed: -0.01: the cylinder is lifted at a speed > 0",
+            "lift_speed: -0.01}",
+        ),
+        (
+            "radius_ratio: 0.5,",
+            "radius_ratio: 5,",
+            "stages.calibrate_gamma.method.radius_ratio: 5: the cylinder's radius over the dish's must lie in (0, 1)",
+            "radius_ratio: 5,",
+        ),
+        (
+            "    fallback_gamma: 1.0e-4",
+            "    fallback_gamma: -1.0e-4",
+            "stages.calibrate_gamma.fallback_gamma: must be >= 0",
+            "fallback_gamma: -1.0e-4",
+        ),
+        (
+            "\"45-75\": [25.6, 0.7]",
+            "\"45-75\": [25.6, -0.7]",
+            "an angle of repose in (0, 90)° and its standard deviation >= 0",
+            "[25.6, -0.7]",
+        ),
+        (
+            "    tolerance: ",
+            "    tolerance: -",
+            "stages.gap_analysis.tolerance: must be > 0",
+            "    tolerance: -",
+        ),
+        // A syntax error is itself, at its line, not a missing field of its parent.
+        (
+            "    poisson_ratio: 0.34",
+            "     poisson_ratio: 0.34",
+            "not valid YAML",
+            "     poisson_ratio: 0.34",
+        ),
+        // A type error says its key once.
+        (
+            "    density: 4430.0 ",
+            "    density: heavy ",
+            "materials.powder.density: invalid type: string \"heavy\", expected f64",
+            "density: heavy",
+        ),
     ];
     for (from, to, key, line_text) in cases.iter() {
         let e = broken(from, to);
@@ -236,7 +288,7 @@ fn profiles_scale_counts_with_platform_area_and_never_sizes() {
     let p = pipeline();
     let jobs = |prof: &str| {
         let mut u = BTreeMap::new();
-        let cal = rakedem::pipeline::stages::Summary {
+        let cal = rakedem::pipeline::summary::Summary {
             stage: "calibrate_gamma".into(),
             kind: "calibrate_gamma".into(),
             profile: prof.into(),
@@ -302,8 +354,8 @@ fn stored_numbers_read_back_exactly() {
 }
 
 /// A stand-in summary of `stage` (calibrated γ = 1e-4 for calibrate_gamma).
-fn stand_in(stage: &str, profile: &str) -> rakedem::pipeline::stages::Summary {
-    rakedem::pipeline::stages::Summary {
+fn stand_in(stage: &str, profile: &str) -> rakedem::pipeline::summary::Summary {
+    rakedem::pipeline::summary::Summary {
         stage: stage.into(),
         kind: stage.into(),
         profile: profile.into(),
@@ -319,7 +371,7 @@ fn stand_in(stage: &str, profile: &str) -> rakedem::pipeline::stages::Summary {
 }
 
 /// Stand-ins for every stage timestep_convergence needs.
-fn stand_ins_for_convergence() -> BTreeMap<String, rakedem::pipeline::stages::Summary> {
+fn stand_ins_for_convergence() -> BTreeMap<String, rakedem::pipeline::summary::Summary> {
     [
         "calibrate_gamma",
         "rake_size_ranges",
@@ -353,7 +405,7 @@ fn timestep_convergence_reruns_its_jobs_at_the_smaller_steps_in_default_only() {
         let theirs = plan::expand(&p, of, prof, &u).unwrap().unwrap();
         let twin = theirs
             .iter()
-            .find(|t| t.seed == j.seed && plan::params_match(&j.params, &t.params))
+            .find(|t| t.seed == j.seed && params_match(&j.params, &t.params))
             .expect("the job it repeats");
         let mut spec = j.spec.clone();
         let own = match (&mut spec, &twin.spec) {
@@ -484,7 +536,8 @@ fn a_profile_that_borrows_a_stage_plans_on_the_lenders_summary_and_says_so() {
     let sweep = stages::summarise(&p, "monodisperse_sweep", "paper", &[], &sums);
     let want: BTreeMap<String, String> = [("calibrate_gamma".into(), "default".into())].into();
     assert_eq!(sweep.borrowed, want);
-    let up: BTreeMap<String, stages::Summary> = [("monodisperse_sweep".into(), sweep)].into();
+    let up: BTreeMap<String, rakedem::pipeline::summary::Summary> =
+        [("monodisperse_sweep".into(), sweep)].into();
     let angles = stages::summarise(&p, "contact_angles", "paper", &[], &up);
     assert_eq!(angles.borrowed, want);
     // A profile that borrows nothing writes no `borrowed` key: its summaries, and so every
@@ -1059,4 +1112,85 @@ fn the_pile_size_summary_gives_each_series_its_converged_count_and_counts_failur
         assert_eq!(x.verdict.converged_count, None);
         assert!(x.verdict.note.as_deref().unwrap().contains("cannot decide"));
     }
+}
+
+/// `replicate check` as a library call, on the committed `default` results: the table names
+/// the profile, every band holds (CI's `replicate check --profile default` asserts the same
+/// through the binary), and a bands file that is not there is an error naming it.
+#[test]
+fn check_profile_reads_the_committed_results_and_names_a_missing_bands_file() {
+    use rakedem::pipeline;
+    let p = pipeline();
+    let results = root().join("results");
+    let bands = root().join(pipeline::BANDS_FILE);
+    let r = pipeline::check_profile(&p, &results, "default", &bands).unwrap();
+    assert!(
+        r.text.starts_with("check of profile default ("),
+        "{}",
+        r.text
+    );
+    assert!(r.failed.is_empty(), "failed: {:?}", r.failed);
+    let missing = root().join("no-such-bands.yaml");
+    let e = pipeline::check_profile(&p, &results, "default", &missing)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.starts_with("reading ") && e.contains("no-such-bands.yaml"),
+        "{e}"
+    );
+}
+
+/// The surface energy a discovery or concealment uses: the one given, else the profile's
+/// calibration, whose absence is an error that says what to run.
+#[test]
+fn gamma_or_calibrated_prefers_the_given_value_and_names_a_missing_calibration() {
+    use rakedem::pipeline;
+    let p = pipeline();
+    let empty = tempfile::tempdir().unwrap();
+    assert_eq!(
+        pipeline::gamma_or_calibrated(Some(3e-4), &p, empty.path(), "default").unwrap(),
+        3e-4
+    );
+    let e = pipeline::gamma_or_calibrated(None, &p, empty.path(), "default")
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("calibrate_gamma"), "{e}");
+    // The committed calibration brackets no range, so downstream stages use the fallback; the
+    // γ given to a discovery is the one its summary says the stages downstream use.
+    let committed = pipeline::gamma_or_calibrated(None, &p, &root().join("results"), "default");
+    let summary: serde_json::Value = serde_json::from_slice(
+        &std::fs::read(root().join("results/default/calibrate_gamma/summary.json")).unwrap(),
+    )
+    .unwrap();
+    assert_eq!(
+        Some(committed.unwrap()),
+        summary["extra"]["used_downstream"].as_f64()
+    );
+}
+
+/// The discovery context follows the stored pile-size study where there is one (the committed
+/// `paper` study) and keeps the profile's pile sizes where there is none.
+#[test]
+fn the_discovery_context_follows_the_stored_pile_size_study() {
+    use rakedem::discrepancy::model::Context;
+    let p = pipeline();
+    let empty = tempfile::tempdir().unwrap();
+    let none = Context::new(&p, "default")
+        .unwrap()
+        .with_stored_pile_study(empty.path());
+    assert_eq!(none.pile_study, None);
+    assert!(none.min_pile.is_empty());
+    let stored = Context::new(&p, "default")
+        .unwrap()
+        .with_stored_pile_study(&root().join("results"));
+    assert_eq!(stored.pile_study.as_deref(), Some("paper"));
+    assert!(!stored.min_pile.is_empty());
+    let by_cylinder = stored.with_pile_method(Some(rakedem::discrepancy::PileMethod::Cylinder));
+    assert!(matches!(
+        by_cylinder.pile_method,
+        Some(rakedem::scenario::PourMethod::Cylinder { .. })
+    ));
+    // No method given: each recording's own set-up decides.
+    let as_recorded = Context::new(&p, "default").unwrap().with_pile_method(None);
+    assert!(as_recorded.pile_method.is_none());
 }

@@ -148,30 +148,214 @@ pub fn order_verdict(steps: &[(Measured, Measured)]) -> (bool, Option<f64>, Stri
 /// Why a bands file cannot be loaded.
 #[derive(Debug, thiserror::Error)]
 pub enum BandsError {
-    /// The file cannot be read.
-    #[error("reading {}: {error}", .path.display())]
-    Read {
+    /// The file cannot be read, or does not fit the bands format.
+    #[error(transparent)]
+    File(#[from] crate::yaml::FileError),
+    /// An entry reads, but cannot be checked as written (an unknown check, profile or
+    /// condition, a band without bounds, …): the line of its `id`, the entry and what to do.
+    #[error("{}:{line}: entries[{index}] (id {id}): {problem}", .path.display())]
+    Entry {
         path: std::path::PathBuf,
-        error: std::io::Error,
-    },
-    /// The file does not fit the bands format (the key path and the parser's message).
-    #[error("{}: {error}", .path.display())]
-    Yaml {
-        path: std::path::PathBuf,
-        error: crate::yaml::YamlError,
+        line: usize,
+        index: usize,
+        id: String,
+        problem: String,
     },
 }
 
-/// Loads `bands.yaml`.
-pub fn load(path: &Path) -> Result<BandsFile, BandsError> {
-    let text = std::fs::read_to_string(path).map_err(|error| BandsError::Read {
-        path: path.to_path_buf(),
-        error,
-    })?;
-    crate::yaml::from_str(&text).map_err(|error| BandsError::Yaml {
-        path: path.to_path_buf(),
-        error,
-    })
+/// Every check [`evaluate`] knows: its name, the selectors it needs (`range`, `gamma`,
+/// `expected`), whether it reads an area ratio (and so takes `region`) and whether it compares a
+/// value with `min`/`max` (the others are yes/no claims, which take neither).
+pub const CHECKS: &[Check] = &[
+    Check::new("mass_accounted", &[], false, false),
+    Check::new("lowest_bottom_over_d", &[], false, true),
+    Check::new("min_mean_z_over_d", &[], false, true),
+    Check::new("area_ratio_decreasing_with_size", &[], true, false),
+    Check::new("fig10_extremes", &[], true, false),
+    Check::new("fig10_middle", &[], true, false),
+    Check::new("mean_z_over_d_in", &[], false, true),
+    Check::new("sweep_threshold", &[], false, true),
+    Check::new("contact_angle_peak", &[], false, true),
+    Check::new("repose_rises_with_gamma", &[], false, false),
+    Check::new(
+        "table1_angle",
+        &["range", "gamma", "expected"],
+        false,
+        false,
+    ),
+    Check::new("table1_size_independence", &[], false, false),
+    Check::new("calibrated_gamma", &[], false, false),
+    Check::new("experimental_angle", &["range"], false, false),
+];
+
+/// What a check of [`CHECKS`] reads.
+#[derive(Debug, Clone, Copy)]
+pub struct Check {
+    pub name: &'static str,
+    pub needs: &'static [&'static str],
+    pub reads_area: bool,
+    pub bounded: bool,
+}
+
+impl Check {
+    const fn new(
+        name: &'static str,
+        needs: &'static [&'static str],
+        reads_area: bool,
+        bounded: bool,
+    ) -> Check {
+        Check {
+            name,
+            needs,
+            reads_area,
+            bounded,
+        }
+    }
+}
+
+/// What the pipeline file defines that entries may name: its profiles, size ranges and the
+/// calibration's grid of surface energies.
+#[derive(Debug, Clone, Default)]
+pub struct Known {
+    pub profiles: Vec<String>,
+    pub ranges: Vec<String>,
+    pub gammas: Vec<f64>,
+}
+
+/// Loads `bands.yaml`, and checks that every entry can be evaluated as written: each problem
+/// names the entry's line, its index and id, and what to write instead (an unknown check
+/// would otherwise be a failed band, an unknown profile a band silently never checked).
+pub fn load(path: &Path, known: &Known) -> Result<BandsFile, BandsError> {
+    let bands: BandsFile = crate::yaml::load(path)?;
+    if let Some((index, problem)) = first_problem(&bands, known) {
+        let id = bands.entries[index].id.clone();
+        let earlier = bands.entries[..index].iter().filter(|e| e.id == id).count();
+        let line = std::fs::read_to_string(path)
+            .ok()
+            .and_then(|text| line_of_id(&text, &id, earlier))
+            .unwrap_or(0);
+        return Err(BandsError::Entry {
+            path: path.to_path_buf(),
+            line,
+            index,
+            id,
+            problem,
+        });
+    }
+    Ok(bands)
+}
+
+/// The 1-based line of the entry whose `id` is `id`, after `skip` earlier entries of that id.
+fn line_of_id(text: &str, id: &str, skip: usize) -> Option<usize> {
+    text.lines()
+        .enumerate()
+        .filter(|(_, l)| {
+            l.split("id:").skip(1).any(|rest| {
+                let token = rest.trim_start().trim_start_matches(['"', '\'']);
+                let end = token
+                    .find(|c: char| {
+                        c == ',' || c == '}' || c == '"' || c == '\'' || c.is_whitespace()
+                    })
+                    .unwrap_or(token.len());
+                &token[..end] == id
+            })
+        })
+        .nth(skip)
+        .map(|(i, _)| i + 1)
+}
+
+/// The first entry that cannot be evaluated as written, and why.
+fn first_problem(bands: &BandsFile, known: &Known) -> Option<(usize, String)> {
+    let list = |xs: &[String]| xs.join(", ");
+    let mut seen = std::collections::BTreeSet::new();
+    for (i, e) in bands.entries.iter().enumerate() {
+        let problem = if !seen.insert(e.id.as_str()) {
+            Some(format!(
+                "the id `{}` is used twice; give each entry its own",
+                e.id
+            ))
+        } else if let Some(c) = CHECKS.iter().find(|c| c.name == e.check) {
+            let given = |k: &str| match k {
+                "range" => e.range.is_some(),
+                "gamma" => e.gamma.is_some(),
+                _ => e.expected.is_some(),
+            };
+            let bounds = e.min.is_some() || e.max.is_some();
+            if let Some(k) = c.needs.iter().find(|k| !given(k)) {
+                Some(format!("check `{}` needs `{k}`", e.check))
+            } else if c.bounded && e.kind == Kind::Band && !bounds {
+                Some(format!(
+                    "a band of check `{}` needs `min`, `max` or both",
+                    e.check
+                ))
+            } else if !c.bounded && bounds {
+                Some(format!(
+                    "check `{}` is a yes/no claim: it takes no `min` or `max`",
+                    e.check
+                ))
+            } else if let Some((a, b)) = e.min.zip(e.max).filter(|(a, b)| a > b) {
+                Some(format!("min {a} is above max {b}"))
+            } else if let Some(r) = e
+                .region
+                .as_deref()
+                .filter(|r| !["whole", "deposited"].contains(r))
+            {
+                Some(format!(
+                    "region `{r}`: write `whole` (the default) or `deposited`"
+                ))
+            } else if e.region.is_some() && !c.reads_area {
+                Some(format!(
+                    "check `{}` reads no area ratio, so `region` means nothing there",
+                    e.check
+                ))
+            } else if let Some(p) = e.profiles.iter().find(|p| !known.profiles.contains(p)) {
+                Some(format!(
+                    "profile `{p}` is not in the pipeline file (profiles: {})",
+                    list(&known.profiles)
+                ))
+            } else if let Some(r) = e.range.as_ref().filter(|r| !known.ranges.contains(r)) {
+                Some(format!(
+                    "range `{r}` is not a size range of the pipeline file ({})",
+                    list(&known.ranges)
+                ))
+            } else if let Some(g) = e.gamma.filter(|g| {
+                !known
+                    .gammas
+                    .iter()
+                    .any(|x| (x - g).abs() <= 1e-12 * x.abs().max(1e-30))
+            }) {
+                Some(format!(
+                    "gamma {g} is not on calibrate_gamma's grid ({})",
+                    known
+                        .gammas
+                        .iter()
+                        .map(|x| x.to_string())
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                ))
+            } else if let Some((k, v)) = [
+                ("diameters_from", e.diameters_from),
+                ("diameters_to", e.diameters_to),
+            ]
+            .into_iter()
+            .find_map(|(k, v)| v.filter(|d| !(*d > 0.0)).map(|d| (k, d)))
+            {
+                Some(format!("{k} {v} is not a diameter: give it in metres, > 0"))
+            } else {
+                None
+            }
+        } else {
+            Some(format!(
+                "unknown check `{}`; the checks: {}",
+                e.check,
+                CHECKS.iter().map(|c| c.name).collect::<Vec<_>>().join(", ")
+            ))
+        };
+        if let Some(p) = problem {
+            return Some((i, p));
+        }
+    }
+    None
 }
 
 /// The raking rows of `stage` (none if it has no summary).
@@ -745,16 +929,7 @@ mod tests {
                 id: "r".into(),
                 kind: Kind::Band,
                 check: "repose_rises_with_gamma".into(),
-                source: String::new(),
-                profiles: vec![],
-                min: None,
-                max: None,
-                expected: None,
-                range: None,
-                gamma: None,
-                diameters_from: None,
-                diameters_to: None,
-                region: None,
+                ..blank_entry()
             }],
         };
         let pass = |a: &[(f64, f64, f64)]| evaluate(&bands, "default", &summary(a))[0].pass;
@@ -772,10 +947,152 @@ mod tests {
         assert_eq!(pass(&[(0.0, 18.4, 1.0), (1e-4, 18.3, 1.0)]), Some(false));
     }
 
+    fn repo_known() -> Known {
+        let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+        crate::pipeline::bands_known(
+            &crate::pipeline::config::Pipeline::load(&root.join("pipeline.yaml")).unwrap(),
+        )
+    }
+
+    /// The list `load` accepts and the checks `evaluate` knows are the same.
+    #[test]
+    fn every_listed_check_is_one_evaluate_knows() {
+        let entries = CHECKS
+            .iter()
+            .map(|c| Entry {
+                id: c.name.into(),
+                check: c.name.into(),
+                expected: Some(1.0),
+                range: Some("45-75".into()),
+                gamma: Some(1e-4),
+                ..blank_entry()
+            })
+            .collect();
+        let out = evaluate(&BandsFile { entries }, "default", &BTreeMap::new());
+        assert_eq!(out.len(), CHECKS.len());
+        for o in &out {
+            assert!(
+                !o.value.starts_with("unknown check"),
+                "{}: {}",
+                o.id,
+                o.value
+            );
+        }
+        let unknown = Entry {
+            id: "x".into(),
+            check: "no_such_check".into(),
+            ..blank_entry()
+        };
+        let out = evaluate(
+            &BandsFile {
+                entries: vec![unknown],
+            },
+            "default",
+            &BTreeMap::new(),
+        );
+        assert!(
+            out[0].value.starts_with("unknown check"),
+            "{}",
+            out[0].value
+        );
+    }
+
+    fn blank_entry() -> Entry {
+        Entry {
+            id: String::new(),
+            kind: Kind::Comparison,
+            check: String::new(),
+            source: String::new(),
+            profiles: vec![],
+            min: None,
+            max: None,
+            expected: None,
+            range: None,
+            gamma: None,
+            diameters_from: None,
+            diameters_to: None,
+            region: None,
+        }
+    }
+
+    #[test]
+    fn an_entry_that_cannot_be_checked_as_written_is_refused_with_its_line_and_the_fix() {
+        let known = repo_known();
+        assert_eq!(known.gammas, vec![0.0, 1e-4, 1e-3, 1e-2]);
+        let head = "entries:\n  - {id: mass, kind: band, check: mass_accounted, source: s}\n";
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("bands.yaml");
+        let refused = |entry: &str| -> String {
+            std::fs::write(&path, format!("{head}  - {entry}\n")).unwrap();
+            load(&path, &known).unwrap_err().to_string()
+        };
+        let cases = [
+            (
+                "{id: x, kind: comparison, check: fig10_midle, source: s}",
+                "unknown check `fig10_midle`; the checks: mass_accounted,",
+            ),
+            (
+                "{id: x, kind: comparison, check: fig10_middle, profiles: [defualt], source: s}",
+                "profile `defualt` is not in the pipeline file (profiles: ci, default, paper)",
+            ),
+            (
+                "{id: x, kind: comparison, check: fig10_middle, min: 0.1, source: s}",
+                "check `fig10_middle` is a yes/no claim: it takes no `min` or `max`",
+            ),
+            (
+                "{id: x, kind: comparison, check: fig10_extremes, region: deposit, source: s}",
+                "region `deposit`: write `whole` (the default) or `deposited`",
+            ),
+            (
+                "{id: x, kind: band, check: min_mean_z_over_d, region: deposited, min: 1, source: s}",
+                "reads no area ratio",
+            ),
+            (
+                "{id: x, kind: band, check: min_mean_z_over_d, source: s}",
+                "a band of check `min_mean_z_over_d` needs `min`, `max` or both",
+            ),
+            (
+                "{id: x, kind: band, check: min_mean_z_over_d, min: 65, max: 55, source: s}",
+                "min 65 is above max 55",
+            ),
+            (
+                "{id: x, kind: comparison, check: table1_angle, range: 45-75, gamma: 1.0e-4, source: s}",
+                "check `table1_angle` needs `expected`",
+            ),
+            (
+                "{id: x, kind: comparison, check: table1_angle, range: 45-57, gamma: 1.0e-4, expected: 25.4, source: s}",
+                "range `45-57` is not a size range of the pipeline file (106-150, 45-75, 75-106)",
+            ),
+            (
+                "{id: x, kind: comparison, check: table1_angle, range: 45-75, gamma: 0.5, expected: 25.4, source: s}",
+                "gamma 0.5 is not on calibrate_gamma's grid (0, 0.0001, 0.001, 0.01)",
+            ),
+            (
+                "{id: x, kind: band, check: mean_z_over_d_in, diameters_from: -1.0e-4, min: 1, source: s}",
+                "diameters_from -0.0001 is not a diameter",
+            ),
+            (
+                "{id: mass, kind: band, check: lowest_bottom_over_d, min: 0, source: s}",
+                "the id `mass` is used twice",
+            ),
+        ];
+        for (entry, says) in cases {
+            let e = refused(entry);
+            assert!(
+                e.starts_with(&format!("{}:3: entries[1] (id ", path.display())),
+                "{entry}: {e}"
+            );
+            assert!(e.contains(says), "{entry}: {e}");
+        }
+        // Written as the repository's file is, every entry is accepted.
+        let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+        assert!(load(&root.join("bands.yaml"), &known).is_ok());
+    }
+
     #[test]
     fn table1_of_the_bands_and_of_the_recordings_is_the_paper_table() {
         let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-        let bands = load(&root.join("bands.yaml")).unwrap();
+        let bands = load(&root.join("bands.yaml"), &repo_known()).unwrap();
         let mut from_bands: Vec<(String, f64, f64)> = bands
             .entries
             .iter()

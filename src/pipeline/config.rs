@@ -343,7 +343,15 @@ impl Pipeline {
             file: fname.clone(),
             line: "-".into(),
             key: "(file)".into(),
-            message: e.to_string(),
+            message: if e.kind() == std::io::ErrorKind::NotFound {
+                format!(
+                    "{e} (looked for relative to {}): run from the repository root or pass \
+                     --pipeline PATH",
+                    std::env::current_dir().map_or("?".into(), |d| d.display().to_string())
+                )
+            } else {
+                e.to_string()
+            },
         })?;
         let file: PipelineFile = crate::yaml::from_str(&text).map_err(|e| {
             let key = e.key;
@@ -562,14 +570,80 @@ impl Pipeline {
                     Err(self.error(&key, "a blade speed must be > 0 m/s"))
                 }
             };
+            let check_count = |key: String, n: usize| -> Result<(), ConfigError> {
+                if n > 0 {
+                    Ok(())
+                } else {
+                    Err(self.error(&key, "must be a positive particle count"))
+                }
+            };
+            let check_method = |key: String, m: &PourMethod| -> Result<(), ConfigError> {
+                match *m {
+                    PourMethod::Funnel {
+                        drop_ratio,
+                        outlet_diameters,
+                    } => {
+                        if !(drop_ratio > 0.0 && drop_ratio.is_finite()) {
+                            return Err(self.error(
+                                &format!("{key}.drop_ratio"),
+                                format!("{drop_ratio}: the outlet's height over the dish diameter must be > 0 (the paper's: 0.8333)"),
+                            ));
+                        }
+                        if !(outlet_diameters >= 1.0 && outlet_diameters.is_finite()) {
+                            return Err(self.error(
+                                &format!("{key}.outlet_diameters"),
+                                format!("{outlet_diameters}: the outlet must be at least one largest particle wide (default 8)"),
+                            ));
+                        }
+                    }
+                    PourMethod::Cylinder {
+                        radius_ratio,
+                        lift_speed,
+                    } => {
+                        if !(radius_ratio > 0.0 && radius_ratio < 1.0) {
+                            return Err(self.error(
+                                &format!("{key}.radius_ratio"),
+                                format!("{radius_ratio}: the cylinder's radius over the dish's must lie in (0, 1), the cylinder standing on the dish"),
+                            ));
+                        }
+                        if !(lift_speed > 0.0 && lift_speed.is_finite()) {
+                            return Err(self.error(
+                                &format!("{key}.lift_speed"),
+                                format!("{lift_speed}: the cylinder is lifted at a speed > 0 m/s (10 mm/s here)"),
+                            ));
+                        }
+                    }
+                }
+                Ok(())
+            };
             match st {
                 StageDef::CalibrateGamma {
                     surface_energies,
                     ranges,
                     counts,
                     experiment_deg,
+                    method,
+                    fallback_gamma,
                     ..
                 } => {
+                    check_method(format!("{k}.method"), method)?;
+                    if !(*fallback_gamma >= 0.0 && fallback_gamma.is_finite()) {
+                        return Err(self.error(
+                            &format!("{k}.fallback_gamma"),
+                            "must be >= 0 J/m² (the paper's pick: 1.0e-4)",
+                        ));
+                    }
+                    for (r, n) in counts {
+                        check_count(format!("{k}.counts.{r}"), *n)?;
+                    }
+                    for (r, [mean, sd]) in experiment_deg {
+                        if !(*mean > 0.0 && *mean < 90.0 && *sd >= 0.0 && sd.is_finite()) {
+                            return Err(self.error(
+                                &format!("{k}.experiment_deg.{r}"),
+                                format!("[{mean}, {sd}]: an angle of repose in (0, 90)° and its standard deviation >= 0"),
+                            ));
+                        }
+                    }
                     for (i, g) in surface_energies.iter().enumerate() {
                         if !(*g >= 0.0) {
                             return Err(self.error(
@@ -597,6 +671,9 @@ impl Pipeline {
                     ..
                 } => {
                     self.gamma_of(sname, surface_energy)?;
+                    for (r, n) in counts {
+                        check_count(format!("{k}.counts.{r}"), *n)?;
+                    }
                     for (i, r) in ranges.iter().enumerate() {
                         range_ok(format!("{k}.ranges[{i}]"), r)?;
                         if !counts.contains_key(r) {
@@ -611,11 +688,13 @@ impl Pipeline {
                 StageDef::RakeSpeedGap {
                     surface_energy,
                     range,
+                    count,
                     speeds,
                     gaps,
                     ..
                 } => {
                     self.gamma_of(sname, surface_energy)?;
+                    check_count(format!("{k}.count"), *count)?;
                     range_ok(format!("{k}.range"), range)?;
                     for (i, v) in speeds.iter().enumerate() {
                         check_speed(format!("{k}.speeds[{i}]"), *v)?;
@@ -636,6 +715,7 @@ impl Pipeline {
                     check_speed(format!("{k}.speed"), *speed)?;
                     check_gap(format!("{k}.gap"), *gap)?;
                     range_ok(format!("{k}.volume_of.range"), &volume_of.range)?;
+                    check_count(format!("{k}.volume_of.count"), volume_of.count)?;
                     for (pn, p) in &f.profiles {
                         for (i, d) in diameters.iter().enumerate() {
                             if !(*d > 0.0) {
@@ -748,10 +828,11 @@ impl Pipeline {
                         );
                     }
                     for (i, m) in methods.iter().enumerate() {
-                        let name = super::plan::method_name(m);
+                        check_method(format!("{k}.methods[{i}]"), m)?;
+                        let name = super::job::method_name(m);
                         if methods[..i]
                             .iter()
-                            .any(|o| super::plan::method_name(o) == name)
+                            .any(|o| super::job::method_name(o) == name)
                         {
                             return Err(self.error(
                                 &format!("{k}.methods[{i}]"),
@@ -768,7 +849,15 @@ impl Pipeline {
                         }
                     }
                 }
-                StageDef::GapAnalysis { gaps, .. } => {
+                StageDef::GapAnalysis {
+                    gaps, tolerance, ..
+                } => {
+                    if !(*tolerance > 0.0 && tolerance.is_finite()) {
+                        return Err(self.error(
+                            &format!("{k}.tolerance"),
+                            "must be > 0: the mean z/d above 1 that counts as particles on others",
+                        ));
+                    }
                     for (i, g) in gaps.iter().enumerate() {
                         if !(*g > 0.0) {
                             return Err(

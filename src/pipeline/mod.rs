@@ -104,6 +104,8 @@ pub enum PipelineError {
     Yaml(#[from] serde_yaml::Error),
     #[error(transparent)]
     Atomic(#[from] crate::atomic::AtomicError),
+    #[error(transparent)]
+    Bands(#[from] check::BandsError),
 }
 
 type Result<T, E = PipelineError> = std::result::Result<T, E>;
@@ -1117,6 +1119,92 @@ pub fn calibrated_gamma(pipe: &Pipeline, results: &Path, profile: &str) -> Resul
         })
 }
 
+/// `gamma` where given, else the profile's calibrated surface energy ([`calibrated_gamma`]).
+pub fn gamma_or_calibrated(
+    gamma: Option<f64>,
+    pipe: &Pipeline,
+    results: &Path,
+    profile: &str,
+) -> Result<f64> {
+    match gamma {
+        Some(g) => Ok(g),
+        None => calibrated_gamma(pipe, results, profile),
+    }
+}
+
+/// What the entries of a bands file may name in `pipe`: its profiles, its size ranges and the
+/// surface energies its calibration runs (`check::load` refuses any other).
+pub fn bands_known(pipe: &Pipeline) -> check::Known {
+    check::Known {
+        profiles: pipe.file.profiles.keys().cloned().collect(),
+        ranges: pipe.file.size_ranges.keys().cloned().collect(),
+        gammas: pipe
+            .file
+            .stages
+            .values()
+            .filter_map(|d| match d {
+                StageDef::CalibrateGamma {
+                    surface_energies, ..
+                } => Some(surface_energies.clone()),
+                _ => None,
+            })
+            .flatten()
+            .collect(),
+    }
+}
+
+/// The bands file `replicate all` checks, and the default of `replicate check --bands`.
+pub const BANDS_FILE: &str = "bands.yaml";
+
+/// What `replicate check` says: the comparison table (with the stages a profile borrows and
+/// the pile-size rule's notes) and the bands that failed.
+#[derive(Debug, Clone)]
+pub struct CheckReport {
+    /// The text to print.
+    pub text: String,
+    /// The bands that failed (none: every band holds).
+    pub failed: Vec<String>,
+}
+
+/// Checks a profile's stage summaries against the bands in `bands` (`replicate check`). A
+/// borrowed stage is judged on the summary the profile's jobs read.
+pub fn check_profile(
+    pipe: &Pipeline,
+    results: &Path,
+    profile: &str,
+    bands: &Path,
+) -> Result<CheckReport> {
+    let sums = planning_summaries(pipe, results, profile)?;
+    let b = check::load(bands, &bands_known(pipe))?;
+    let out = check::evaluate(&b, profile, &sums);
+    let lent: Vec<String> = sums
+        .values()
+        .filter(|s| s.profile != profile)
+        .map(|s| format!("{} from profile {}", s.stage, s.profile))
+        .collect();
+    let mut text = format!(
+        "check of profile {profile} ({} stage summaries{}):\n{}",
+        sums.len(),
+        if lent.is_empty() {
+            String::new()
+        } else {
+            format!("; {}", lent.join(", "))
+        },
+        check::table(&out)
+    );
+    let notes = pile_size_notes(pipe, results, profile);
+    if !notes.is_empty() {
+        text.push_str("\npile-size rule (a finding, not a band):");
+        for n in &notes {
+            text.push_str(&format!("\n  {n}"));
+        }
+    }
+    Ok(CheckReport {
+        text,
+        failed: check::failed(&out).into_iter().map(String::from).collect(),
+    })
+}
+
 /// The pile-size study (`pile_size_convergence`, issue #15 item 1) as stored: the profile it
 /// ran in and its summary, from the first of its profiles whose summary is stored; `None`
 /// where the pipeline has no such stage or none of its profiles has a summary yet.
@@ -1166,7 +1254,7 @@ pub fn pile_size_notes(pipe: &Pipeline, results: &Path, profile: &str) -> Vec<St
         let Ok(prof) = pipe.profile(lender) else {
             continue;
         };
-        let kind = plan::method_name(method);
+        let kind = job::method_name(method);
         for r in ranges {
             let Some(&n) = counts.get(r) else { continue };
             let count = ((n as f64 * prof.drop.count_scale).round() as usize).max(1);
