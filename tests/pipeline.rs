@@ -736,6 +736,18 @@ fn only_runs_the_named_jobs_and_writes_no_summary_until_the_stage_is_complete() 
     let est = pl::dry_run(&p, &dry).unwrap();
     assert_eq!(est.jobs.len(), 2);
     assert!(est.jobs.iter().all(|j| j.label.contains("speed=0.15")));
+    // A text that matches beside one that does not is a warning, not an error; a text that
+    // matches nothing is refused by the dry run as by the run (below).
+    let mut dry2 = opts(&["speed=0.15", "speed=9.99"]);
+    dry2.dry_run = true;
+    assert_eq!(pl::dry_run(&p, &dry2).unwrap().jobs.len(), 2);
+    dry2.only = vec!["speed=9.99".into()];
+    let e = pl::dry_run(&p, &dry2).unwrap_err().to_string();
+    assert!(e.starts_with("--only speed=9.99: no job"), "{e}");
+    assert!(
+        !e.contains("not planned"),
+        "the dry run plans every stage: {e}"
+    );
     let r = pl::run(&p, &opts(&["speed=0.15"])).unwrap();
     assert_eq!((r[0].ran, r[0].reused, r[0].left_out), (2, 0, 2));
     let (table, ok) = pl::report_table(&r);
@@ -749,19 +761,32 @@ fn only_runs_the_named_jobs_and_writes_no_summary_until_the_stage_is_complete() 
     let r = pl::run(&p, &opts(&[])).unwrap();
     assert_eq!((r[0].ran, r[0].reused, r[0].left_out), (2, 2, 0));
     assert!(dir.path().join("ci/rake_speed_gap/summary.json").exists());
-    // Downstream of a stage left incomplete, the stages wait, and that is no failure.
+    // Downstream of a stage left incomplete, the stages wait and are not planned; a text that
+    // no planned job has is an error naming the texts, a label and the stages not planned.
     let full = pipeline();
     let empty = tempfile::tempdir().unwrap();
     let mut o = opts(&["no job has this label"]);
     o.stages = vec!["contact_angles".into()];
     o.results = empty.path().to_path_buf();
-    let r = pl::run(&full, &o).unwrap();
-    let by = |s: &str| r.iter().find(|x| x.stage == s).unwrap();
-    assert_eq!(by("calibrate_gamma").left_out, 12);
-    assert_eq!(by("calibrate_gamma").ran, 0);
-    assert!(by("monodisperse_sweep").waits_for_only);
-    assert!(by("contact_angles").waits_for_only);
-    let (table, ok) = pl::report_table(&r);
+    let e = pl::run(&full, &o).unwrap_err().to_string();
+    assert!(e.starts_with("--only no job has this label: no job"), "{e}");
+    assert!(e.contains("a label looks like `"), "{e}");
+    let unplanned = e.split("incomplete: ").nth(1).unwrap_or_default();
+    for s in ["monodisperse_sweep", "contact_angles"] {
+        assert!(unplanned.contains(s), "{s} waits: {e}");
+    }
+    assert!(!unplanned.contains("calibrate_gamma"), "{e}");
+    assert!(
+        !empty.path().join("ci/calibrate_gamma").exists(),
+        "nothing ran"
+    );
+    // Waiting for a stage --only left incomplete is no failure in the report.
+    let waits = pl::StageReport {
+        stage: "contact_angles".into(),
+        waits_for_only: true,
+        ..Default::default()
+    };
+    let (table, ok) = pl::report_table(&[waits]);
     assert!(ok, "{table}");
     assert!(
         table.contains("waits for a stage --only left incomplete"),

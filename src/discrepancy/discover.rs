@@ -1158,6 +1158,7 @@ pub struct DryRun {
 /// Costs a discovery without running it: the simulations of its first round and of the full
 /// design, stored ones counted as cached (`model::estimate`).
 pub fn dry_run(ctx: &Context, rec: &Recordings, o: &DiscoverOptions) -> Result<DryRun> {
+    checked_prior(o)?;
     let groups: Vec<Group> = model::groups(rec)?;
     let numerics = Numerics {
         rayleigh_fraction: ctx.pipe.file.rayleigh_fraction,

@@ -106,6 +106,28 @@ pub enum PipelineError {
     Atomic(#[from] crate::atomic::AtomicError),
     #[error(transparent)]
     Bands(#[from] check::BandsError),
+    /// `--only` texts that no job label of the planned stages contains (`example`: a label
+    /// that was planned; `unplanned`: stages not expanded because they wait for a stage that
+    /// `--only` left incomplete).
+    #[error(
+        "--only {}: no job of the stages planned has a label containing {}; a label looks like `{}`{}",
+        .only.join(" --only "),
+        if .only.len() == 1 { "it" } else { "any of them" },
+        .example.as_deref().unwrap_or("(no job was planned)"),
+        if .unplanned.is_empty() {
+            String::new()
+        } else {
+            format!(
+                " (not planned, as they wait for a stage --only left incomplete: {})",
+                .unplanned.join(", ")
+            )
+        }
+    )]
+    OnlyMatchedNothing {
+        only: Vec<String>,
+        example: Option<String>,
+        unplanned: Vec<String>,
+    },
 }
 
 type Result<T, E = PipelineError> = std::result::Result<T, E>;
@@ -145,6 +167,53 @@ impl RunOptions {
     fn left_out(&self, k: &Keyed) -> bool {
         let label = k.job.label();
         !self.only.is_empty() && !self.only.iter().any(|o| label.contains(o.as_str()))
+    }
+}
+
+/// Which `--only` texts a job label of the planned stages contains: a text that matches none
+/// (a typo, `range=106–150` for `range=106-150`) would otherwise leave every job out silently.
+struct OnlyTally<'a> {
+    only: &'a [String],
+    matched: Vec<bool>,
+    example: Option<String>,
+}
+
+impl<'a> OnlyTally<'a> {
+    fn new(only: &'a [String]) -> Self {
+        Self {
+            only,
+            matched: vec![false; only.len()],
+            example: None,
+        }
+    }
+
+    fn see(&mut self, ks: &[Keyed]) {
+        for k in ks {
+            let label = k.job.label();
+            for (m, o) in self.matched.iter_mut().zip(self.only) {
+                *m |= label.contains(o.as_str());
+            }
+            self.example.get_or_insert(label);
+        }
+    }
+
+    /// An error when no text matched; a warning for each text that matched nothing while
+    /// others did. `unplanned`: the stages whose jobs were never expanded.
+    fn check(self, unplanned: Vec<String>) -> Result<()> {
+        if self.only.is_empty() {
+            return Ok(());
+        }
+        if !self.matched.iter().any(|m| *m) {
+            return Err(PipelineError::OnlyMatchedNothing {
+                only: self.only.to_vec(),
+                example: self.example,
+                unplanned,
+            });
+        }
+        for (o, _) in self.only.iter().zip(&self.matched).filter(|(_, m)| !**m) {
+            eprintln!("warning: --only {o}: no job of the stages planned has it in its label");
+        }
+        Ok(())
     }
 }
 
@@ -267,6 +336,7 @@ pub fn dry_run(pipe: &Pipeline, opts: &RunOptions) -> Result<cost::Estimate> {
     let store = Store::open_read(&opts.results);
     let mut wave: BTreeMap<String, usize> = BTreeMap::new();
     let mut planned = Vec::new();
+    let mut only = OnlyTally::new(&opts.only);
     for s in &selected {
         let needs = pipe.file.stages[s].needs();
         // A borrowed stage is done before the first wave.
@@ -290,6 +360,7 @@ pub fn dry_run(pipe: &Pipeline, opts: &RunOptions) -> Result<cost::Estimate> {
             .unwrap_or_default();
         let mut results = Vec::new();
         let ks = keyed(pipe, &opts.profile, jobs);
+        only.see(&ks);
         let stage_jobs = ks.len();
         for k in ks {
             let cached = waits_for.is_empty()
@@ -324,6 +395,7 @@ pub fn dry_run(pipe: &Pipeline, opts: &RunOptions) -> Result<cost::Estimate> {
             known.insert(s.clone(), sum);
         }
     }
+    only.check(Vec::new())?;
     Ok(cost::estimate(
         &opts.results,
         &opts.profile,
@@ -370,6 +442,7 @@ pub fn run(pipe: &Pipeline, opts: &RunOptions) -> Result<Vec<StageReport>> {
     let per_job_threads = crate::parallel::threads_per_worker(workers);
 
     let mut remaining = selected.clone();
+    let mut only = OnlyTally::new(&opts.only);
     while !remaining.is_empty() {
         // A wave: every remaining stage whose upstream summaries exist.
         let wave: Vec<String> = remaining
@@ -421,7 +494,9 @@ pub fn run(pipe: &Pipeline, opts: &RunOptions) -> Result<Vec<StageReport>> {
             let jobs = plan::expand(pipe, s, &profile, &summaries)
                 .map_err(planning(s))?
                 .unwrap_or_default();
-            planned.push((s.clone(), keyed(pipe, &opts.profile, jobs)));
+            let ks = keyed(pipe, &opts.profile, jobs);
+            only.see(&ks);
+            planned.push((s.clone(), ks));
         }
         // Fresh, stale or missing.
         let mut todo: Vec<Keyed> = Vec::new();
@@ -546,6 +621,13 @@ pub fn run(pipe: &Pipeline, opts: &RunOptions) -> Result<Vec<StageReport>> {
         tally(&mut reports, outcomes.into_inner().unwrap());
         finish_wave(pipe, &store, opts, &planned, &reports, &mut summaries)?;
     }
+    only.check(
+        reports
+            .values()
+            .filter(|r| r.waits_for_only)
+            .map(|r| r.stage.clone())
+            .collect(),
+    )?;
     Ok(selected
         .iter()
         .filter_map(|s| reports.get(s).cloned())
