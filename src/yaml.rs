@@ -63,9 +63,26 @@ pub fn from_str<T: DeserializeOwned>(text: &str) -> Result<T, YamlError> {
         });
     }
     if let Err(e) = serde_yaml::from_str::<serde_yaml::Value>(text) {
+        // The parser's message for a tab ("found character that cannot start any token")
+        // does not say what to change.
+        let tab = text
+            .lines()
+            .position(|l| {
+                l.chars()
+                    .take_while(|c| c.is_whitespace())
+                    .any(|c| c == '\t')
+            })
+            .map(|i| {
+                format!(
+                    " (line {} indents with a tab: YAML indents with spaces only, replace the \
+                     tab with spaces)",
+                    i + 1
+                )
+            })
+            .unwrap_or_default();
         return Err(YamlError {
             key: ".".into(),
-            message: format!("not valid YAML: {e}"),
+            message: format!("not valid YAML: {e}{tab}"),
             line: e.location().map(|l| l.line()),
         });
     }
@@ -185,6 +202,15 @@ mod tests {
         assert_eq!(e.key, ".");
         assert!(e.message.starts_with("not valid YAML: "), "{}", e.message);
         assert_eq!(e.line, Some(4), "{}", e.message);
+        assert!(!e.message.contains("tab"), "{}", e.message);
+        // A tab in an indent: the message says which line and what to change.
+        let e = from_str::<Outer>("a:\n  gaps:\n\t- 1.0\n").unwrap_err();
+        assert!(
+            e.message
+                .ends_with("(line 3 indents with a tab: YAML indents with spaces only, replace the tab with spaces)"),
+            "{}",
+            e.message
+        );
         let e = from_str::<Outer>("# nothing here\n\n").unwrap_err();
         assert_eq!(
             e.message,
