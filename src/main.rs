@@ -1026,7 +1026,17 @@ fn check(a: &PipelineArgs, bands: &std::path::Path) -> Result<bool> {
     if !r.failed.is_empty() {
         eprintln!("bands failed: {}", r.failed.join(", "));
     }
-    Ok(r.failed.is_empty())
+    // An entry that could not be evaluated is not a pass: the check is incomplete.
+    if !r.not_run.is_empty() {
+        eprintln!(
+            "not run (no summary of their stages in profile {}): {}; `replicate run {} --profile {}` computes them",
+            a.profile,
+            r.not_run.join(", "),
+            r.not_run_stages.join(" "),
+            a.profile
+        );
+    }
+    Ok(r.failed.is_empty() && r.not_run.is_empty())
 }
 
 fn main() -> ExitCode {

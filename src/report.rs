@@ -111,7 +111,7 @@ pub struct Inputs<'a> {
 pub fn page(i: &Inputs) -> Result<String> {
     let prof = i.pipe.profile(i.profile)?;
     let figs = figures_in(i.figures)?;
-    let engines = engines(i.store, i.profile, i.summaries);
+    let engines = engines(i.store, i.summaries);
     let outcomes = check::evaluate(i.bands, i.profile, i.summaries);
 
     let mut h = String::new();
@@ -347,12 +347,13 @@ fn caption_engine(s: &str) -> Option<&str> {
 /// manifest): fingerprint → (jobs, stages); jobs without a readable manifest under "".
 type Engines = BTreeMap<String, (usize, BTreeSet<String>)>;
 
-fn engines(store: &Store, profile: &str, sums: &BTreeMap<String, Summary>) -> Engines {
+fn engines(store: &Store, sums: &BTreeMap<String, Summary>) -> Engines {
     let mut out = Engines::new();
     for (stage, s) in sums {
         for key in &s.job_keys {
+            // A borrowed stage's jobs are stored under the profile that ran them.
             let engine = store
-                .manifest(profile, stage, key)
+                .manifest(&s.profile, stage, key)
                 .and_then(|m| m.inputs.get("engine")?.as_str().map(str::to_string))
                 .unwrap_or_default();
             let e = out.entry(engine).or_default();
@@ -707,6 +708,8 @@ fn checks(h: &mut String, bands: &BandsFile, outcomes: &[Outcome]) {
             .find(|e| e.id == o.id)
             .and_then(|e| e.expected);
         let (kind, result, class) = match (o.kind, o.pass) {
+            (Kind::Band, _) if !o.evaluated => ("band", "not run", "missing"),
+            (Kind::Comparison, _) if !o.evaluated => ("comparison", "not run", "missing"),
             (Kind::Band, Some(true)) => ("band", "pass", "pass"),
             (Kind::Band, _) => ("band", "FAIL", "fail"),
             (Kind::Comparison, _) => ("comparison", "reported", "comparison"),
@@ -725,9 +728,10 @@ fn checks(h: &mut String, bands: &BandsFile, outcomes: &[Outcome]) {
     }
     *h += "</tbody>\n</table>\n";
     let failed = check::failed(outcomes);
+    let not_run = check::not_run(outcomes);
     let _ = writeln!(
         h,
-        "<p>{} entries: {} bands pass, {} fail{}; {} comparisons.</p>",
+        "<p>{} entries: {} bands pass, {} fail{}; {} comparisons{}.</p>",
         outcomes.len(),
         outcomes.iter().filter(|o| o.pass == Some(true)).count(),
         failed.len(),
@@ -739,7 +743,16 @@ fn checks(h: &mut String, bands: &BandsFile, outcomes: &[Outcome]) {
         outcomes
             .iter()
             .filter(|o| o.kind == Kind::Comparison)
-            .count()
+            .count(),
+        if not_run.is_empty() {
+            String::new()
+        } else {
+            format!(
+                "; <span class=\"missing\">{} not run, their stages have no summary in this profile yet ({})</span>",
+                not_run.len(),
+                esc(&not_run.join(", "))
+            )
+        }
     );
     *h += "</section>\n";
 }

@@ -1155,6 +1155,7 @@ fn check_profile_reads_the_committed_results_and_names_a_missing_bands_file() {
         r.text
     );
     assert!(r.failed.is_empty(), "failed: {:?}", r.failed);
+    assert!(r.not_run.is_empty(), "not run: {:?}", r.not_run);
     let missing = root().join("no-such-bands.yaml");
     let e = pipeline::check_profile(&p, &results, "default", &missing)
         .unwrap_err()
@@ -1163,6 +1164,49 @@ fn check_profile_reads_the_committed_results_and_names_a_missing_bands_file() {
         e.starts_with("reading ") && e.contains("no-such-bands.yaml"),
         "{e}"
     );
+}
+
+/// A profile part-way through (only the calibration's summary stored): Table 1's entries are
+/// judged, every raking entry is "not run" (neither passed nor failed), and the report names
+/// the stages that would compute them.
+#[test]
+fn check_profile_says_which_entries_are_not_run_yet() {
+    use rakedem::pipeline;
+    let p = pipeline();
+    let tmp = tempfile::tempdir().unwrap();
+    let stage = tmp.path().join("default").join("calibrate_gamma");
+    std::fs::create_dir_all(&stage).unwrap();
+    std::fs::copy(
+        root().join("results/default/calibrate_gamma/summary.json"),
+        stage.join("summary.json"),
+    )
+    .unwrap();
+    let bands = root().join(pipeline::BANDS_FILE);
+    let r = pipeline::check_profile(&p, tmp.path(), "default", &bands).unwrap();
+    assert!(r.failed.is_empty(), "failed: {:?}\n{}", r.failed, r.text);
+    for id in [
+        "mass_accounted",
+        "contact_angle_peak_near_60",
+        "fig10_densest_and_sparsest",
+    ] {
+        assert!(r.not_run.iter().any(|x| x == id), "{id} in {:?}", r.not_run);
+    }
+    assert!(
+        !r.not_run.iter().any(|x| x.starts_with("table1_")),
+        "{:?}",
+        r.not_run
+    );
+    assert_eq!(
+        r.not_run_stages,
+        [
+            "contact_angles",
+            "gap_analysis",
+            "monodisperse_sweep",
+            "rake_size_ranges",
+            "rake_speed_gap"
+        ]
+    );
+    assert!(r.text.contains("| NOT RUN |"), "{}", r.text);
 }
 
 /// The surface energy a discovery or concealment uses: the one given, else the profile's

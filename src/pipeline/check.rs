@@ -92,6 +92,11 @@ pub struct Outcome {
     /// The gap in units of the combined uncertainty (for a claim of an order: its least
     /// margin, negative when reversed); `None` without an uncertainty (one seed).
     pub sigma: Option<f64>,
+    /// The stages the entry reads that have no stored summary (a profile part-way through).
+    pub missing_stages: Vec<String>,
+    /// Whether the entry was evaluated: false when none of the stages it reads has a summary,
+    /// and then `pass` is `None`, also for a band (it neither holds nor fails).
+    pub evaluated: bool,
 }
 
 /// Margin [σ] from which a difference counts as significant: 2σ (about 95 % for a normal
@@ -167,26 +172,44 @@ pub enum BandsError {
 /// `expected`), whether it reads an area ratio (and so takes `region`) and whether it compares a
 /// value with `min`/`max` (the others are yes/no claims, which take neither).
 pub const CHECKS: &[Check] = &[
-    Check::new("mass_accounted", &[], false, false),
-    Check::new("lowest_bottom_over_d", &[], false, true),
-    Check::new("min_mean_z_over_d", &[], false, true),
-    Check::new("area_ratio_decreasing_with_size", &[], true, false),
-    Check::new("fig10_extremes", &[], true, false),
-    Check::new("fig10_middle", &[], true, false),
-    Check::new("mean_z_over_d_in", &[], false, true),
-    Check::new("sweep_threshold", &[], false, true),
-    Check::new("contact_angle_peak", &[], false, true),
-    Check::new("repose_rises_with_gamma", &[], false, false),
+    Check::new("mass_accounted", &[], false, false, RAKING),
+    Check::new("lowest_bottom_over_d", &[], false, true, RAKING),
+    Check::new("min_mean_z_over_d", &[], false, true, RAKING),
+    Check::new(
+        "area_ratio_decreasing_with_size",
+        &[],
+        true,
+        false,
+        &["rake_size_ranges"],
+    ),
+    Check::new("fig10_extremes", &[], true, false, &["rake_speed_gap"]),
+    Check::new("fig10_middle", &[], true, false, &["rake_speed_gap"]),
+    Check::new(
+        "mean_z_over_d_in",
+        &[],
+        false,
+        true,
+        &["monodisperse_sweep"],
+    ),
+    Check::new("sweep_threshold", &[], false, true, &["gap_analysis"]),
+    Check::new("contact_angle_peak", &[], false, true, &["contact_angles"]),
+    Check::new("repose_rises_with_gamma", &[], false, false, CALIBRATION),
     Check::new(
         "table1_angle",
         &["range", "gamma", "expected"],
         false,
         false,
+        CALIBRATION,
     ),
-    Check::new("table1_size_independence", &[], false, false),
-    Check::new("calibrated_gamma", &[], false, false),
-    Check::new("experimental_angle", &["range"], false, false),
+    Check::new("table1_size_independence", &[], false, false, CALIBRATION),
+    Check::new("calibrated_gamma", &[], false, false, CALIBRATION),
+    Check::new("experimental_angle", &["range"], false, false, CALIBRATION),
 ];
+
+/// The stages whose raking rows the physical invariants read.
+const RAKING: &[&str] = &["rake_size_ranges", "rake_speed_gap", "monodisperse_sweep"];
+/// The stage Table 1's checks read.
+const CALIBRATION: &[&str] = &["calibrate_gamma"];
 
 /// What a check of [`CHECKS`] reads.
 #[derive(Debug, Clone, Copy)]
@@ -195,6 +218,9 @@ pub struct Check {
     pub needs: &'static [&'static str],
     pub reads_area: bool,
     pub bounded: bool,
+    /// The stage summaries it reads: with none of them stored the entry is not run (a
+    /// profile part-way through), which is said as such rather than as a failed band.
+    pub reads: &'static [&'static str],
 }
 
 impl Check {
@@ -203,12 +229,14 @@ impl Check {
         needs: &'static [&'static str],
         reads_area: bool,
         bounded: bool,
+        reads: &'static [&'static str],
     ) -> Check {
         Check {
             name,
             needs,
             reads_area,
             bounded,
+            reads,
         }
     }
 }
@@ -404,6 +432,33 @@ pub fn evaluate(bands: &BandsFile, profile: &str, s: &BTreeMap<String, Summary>)
     let mut out = Vec::new();
     for e in &bands.entries {
         if !e.profiles.is_empty() && !e.profiles.iter().any(|p| p == profile) {
+            continue;
+        }
+        let reads = CHECKS
+            .iter()
+            .find(|c| c.name == e.check)
+            .map_or(&[][..], |c| c.reads);
+        let missing_stages: Vec<String> = reads
+            .iter()
+            .filter(|st| !s.contains_key(**st))
+            .map(|st| st.to_string())
+            .collect();
+        if !reads.is_empty() && missing_stages.len() == reads.len() {
+            out.push(Outcome {
+                id: e.id.clone(),
+                kind: e.kind,
+                value: "not run".into(),
+                band: outcome_band(e),
+                source: e.source.clone(),
+                pass: None,
+                gap: format!(
+                    "not run: no summary of {} is stored for this profile",
+                    missing_stages.join(", ")
+                ),
+                sigma: None,
+                missing_stages,
+                evaluated: false,
+            });
             continue;
         }
         let within = |x: f64| e.min.is_none_or(|a| x >= a) && e.max.is_none_or(|b| x <= b);
@@ -755,17 +810,17 @@ pub fn evaluate(bands: &BandsFile, profile: &str, s: &BTreeMap<String, Summary>)
         } else {
             gap
         };
+        // An invariant over several stages states which of them it could not read.
+        let value = if missing_stages.is_empty() {
+            value
+        } else {
+            format!("{value} (not run: {})", missing_stages.join(", "))
+        };
         out.push(Outcome {
             id: e.id.clone(),
             kind: e.kind,
             value,
-            band: if e.kind == Kind::Band {
-                fmt_band(e)
-            } else {
-                e.expected
-                    .map(|x| format!("paper {x}"))
-                    .unwrap_or_else(|| "—".into())
-            },
+            band: outcome_band(e),
             source: e.source.clone(),
             pass: if e.kind == Kind::Band {
                 pass.or(Some(false))
@@ -774,9 +829,32 @@ pub fn evaluate(bands: &BandsFile, profile: &str, s: &BTreeMap<String, Summary>)
             },
             gap,
             sigma,
+            missing_stages,
+            evaluated: true,
         });
     }
     out
+}
+
+/// The band column of an entry: its bounds, or a comparison's paper value.
+fn outcome_band(e: &Entry) -> String {
+    if e.kind == Kind::Band {
+        fmt_band(e)
+    } else {
+        e.expected
+            .map(|x| format!("paper {x}"))
+            .unwrap_or_else(|| "—".into())
+    }
+}
+
+/// The ids of the entries that were not run (none of their stages has a summary), in table
+/// order.
+pub fn not_run(outcomes: &[Outcome]) -> Vec<&str> {
+    outcomes
+        .iter()
+        .filter(|o| !o.evaluated)
+        .map(|o| o.id.as_str())
+        .collect()
 }
 
 /// A value with its standard error: `0.175 ± 0.021` (the value alone without one).
@@ -803,6 +881,7 @@ pub fn table(outcomes: &[Outcome]) -> String {
     );
     for o in outcomes {
         let result = match o.pass {
+            _ if !o.evaluated => "NOT RUN".to_string(),
             Some(true) => "pass".to_string(),
             Some(false) => "FAIL".to_string(),
             None => format!("gap: {}", o.gap),
@@ -839,6 +918,8 @@ mod tests {
             pass,
             gap: String::new(),
             sigma: None,
+            missing_stages: Vec::new(),
+            evaluated: true,
         };
         let out = [
             o("a", Kind::Band, Some(true)),
@@ -847,6 +928,35 @@ mod tests {
             o("d", Kind::Band, Some(false)),
         ];
         assert_eq!(failed(&out), ["b", "d"]);
+    }
+
+    /// A profile part-way through: an entry whose stages have no summary is not run (neither
+    /// a pass nor a failure, and said so), an invariant over several stages is judged on the
+    /// stages that are stored and names the others, and every check says what it reads.
+    #[test]
+    fn entries_whose_stages_are_not_stored_are_not_run() {
+        let bands: BandsFile = serde_yaml::from_str(
+            "entries:
+  - {id: contacts, kind: band, check: contact_angle_peak, min: 55, max: 65, source: s}
+  - {id: mass, kind: band, check: mass_accounted, source: s}
+  - {id: fig9, kind: comparison, check: area_ratio_decreasing_with_size, source: s}
+",
+        )
+        .unwrap();
+        let none = BTreeMap::new();
+        let out = evaluate(&bands, "default", &none);
+        assert_eq!(not_run(&out), ["contacts", "mass", "fig9"]);
+        assert!(failed(&out).is_empty());
+        assert!(out.iter().all(|o| o.pass.is_none() && o.value == "not run"));
+        assert_eq!(
+            out[1].missing_stages,
+            ["rake_size_ranges", "rake_speed_gap", "monodisperse_sweep"]
+        );
+        assert!(table(&out).contains("| NOT RUN |"));
+        assert!(
+            CHECKS.iter().all(|c| !c.reads.is_empty()),
+            "a check without its stages"
+        );
     }
 
     #[test]

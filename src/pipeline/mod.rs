@@ -1246,6 +1246,10 @@ pub struct CheckReport {
     pub text: String,
     /// The bands that failed (none: every band holds).
     pub failed: Vec<String>,
+    /// The entries not run: none of the stages they read has a summary in the profile yet.
+    pub not_run: Vec<String>,
+    /// The stages those entries read (what `replicate run … --profile P` would compute).
+    pub not_run_stages: Vec<String>,
 }
 
 /// Checks a profile's stage summaries against the bands in `bands` (`replicate check`). A
@@ -1284,6 +1288,14 @@ pub fn check_profile(
     Ok(CheckReport {
         text,
         failed: check::failed(&out).into_iter().map(String::from).collect(),
+        not_run: check::not_run(&out).into_iter().map(String::from).collect(),
+        not_run_stages: out
+            .iter()
+            .filter(|o| !o.evaluated)
+            .flat_map(|o| o.missing_stages.iter().cloned())
+            .collect::<std::collections::BTreeSet<_>>()
+            .into_iter()
+            .collect(),
     })
 }
 
