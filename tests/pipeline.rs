@@ -1166,6 +1166,27 @@ fn check_profile_reads_the_committed_results_and_names_a_missing_bands_file() {
     );
 }
 
+/// A job in flight on this machine is known by its runner's temporary directory
+/// (`<key>.<pid>.<nonce>`) whose process is alive; one left by a killed run (its process gone)
+/// does not count, nor does another job's.
+#[test]
+fn a_job_in_flight_is_known_by_its_live_temporary_directory() {
+    use rakedem::pipeline::store::Store;
+    let tmp = tempfile::tempdir().unwrap();
+    let key = "0123456789abcdef".repeat(4);
+    let other = "fedcba9876543210".repeat(4);
+    let dirs = tmp.path().join(".tmp");
+    let me = std::process::id();
+    // Linux's pid_max is at most 2^22: no process has this pid.
+    for (k, pid) in [(&key, me), (&key, 4_000_000_000), (&other, 4_000_000_001)] {
+        std::fs::create_dir_all(dirs.join(format!("{}.{pid}.7", &k[..16]))).unwrap();
+    }
+    let store = Store::open_read(tmp.path());
+    assert_eq!(store.running_here(&key), [me]);
+    assert!(store.running_here(&other).is_empty());
+    assert!(store.checkpoint_progress(&key).is_none());
+}
+
 /// A profile part-way through (only the calibration's summary stored): Table 1's entries are
 /// judged, every raking entry is "not run" (neither passed nor failed), and the report names
 /// the stages that would compute them.

@@ -151,6 +151,28 @@ fn a_job_killed_mid_run_continues_from_its_checkpoint_and_matches_an_uninterrupt
     let done = std::fs::read_dir(&stage).map(|r| r.count()).unwrap_or(0);
     assert_eq!(done, 0, "killed too late");
 
+    // `status` says how far the killed job got, and that no process is running it any more.
+    let st = Command::new(env!("CARGO_BIN_EXE_replicate"))
+        .args(["status", "--profile", "ci", "--pipeline"])
+        .arg(Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/pipeline/tiny.yaml"))
+        .arg("--results")
+        .arg(killed.path())
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&st.stdout);
+    assert!(
+        st.status.success(),
+        "{}",
+        String::from_utf8_lossy(&st.stderr)
+    );
+    let line = text
+        .lines()
+        .find(|l| l.contains("checkpoint at step "))
+        .unwrap_or_else(|| panic!("no checkpoint in status:\n{text}"));
+    assert!(line.trim_start().starts_with("missing "), "{line}");
+    assert!(line.contains(" of ") && line.contains(" %)"), "{line}");
+    assert!(!text.contains("running here"), "{text}");
+
     let out = replicate(killed.path(), &[]).output().unwrap();
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(out.status.success(), "{err}");

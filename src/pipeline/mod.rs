@@ -1017,6 +1017,9 @@ pub fn status(pipe: &Pipeline, profile_name: &str, results: &Path) -> Result<Vec
             *counts.entry(what).or_default() += 1;
             format!(" — Slurm task {}: {text}", sub.task_id())
         };
+        let note_of = |k: &Keyed, counts: &mut BTreeMap<&'static str, usize>| {
+            slurm_note(k, counts) + &progress_note(&store, k)
+        };
         for k in &ks {
             match store.verify(profile_name, &s, &k.key) {
                 Ok(true) => {
@@ -1027,13 +1030,13 @@ pub fn status(pipe: &Pipeline, profile_name: &str, results: &Path) -> Result<Vec
                 }
                 Err(why) => {
                     stale += 1;
-                    let note = slurm_note(k, &mut slurm_counts);
+                    let note = note_of(k, &mut slurm_counts);
                     detail.push(format!("  stale  {}: {why}{note}", k.job.label()));
                 }
                 Ok(false) => match old.iter().rev().find(|m| m.label == k.job.label()) {
                     Some(m) => {
                         stale += 1;
-                        let note = slurm_note(k, &mut slurm_counts);
+                        let note = note_of(k, &mut slurm_counts);
                         detail.push(format!(
                             "  stale  {}: changed {}{note}",
                             k.job.label(),
@@ -1042,7 +1045,7 @@ pub fn status(pipe: &Pipeline, profile_name: &str, results: &Path) -> Result<Vec
                     }
                     None => {
                         missing += 1;
-                        let note = slurm_note(k, &mut slurm_counts);
+                        let note = note_of(k, &mut slurm_counts);
                         detail.push(format!(
                             "  missing {} (key {}){note}",
                             k.job.label(),
@@ -1089,6 +1092,45 @@ pub fn status(pipe: &Pipeline, profile_name: &str, results: &Path) -> Result<Vec
         );
     }
     Ok(lines)
+}
+
+/// What `status` adds to a job that is not in the store: whether a run on this machine is
+/// computing it now, and how far its checkpoint has got (of its steps, which for a drop are an
+/// upper bound: a pile ends when it has settled).
+fn progress_note(store: &Store, k: &Keyed) -> String {
+    let mut out = String::new();
+    let pids = store.running_here(&k.key);
+    if !pids.is_empty() {
+        let pids: Vec<String> = pids.iter().map(u32::to_string).collect();
+        out += &format!(" — running here (pid {})", pids.join(", "));
+    }
+    match store.checkpoint_progress(&k.key) {
+        None => {}
+        Some(Err(e)) => {
+            out += &format!(" — checkpoint not usable ({e}): the next run starts it afresh")
+        }
+        Some(Ok(p)) => {
+            let of = match cost::steps_of(&k.job.spec) {
+                Ok(st) => format!(
+                    " of {}{} ({:.1} %)",
+                    if st.upper_bound { "at most " } else { "" },
+                    st.steps,
+                    100.0 * p.steps as f64 / st.steps.max(1) as f64
+                ),
+                Err(_) => String::new(),
+            };
+            let ago = p
+                .saved
+                .and_then(|t| t.elapsed().ok())
+                .map(|d| format!(", saved {} min ago", d.as_secs() / 60))
+                .unwrap_or_default();
+            out += &format!(
+                " — checkpoint at step {}{of}, t = {:.4} s{ago}",
+                p.steps, p.time
+            );
+        }
+    }
+    out
 }
 
 /// The DAG, one line per stage with what it needs and its job count per profile.

@@ -143,6 +143,17 @@ fn creating(path: &Path) -> impl FnOnce(std::io::Error) -> StoreIoError {
 /// when its job is committed.
 const CHECKPOINTS: &str = ".checkpoints";
 
+/// A job's last checkpoint ([`Store::checkpoint_progress`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CheckpointProgress {
+    /// Steps taken at the checkpoint.
+    pub steps: u64,
+    /// Simulated time at the checkpoint [s].
+    pub time: f64,
+    /// When the checkpoint was written (its file's modification time).
+    pub saved: Option<std::time::SystemTime>,
+}
+
 /// Default interval between checkpoints of a running job: a killed job loses at most this much
 /// work, and saving costs a few milliseconds per 10,000 particles.
 pub const DEFAULT_CHECKPOINT_EVERY: Duration = Duration::from_secs(300);
@@ -275,6 +286,50 @@ impl Store {
             self.checkpoint_every,
         )
         .with_tag(key))
+    }
+
+    /// How far a job not yet in the store has got: its checkpoint's step and simulated time
+    /// and when it was saved. `None` without a checkpoint; an error text for one that cannot
+    /// be read (damaged, or written by another engine: the next run starts the job afresh).
+    pub fn checkpoint_progress(&self, key: &str) -> Option<Result<CheckpointProgress, String>> {
+        let path = self
+            .root
+            .join(CHECKPOINTS)
+            .join(format!("{}.ckpt", &key[..16]));
+        let bytes = fs::read(&path).ok()?;
+        let saved = fs::metadata(&path).and_then(|m| m.modified()).ok();
+        Some(
+            crate::dem::checkpoint::decode(&bytes)
+                .map(|(state, _)| CheckpointProgress {
+                    steps: state.steps(),
+                    time: state.time(),
+                    saved,
+                })
+                .map_err(|e| e.to_string()),
+        )
+    }
+
+    /// The processes on this machine that are running the job now: a runner's temporary
+    /// directory for a job is named `<key>.<pid>.<nonce>` and is removed when the job is
+    /// committed, so a directory whose process is alive (`/proc/<pid>`) is a job in flight.
+    /// One left by a killed run names a process that is gone, and does not count.
+    pub fn running_here(&self, key: &str) -> Vec<u32> {
+        let Ok(dir) = fs::read_dir(&self.tmp) else {
+            return Vec::new();
+        };
+        let mut pids: Vec<u32> = dir
+            .filter_map(|e| e.ok())
+            .filter_map(|e| {
+                let name = e.file_name().into_string().ok()?;
+                let mut parts = name.split('.');
+                (parts.next()? == &key[..16]).then_some(())?;
+                parts.next()?.parse::<u32>().ok()
+            })
+            .filter(|pid| Path::new("/proc").join(pid.to_string()).exists())
+            .collect();
+        pids.sort_unstable();
+        pids.dedup();
+        pids
     }
 
     /// A fresh temporary directory for a job.
