@@ -9,8 +9,9 @@
 //!   its fill, if later), so its count is an upper bound. Neither depends on the surface energy γ (it enters only the contact law), so
 //!   the jobs downstream of `calibrate_gamma` are costed before γ is known.
 //! - **Rate.** Particle-steps per second per worker, for drops and for rakes apart (a pouring
-//!   pile and a raked bed cost differently per step): the median over the jobs already stored for
-//!   the profile that ran with the same threads per job (`manifest.json` records the wall time
+//!   pile and a raked bed cost differently per step): the median over the stage's own stored
+//!   jobs where it has some (its jobs are alike), else over the jobs already stored for
+//!   the profile, in both cases those that ran with the same threads per job (`manifest.json` records the wall time
 //!   and threads, `result.json` the particles and steps; the median, because a job run beside
 //!   other work is slower and the store does not record the load); for a kind with no stored
 //!   job, a short measurement on the benchmark's bed ([`measure_rate`]).
@@ -429,8 +430,14 @@ pub struct Estimate {
     /// Workers running at once and threads per job.
     pub workers: usize,
     pub threads: usize,
-    /// The rates used, by kind of job (only the kinds that have jobs to run).
+    /// The rates used, by kind of job (only the kinds that have jobs to run in a stage without
+    /// a rate of its own).
     pub rates: Vec<(Kind, Rate)>,
+    /// The stages whose jobs to run are costed at the median of the stage's own stored jobs
+    /// (same kind and threads): jobs of one stage are alike (bed, box, density), while the
+    /// jobs of a profile are not (a 10,000-particle raking bed costs about three times what a
+    /// single layer of coarse spheres does per particle-step).
+    pub stage_rates: Vec<(String, Kind, Rate)>,
     /// Estimated wall time of the run [s] (sum over waves of the LPT makespan).
     pub seconds: f64,
     /// The same with every drop that has a typical time at that time (the others at their
@@ -486,10 +493,37 @@ pub fn estimate(
             typical_seconds: None,
         });
     }
+    let mut stage_rates: Vec<(String, Kind, Rate)> = Vec::new();
+    for j in jobs.iter().filter(|j| !j.cached) {
+        if stage_rates
+            .iter()
+            .any(|(s, k, _)| *s == j.stage && *k == j.kind)
+        {
+            continue;
+        }
+        if let Some(r) = stored_rate(
+            &store,
+            std::slice::from_ref(&j.stage),
+            profile,
+            j.kind,
+            threads,
+        ) {
+            stage_rates.push((j.stage.clone(), j.kind, r));
+        }
+    }
+    let own = |j: &JobCost| {
+        stage_rates
+            .iter()
+            .find(|(s, k, _)| *s == j.stage && *k == j.kind)
+            .map(|(_, _, r)| r.clone())
+    };
     let mut rates: Vec<(Kind, Rate)> = Vec::new();
     let mut measured: Option<Rate> = None;
     for kind in [Kind::Drop, Kind::Rake] {
-        if !jobs.iter().any(|j| j.kind == kind && !j.cached) {
+        if !jobs
+            .iter()
+            .any(|j| j.kind == kind && !j.cached && own(j).is_none())
+        {
             continue;
         }
         let rate = match stored_rate(&store, stages, profile, kind, threads) {
@@ -506,7 +540,14 @@ pub fn estimate(
         rates.push((kind, rate));
     }
     for (j, share) in jobs.iter_mut().zip(&shares).filter(|(j, _)| !j.cached) {
-        let r = &rates.iter().find(|(k, _)| *k == j.kind).expect("rate").1;
+        let r = own(j).unwrap_or_else(|| {
+            rates
+                .iter()
+                .find(|(k, _)| *k == j.kind)
+                .expect("rate")
+                .1
+                .clone()
+        });
         j.seconds = j.steps.particle_steps() / r.per_second;
         j.typical_seconds = share.map(|f| f * j.seconds);
     }
@@ -536,6 +577,7 @@ pub fn estimate(
         workers,
         threads,
         rates,
+        stage_rates,
         seconds,
         typical,
     })
@@ -648,6 +690,33 @@ impl Estimate {
             t.push_str(&format!(
                 " at {} particle-steps/s per worker",
                 rates.join(" and ")
+            ));
+        }
+        if !self.stage_rates.is_empty() {
+            let own: Vec<String> = self
+                .stage_rates
+                .iter()
+                .map(|(s, k, r)| {
+                    let jobs = match r.source {
+                        RateSource::Stored { jobs } => jobs,
+                        RateSource::Measured { .. } => 0,
+                    };
+                    format!(
+                        "{s} {:.1} M for {} (median of its {jobs} stored job{})",
+                        r.per_second / 1e6,
+                        k.plural(),
+                        if jobs == 1 { "" } else { "s" }
+                    )
+                })
+                .collect();
+            t.push_str(&format!(
+                "\n{} stored jobs of their own, and their jobs to run are costed at those: {}",
+                if self.stage_rates.len() == 1 {
+                    "a stage has"
+                } else {
+                    "stages have"
+                },
+                own.join(", ")
             ));
         }
         if let Some((typical, n)) = self.typical {
@@ -997,6 +1066,42 @@ mod tests {
                     .contains("with every one of the 2 drops ending when"),
             "{}",
             e.render()
+        );
+    }
+
+    /// A stage with stored jobs of its own costs its jobs at their median, and no rate for
+    /// the kind is measured or taken from other stages.
+    #[test]
+    fn a_stage_with_stored_jobs_is_costed_at_its_own_rate() {
+        let p = pipe();
+        let planned: Vec<Planned> = ci_jobs(&p, "calibrate_gamma", 1e-4)
+            .into_iter()
+            .take(2)
+            .map(|job| Planned {
+                keyed: super::super::execute::Keyed {
+                    key: "x".repeat(64),
+                    job,
+                    inputs: serde_json::Value::Null,
+                },
+                cached: false,
+                waits_for: Vec::new(),
+                wave: 0,
+            })
+            .collect();
+        let dir = tempfile::tempdir().unwrap();
+        // 1000 × 1000 particle-steps in 1 s: 1e6 per second, at the threads one worker runs.
+        let threads = crate::parallel::threads_per_worker(1);
+        store_drop(dir.path(), &"a".repeat(64), 1000, 1000, 1.0, threads);
+        let e = estimate(dir.path(), "ci", &["calibrate_gamma".into()], 1, &planned).unwrap();
+        assert!(e.rates.is_empty(), "{:?}", e.rates);
+        assert_eq!(e.stage_rates.len(), 1);
+        for j in &e.jobs {
+            assert!((j.seconds - j.steps.particle_steps() / 1e6).abs() < 1e-9 * j.seconds);
+        }
+        let text = e.render();
+        assert!(
+            text.contains("calibrate_gamma 1.0 M for drops (median of its 1 stored job)"),
+            "{text}"
         );
     }
 
