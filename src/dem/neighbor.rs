@@ -63,6 +63,28 @@ impl CellGrid {
         alive: &[bool],
     ) -> Self {
         let n_alive = alive.iter().filter(|a| **a).count().max(1);
+        // On a non-periodic axis the grid spans the live particles (half a cell of margin each
+        // side), not the whole domain: powder fills a small part of a raking box, and a grid over
+        // the box, capped below, would have cells several cutoffs wide. Every pair within the
+        // cutoff is still visited, and the rows are sorted afterwards, so the lists do not
+        // depend on the grid.
+        let (mut origin, mut length) = (origin, length);
+        for k in 0..3 {
+            if periodic[k] {
+                continue;
+            }
+            let (lo, hi) = pos
+                .iter()
+                .zip(alive)
+                .filter(|(_, a)| **a)
+                .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), (p, _)| {
+                    (lo.min(p[k]), hi.max(p[k]))
+                });
+            if lo <= hi {
+                origin[k] = lo - 0.5 * min_size;
+                length[k] = hi - lo + min_size;
+            }
+        }
         let mut size = min_size;
         let mut dims = [1usize; 3];
         // Keep the grid to a few cells per particle however large and empty the domain is.
