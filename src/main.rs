@@ -1039,7 +1039,28 @@ fn check(a: &PipelineArgs, bands: &std::path::Path) -> Result<bool> {
     Ok(r.failed.is_empty() && r.not_run.is_empty())
 }
 
+/// A reader that stops early (`replicate status | head`) closes the pipe: the next print fails
+/// with a broken pipe, which Rust's `println!` turns into a panic and a backtrace. Exit instead,
+/// as a C tool killed by SIGPIPE would (status 128 + 13). Nothing is lost: every store write is a
+/// complete directory renamed into place, and a job in flight continues from its checkpoint.
+fn quiet_when_stdout_closes() {
+    let default = std::panic::take_hook();
+    std::panic::set_hook(Box::new(move |info| {
+        let payload = info.payload();
+        let msg = payload
+            .downcast_ref::<String>()
+            .map(String::as_str)
+            .or_else(|| payload.downcast_ref::<&str>().copied())
+            .unwrap_or("");
+        if msg.contains("failed printing to stdout") && msg.contains("Broken pipe") {
+            std::process::exit(141);
+        }
+        default(info);
+    }));
+}
+
 fn main() -> ExitCode {
+    quiet_when_stdout_closes();
     match run() {
         Ok(code) => code,
         Err(e) => {

@@ -116,3 +116,22 @@ fn bad_snapshot_names_file_line_and_column() {
     let e = String::from_utf8_lossy(&out.stderr);
     assert!(e.contains("line 2") && e.contains("column `y`"), "{e}");
 }
+
+/// A reader that closes the pipe early (`replicate status | head`) ends the command quietly
+/// with status 141, as SIGPIPE would, not with a panic and its backtrace.
+#[test]
+fn a_closed_stdout_ends_the_command_quietly() {
+    let mut child = Command::new(env!("CARGO_BIN_EXE_replicate"))
+        .args(["status", "--profile", "default"])
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Closed before the first line: `status` prints only after it has read the whole store.
+    drop(child.stdout.take());
+    let out = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!err.contains("panicked"), "{err}");
+    assert_eq!(out.status.code(), Some(141), "{err}");
+}
