@@ -979,24 +979,28 @@ mod tests {
         assert_eq!(typical_end(&ends[..5], "cylinder", &fine, 5000), None);
     }
 
-    #[test]
-    fn the_estimate_gives_a_typical_time_from_where_stored_drops_ended() {
-        let p = pipe();
-        let jobs = ci_jobs(&p, "calibrate_gamma", 1e-4);
-        let planned: Vec<Planned> = jobs
-            .iter()
+    /// The first two `calibrate_gamma` jobs of the `ci` profile, planned to run in one wave.
+    fn two_calibration_jobs(p: &Pipeline) -> Vec<Planned> {
+        ci_jobs(p, "calibrate_gamma", 1e-4)
+            .into_iter()
             .take(2)
-            .map(|j| Planned {
+            .map(|job| Planned {
                 keyed: super::super::execute::Keyed {
                     key: "x".repeat(64),
-                    job: j.clone(),
+                    job,
                     inputs: serde_json::Value::Null,
                 },
                 cached: false,
                 waits_for: Vec::new(),
                 wave: 0,
             })
-            .collect();
+            .collect()
+    }
+
+    #[test]
+    fn the_estimate_gives_a_typical_time_from_where_stored_drops_ended() {
+        let p = pipe();
+        let planned = two_calibration_jobs(&p);
         let dir = tempfile::tempdir().unwrap();
         // Without stored drops: no typical time.
         let none = estimate(dir.path(), "ci", &["calibrate_gamma".into()], 1, &planned).unwrap();
@@ -1073,21 +1077,7 @@ mod tests {
     /// the kind is measured or taken from other stages.
     #[test]
     fn a_stage_with_stored_jobs_is_costed_at_its_own_rate() {
-        let p = pipe();
-        let planned: Vec<Planned> = ci_jobs(&p, "calibrate_gamma", 1e-4)
-            .into_iter()
-            .take(2)
-            .map(|job| Planned {
-                keyed: super::super::execute::Keyed {
-                    key: "x".repeat(64),
-                    job,
-                    inputs: serde_json::Value::Null,
-                },
-                cached: false,
-                waits_for: Vec::new(),
-                wave: 0,
-            })
-            .collect();
+        let planned = two_calibration_jobs(&pipe());
         let dir = tempfile::tempdir().unwrap();
         // 1000 × 1000 particle-steps in 1 s: 1e6 per second, at the threads one worker runs.
         let threads = crate::parallel::threads_per_worker(1);
