@@ -1335,7 +1335,7 @@ pub fn check_profile(
             .iter()
             .filter(|o| !o.evaluated)
             .flat_map(|o| o.missing_stages.iter().cloned())
-            .collect::<std::collections::BTreeSet<_>>()
+            .collect::<BTreeSet<_>>()
             .into_iter()
             .collect(),
     })
