@@ -710,11 +710,11 @@ impl Estimate {
                 })
                 .collect();
             t.push_str(&format!(
-                "\n{} stored jobs of their own, and their jobs to run are costed at those: {}",
+                "\n{} costed at those: {}",
                 if self.stage_rates.len() == 1 {
-                    "a stage has"
+                    "a stage has stored jobs of its own; its jobs to run are"
                 } else {
-                    "stages have"
+                    "stages have stored jobs of their own; their jobs to run are"
                 },
                 own.join(", ")
             ));
