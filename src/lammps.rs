@@ -172,7 +172,7 @@ pub struct ExportOptions {
 
 /// Exports a scenario file (`kind: rake` or an explicit simulation file).
 pub fn export_file(scenario_path: &Path, out: &Path, opts: ExportOptions) -> Result<Export> {
-    let (_, parsed) = scenario::read_any(scenario_path)?;
+    let (text, parsed) = scenario::read_any(scenario_path)?;
     let name = scenario_path.display().to_string();
     let (spec, duration) = match parsed {
         AnyScenario::Rake(r) => (
@@ -185,7 +185,7 @@ pub fn export_file(scenario_path: &Path, out: &Path, opts: ExportOptions) -> Res
         AnyScenario::Explicit(f) => {
             let s = f
                 .to_spec_for(scenario_path)
-                .map_err(FileError::in_file(scenario_path))?;
+                .map_err(FileError::in_file(scenario_path, &text))?;
             (s.spec, s.duration)
         }
         AnyScenario::Drop(_) => return Err(ExportError::Drop { name }),

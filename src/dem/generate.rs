@@ -81,29 +81,29 @@ fn normal(rng: &mut ChaCha8Rng) -> f64 {
 }
 
 impl DiameterDistribution {
+    /// The smallest and the largest diameter the distribution can produce [m].
+    pub fn diameter_bounds(&self) -> (f64, f64) {
+        match *self {
+            Self::Fixed { value } => (value, value),
+            Self::UniformNumber { min, max }
+            | Self::UniformVolume { min, max }
+            | Self::Lognormal { min, max, .. } => (min, max),
+        }
+    }
+
     /// The largest diameter the distribution can produce [m].
     pub fn max_diameter(&self) -> f64 {
-        match *self {
-            Self::Fixed { value } => value,
-            Self::UniformNumber { max, .. }
-            | Self::UniformVolume { max, .. }
-            | Self::Lognormal { max, .. } => max,
-        }
+        self.diameter_bounds().1
     }
 
     /// The smallest diameter the distribution can produce [m].
     pub fn min_diameter(&self) -> f64 {
-        match *self {
-            Self::Fixed { value } => value,
-            Self::UniformNumber { min, .. }
-            | Self::UniformVolume { min, .. }
-            | Self::Lognormal { min, .. } => min,
-        }
+        self.diameter_bounds().0
     }
 
     /// Checks the parameters; the error names the bad one.
     pub fn validate(&self) -> Result<(), GenerateError> {
-        let (lo, hi) = (self.min_diameter(), self.max_diameter());
+        let (lo, hi) = self.diameter_bounds();
         if !(lo > 0.0 && lo.is_finite() && hi.is_finite()) {
             return Err(GenerateError::MinDiameter { min: lo });
         }

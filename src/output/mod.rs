@@ -517,7 +517,9 @@ pub fn run_file(path: &Path, out: &Path, o: &SimOptions) -> Result<SimReport> {
             return finish_experiment(out, &sim, &result, ck.as_ref());
         }
     };
-    let sc = file.to_spec_for(path).map_err(FileError::in_file(path))?;
+    let sc = file
+        .to_spec_for(path)
+        .map_err(FileError::in_file(path, &text))?;
     let opts = OutputOptions {
         trajectory: !o.no_trajectory,
         dump: !o.no_dump,

@@ -578,43 +578,12 @@ impl Pipeline {
                 }
             };
             let check_method = |key: String, m: &PourMethod| -> Result<(), ConfigError> {
-                match *m {
-                    PourMethod::Funnel {
-                        drop_ratio,
-                        outlet_diameters,
-                    } => {
-                        if !(drop_ratio > 0.0 && drop_ratio.is_finite()) {
-                            return Err(self.error(
-                                &format!("{key}.drop_ratio"),
-                                format!("{drop_ratio}: the outlet's height over the dish diameter must be > 0 (the paper's: 0.8333)"),
-                            ));
-                        }
-                        if !(outlet_diameters >= 1.0 && outlet_diameters.is_finite()) {
-                            return Err(self.error(
-                                &format!("{key}.outlet_diameters"),
-                                format!("{outlet_diameters}: the outlet must be at least one largest particle wide (default 8)"),
-                            ));
-                        }
-                    }
-                    PourMethod::Cylinder {
-                        radius_ratio,
-                        lift_speed,
-                    } => {
-                        if !(radius_ratio > 0.0 && radius_ratio < 1.0) {
-                            return Err(self.error(
-                                &format!("{key}.radius_ratio"),
-                                format!("{radius_ratio}: the cylinder's radius over the dish's must lie in (0, 1), the cylinder standing on the dish"),
-                            ));
-                        }
-                        if !(lift_speed > 0.0 && lift_speed.is_finite()) {
-                            return Err(self.error(
-                                &format!("{key}.lift_speed"),
-                                format!("{lift_speed}: the cylinder is lifted at a speed > 0 m/s (10 mm/s here)"),
-                            ));
-                        }
-                    }
-                }
-                Ok(())
+                m.check().map_err(|e| {
+                    self.error(
+                        &format!("{key}.{}", e.key),
+                        format!("{}: {}", e.value, e.why),
+                    )
+                })
             };
             match st {
                 StageDef::CalibrateGamma {

@@ -34,6 +34,8 @@ use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;
 
 use super::checkpoint::{self, Checkpointer};
+use super::error::{RunError, SpecError};
+use super::experiment::{Experiment, PowderOnSteel, check_materials, powder_block};
 use crate::analysis::{self, ReposeOptions};
 use crate::dem::{
     self, ContactModel, DiameterDistribution, Domain, Material, PairOverride, Satellites,
@@ -64,6 +66,69 @@ pub enum PourMethod {
         #[serde(default = "default_lift_speed")]
         lift_speed: f64,
     },
+}
+
+/// A parameter of a [`PourMethod`] outside its range ([`PourMethod::check`]).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("method.{key} is {value}: {why}")]
+pub struct MethodError {
+    /// The key below `method`: `drop_ratio`, `outlet_diameters`, `radius_ratio`, `lift_speed`.
+    pub key: &'static str,
+    /// The value given.
+    pub value: f64,
+    /// What the value must be.
+    pub why: &'static str,
+}
+
+impl PourMethod {
+    /// Checks the method's parameters: the one place both a scenario file and `pipeline.yaml`
+    /// are checked against.
+    pub fn check(&self) -> Result<(), MethodError> {
+        let bad = |key, value, why| Err(MethodError { key, value, why });
+        match *self {
+            PourMethod::Funnel {
+                drop_ratio,
+                outlet_diameters,
+            } => {
+                if !(drop_ratio > 0.0 && drop_ratio.is_finite()) {
+                    return bad(
+                        "drop_ratio",
+                        drop_ratio,
+                        "the outlet's height over the dish diameter must be > 0 (the paper's: 0.8333)",
+                    );
+                }
+                if !(outlet_diameters >= 1.0 && outlet_diameters.is_finite()) {
+                    return bad(
+                        "outlet_diameters",
+                        outlet_diameters,
+                        "the funnel's outlet width in largest particle diameters must be a finite \
+                         number of at least 1 (default 8)",
+                    );
+                }
+            }
+            PourMethod::Cylinder {
+                radius_ratio,
+                lift_speed,
+            } => {
+                if !(radius_ratio > 0.0 && radius_ratio < 1.0) {
+                    return bad(
+                        "radius_ratio",
+                        radius_ratio,
+                        "the cylinder's radius over the dish's must lie in (0, 1), the cylinder \
+                         standing on the dish",
+                    );
+                }
+                if !(lift_speed > 0.0 && lift_speed.is_finite()) {
+                    return bad(
+                        "lift_speed",
+                        lift_speed,
+                        "the cylinder is lifted at a speed > 0 m/s (10 mm/s here)",
+                    );
+                }
+            }
+        }
+        Ok(())
+    }
 }
 
 fn default_drop_ratio() -> f64 {
@@ -249,24 +314,18 @@ impl DropSpec {
     }
 
     /// The engine specification (materials 0 = powder, 1 = steel).
-    pub fn simulation_spec(&self) -> Result<SimulationSpec, super::SpecError> {
-        super::check_materials(&self.powder, &self.steel, &self.diameter)?;
+    pub fn simulation_spec(&self) -> Result<SimulationSpec, SpecError> {
+        check_materials(&self.powder, &self.steel, &self.diameter)?;
         if self.count == 0 {
-            return Err(super::SpecError::NoParticles);
+            return Err(SpecError::NoParticles);
         }
-        if let PourMethod::Funnel {
-            outlet_diameters, ..
-        } = self.method
-            && !(outlet_diameters >= 1.0 && outlet_diameters.is_finite())
-        {
-            return Err(super::SpecError::Outlet(outlet_diameters));
-        }
+        self.method.check()?;
         let g = self.geometry();
         let dmax = self.diameter.max_diameter();
         if g.dish_r < 5.0 * dmax {
-            return Err(super::SpecError::SmallDish { radius: g.dish_r });
+            return Err(SpecError::SmallDish { radius: g.dish_r });
         }
-        let powder = super::powder_block(
+        let powder = powder_block(
             self.count,
             &self.diameter,
             (g.fill_lo, g.fill_hi),
@@ -347,7 +406,7 @@ impl DropSpec {
             periodic: [false; 3],
         };
         let materials =
-            super::PowderOnSteel::new(&self.powder, &self.steel, &self.wall_contact, self.contact);
+            PowderOnSteel::new(&self.powder, &self.steel, &self.wall_contact, self.contact);
         Ok(materials.spec(
             self.rayleigh_fraction,
             domain,
@@ -384,7 +443,7 @@ impl DropSpec {
     }
 }
 
-impl super::Experiment for DropSpec {
+impl Experiment for DropSpec {
     type Outcome = DropResult;
 
     /// Runs the pour, continued from the checkpoint if there is one (see [`super::checkpoint`]),
@@ -392,7 +451,7 @@ impl super::Experiment for DropSpec {
     fn run_checkpointed(
         &self,
         mut ck: Option<&mut Checkpointer>,
-    ) -> Result<(DropResult, Simulation), super::RunError> {
+    ) -> Result<(DropResult, Simulation), RunError> {
         let spec = self.simulation_spec()?;
         let g = self.geometry();
         let fresh = DropProgress {

@@ -16,7 +16,7 @@
 
 use std::path::PathBuf;
 
-use super::KeyError;
+use super::file::KeyError;
 use crate::analysis::MeasureError;
 use crate::atomic::AtomicError;
 use crate::dem::{EngineError, GenerateError, MaterialError};
@@ -57,12 +57,9 @@ pub enum SpecError {
     /// A dish radius [m] below 5 largest diameters.
     #[error("dish radius {radius:.3e} m is less than 5 largest diameters: more particles needed")]
     SmallDish { radius: f64 },
-    /// A funnel outlet narrower than one largest diameter, or not a number.
-    #[error(
-        "method.outlet_diameters is {0}: the funnel's outlet width in largest particle \
-         diameters must be a finite number of at least 1 (default 8)"
-    )]
-    Outlet(f64),
+    /// A pour method's parameter out of its range.
+    #[error(transparent)]
+    Method(#[from] super::drop::MethodError),
     /// The particles cannot be generated in their region.
     #[error(transparent)]
     Generate(#[from] GenerateError),
@@ -190,17 +187,25 @@ pub enum FileError {
         error: std::io::Error,
     },
     /// The file does not parse or validate as a scenario.
-    #[error("in {}: {error}", .path.display())]
+    #[error("in {}{}: {error}", .path.display(), .error.line.map(|l| format!(", line {l}")).unwrap_or_default())]
     In { path: PathBuf, error: KeyError },
 }
 
 impl FileError {
-    /// The error of a key of the scenario file at `path`.
-    pub fn in_file(path: &std::path::Path) -> impl Fn(KeyError) -> FileError {
-        let path = path.to_path_buf();
-        move |error| FileError::In {
-            path: path.clone(),
-            error,
+    /// The error of a key of the scenario file at `path`, whose text is `text`: at the line the
+    /// parser gave, or else at the key's line in the file as written.
+    pub fn in_file<'a>(
+        path: &'a std::path::Path,
+        text: &'a str,
+    ) -> impl Fn(KeyError) -> FileError + 'a {
+        move |mut error| {
+            if error.line.is_none() {
+                error.line = crate::yaml::line_of(text, &error.key);
+            }
+            FileError::In {
+                path: path.to_path_buf(),
+                error,
+            }
         }
     }
 }

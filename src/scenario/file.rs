@@ -262,19 +262,24 @@ pub struct Scenario {
     pub output_interval: f64,
 }
 
-/// An error in a scenario file, with the key path.
+/// An error in a scenario file, with the key path and, when known, the line of the file as
+/// written.
 #[derive(Debug, thiserror::Error)]
 #[error("{key}: {message}")]
 pub struct KeyError {
     /// Path of the offending key, e.g. `walls[1].blade.gap`.
     pub key: String,
     pub message: String,
+    /// The 1-based line of the file the error is at (the parser's, or the key's line found by
+    /// [`crate::yaml::line_of`]).
+    pub line: Option<usize>,
 }
 
 fn err(key: impl Into<String>, message: impl Into<String>) -> KeyError {
     KeyError {
         key: key.into(),
         message: message.into(),
+        line: None,
     }
 }
 
@@ -292,7 +297,10 @@ pub fn parse(text: &str) -> Result<SimFile, KeyError> {
             .strip_prefix(&format!("{key}: "))
             .map(str::to_string)
             .unwrap_or(msg);
-        err(key, msg)
+        KeyError {
+            line: e.line,
+            ..err(key, msg)
+        }
     })
 }
 

@@ -3,6 +3,8 @@
 //! - [`file`]: the explicit scenario file (materials, particles, walls, run control);
 //! - [`rake`]: the raking experiment (Figs. 9–12);
 //! - [`drop`]: the angle-of-repose experiment (Table 1), by funnel or lifted cylinder;
+//! - `experiment`: what the two share (the [`Experiment`] trait, the powder-on-steel engine
+//!   specification, the lattice block of powder), below both;
 //! - [`error`]: why a raking or angle-of-repose specification cannot be simulated ([`SpecError`]),
 //!   a checkpoint not used ([`CheckpointError`]), a run failed ([`RunError`]), a scenario file
 //!   not read ([`FileError`]) or one that gives no bed measurement ([`BedScenarioError`]).
@@ -13,33 +15,14 @@
 pub mod checkpoint;
 pub mod drop;
 pub mod error;
+mod experiment;
 pub mod file;
 pub mod rake;
 
 pub use checkpoint::Checkpointer;
-
-use crate::dem::Simulation;
-
-/// A scenario that runs to its measurement: a pour ([`DropSpec`]) or a raking ([`RakeSpec`]).
-pub trait Experiment {
-    /// What the run measures.
-    type Outcome;
-
-    /// Runs the experiment from the start, or from `ck`'s checkpoint if it holds one, saving new
-    /// checkpoints as they fall due ([`checkpoint`]); the result is bitwise that of an
-    /// uninterrupted run.
-    fn run_checkpointed(
-        &self,
-        ck: Option<&mut Checkpointer>,
-    ) -> Result<(Self::Outcome, Simulation), RunError>;
-
-    /// Runs the experiment from the start, without checkpoints.
-    fn run(&self) -> Result<(Self::Outcome, Simulation), RunError> {
-        self.run_checkpointed(None)
-    }
-}
-pub use drop::{DropResult, DropSpec, PourMethod};
+pub use drop::{DropResult, DropSpec, MethodError, PourMethod};
 pub use error::{BedScenarioError, CheckpointError, FileError, RunError, SpecError};
+pub use experiment::Experiment;
 pub use file::{KeyError, Scenario, SimFile, parse};
 pub use rake::{RakeResult, RakeSpec};
 
@@ -53,9 +36,12 @@ pub enum AnyScenario {
 }
 
 fn typed<T: serde::de::DeserializeOwned>(text: &str) -> Result<T, KeyError> {
+    // No line: `text` is the file re-serialised without its `kind`, whose lines are not the
+    // file's; [`read_any`] finds the key's line in the file as written.
     crate::yaml::from_str(text).map_err(|e| KeyError {
         message: e.message,
         key: e.key,
+        line: None,
     })
 }
 
@@ -64,6 +50,7 @@ pub fn parse_any(text: &str) -> Result<AnyScenario, KeyError> {
     let value: serde_yaml::Value = serde_yaml::from_str(text).map_err(|e| KeyError {
         key: "(top level)".into(),
         message: e.to_string(),
+        line: e.location().map(|l| l.line()),
     })?;
     let kind = value
         .get("kind")
@@ -80,6 +67,7 @@ pub fn parse_any(text: &str) -> Result<AnyScenario, KeyError> {
         Some("rake") => Ok(AnyScenario::Rake(Box::new(typed(&strip(value))?))),
         Some("drop") => Ok(AnyScenario::Drop(Box::new(typed(&strip(value))?))),
         Some(other) => Err(KeyError {
+            line: crate::yaml::line_of(text, "kind"),
             key: "kind".into(),
             message: format!(
                 "`{other}` is not a scenario kind: use rake, drop, or no `kind` for an explicit file"
@@ -94,7 +82,7 @@ pub fn read_any(path: &std::path::Path) -> Result<(String, AnyScenario), FileErr
         path: path.to_path_buf(),
         error,
     })?;
-    let parsed = parse_any(&text).map_err(FileError::in_file(path))?;
+    let parsed = parse_any(&text).map_err(FileError::in_file(path, &text))?;
     Ok((text, parsed))
 }
 
@@ -115,100 +103,31 @@ pub fn bed_measurement(
     })
 }
 
-/// Validates the materials (`powder`, `steel`) and the diameter distribution of an experiment,
-/// in that order: the first checks of [`RakeSpec`] and [`DropSpec`].
-fn check_materials(
-    powder: &crate::dem::Material,
-    steel: &crate::dem::Material,
-    diameter: &crate::dem::DiameterDistribution,
-) -> Result<(), SpecError> {
-    powder.validate().map_err(SpecError::material("powder"))?;
-    steel.validate().map_err(SpecError::material("steel"))?;
-    diameter.validate().map_err(SpecError::Diameter)
-}
+#[cfg(test)]
+mod tests {
+    use super::*;
 
-/// What a raking and an angle-of-repose experiment share in their engine specification: the
-/// powder (material 0) on steel (material 1) with the powder–steel override, the contact law,
-/// gravity, and the engine's default skin and overlap guard.
-struct PowderOnSteel<'a> {
-    powder: &'a crate::dem::Material,
-    steel: &'a crate::dem::Material,
-    wall_contact: &'a crate::dem::PairOverride,
-    contact: crate::dem::ContactModel,
-}
-
-impl<'a> PowderOnSteel<'a> {
-    fn new(
-        powder: &'a crate::dem::Material,
-        steel: &'a crate::dem::Material,
-        wall_contact: &'a crate::dem::PairOverride,
-        contact: crate::dem::ContactModel,
-    ) -> Self {
-        PowderOnSteel {
-            powder,
-            steel,
-            wall_contact,
-            contact,
+    /// The error of a scenario file, as `read_any` reports it.
+    fn file_error(text: &str) -> String {
+        let path = std::path::Path::new("s.yaml");
+        match parse_any(text).map_err(FileError::in_file(path, text)) {
+            Err(e) => e.to_string(),
+            Ok(_) => panic!("{text} parsed"),
         }
     }
 
-    /// The engine specification with the experiment's time step (a fraction of the Rayleigh
-    /// time) and its own box, powder, walls and floor.
-    fn spec(
-        &self,
-        rayleigh_fraction: f64,
-        domain: crate::dem::Domain,
-        (particles, clumps): (Vec<crate::dem::ParticleInit>, Vec<Vec<usize>>),
-        walls: Vec<crate::dem::Wall>,
-        remove_below: Option<f64>,
-    ) -> crate::dem::SimulationSpec {
-        crate::dem::SimulationSpec {
-            materials: vec![self.powder.clone(), self.steel.clone()],
-            overrides: vec![((0, 1), self.wall_contact.clone())],
-            contact: self.contact,
-            gravity: crate::dem::V3::new(0.0, 0.0, -9.81),
-            domain,
-            particles,
-            walls,
-            remove_below,
-            time_step: crate::dem::TimeStep::Auto {
-                fraction: rayleigh_fraction,
-            },
-            skin: None,
-            max_overlap_fraction: 0.2,
-            allow_initial_overlap: false,
-            clumps,
-        }
+    #[test]
+    fn scenario_file_errors_name_the_line_of_the_file_as_written() {
+        // A `kind: rake` file is read without its `kind`; the line is still the file's.
+        let e = file_error("# a raking run\nkind: rake\n\ncount: 10\nspeed: fast\n");
+        assert!(e.starts_with("in s.yaml, line 5: speed: "), "{e}");
+        // An explicit file: the parser's line.
+        let e = file_error("duration: 1.0\n\nwalls: 3\n");
+        assert!(e.starts_with("in s.yaml, line 3: walls"), "{e}");
+        // A kind that does not exist, and a syntax error.
+        let e = file_error("\nkind: stir\n");
+        assert!(e.starts_with("in s.yaml, line 2: kind: `stir`"), "{e}");
+        let e = file_error("kind: rake\ncount: [1,\n");
+        assert!(e.contains("line "), "{e}");
     }
-}
-
-/// `count` powder particles (material 0) at rest on a lattice in the box `lo`–`hi`, with the
-/// clumps among them when some carry satellites.
-fn powder_block(
-    count: usize,
-    diameter: &crate::dem::DiameterDistribution,
-    (lo, hi): (crate::dem::V3, crate::dem::V3),
-    seed: u64,
-    satellites: Option<&crate::dem::Satellites>,
-) -> Result<(Vec<crate::dem::ParticleInit>, Vec<Vec<usize>>), SpecError> {
-    let (block, clumps) = crate::dem::generate_clumped_block(
-        count,
-        diameter,
-        lo,
-        hi,
-        crate::dem::Placement::Lattice,
-        seed,
-        satellites,
-    )?;
-    let particles = block
-        .into_iter()
-        .map(|(p, r)| crate::dem::ParticleInit {
-            material: 0,
-            radius: r,
-            position: p,
-            velocity: crate::dem::V3::zeros(),
-            angular_velocity: crate::dem::V3::zeros(),
-        })
-        .collect();
-    Ok((particles, clumps))
 }

@@ -14,7 +14,9 @@
 use serde::{Deserialize, Serialize};
 
 use super::checkpoint::{self, Checkpointer};
-use super::measure_bed;
+use super::error::{RunError, SpecError};
+use super::experiment::{Experiment, PowderOnSteel, check_materials, powder_block};
+use crate::analysis::measure::measure_bed;
 use crate::analysis::{self, ContactAngles, Region};
 use crate::dem::{
     self, ContactModel, DiameterDistribution, Domain, Material, PairOverride, Satellites,
@@ -163,18 +165,18 @@ impl BladeMount {
         }
     }
 
-    fn check(&self) -> Result<(), super::SpecError> {
+    fn check(&self) -> Result<(), SpecError> {
         for (k, v) in [
             ("preload_overlap", self.preload_overlap),
             ("travel_diameters", self.travel_diameters),
             ("mass_particles", self.mass_particles),
         ] {
             if !(v > 0.0 && v.is_finite()) {
-                return Err(super::SpecError::MountNotPositive { key: k, value: v });
+                return Err(SpecError::MountNotPositive { key: k, value: v });
             }
         }
         if !(self.damping_ratio >= 0.0 && self.damping_ratio.is_finite()) {
-            return Err(super::SpecError::MountDamping(self.damping_ratio));
+            return Err(SpecError::MountDamping(self.damping_ratio));
         }
         Ok(())
     }
@@ -318,8 +320,8 @@ impl RakeResult {
 }
 
 impl RakeSpec {
-    fn check(&self) -> Result<(), super::SpecError> {
-        super::check_materials(&self.powder, &self.steel, &self.diameter)?;
+    fn check(&self) -> Result<(), SpecError> {
+        check_materials(&self.powder, &self.steel, &self.diameter)?;
         for (k, v) in [
             ("length", self.length),
             ("width", self.width),
@@ -331,22 +333,22 @@ impl RakeSpec {
             ("sample_interval", self.sample_interval),
         ] {
             if !(v > 0.0 && v.is_finite()) {
-                return Err(super::SpecError::NotPositive { key: k, value: v });
+                return Err(SpecError::NotPositive { key: k, value: v });
             }
         }
         if !(self.gap >= 0.0) {
-            return Err(super::SpecError::NegativeGap(self.gap));
+            return Err(SpecError::NegativeGap(self.gap));
         }
         let dmax = self.diameter.max_diameter();
         if dmax > self.width / 2.0 || dmax > self.height / 2.0 {
-            return Err(super::SpecError::TooLarge {
+            return Err(SpecError::TooLarge {
                 dmax,
                 width: self.width,
                 height: self.height,
             });
         }
         if self.count == 0 {
-            return Err(super::SpecError::NoParticles);
+            return Err(SpecError::NoParticles);
         }
         if let Some(m) = &self.blade_mount {
             m.check()?;
@@ -363,12 +365,12 @@ impl RakeSpec {
     }
 
     /// The engine specification (materials 0 = powder, 1 = steel).
-    pub fn simulation_spec(&self) -> Result<SimulationSpec, super::SpecError> {
+    pub fn simulation_spec(&self) -> Result<SimulationSpec, SpecError> {
         self.check()?;
         let dmax = self.diameter.max_diameter();
         let t = self.blade_thickness;
         let heap = self.heap_length();
-        let powder = super::powder_block(
+        let powder = powder_block(
             self.count,
             &self.diameter,
             (V3::zeros(), V3::new(heap, self.width, self.heap_height)),
@@ -413,7 +415,7 @@ impl RakeSpec {
             periodic: [false, true, false],
         };
         let materials =
-            super::PowderOnSteel::new(&self.powder, &self.steel, &self.wall_contact, self.contact);
+            PowderOnSteel::new(&self.powder, &self.steel, &self.wall_contact, self.contact);
         Ok(materials.spec(self.rayleigh_fraction, domain, powder, walls, None))
     }
 
@@ -425,7 +427,7 @@ impl RakeSpec {
     }
 }
 
-impl super::Experiment for RakeSpec {
+impl Experiment for RakeSpec {
     type Outcome = RakeResult;
 
     /// Runs the settling and the blade's pass, continued from the checkpoint if there is one
@@ -434,7 +436,7 @@ impl super::Experiment for RakeSpec {
     fn run_checkpointed(
         &self,
         mut ck: Option<&mut Checkpointer>,
-    ) -> Result<(RakeResult, Simulation), super::RunError> {
+    ) -> Result<(RakeResult, Simulation), RunError> {
         let spec = self.simulation_spec()?;
         let dmax = self.diameter.max_diameter();
         let fresh = RakeProgress {

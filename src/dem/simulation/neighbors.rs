@@ -5,7 +5,7 @@ use rayon::prelude::*;
 
 use super::super::V3;
 use super::super::contact::History;
-use super::super::neighbor::CellGrid;
+use super::super::neighbor::{CellGrid, Csr};
 use super::{BLOCK, Contacts, NO_BODY, Reaction, Simulation};
 
 impl Simulation {
@@ -34,78 +34,53 @@ impl Simulation {
         let shifts: Vec<V3> = (0..self.walls.len()).map(|w| self.wall_shift(w)).collect();
         let walls = &self.walls;
 
-        /// One block's share of the new lists: flat partners and per-row lengths.
-        #[derive(Default)]
-        struct Block {
-            partner: Vec<u32>,
-            len: Vec<u32>,
-            hist: Vec<History>,
-            roll: Vec<[f64; 3]>,
-            wpartner: Vec<u32>,
-            wlen: Vec<u32>,
-            whist: Vec<History>,
-            wroll: Vec<[f64; 3]>,
-        }
         let have_old = old.pairs.start.len() == n + 1;
-        let blocks: Vec<Block> = (0..n.div_ceil(BLOCK))
+        let (old_pairs, old_walls) = (
+            OldList {
+                list: &old.pairs,
+                hist: &old.pair_hist,
+                roll: &old.pair_roll,
+            },
+            OldList {
+                list: &old.walls,
+                hist: &old.wall_hist,
+                roll: &old.wall_roll,
+            },
+        );
+        let blocks: Vec<(Rows, Rows)> = (0..n.div_ceil(BLOCK))
             .into_par_iter()
             .map(|b| {
-                let mut blk = Block::default();
+                let (mut pairs, mut wall_rows) = (Rows::default(), Rows::default());
                 for i in b * BLOCK..((b + 1) * BLOCK).min(n) {
-                    let (p0, w0) = (blk.partner.len(), blk.wpartner.len());
+                    let (p0, w0) = (pairs.partner.len(), wall_rows.partner.len());
                     if alive[i] {
                         grid.for_each_near(&pos[i], |j| {
                             if j > i && (body_of[i] == NO_BODY || body_of[i] != body_of[j]) {
                                 let cut = radius[i] + radius[j] + skin;
                                 if per.delta(&pos[i], &pos[j]).norm_squared() < cut * cut {
-                                    blk.partner.push(j as u32);
+                                    pairs.partner.push(j as u32);
                                 }
                             }
                         });
-                        blk.partner[p0..].sort_unstable();
+                        pairs.partner[p0..].sort_unstable();
                         for (w, wall) in walls.iter().enumerate() {
                             let (dist, _) = wall.shape.distance(&pos[i], &shifts[w]);
                             if dist < radius[i] + skin {
-                                blk.wpartner.push(w as u32);
+                                wall_rows.partner.push(w as u32);
                             }
                         }
                     }
-                    for k in p0..blk.partner.len() {
-                        let e = if have_old {
-                            old.pairs.find(i, blk.partner[k])
-                        } else {
-                            None
-                        };
-                        blk.hist
-                            .push(e.map(|e| old.pair_hist[e]).unwrap_or_default());
-                        if rolling {
-                            blk.roll
-                                .push(e.map(|e| old.pair_roll[e]).unwrap_or_default());
-                        }
-                    }
-                    for k in w0..blk.wpartner.len() {
-                        let e = if have_old {
-                            old.walls.find(i, blk.wpartner[k])
-                        } else {
-                            None
-                        };
-                        blk.whist
-                            .push(e.map(|e| old.wall_hist[e]).unwrap_or_default());
-                        if rolling {
-                            blk.wroll
-                                .push(e.map(|e| old.wall_roll[e]).unwrap_or_default());
-                        }
-                    }
-                    blk.len.push((blk.partner.len() - p0) as u32);
-                    blk.wlen.push((blk.wpartner.len() - w0) as u32);
+                    let old = have_old.then_some((&old_pairs, &old_walls));
+                    pairs.close_row(i, p0, old.map(|o| o.0), rolling);
+                    wall_rows.close_row(i, w0, old.map(|o| o.1), rolling);
                 }
-                blk
+                (pairs, wall_rows)
             })
             .collect();
         drop(old);
         let mut c = Contacts::default();
-        let total: usize = blocks.iter().map(|b| b.partner.len()).sum();
-        let wtotal: usize = blocks.iter().map(|b| b.wpartner.len()).sum();
+        let total: usize = blocks.iter().map(|b| b.0.partner.len()).sum();
+        let wtotal: usize = blocks.iter().map(|b| b.1.partner.len()).sum();
         c.pairs.start.reserve(n + 1);
         c.walls.start.reserve(n + 1);
         c.pairs.start.push(0);
@@ -114,21 +89,9 @@ impl Simulation {
         c.pair_hist.reserve(total);
         c.walls.partner.reserve(wtotal);
         c.wall_hist.reserve(wtotal);
-        for b in blocks {
-            for l in b.len {
-                let last = *c.pairs.start.last().unwrap();
-                c.pairs.start.push(last + l);
-            }
-            for l in b.wlen {
-                let last = *c.walls.start.last().unwrap();
-                c.walls.start.push(last + l);
-            }
-            c.pairs.partner.extend(b.partner);
-            c.walls.partner.extend(b.wpartner);
-            c.pair_hist.extend(b.hist);
-            c.pair_roll.extend(b.roll);
-            c.wall_hist.extend(b.whist);
-            c.wall_roll.extend(b.wroll);
+        for (pairs, wall_rows) in blocks {
+            pairs.append_to(&mut c.pairs, &mut c.pair_hist, &mut c.pair_roll);
+            wall_rows.append_to(&mut c.walls, &mut c.wall_hist, &mut c.wall_roll);
         }
         c.reverse = c.pairs.transpose(n);
         c.reaction = vec![Reaction::default(); c.pairs.partner.len()];
@@ -136,5 +99,50 @@ impl Simulation {
         self.ref_pos.clone_from(&self.pos);
         self.ref_wall_shift = shifts;
         self.rebuilds += 1;
+    }
+}
+
+/// The lists of the step before a rebuild, one of pairs or of walls, with their history.
+struct OldList<'a> {
+    list: &'a Csr,
+    hist: &'a [History],
+    roll: &'a [[f64; 3]],
+}
+
+/// One block's share of a new list (pairs or walls): flat partners, per-row lengths, and the
+/// history each entry carries over from the list before the rebuild (zero for a new entry).
+#[derive(Default)]
+struct Rows {
+    partner: Vec<u32>,
+    len: Vec<u32>,
+    hist: Vec<History>,
+    roll: Vec<[f64; 3]>,
+}
+
+impl Rows {
+    /// Ends row `i`, whose partners start at `p0`: each entry takes the history its pair had in
+    /// `old` (when there is one), and the row's length is recorded.
+    fn close_row(&mut self, i: usize, p0: usize, old: Option<&OldList>, rolling: bool) {
+        for k in p0..self.partner.len() {
+            let e = old.and_then(|o| o.list.find(i, self.partner[k]).map(|e| (o, e)));
+            self.hist
+                .push(e.map(|(o, e)| o.hist[e]).unwrap_or_default());
+            if rolling {
+                self.roll
+                    .push(e.map(|(o, e)| o.roll[e]).unwrap_or_default());
+            }
+        }
+        self.len.push((self.partner.len() - p0) as u32);
+    }
+
+    /// Appends the block's rows to the whole list.
+    fn append_to(self, list: &mut Csr, hist: &mut Vec<History>, roll: &mut Vec<[f64; 3]>) {
+        for l in self.len {
+            let last = *list.start.last().unwrap();
+            list.start.push(last + l);
+        }
+        list.partner.extend(self.partner);
+        hist.extend(self.hist);
+        roll.extend(self.roll);
     }
 }
