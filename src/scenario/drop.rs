@@ -34,7 +34,7 @@ use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;
 
 use super::checkpoint::{self, Checkpointer};
-use super::error::{RunError, SpecError};
+use super::error::{MethodError, RunError, SpecError};
 use super::experiment::{Experiment, PowderOnSteel, check_materials, powder_block};
 use crate::analysis::{self, ReposeOptions};
 use crate::dem::{
@@ -66,18 +66,6 @@ pub enum PourMethod {
         #[serde(default = "default_lift_speed")]
         lift_speed: f64,
     },
-}
-
-/// A parameter of a [`PourMethod`] outside its range ([`PourMethod::check`]).
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-#[error("method.{key} is {value}: {why}")]
-pub struct MethodError {
-    /// The key below `method`: `drop_ratio`, `outlet_diameters`, `radius_ratio`, `lift_speed`.
-    pub key: &'static str,
-    /// The value given.
-    pub value: f64,
-    /// What the value must be.
-    pub why: &'static str,
 }
 
 impl PourMethod {

@@ -59,10 +59,22 @@ pub enum SpecError {
     SmallDish { radius: f64 },
     /// A pour method's parameter out of its range.
     #[error(transparent)]
-    Method(#[from] super::drop::MethodError),
+    Method(#[from] MethodError),
     /// The particles cannot be generated in their region.
     #[error(transparent)]
     Generate(#[from] GenerateError),
+}
+
+/// A parameter of a [`super::PourMethod`] outside its range ([`super::PourMethod::check`]).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("method.{key} is {value}: {why}")]
+pub struct MethodError {
+    /// The key below `method`: `drop_ratio`, `outlet_diameters`, `radius_ratio`, `lift_speed`.
+    pub key: &'static str,
+    /// The value given.
+    pub value: f64,
+    /// What the value must be.
+    pub why: &'static str,
 }
 
 impl SpecError {

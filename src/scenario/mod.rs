@@ -20,8 +20,8 @@ pub mod file;
 pub mod rake;
 
 pub use checkpoint::Checkpointer;
-pub use drop::{DropResult, DropSpec, MethodError, PourMethod};
-pub use error::{BedScenarioError, CheckpointError, FileError, RunError, SpecError};
+pub use drop::{DropResult, DropSpec, PourMethod};
+pub use error::{BedScenarioError, CheckpointError, FileError, MethodError, RunError, SpecError};
 pub use experiment::Experiment;
 pub use file::{KeyError, Scenario, SimFile, parse};
 pub use rake::{RakeResult, RakeSpec};
