@@ -99,11 +99,16 @@ pub fn from_str<T: DeserializeOwned>(text: &str) -> Result<T, YamlError> {
         {
             message = tail.to_string();
         }
-        YamlError {
-            message,
-            key,
-            line: inner.location().map(|l| l.line()),
+        // The position is `line`; the message does not end with it again (" at line 3 column
+        // 8"), so that a caller that parsed a rewritten text can drop a position that is not
+        // the file's.
+        let line = inner.location().map(|l| l.line());
+        if line.is_some()
+            && let Some(i) = message.rfind(" at line ")
+        {
+            message.truncate(i);
         }
+        YamlError { message, key, line }
     })
 }
 
@@ -228,6 +233,8 @@ mod tests {
         let e = from_str::<Outer>(text).unwrap_err();
         assert_eq!(e.key, "a.gaps[1]");
         assert_eq!(e.line, Some(4));
+        // The position is said once, in `line`, not again at the end of the message.
+        assert!(!e.message.contains("line"), "{}", e.message);
         assert_eq!(line_of(text, "a.gaps[1]"), Some(4));
         assert_eq!(line_of(text, "a.gaps"), Some(2));
         assert_eq!(line_of(text, "b"), None);

@@ -171,3 +171,22 @@ fn the_outlet_test_files_are_funnel_piles_with_a_16_diameter_outlet() {
     }
     assert_eq!(n, 3);
 }
+
+#[test]
+fn a_kind_file_error_is_at_the_line_of_the_file_as_written() {
+    // A `kind: rake` file is parsed without its `kind` line; the error still points into the
+    // file the user wrote, once, and not into the rewritten text (line 1 column 8 there).
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("rake.yaml");
+    std::fs::write(
+        &path,
+        "# a raking run\nkind: rake\n\ncount: 10\nspeed: fast\n",
+    )
+    .unwrap();
+    let e = match scenario::read_any(&path) {
+        Ok(_) => panic!("accepted"),
+        Err(e) => e.to_string(),
+    };
+    assert!(e.contains("rake.yaml, line 5: speed: invalid type"), "{e}");
+    assert!(!e.contains("at line"), "{e}");
+}

@@ -416,12 +416,6 @@ fn yaml_error(e: crate::yaml::YamlError, text: &str, name: &str) -> RecordingsEr
         None if full_path == "." => (None, String::new()),
         None => (None, full_path.clone()),
     };
-    // The line goes before the message (as in `pipeline.yaml` errors), not after it.
-    if let Some(i) = message.find(" at line ")
-        && line.is_some()
-    {
-        message.truncate(i);
-    }
     // (`crate::yaml::from_str` has taken the key path off the front of the message.)
     if key.is_empty() {
         // A missing field is reported at its parent: name the field itself.

@@ -355,12 +355,7 @@ impl Pipeline {
         })?;
         let file: PipelineFile = crate::yaml::from_str(&text).map_err(|e| {
             let key = e.key;
-            let msg = e
-                .message
-                .split(" at line ")
-                .next()
-                .unwrap_or(&e.message)
-                .to_string();
+            let msg = e.message;
             // An unknown key is found by name under its parent (positions inside tagged
             // enums are lost by the parser); otherwise the parser's own line.
             let unknown = msg
