@@ -269,7 +269,7 @@ pub struct Setup {
     /// Height of the funnel's outlet above the dish [m] (repose, `method: funnel`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub funnel_height: Option<f64>,
-    /// Cylinder radius over the dish radius, in (0, 1] (repose, `method: cylinder`).
+    /// Cylinder radius over the dish radius, in (0, 1) (repose, `method: cylinder`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub cylinder_radius_ratio: Option<f64>,
     /// Speed at which the cylinder is lifted [m/s] (repose, `method: cylinder`).
@@ -838,11 +838,12 @@ impl Observation {
             }
         }
         if let Some(r) = s.cylinder_radius_ratio
-            && r > 1.0
+            && !(r > 0.0 && r < 1.0)
         {
+            // As `PourMethod::check` asks of the pile the recording becomes.
             return Err(broken(
                 "setup.cylinder_radius_ratio",
-                format!("{r} > 1: the cylinder must fit in the dish (ratio in (0, 1])"),
+                format!("{r}: the cylinder must fit in the dish, standing on it (ratio in (0, 1))"),
             ));
         }
         if let Some(r) = s.dish_radius
