@@ -291,7 +291,10 @@ impl Store {
     /// How far a job not yet in the store has got: its checkpoint's step and simulated time
     /// and when it was saved. `None` without a checkpoint; an error text for one that cannot
     /// be read (damaged, or written by another engine: the next run starts the job afresh).
-    pub fn checkpoint_progress(&self, key: &str) -> Option<Result<CheckpointProgress, String>> {
+    pub fn checkpoint_progress(
+        &self,
+        key: &str,
+    ) -> Option<Result<CheckpointProgress, crate::dem::CheckpointError>> {
         let path = self
             .root
             .join(CHECKPOINTS)
@@ -299,13 +302,11 @@ impl Store {
         let bytes = fs::read(&path).ok()?;
         let saved = fs::metadata(&path).and_then(|m| m.modified()).ok();
         Some(
-            crate::dem::checkpoint::decode(&bytes)
-                .map(|(state, _)| CheckpointProgress {
-                    steps: state.steps(),
-                    time: state.time(),
-                    saved,
-                })
-                .map_err(|e| e.to_string()),
+            crate::dem::checkpoint::decode(&bytes).map(|(state, _)| CheckpointProgress {
+                steps: state.steps(),
+                time: state.time(),
+                saved,
+            }),
         )
     }
 
