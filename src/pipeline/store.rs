@@ -289,7 +289,7 @@ impl Store {
     }
 
     /// How far a job not yet in the store has got: its checkpoint's step and simulated time
-    /// and when it was saved. `None` without a checkpoint; an error text for one that cannot
+    /// and when it was saved. `None` without a checkpoint; the engine's error for one that cannot
     /// be read (damaged, or written by another engine: the next run starts the job afresh).
     pub fn checkpoint_progress(
         &self,
