@@ -6,7 +6,8 @@
 //! torque (the first half kick reads the last forces), which particles are alive, the clumps'
 //! rigid-body states, the neighbour lists with their contact and rolling history (the pair list
 //! itself, not just the touching pairs, so the next rebuild happens at the same step), the
-//! positions at the last rebuild, the walls' mounts, the jam events and the counters. The
+//! positions at the last rebuild, the walls' mounts, the jam events, the counters, and the
+//! storage order (each slot's particle id and the step it was last renewed). The
 //! static part (materials, walls, time step, the clumps' body frames) is rebuilt from the same
 //! [`SimulationSpec`](super::SimulationSpec), so a checkpoint is only valid with the spec that
 //! made it: the caller keys it by the job (the pipeline's cache key, a hash of the scenario
@@ -30,7 +31,7 @@ use super::walls::{JamEvent, MountState};
 pub const ENGINE_FINGERPRINT: &str = env!("RAKEDEM_ENGINE_FINGERPRINT");
 
 /// Format tag of the envelope; bumped when the layout changes.
-const FORMAT: &str = "rakedem-checkpoint-1";
+const FORMAT: &str = "rakedem-checkpoint-2";
 
 /// A clump's dynamic state (its frame and mass come from the spec).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -71,6 +72,10 @@ pub struct EngineState {
     pub(crate) worst: usize,
     pub(crate) mounts: Vec<MountState>,
     pub(crate) jams: Vec<JamEvent>,
+    /// The particle id in each slot (the arrays above are in slot order), and the step of the
+    /// last renumbering (`simulation::order`).
+    pub(crate) id_of: Vec<u32>,
+    pub(crate) sorted_at: u64,
 }
 
 impl EngineState {

@@ -25,7 +25,8 @@ use super::V3;
 /// One rigid body.
 #[derive(Debug, Clone)]
 pub(crate) struct Body {
-    /// Member particle indices, in increasing order.
+    /// Member slots (the engine's storage order, `simulation::order`), in the order the spec lists
+    /// the members: member k is at `offsets[k]`.
     pub members: Vec<u32>,
     /// Member centres in the body's principal frame, relative to the centre of mass [m].
     pub offsets: Vec<V3>,

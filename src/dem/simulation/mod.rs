@@ -5,8 +5,9 @@
 //! contact forces at the new positions and the closing half kick ([`forces`]). What a
 //! simulation is made of and how it is validated is in [`spec`].
 //!
-//! **Determinism.** Every floating-point sum has a fixed order that depends on the particle and
-//! pair indices only, never on the thread count: the force loop runs over blocks of particles in
+//! **Determinism.** Every floating-point sum has a fixed order that depends on the particles'
+//! slots and the pair indices only, never on the thread count (the slots follow a space-filling
+//! curve and are renewed at fixed steps, [`order`]): the force loop runs over blocks of particles in
 //! parallel, each particle sums its own row of the half neighbour list (and its walls) in row
 //! order and writes the reaction on its partner into that pair's slot; a second parallel pass
 //! adds, for each particle, the reactions stored for it, in increasing pair order (the transposed
@@ -15,12 +16,16 @@
 mod forces;
 mod integrate;
 mod neighbors;
+mod order;
 mod spec;
 
+pub use order::SORT_INTERVAL;
 pub use spec::{
     AUTO_RAYLEIGH_FRACTION, Domain, Energies, EngineError, MAX_RAYLEIGH_FRACTION, ParticleInit,
     SimulationSpec, TimeStep, rayleigh_time,
 };
+
+use std::sync::OnceLock;
 
 use super::V3;
 use super::checkpoint::{BodyState, EngineState};
@@ -29,6 +34,15 @@ use super::contact::{ContactModel, History};
 use super::material::{Material, PairParams};
 use super::neighbor::{Csr, Periodicity};
 use super::walls::{JamEvent, MountState, Wall};
+
+/// Whether `ids` holds every index below `n` once.
+fn is_permutation(ids: &[u32], n: usize) -> bool {
+    let mut seen = vec![false; n];
+    ids.len() == n
+        && ids
+            .iter()
+            .all(|&i| (i as usize) < n && !std::mem::replace(&mut seen[i as usize], true))
+}
 
 /// Particles per parallel work item. Results do not depend on it.
 const BLOCK: usize = 256;
@@ -142,12 +156,23 @@ pub struct Simulation {
     mounted: bool,
     /// Jam events so far, in order of their start.
     jams: Vec<JamEvent>,
+
+    /// The id (index in the spec) of the particle in each slot (see [`order`]).
+    id_of: Vec<u32>,
+    /// Whether every slot holds the particle of the same id (the accessors then lend the
+    /// storage itself).
+    in_id_order: bool,
+    /// Step of the last renumbering.
+    sorted_at: u64,
+    /// Id-ordered copies for the accessors.
+    by_id: order::ById,
 }
 
 impl Simulation {
     /// Advances one time step (velocity Verlet, as LAMMPS `fix nve/sphere`): half kick, drift,
     /// neighbour rebuild if needed, forces at the new positions, half kick.
     pub fn step(&mut self) -> Result<(), EngineError> {
+        self.by_id.state_changed();
         let needs_rebuild = self.kick_and_drift()?;
         self.time = (self.step + 1) as f64 * self.dt;
         self.step += 1;
@@ -198,11 +223,12 @@ impl Simulation {
         self.mounts[w]
     }
 
-    fn blow_up(&self, particle: usize, what: String) -> EngineError {
+    /// The blow-up error of the particle in `slot`.
+    fn blow_up(&self, slot: usize, what: String) -> EngineError {
         EngineError::BlowUp {
             step: self.step,
             time: self.time,
-            particle,
+            particle: self.id(slot),
             what,
             dt: self.dt,
             suggest: 0.5 * self.dt.min(AUTO_RAYLEIGH_FRACTION * self.rayleigh_min),
@@ -249,6 +275,8 @@ impl Simulation {
             worst: self.last_stats.worst,
             mounts: self.mounts.clone(),
             jams: self.jams.clone(),
+            id_of: self.id_of.clone(),
+            sorted_at: self.sorted_at,
         }
     }
 
@@ -269,6 +297,7 @@ impl Simulation {
             .iter()
             .all(|v| v.len() == n)
             && state.alive.len() == n
+            && is_permutation(&state.id_of, n)
             && state.bodies.len() == sim.bodies.len()
             && state.mounts.len() == sim.walls.len()
             && state.ref_wall_shift.len() == sim.walls.len()
@@ -296,6 +325,14 @@ impl Simulation {
                 sim.bodies.len()
             )));
         }
+        // The static arrays into the saved slots: from the order `new` chose to the saved one.
+        let from: Vec<u32> = state
+            .id_of
+            .iter()
+            .map(|&id| sim.slot(id as usize) as u32)
+            .collect();
+        sim.apply_order(&from);
+        sim.sorted_at = state.sorted_at;
         for (b, s) in sim.bodies.iter_mut().zip(state.bodies) {
             b.x = s.x;
             b.v = s.v;
@@ -341,7 +378,9 @@ impl Simulation {
 
     /// Sets a particle's velocity [m/s] (prescribed motion between steps, e.g. a test rig).
     /// For a clump member, sets its clump's centre-of-mass velocity (the spin is kept).
-    pub fn set_velocity(&mut self, i: usize, v: V3) {
+    pub fn set_velocity(&mut self, id: usize, v: V3) {
+        self.by_id.state_changed();
+        let i = self.slot(id);
         match self.body_of[i] {
             NO_BODY => self.vel[i] = v,
             b => {
@@ -385,41 +424,50 @@ impl Simulation {
     pub fn is_empty(&self) -> bool {
         self.pos.is_empty()
     }
-    /// Positions [m] (periodic axes wrapped into the box).
+    /// `v` (a per-slot array) in id order, from `cache` (filled on first use).
+    fn in_ids<'a, T: Copy>(&'a self, v: &'a [T], cache: &'a OnceLock<Vec<T>>) -> &'a [T] {
+        if self.in_id_order {
+            v
+        } else {
+            cache.get_or_init(|| order::by_id(v, &self.id_of))
+        }
+    }
+    /// Positions [m] (periodic axes wrapped into the box), by particle id (the index in the
+    /// spec's list), as every accessor.
     pub fn positions(&self) -> &[V3] {
-        &self.pos
+        self.in_ids(&self.pos, &self.by_id.pos)
     }
     /// Velocities [m/s].
     pub fn velocities(&self) -> &[V3] {
-        &self.vel
+        self.in_ids(&self.vel, &self.by_id.vel)
     }
     /// Angular velocities [rad/s].
     pub fn angular_velocities(&self) -> &[V3] {
-        &self.omega
+        self.in_ids(&self.omega, &self.by_id.omega)
     }
     /// Radii [m].
     pub fn radii(&self) -> &[f64] {
-        &self.radius
+        self.in_ids(&self.radius, &self.by_id.radius)
     }
     /// Masses [kg].
     pub fn masses(&self) -> &[f64] {
-        &self.mass
+        self.in_ids(&self.mass, &self.by_id.mass)
     }
-    /// Material index per particle.
-    pub fn material_of(&self, i: usize) -> usize {
-        self.material[i] as usize
+    /// Material index of particle `id`.
+    pub fn material_of(&self, id: usize) -> usize {
+        self.material[self.slot(id)] as usize
     }
     /// Materials.
     pub fn materials(&self) -> &[Material] {
         &self.materials
     }
-    /// Whether particle i is still in the simulation.
+    /// Whether each particle is still in the simulation.
     pub fn alive(&self) -> &[bool] {
-        &self.alive
+        self.in_ids(&self.alive, &self.by_id.alive)
     }
     /// Total forces [N] of the last evaluation.
     pub fn forces(&self) -> &[V3] {
-        &self.force
+        self.in_ids(&self.force, &self.by_id.force)
     }
     /// Walls.
     pub fn walls(&self) -> &[Wall] {
@@ -437,16 +485,17 @@ impl Simulation {
     pub fn lost(&self) -> usize {
         self.lost
     }
-    /// The rigid clumps as lists of member indices.
+    /// The rigid clumps as lists of member ids, in the spec's order.
     pub fn clumps(&self) -> Vec<Vec<usize>> {
         self.bodies
             .iter()
-            .map(|b| b.members.iter().map(|&m| m as usize).collect())
+            .map(|b| b.members.iter().map(|&m| self.id(m as usize)).collect())
             .collect()
     }
-    /// Clump index of particle i, if it belongs to one.
-    pub fn clump_of(&self, i: usize) -> Option<usize> {
-        (self.body_of[i] != NO_BODY).then_some(self.body_of[i] as usize)
+    /// Clump index of particle `id`, if it belongs to one.
+    pub fn clump_of(&self, id: usize) -> Option<usize> {
+        let b = self.body_of[self.slot(id)];
+        (b != NO_BODY).then_some(b as usize)
     }
     /// Neighbour-list builds so far.
     pub fn rebuilds(&self) -> u64 {
@@ -471,24 +520,26 @@ impl Simulation {
                 .count(),
         )
     }
-    /// Established particle–particle contacts as (i, j) index pairs, i < j.
+    /// Established particle–particle contacts as (i, j) id pairs, i < j, sorted.
     pub fn contact_pairs(&self) -> Vec<(usize, usize)> {
         let c = &self.contacts;
         let mut out = Vec::new();
         for i in 0..self.len() {
             for e in c.pairs.row(i) {
                 if c.pair_hist[e].touching() {
-                    out.push((i, c.pairs.partner[e] as usize));
+                    let (a, b) = (self.id(i), self.id(c.pairs.partner[e] as usize));
+                    out.push((a.min(b), a.max(b)));
                 }
             }
         }
+        out.sort_unstable();
         out
     }
     /// Minimum-image separation of two positions.
     pub fn separation(&self, a: &V3, b: &V3) -> V3 {
         self.per.delta(a, b)
     }
-    /// Energies of the live particles (summed in index order).
+    /// Energies of the live particles (summed in slot order).
     pub fn energies(&self) -> Energies {
         let mut e = Energies::default();
         for i in 0..self.len() {
@@ -550,6 +601,8 @@ impl Simulation {
             + c.wall_hist.capacity() * size_of::<History>()
             + c.wall_roll.capacity() * 24
             + self.body_of.capacity() * size_of::<u32>()
+            + self.id_of.capacity() * size_of::<u32>()
+            + self.by_id.bytes()
             + self.contact_mass.as_ref().map_or(0, |m| m.capacity() * 8)
             + self
                 .bodies

@@ -1,23 +1,40 @@
-//! The neighbour rebuild: the cell grid, the half pair list and the wall list, with every
-//! contact's history carried over to the new lists (see [`super::super::neighbor`]).
+//! The neighbour rebuild: the renumbering of the storage when it is due ([`super::order`]), the
+//! cell grid, the half pair list and the wall list, with every contact's history carried over to
+//! the new lists (see [`super::super::neighbor`]).
 
 use rayon::prelude::*;
 
 use super::super::V3;
 use super::super::contact::History;
 use super::super::neighbor::{CellGrid, Csr};
+use super::order::spatial_order;
 use super::{BLOCK, Contacts, NO_BODY, Reaction, Simulation};
 
 impl Simulation {
-    /// Rebuilds the cell grid, the pair and wall lists, and moves the contact history over.
+    /// Renumbers the storage when it is due, rebuilds the cell grid, the pair and wall lists,
+    /// and moves the contact history over.
     pub(super) fn rebuild(&mut self) {
+        let from = self
+            .sort_due()
+            .then(|| spatial_order(&self.pos, &self.alive, 2.0 * self.max_radius + self.skin));
+        self.rebuild_in(from);
+    }
+
+    /// The rebuild, with the storage first renumbered by `from` when given (`from[s]`: the
+    /// present slot of the particle that goes to slot s).
+    pub(super) fn rebuild_in(&mut self, from: Option<Vec<u32>>) {
         let n = self.pos.len();
+        let cutoff = 2.0 * self.max_radius + self.skin;
+        if let Some(from) = &from {
+            self.apply_order(from);
+        }
+        let from = from.as_deref();
         let d = &self.domain;
         let grid = CellGrid::build(
             d.min,
             self.per.length,
             d.periodic,
-            2.0 * self.max_radius + self.skin,
+            cutoff,
             &self.pos,
             &self.alive,
         );
@@ -71,8 +88,8 @@ impl Simulation {
                         }
                     }
                     let old = have_old.then_some((&old_pairs, &old_walls));
-                    pairs.close_row(i, p0, old.map(|o| o.0), rolling);
-                    wall_rows.close_row(i, w0, old.map(|o| o.1), rolling);
+                    pairs.close_row(i, p0, old.map(|o| o.0), rolling, from, true);
+                    wall_rows.close_row(i, w0, old.map(|o| o.1), rolling, from, false);
                 }
                 (pairs, wall_rows)
             })
@@ -121,12 +138,39 @@ struct Rows {
 
 impl Rows {
     /// Ends row `i`, whose partners start at `p0`: each entry takes the history its pair had in
-    /// `old` (when there is one), and the row's length is recorded.
-    fn close_row(&mut self, i: usize, p0: usize, old: Option<&OldList>, rolling: bool) {
+    /// `old` (when there is one), and the row's length is recorded. After a renumbering, `from`
+    /// gives each slot's old one, and a pair (`of_pairs`) whose ends it swapped is found in its
+    /// other end's old row, with ξ_t reversed (see [`super::order`]).
+    fn close_row(
+        &mut self,
+        i: usize,
+        p0: usize,
+        old: Option<&OldList>,
+        rolling: bool,
+        from: Option<&[u32]>,
+        of_pairs: bool,
+    ) {
+        let old_slot = |s: usize| from.map_or(s as u32, |f| f[s]);
+        let oi = old_slot(i);
         for k in p0..self.partner.len() {
-            let e = old.and_then(|o| o.list.find(i, self.partner[k]).map(|e| (o, e)));
-            self.hist
-                .push(e.map(|(o, e)| o.hist[e]).unwrap_or_default());
+            let p = self.partner[k];
+            // The old row and partner of the entry, and whether its ends were swapped.
+            let (row, partner, swapped) = if of_pairs {
+                let oj = old_slot(p as usize);
+                if oi < oj {
+                    (oi, oj, false)
+                } else {
+                    (oj, oi, true)
+                }
+            } else {
+                (oi, p, false)
+            };
+            let e = old.and_then(|o| o.list.find(row as usize, partner).map(|e| (o, e)));
+            let mut h = e.map(|(o, e)| o.hist[e]).unwrap_or_default();
+            if swapped {
+                h.xi_t = h.xi_t.map(|x| -x);
+            }
+            self.hist.push(h);
             if rolling {
                 self.roll
                     .push(e.map(|(o, e)| o.roll[e]).unwrap_or_default());

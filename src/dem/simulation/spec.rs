@@ -465,6 +465,10 @@ impl Simulation {
             mounted: spec.walls.iter().any(|w| w.mount.is_some()),
             jams: Vec::new(),
             walls: spec.walls,
+            id_of: (0..n as u32).collect(),
+            in_id_order: true,
+            sorted_at: 0,
+            by_id: Default::default(),
         };
         sim.rebuild();
         sim.compute_forces(false)?;
