@@ -7,10 +7,11 @@
 //! like one more replicate: each LAMMPS run's area ratio and mean z/d must lie in the 99 %
 //! prediction interval of a new rakedem replicate, mean ± t · s · √(1 + 1/n) with Student's t
 //! for n − 1 degrees of freedom. (Until session 23 the rule was mean ± 3 s over four seeds,
-//! which ignores how uncertain a mean and a spread of four are: with two LAMMPS runs it fails
-//! about one engine build in seven by the luck of the draw alone, and it did when session 23's
-//! renumbering redrew the seeds: z/d 1.0089 ± 0.0075 against LAMMPS' 1.032, while eight seeds of
-//! the old and new engines gave 1.0111 ± 0.0088 and 1.0104 ± 0.0072.) Needs `lmp` on the PATH (`.ci/run`
+//! which ignores how uncertain a mean and a spread of four are: drawing every value from one
+//! normal distribution, two observables and two LAMMPS runs fail it in 24 % of builds by the
+//! luck of the draw alone, and this rule in 3.8 % (10⁵ simulated builds). It failed so when
+//! session 23's renumbering redrew the seeds: z/d 1.0089 ± 0.0075 against LAMMPS' 1.032, while
+//! eight seeds of the old and new engines gave 1.0111 ± 0.0088 and 1.0104 ± 0.0072.) Needs `lmp` on the PATH (`.ci/run`
 //! installs it and sets RAKEDEM_REQUIRE_LAMMPS=1, so in CI a missing `lmp` fails).
 
 mod common;
