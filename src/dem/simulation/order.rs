@@ -22,7 +22,7 @@
 //! rolling displacement (whose sliding velocity −R*(ω_i − ω_j) × n is the same from either end,
 //! n changing sign with ω_i − ω_j) are kept. The contact law is then exactly antisymmetric: the
 //! force on the row particle is bitwise the negative of what it was on its partner
-//! (`tests/physics_tangential.rs` checks a sliding, rolling pair against its swapped twin).
+//! (the tests below: the law itself, and a sliding, rolling pair against its swapped twin).
 
 use std::sync::OnceLock;
 
@@ -79,8 +79,8 @@ fn gather<T: Copy>(v: &[T], from: &[u32]) -> Vec<T> {
 }
 
 /// Copies of the particle arrays in id order, made when an accessor first asks after the state
-/// changed (the storage is in slot order). The static ones (radius, mass) are kept for the run;
-/// the dynamic ones are dropped at every step.
+/// changed (the storage is in slot order). The static ones (radius, mass) and the slot of each
+/// id are kept until the next renumbering; the dynamic ones are dropped at every step.
 #[derive(Debug, Default)]
 pub(super) struct ById {
     pub pos: OnceLock<Vec<V3>>,
