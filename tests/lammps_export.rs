@@ -45,6 +45,8 @@ fn scenario_with_seed(dir: &Path, seed: u64) -> PathBuf {
 const SEEDS: u64 = 8;
 /// Student's t at 0.995 (two-sided 99 %) for SEEDS − 1 = 7 degrees of freedom.
 const T_995_7DOF: f64 = 3.4995;
+// The quantile belongs to this seed count: another count needs its own.
+const _: () = assert!(SEEDS == 8);
 
 fn mean_std(v: &[f64]) -> (f64, f64) {
     let m = v.iter().sum::<f64>() / v.len() as f64;
