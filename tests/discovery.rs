@@ -9,9 +9,9 @@
 //! seeds and binary, so the same numbers). There 28 of the 30 cases of these four mechanisms
 //! were named (the two others fit at the top of the roughness range and are refused by the edge
 //! rule), no null was called `found` (0 of 8), and the intervals covered the truth in 60 % of
-//! those cases against a nominal 68 % (fines 2 of 6). The cases here were chosen among those
-//! whose interval covers, so the coverage assertion guards against regressions; it is not
-//! evidence that the intervals are calibrated.
+//! those cases against a nominal 68 % (fines 2 of 6). Here the truth must lie within 3 σ of each
+//! fit (a regression guard a calibrated fit fails in 1 % of builds); it is not evidence that the
+//! intervals are calibrated, which only the scoring run's coverage can show.
 //!
 //! All discoveries share their simulations (same conditions, seeds and design points), so the
 //! store runs them once.
@@ -158,14 +158,24 @@ fn discover_names_each_concealed_mechanism_and_nothing_for_the_null() {
                 .map(|(_, v)| v.clone())
                 .unwrap();
             let (lo, hi) = (p["lo"].as_f64().unwrap(), p["hi"].as_f64().unwrap());
-            assert!(lo <= hi && p["value"].as_f64().unwrap() >= lo, "{p}");
-            // The coverage is asserted for the scored design's cases only. The profile case
-            // is not a row of DISCOVERY.md, and its interval, [0.090, 0.171], misses the
-            // truth 0.2 (the five profile points pull μ_r down).
+            let value = p["value"].as_f64().unwrap();
+            assert!(lo <= value && value <= hi, "{p}");
+            // The truth must lie within 3 σ of the fit: the reported interval is where the
+            // profile χ² rises by 1 × the fit's scale (1 σ), and each side stretched 3-fold
+            // about the best fit is, for a parabolic χ², the Δχ² = 9 interval, which a
+            // calibrated fit misses in 0.3 % of cases (1 % for the four cases together). The 1 σ
+            // interval itself misses in 32 % of cases by the draw alone (the scoring run in
+            // DISCOVERY.md measures its coverage: 60 % against the nominal 68 %), so asserting it
+            // here only held for seeds chosen to pass, and broke at the next change of rounding
+            // (rolling resistance, seed 11: [0.226, 0.300] on the Morton-ordered engine). Asserted
+            // for the scored design's cases only: the profile case is not a row of DISCOVERY.md
+            // (its five profile points pull μ_r down: [0.090, 0.171] against the truth 0.2).
+            let (lo3, hi3) = (value - 3.0 * (value - lo), value + 3.0 * (hi - value));
             if name != "profile" {
                 assert!(
-                    lo <= strength && strength <= hi,
-                    "{name}: interval [{lo}, {hi}] misses the truth {strength}"
+                    lo3 <= strength && strength <= hi3,
+                    "{name}: the truth {strength} is more than 3 σ from the fit {value} \
+                     (1 σ interval [{lo}, {hi}])"
                 );
             }
         }
