@@ -6,10 +6,10 @@
 //! fitted strength that covers the truth, and say "nothing_missing" for the null.
 //!
 //! Each case other than `profile` is a row of the scoring run in DISCOVERY.md (same design,
-//! seeds and binary, so the same numbers). There 28 of the 30 cases of these four mechanisms
-//! were named (the two others fit at the top of the roughness range and are refused by the edge
-//! rule), no null was called `found` (0 of 8), and the intervals covered the truth in 60 % of
-//! those cases against a nominal 68 % (fines 2 of 6). Here the truth must lie within 3 σ of each
+//! seeds and binary, so the same numbers). There (session 24, engine `17c252c25c67`) 25 of the
+//! 30 cases of these four mechanisms were named (28 on the engines before), no null was called
+//! `found` (0 of 8), and the intervals covered the truth in 17 of those 30 cases (57 %) against a
+//! nominal 68 % (fines 1 of 6). Here the truth must lie within 3 σ of each
 //! fit (a regression guard a calibrated fit fails in 1 % of builds); it is not evidence that the
 //! intervals are calibrated, which only the scoring run's coverage can show.
 //!
