@@ -2,8 +2,8 @@
 //! observables of tests/fixtures/discovery/design_rake.yaml): `replicate conceal` plants each
 //! catalog mechanism once, and nothing once, in a truth model run with other seeds and another
 //! time step plus measurement noise; `replicate discover`, which never reads truth.yaml and
-//! tries every catalog candidate, must name the planted mechanism, with an interval of the
-//! fitted strength that covers the truth, and say "nothing_missing" for the null.
+//! tries every catalog candidate, must name the planted mechanism, with the truth within 3 σ of
+//! the fitted strength, and say "nothing_missing" for the null.
 //!
 //! Each case other than `profile` is a row of the scoring run in DISCOVERY.md (same design,
 //! seeds and binary, so the same numbers). There (session 24, engine `17c252c25c67`) 25 of the
@@ -165,7 +165,7 @@ fn discover_names_each_concealed_mechanism_and_nothing_for_the_null() {
             // about the best fit is, for a parabolic χ², the Δχ² = 9 interval, which a
             // calibrated fit misses in 0.3 % of cases (1 % for the four cases together). The 1 σ
             // interval itself misses in 32 % of cases by the draw alone (the scoring run in
-            // DISCOVERY.md measures its coverage: 60 % against the nominal 68 %), so asserting it
+            // DISCOVERY.md measures its coverage: 58 % against the nominal 68 %), so asserting it
             // here only held for seeds chosen to pass, and broke at the next change of rounding
             // (rolling resistance, seed 11: [0.226, 0.300] on the Morton-ordered engine). Asserted
             // for the scored design's cases only: the profile case is not a row of DISCOVERY.md
