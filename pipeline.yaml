@@ -34,15 +34,17 @@ contact:
   rolling: {model: sds, stiffness_ratio: 1.0, damping_ratio: 1.0}   # inactive: rolling_friction = 0
 
 rayleigh_fraction: 0.2       # time step = 0.2 x the Rayleigh time of the smallest particle.
-                             # Rule: stage timestep_convergence reruns one job per stage at a half
-                             # and a quarter of its stage's step; where the stage's step moves an
-                             # observable from the smallest step's value by more than its seed
-                             # standard error, that stage's step is lowered with its own
-                             # `rayleigh_fraction` (figure tsc_timestep_convergence, summary
-                             # `exceeds_seed_error`). Measured at 0.2 (engine a72a66f1f1d6):
-                             # raking 106-150 um moved by 4.5 seed errors in area ratio and 7.9 in
-                             # volume fraction, so rake_size_ranges runs at 0.1 (README, "The time
-                             # step"); the other stages stayed within their seed errors.
+                             # Rule (stages::TIMESTEP_RULE): stage timestep_convergence reruns one
+                             # job per stage at a half and a quarter of its stage's step; a stage's
+                             # step is lowered with its own `rayleigh_fraction` where an
+                             # observable's change from the smallest step is significant (Welch's
+                             # t test of the two seed means, two-sided p < 0.05), larger than the
+                             # seed error at the stage's step and above 0.1 % of the value
+                             # (figure tsc_timestep_convergence, tsc_timestep_decision.csv).
+                             # Measured at 0.2 (engine a72a66f1f1d6): raking 106-150 um moved by
+                             # 4.5 seed errors in area ratio and 7.9 in volume fraction, so
+                             # rake_size_ranges runs at 0.1 (README, "The time step"); on engine
+                             # 17c252c25c67 the rule lowers nothing more (smallest p 0.30).
 
 # The blade's compliant mount (src/scenario/rake.rs, BladeMount; `blade_mount: null` is a rigid
 # blade). With the reduced modulus a particle wedged under a rigid blade is squeezed ~1e4 times

@@ -11,8 +11,8 @@ use std::path::{Path, PathBuf};
 use crate::pipeline::check::PAPER_TABLE1;
 use crate::pipeline::key::ENGINE_FINGERPRINT;
 use crate::pipeline::summary::{
-    ContactAngles, Critical, DropRow, PileSizeConvergence, PileSizeRow, PileSizeSeries, RakeRow,
-    SizeExtrapolation, Summary,
+    ContactAngles, ConvergencePoint, Critical, DropRow, PileSizeConvergence, PileSizeRow,
+    PileSizeSeries, RakeRow, SizeExtrapolation, Summary,
 };
 
 /// Why a figure or its CSV was not written. Each message includes the underlying error's text,
@@ -230,6 +230,40 @@ const TSC_CSV: &[RowCol<ConvRow>] = &[
     num("seed_se", |r| r.se),
     num("change_from_smallest_step", |r| r.change),
     num("change_in_seed_se_at_stage_step", |r| r.change_in_se),
+];
+
+/// The time-step rule's decision on each observable (`stages::TIMESTEP_RULE`).
+const TSC_DECISION_CSV: &[RowCol<ConvergencePoint>] = &[
+    RowCol::Text {
+        header: "stage",
+        get: |p| Some(p.of.as_str()),
+    },
+    RowCol::Text {
+        header: "conditions",
+        get: |p| Some(p.conditions.as_str()),
+    },
+    RowCol::Text {
+        header: "observable",
+        get: |p| Some(p.observable.as_str()),
+    },
+    num("stage_step", |p| Some(p.step)),
+    num("smallest_step", |p| p.values.last().map(|v| v.0)),
+    num("seed_se_at_stage_step", |p| {
+        p.values
+            .iter()
+            .find(|v| (v.0 - p.step).abs() < 1e-12)
+            .and_then(|v| v.2)
+    }),
+    num("change", |p| p.change),
+    num("change_sigma", |p| p.change_sigma),
+    num("welch_dof", |p| p.change_dof),
+    num("p_value", |p| p.change_p_value),
+    num("change_ci95_lo", |p| p.change_ci95.map(|c| c.0)),
+    num("change_ci95_hi", |p| p.change_ci95.map(|c| c.1)),
+    RowCol::Text {
+        header: "lowers_step",
+        get: |p| p.lowers_step.map(|b| if b { "true" } else { "false" }),
+    },
 ];
 
 /// A row of the pile-size CSV: one (range, method, count) with its series' verdict.
@@ -843,6 +877,17 @@ pub fn write_all(summaries: &BTreeMap<String, Summary>, dir: &Path) -> Result<Ve
             }
         }
         files.csv("tsc_timestep_convergence.csv", row_cols(&rows, TSC_CSV))?;
+        files.csv(
+            "tsc_timestep_decision.csv",
+            row_cols(&c.points, TSC_DECISION_CSV),
+        )?;
+        let tested = c.points.iter().filter(|p| p.lowers_step.is_some()).count();
+        let lowering: Vec<String> = c
+            .points
+            .iter()
+            .filter(|p| p.lowers_step == Some(true))
+            .map(|p| format!("{}: {}", p.of, p.observable))
+            .collect();
         let names: Vec<String> = series.iter().map(|s| s.0.clone()).collect();
         // The data in the lower half, the legend (one row per series) above it.
         let (lo, hi) = series
@@ -857,7 +902,7 @@ pub fn write_all(summaries: &BTreeMap<String, Summary>, dir: &Path) -> Result<Ve
             xlabel: "time step [Rayleigh times]",
             ylabel: "change / seed std. error at the stage's step",
             caption: format!(
-                "{}; pipeline step {} Rayleigh times{}\nin the CSV only (seed error < 0.1 % of the value): {}",
+                "{}; pipeline step {} Rayleigh times{}\nin the CSV only (seed error < 0.1 % of the value): {}\nlowers a step (Welch p < {}, change > seed error): {}; {} tested, {:.1} expected by chance",
                 caption(s),
                 c.pipeline_fraction,
                 {
@@ -879,7 +924,15 @@ pub fn write_all(summaries: &BTreeMap<String, Summary>, dir: &Path) -> Result<Ve
                     "none".to_string()
                 } else {
                     not_drawn.join(", ")
-                }
+                },
+                c.alpha,
+                if lowering.is_empty() {
+                    "none".to_string()
+                } else {
+                    lowering.join(", ")
+                },
+                tested,
+                c.alpha * tested as f64,
             ),
             series: series
                 .into_iter()

@@ -636,27 +636,70 @@ pub fn summarise(
 /// not lower a stage's step, and the convergence figure leaves such observables to its CSV.
 const RESOLUTION: f64 = 1e-3;
 
-/// A converged observable of a time-step row: its value and its seed standard error.
-type Measured = fn(&StepRow) -> (Option<f64>, Option<f64>);
+/// The significance level of the time-step rule's test, per observable.
+pub const TIMESTEP_ALPHA: f64 = 0.05;
+
+/// The time-step rule, as pipeline.yaml states it. A change measured between two seed means is
+/// itself noisy: with three seeds at each step, a true change of zero exceeds the seed error
+/// at the stage's step about half the time (the rule up to session 24), so each observable's
+/// change must first be shown to be there.
+pub const TIMESTEP_RULE: &str = "a stage's step is lowered where an observable's change from \
+the smallest step is significant (Welch's t test of the two seed means, two-sided p < 0.05), \
+larger than the seed error at the stage's step, and above 0.1 % of the value";
+
+/// A converged observable of a time-step row: its value, its seed standard error and the
+/// number of seeds behind them.
+type Measured = fn(&StepRow) -> (Option<f64>, Option<f64>, usize);
 
 const CONVERGED: &[(&str, Measured)] = &[
-    ("angle_deg", |r| (r.drop.angle_deg, r.drop.angle_seed_se)),
+    ("angle_deg", |r| {
+        (r.drop.angle_deg, r.drop.angle_seed_se, r.drop.piles)
+    }),
     ("area_ratio", |r| {
-        (r.rake.area_ratio, r.rake.area_ratio_seed_se)
+        (r.rake.area_ratio, r.rake.area_ratio_seed_se, r.rake.seeds)
     }),
     ("volume_fraction", |r| {
-        (r.rake.volume_fraction, r.rake.volume_fraction_seed_se)
+        (
+            r.rake.volume_fraction,
+            r.rake.volume_fraction_seed_se,
+            r.rake.seeds,
+        )
     }),
     ("mean_z_over_d", |r| {
-        (r.rake.mean_z_over_d, r.rake.mean_z_over_d_seed_se)
+        (
+            r.rake.mean_z_over_d,
+            r.rake.mean_z_over_d_seed_se,
+            r.rake.seeds,
+        )
     }),
     ("deposited_area_ratio", |r| {
         (
             r.rake.deposited_area_ratio,
             r.rake.deposited_area_ratio_seed_se,
+            r.rake.seeds,
         )
     }),
 ];
+
+/// Welch's test of the difference `d` of two means with standard errors `sa`, `sb` over `na`,
+/// `nb` samples: (degrees of freedom by Welch–Satterthwaite, two-sided p-value, half-width of
+/// the 95 % interval of the difference). `None` without two samples on each side or with no
+/// spread at all.
+pub fn welch(d: f64, sa: f64, na: usize, sb: f64, nb: usize) -> Option<(f64, f64, f64)> {
+    use statrs::distribution::{ContinuousCDF, StudentsT};
+    if na < 2 || nb < 2 {
+        return None;
+    }
+    let (va, vb) = (sa * sa, sb * sb);
+    let var = va + vb;
+    if var.is_nan() || var <= 0.0 {
+        return None;
+    }
+    let dof = var * var / (va * va / (na - 1) as f64 + vb * vb / (nb - 1) as f64);
+    let t = StudentsT::new(0.0, 1.0, dof).ok()?;
+    let p = 2.0 * t.sf(d.abs() / var.sqrt());
+    Some((dof, p, t.inverse_cdf(0.975) * var.sqrt()))
+}
 
 /// Each representative job's observables against the time step (rows of timestep_convergence:
 /// one per job and fraction, with `of` and `rayleigh_fraction` among their params).
@@ -700,43 +743,55 @@ fn convergence_points(
             if !mine.iter().any(|t| measured(t).0.is_some()) {
                 continue;
             }
-            let values: Vec<(f64, Option<f64>, Option<f64>)> = mine
+            let measured_at: Vec<(f64, Option<f64>, Option<f64>, usize)> = mine
                 .iter()
                 .filter_map(|t| {
-                    let (v, se) = measured(t);
-                    Some((fraction(t)?, v, se))
+                    let (v, se, n) = measured(t);
+                    Some((fraction(t)?, v, se, n))
                 })
                 .collect();
-            let at = |f: f64| values.iter().find(|v| (v.0 - f).abs() < 1e-12);
-            let finest = values.last().filter(|v| v.0 < step);
-            let (mut change, mut sigma, mut in_sigma, mut exceeds) = (None, None, None, None);
-            if let (Some(a), Some(b)) = (at(step), finest)
-                && let (Some(va), Some(vb)) = (a.1, b.1)
-            {
-                let d = va - vb;
-                change = Some(d);
-                if let (Some(sa), Some(sb)) = (a.2, b.2) {
-                    let sg = (sa * sa + sb * sb).sqrt();
-                    sigma = Some(sg);
-                    in_sigma = (sg > 0.0).then(|| d / sg);
-                    exceeds = Some(d.abs() > sa && d.abs() > RESOLUTION * vb.abs());
-                }
-            }
-            points.push(ConvergencePoint {
+            let at = |f: f64| measured_at.iter().find(|v| (v.0 - f).abs() < 1e-12);
+            let finest = measured_at.last().filter(|v| v.0 < step);
+            let mut p = ConvergencePoint {
                 of: r.stage.clone(),
                 conditions: conditions.clone(),
                 observable: obs.to_string(),
                 step,
-                values,
-                change,
-                change_sigma: sigma,
-                change_in_sigma: in_sigma,
-                exceeds_seed_error: exceeds,
-            });
+                values: measured_at.iter().map(|v| (v.0, v.1, v.2)).collect(),
+                change: None,
+                change_sigma: None,
+                change_in_sigma: None,
+                change_dof: None,
+                change_p_value: None,
+                change_ci95: None,
+                lowers_step: None,
+            };
+            if let (Some(a), Some(b)) = (at(step), finest)
+                && let (Some(va), Some(vb)) = (a.1, b.1)
+            {
+                let d = va - vb;
+                p.change = Some(d);
+                if let (Some(sa), Some(sb)) = (a.2, b.2) {
+                    let sg = (sa * sa + sb * sb).sqrt();
+                    p.change_sigma = Some(sg);
+                    p.change_in_sigma = (sg > 0.0).then(|| d / sg);
+                    if let Some((dof, pv, half)) = welch(d, sa, a.3, sb, b.3) {
+                        p.change_dof = Some(dof);
+                        p.change_p_value = Some(pv);
+                        p.change_ci95 = Some((d - half, d + half));
+                        p.lowers_step = Some(
+                            pv < TIMESTEP_ALPHA && d.abs() > sa && d.abs() > RESOLUTION * vb.abs(),
+                        );
+                    }
+                }
+            }
+            points.push(p);
         }
     }
     Convergence {
         pipeline_fraction,
+        alpha: TIMESTEP_ALPHA,
+        rule: TIMESTEP_RULE.to_string(),
         points,
     }
 }
@@ -780,6 +835,7 @@ mod tests {
                 ("rayleigh_fraction", json!(f)),
                 ("angle_deg", json!(a)),
                 ("angle_seed_se", json!(se)),
+                ("piles", json!(3)),
             ]
             .into_iter()
             .map(|(k, v)| (k.to_string(), v))
@@ -811,15 +867,58 @@ mod tests {
         assert!((p.change.unwrap() - 1.0).abs() < 1e-12);
         assert!((p.change_sigma.unwrap() - 0.5).abs() < 1e-12);
         assert!((p.change_in_sigma.unwrap() - 2.0).abs() < 1e-12);
-        assert_eq!(p.exceeds_seed_error, Some(true));
+        // Two σ over three piles at each step is not a change shown: Welch's degrees of freedom
+        // (0.25)² / (0.4⁴/2 + 0.3⁴/2) = 3.709, and a t of 2 has a two-sided p between the
+        // tabulated 0.1161 (4 degrees of freedom) and 0.1393 (3).
+        assert!((p.change_dof.unwrap() - 0.0625 / (0.0256 / 2.0 + 0.0081 / 2.0)).abs() < 1e-12);
+        let pv = p.change_p_value.unwrap();
+        assert!(pv > 0.1161 && pv < 0.1393, "p = {pv}");
+        let (lo, hi) = p.change_ci95.unwrap();
+        assert!(lo < 0.0 && hi > 2.0 && ((lo + hi) / 2.0 - 1.0).abs() < 1e-12);
+        assert_eq!(p.lowers_step, Some(false));
         assert_eq!(p.conditions, "gamma=0.0001 range=106-150");
+        // Six σ is: t = 6 at 3.7 degrees of freedom has p < 0.01 (tabulated t at p = 0.01 and 3
+        // degrees of freedom: 5.841), and the change is 7.5 seed errors.
+        let mut far = rows.clone();
+        far[2] = row(0.2, 23.0, 0.4);
+        let c = convergence_points(&far, &refs, &[0.2], 0.2);
+        let p = &c.points[0];
+        assert!(p.change_p_value.unwrap() < 0.01);
+        assert_eq!(p.lowers_step, Some(true));
+        assert_eq!(c.alpha, TIMESTEP_ALPHA);
+        assert_eq!(c.rule, TIMESTEP_RULE);
         // A stage with a step of its own (0.1) is compared at that step: 20.2 − 20.0 against
         // the seed error 0.4 at 0.1, within it.
         let c = convergence_points(&rows, &refs, &[0.1], 0.2);
         let p = &c.points[0];
         assert_eq!(p.step, 0.1);
         assert!((p.change.unwrap() - 0.2).abs() < 1e-12);
-        assert_eq!(p.exceeds_seed_error, Some(false));
+        assert_eq!(p.lowers_step, Some(false));
+        // With one pile at a step there is no test, and no decision.
+        let mut one = rows.clone();
+        one[0].insert("piles".into(), json!(1));
+        let c = convergence_points(&one, &refs, &[0.2], 0.2);
+        assert_eq!(c.points[0].lowers_step, None);
+        assert!(c.points[0].change_in_sigma.is_some());
+    }
+
+    #[test]
+    fn welch_matches_the_tabulated_t_distribution() {
+        // Equal errors over three samples each: 4 degrees of freedom, and the tabulated
+        // two-sided 5 % point of t with 4 degrees of freedom is 2.776445.
+        let s = 0.3;
+        let d = 2.776445 * 2f64.sqrt() * s;
+        let (dof, p, half) = welch(d, s, 3, s, 3).unwrap();
+        assert!((dof - 4.0).abs() < 1e-12);
+        assert!((p - 0.05).abs() < 1e-6, "p = {p}");
+        assert!((half - d).abs() < 1e-6 * d);
+        // One side known exactly (no spread): the other side's n − 1 degrees of freedom.
+        let (dof, _, _) = welch(1.0, 0.5, 6, 0.0, 3).unwrap();
+        assert!((dof - 5.0).abs() < 1e-12);
+        // The sign of the change does not matter; no spread or one sample gives no test.
+        assert_eq!(welch(-d, s, 3, s, 3).unwrap().1, p);
+        assert_eq!(welch(1.0, 0.0, 3, 0.0, 3), None);
+        assert_eq!(welch(1.0, 0.3, 1, 0.3, 3), None);
     }
 
     #[test]
@@ -834,6 +933,7 @@ mod tests {
                 ("rayleigh_fraction", json!(f)),
                 ("mean_z_over_d", json!(v)),
                 ("mean_z_over_d_seed_se", json!(1e-6)),
+                ("seeds", json!(3)),
             ]
             .into_iter()
             .map(|(k, v)| (k.to_string(), v))
@@ -853,7 +953,8 @@ mod tests {
             .find(|p| p.observable == "mean_z_over_d")
             .unwrap();
         assert!(p.change_in_sigma.unwrap() > 5.0);
-        assert_eq!(p.exceeds_seed_error, Some(false));
+        assert!(p.change_p_value.unwrap() < TIMESTEP_ALPHA);
+        assert_eq!(p.lowers_step, Some(false));
     }
 
     /// Points at the study's counts: (angle, its seed error, piles of 3 seeds).

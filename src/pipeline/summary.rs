@@ -322,12 +322,23 @@ pub struct ConvergencePoint {
     /// (Rayleigh fraction, seed mean, seed standard error), largest step first.
     pub values: Vec<(f64, Option<f64>, Option<f64>)>,
     /// The stage's step minus the smallest: the change, its σ (the two standard errors in
-    /// quadrature), the change in units of that σ, and whether it exceeds the seed standard
-    /// error at the stage's step (the criterion for lowering it).
+    /// quadrature), the change in units of that σ.
     pub change: Option<f64>,
     pub change_sigma: Option<f64>,
     pub change_in_sigma: Option<f64>,
-    pub exceeds_seed_error: Option<bool>,
+    /// Welch's test of the change (the two steps' seed means, unequal variances): its degrees
+    /// of freedom, two-sided p-value and 95 % interval of the change.
+    #[serde(default)]
+    pub change_dof: Option<f64>,
+    #[serde(default)]
+    pub change_p_value: Option<f64>,
+    #[serde(default)]
+    pub change_ci95: Option<(f64, f64)>,
+    /// Whether the step is shown to move the observable by more than its seed error (the rule
+    /// of `stages::TIMESTEP_RULE`: significant, above the seed error at the stage's step and
+    /// above the measurement's resolution): the criterion for lowering the stage's step.
+    #[serde(alias = "exceeds_seed_error")]
+    pub lowers_step: Option<bool>,
 }
 
 /// `extra` of timestep_convergence.
@@ -335,6 +346,13 @@ pub struct ConvergencePoint {
 pub struct Convergence {
     /// The file's `rayleigh_fraction` (a stage may set a smaller one: [`ConvergencePoint::step`]).
     pub pipeline_fraction: f64,
+    /// The significance level of each point's test; `alpha` × the points tested is how many
+    /// would lower a step by chance if no step moved anything.
+    #[serde(default)]
+    pub alpha: f64,
+    /// The rule that lowers a stage's step, in words (`stages::TIMESTEP_RULE`).
+    #[serde(default)]
+    pub rule: String,
     pub points: Vec<ConvergencePoint>,
 }
 
