@@ -229,8 +229,92 @@ fn blade_front(bed: &[ParticleInit]) -> f64 {
         - 1.0e-5
 }
 
-fn bed_path(dir: &Path, n: usize) -> PathBuf {
-    dir.join(format!("bed-{n}.csv"))
+/// Which engine settles the benchmark's bed. Either way both engines then start from the same
+/// file, read through the scenario files' snapshot reader (`output::read_particles`),
+/// with every overlapping pair starting as a contact (`initial_overlap: keep`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum)]
+pub enum SettledBy {
+    /// rakedem's `settle_bed`, cached as a `final.csv`-style snapshot.
+    #[default]
+    Rakedem,
+    /// LAMMPS (tests/lammps/bench_settle_bed.in) from the same poured lattice, cached as the
+    /// last frame of a LAMMPS text dump.
+    Lammps,
+}
+
+/// The cached bed of N particles (the file both engines start from).
+pub fn bed_path(dir: &Path, n: usize, by: SettledBy) -> PathBuf {
+    match by {
+        SettledBy::Rakedem => dir.join(format!("bed-{n}.csv")),
+        SettledBy::Lammps => dir.join(format!("bed-{n}-lammps.lammpstrj")),
+    }
+}
+
+/// The same bed as a LAMMPS data file.
+fn data_path(bed: &Path) -> PathBuf {
+    bed.with_extension("data")
+}
+
+/// The LAMMPS deck that settles the benchmark's bed ([`SettledBy::Lammps`]).
+pub const LAMMPS_SETTLE_DECK: &str = include_str!("../tests/lammps/bench_settle_bed.in");
+
+/// `lmp` with `ranks` MPI ranks (`mpirun` above one).
+fn lmp_command(ranks: usize) -> Command {
+    if ranks > 1 {
+        let mut c = Command::new("mpirun");
+        c.args(["--allow-run-as-root", "-np", &ranks.to_string(), "lmp"]);
+        c
+    } else {
+        Command::new("lmp")
+    }
+}
+
+/// `e_in` of LAMMPS' `damping tsuji` that gives rakedem's restitution 0.5 (docs/lammps.md Q1).
+fn lammps_tsuji_e() -> f64 {
+    let alpha = crate::dem::restitution::alpha_for_restitution(0.5);
+    crate::dem::restitution::tsuji_input_for_alpha(alpha)
+}
+
+/// Settles the poured lattice of N particles in LAMMPS with `ranks` ranks, at rakedem's time
+/// step and skin for the same scene, and writes the last frame to `out` (a LAMMPS text dump).
+/// The pour and the stopping rule are [`settle_bed`]'s.
+pub fn settle_bed_lammps(n: usize, seed: u64, out: &Path, ranks: usize) -> Result<()> {
+    let dir = out.parent().unwrap_or(Path::new("."));
+    let poured = poured_lattice(n, seed)?;
+    let pour = dir.join(format!("pour-{n}.data"));
+    write_lammps_data(n, &poured, &pour)?;
+    let probe = Simulation::new(base_spec(n, poured, box_walls(n)))?;
+    let (dt, skin) = (probe.dt(), probe.skin());
+    drop(probe);
+    let deck = dir.join("bench_settle_bed.in");
+    std::fs::write(&deck, LAMMPS_SETTLE_DECK)?;
+    let steps = |t: f64| ((t / dt).round() as u64).to_string();
+    let tmp = out.with_extension("lammpstrj.partial");
+    let mut cmd = lmp_command(ranks);
+    cmd.arg("-in").arg(&deck).args(["-log", "none"]);
+    let vars: Vec<(&str, String)> = vec![
+        ("datafile", pour.display().to_string()),
+        ("dumpfile", tmp.display().to_string()),
+        ("dt", format!("{dt:e}")),
+        ("e", format!("{:e}", lammps_tsuji_e())),
+        ("skin", format!("{skin:e}")),
+        ("n_pour", steps(0.02)),
+        ("n_rest", steps(0.04)),
+        ("check_n", steps(0.005)),
+        ("ke_max", format!("{:e}", 1e-15 * n as f64)),
+    ];
+    for (k, v) in &vars {
+        cmd.arg("-var").arg(k).arg(v);
+    }
+    let res = cmd.output().map_err(BenchError::Lmp)?;
+    if !res.status.success() {
+        return Err(BenchError::LmpFailed {
+            stderr: String::from_utf8_lossy(&res.stderr).into_owned(),
+        });
+    }
+    // The dump appears under its own name only when it is whole.
+    std::fs::rename(&tmp, out)?;
+    Ok(())
 }
 
 /// Writes the bed as a snapshot CSV.
@@ -250,8 +334,10 @@ fn write_bed(bed: &[ParticleInit], path: &Path) -> Result<()> {
     })?)
 }
 
-fn read_bed(path: &Path) -> Result<Vec<ParticleInit>> {
-    Ok(output::read_snapshot(path)?
+/// Reads a bed through the scenario files' snapshot reader: a `final.csv`-style CSV or the last
+/// frame of a LAMMPS text dump.
+pub fn read_bed(path: &Path) -> Result<Vec<ParticleInit>> {
+    Ok(output::read_particles(path)?
         .into_iter()
         .map(|r| ParticleInit {
             material: 0,
@@ -337,6 +423,9 @@ pub struct Measurement {
     /// Which round of `--repeat` it belongs to (0 for the first; set by `run`).
     #[serde(default)]
     pub round: usize,
+    /// The bed's file name (which engine settled it; set by `run`).
+    #[serde(default)]
+    pub bed: String,
 }
 
 /// Peak resident set size of this process (VmHWM) [bytes], where /proc provides it.
@@ -389,31 +478,25 @@ pub fn measure_rakedem(
         neighbor_pairs_per_particle: Some(sim.neighbor_pairs() as f64 / n as f64),
         rebuilds: Some(sim.rebuilds() - r0),
         round: 0,
+        bed: String::new(),
     })
 }
 
 /// Runs the same bed in LAMMPS with `ranks` MPI ranks; parses `Loop time of T ... N steps`.
 pub fn measure_lammps(
     n: usize,
-    data: &Path,
+    bed: &Path,
     deck: &Path,
     steps: u64,
     dt: f64,
     skin: f64,
     ranks: usize,
 ) -> Result<Measurement> {
-    let alpha = crate::dem::restitution::alpha_for_restitution(0.5);
-    let e_in = crate::dem::restitution::tsuji_input_for_alpha(alpha);
-    let mut cmd = if ranks > 1 {
-        let mut c = Command::new("mpirun");
-        c.args(["--allow-run-as-root", "-np", &ranks.to_string(), "lmp"]);
-        c
-    } else {
-        Command::new("lmp")
-    };
+    let e_in = lammps_tsuji_e();
+    let mut cmd = lmp_command(ranks);
     cmd.arg("-in").arg(deck).args(["-log", "none"]);
     let vars: Vec<(String, String)> = vec![
-        ("datafile".into(), data.display().to_string()),
+        ("datafile".into(), data_path(bed).display().to_string()),
         ("nsteps".into(), steps.to_string()),
         ("dt".into(), format!("{dt:e}")),
         ("tsuji_fix".into(), "0".into()),
@@ -424,7 +507,7 @@ pub fn measure_lammps(
         ("thermo_n".into(), steps.to_string()),
         (
             "blade_front".into(),
-            format!("{:e}", blade_front(&read_bed(&data.with_extension("csv"))?)),
+            format!("{:e}", blade_front(&read_bed(bed)?)),
         ),
         ("skin".into(), format!("{skin:e}")),
     ];
@@ -462,6 +545,7 @@ pub fn measure_lammps(
         neighbor_pairs_per_particle: None,
         rebuilds: None,
         round: 0,
+        bed: String::new(),
     })
 }
 
@@ -477,6 +561,8 @@ pub struct BenchOptions {
     /// Rounds of every measurement, interleaved (rakedem and LAMMPS alternate within a round),
     /// so that a drift of the machine's speed falls on both engines alike.
     pub repeat: usize,
+    /// Which engine settles the beds.
+    pub settled_by: SettledBy,
 }
 
 /// Prepares the beds, measures every (N, threads) in a child process, optionally LAMMPS too, and
@@ -485,21 +571,36 @@ pub fn run(opts: &BenchOptions) -> Result<Vec<Measurement>> {
     std::fs::create_dir_all(&opts.dir)?;
     let exe = std::env::current_exe()?;
     for &n in &opts.sizes {
-        let bed = bed_path(&opts.dir, n);
+        let bed = bed_path(&opts.dir, n, opts.settled_by);
         if !bed.exists() {
             eprintln!(
-                "settling a bed of {n} particles (cached in {})",
+                "settling a bed of {n} particles with {:?} (cached in {})",
+                opts.settled_by,
                 bed.display()
             );
-            let settled = settle_bed(n, opts.seed)?;
-            write_bed(&settled, &bed)?;
-            write_lammps_data(n, &settled, &bed.with_extension("data"))?;
+            match opts.settled_by {
+                SettledBy::Rakedem => write_bed(&settle_bed(n, opts.seed)?, &bed)?,
+                SettledBy::Lammps => {
+                    let ranks = opts.threads.iter().copied().max().unwrap_or(1);
+                    settle_bed_lammps(n, opts.seed, &bed, ranks)?
+                }
+            }
+        }
+        // LAMMPS reads the bed as a data file: written from what rakedem reads, so that both
+        // start from the same numbers.
+        let data = data_path(&bed);
+        if !data.exists() {
+            write_lammps_data(n, &read_bed(&bed)?, &data)?;
         }
     }
     let mut all = Vec::new();
     for round in 0..opts.repeat.max(1) {
         for &n in &opts.sizes {
-            let bed = bed_path(&opts.dir, n);
+            let bed = bed_path(&opts.dir, n, opts.settled_by);
+            let name = bed
+                .file_name()
+                .map(|f| f.to_string_lossy().into_owned())
+                .unwrap_or_default();
             let (mut dt, mut skin) = (0.0, 0.0);
             for &t in &opts.threads {
                 let out = Command::new(&exe)
@@ -526,26 +627,26 @@ pub fn run(opts: &BenchOptions) -> Result<Vec<Measurement>> {
                 );
                 dt = m.time_step;
                 skin = m.skin;
-                all.push(Measurement { round, ..m });
+                all.push(Measurement {
+                    round,
+                    bed: name.clone(),
+                    ..m
+                });
             }
             if opts.lammps {
                 let deck = opts.dir.join("bench_bed.in");
                 std::fs::write(&deck, LAMMPS_DECK)?;
                 for &t in &opts.threads {
-                    let m = measure_lammps(
-                        n,
-                        &bed.with_extension("data"),
-                        &deck,
-                        opts.steps,
-                        dt,
-                        skin,
-                        t,
-                    )?;
+                    let m = measure_lammps(n, &bed, &deck, opts.steps, dt, skin, t)?;
                     eprintln!(
                         "round {round}: LAMMPS  N={n} ranks={t}: {:.3e} particle-steps/s",
                         m.particle_steps_per_second
                     );
-                    all.push(Measurement { round, ..m });
+                    all.push(Measurement {
+                        round,
+                        bed: name.clone(),
+                        ..m
+                    });
                 }
             }
         }
@@ -648,12 +749,13 @@ pub fn ratio_table(rs: &[Ratio]) -> String {
 /// A markdown table of the measurements.
 pub fn table(ms: &[Measurement]) -> String {
     let mut s = String::from(
-        "| engine | N | threads/ranks | steps | dt [s] | contacts/particle | particle-steps/s | peak RSS/particle [B] | engine heap/particle [B] |\n|---|---|---|---|---|---|---|---|---|\n",
+        "| engine | bed | N | threads/ranks | steps | dt [s] | contacts/particle | particle-steps/s | peak RSS/particle [B] | engine heap/particle [B] |\n|---|---|---|---|---|---|---|---|---|---|\n",
     );
     for m in ms {
         s += &format!(
-            "| {} | {} | {} | {} | {:.3e} | {:.2} | {:.3e} | {} | {} |\n",
+            "| {} | {} | {} | {} | {} | {:.3e} | {:.2} | {:.3e} | {} | {} |\n",
             m.engine,
+            m.bed,
             m.particles,
             m.threads,
             m.steps,
@@ -694,6 +796,7 @@ mod tests {
             neighbor_pairs_per_particle: None,
             rebuilds: None,
             round,
+            bed: String::new(),
         }
     }
 

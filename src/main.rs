@@ -488,6 +488,10 @@ enum Command {
         /// a table of rakedem's median over LAMMPS' and the ratio's range within a round).
         #[arg(long, default_value_t = 1)]
         repeat: usize,
+        /// Which engine settles the beds (cached per engine in --dir); both engines then start
+        /// from that bed through the snapshot reader, its overlaps kept as contacts.
+        #[arg(long, value_enum, default_value_t = rakedem::bench::SettledBy::Rakedem)]
+        settled_by: rakedem::bench::SettledBy,
     },
     /// Run the whole pipeline (every stage), then draw the figures and check the bands.
     All {
@@ -902,8 +906,10 @@ run: (cd {} && lmp -in in.rakedem -log log.lammps), or mpirun -np N lmp …; mea
             dir,
             seed,
             repeat,
+            settled_by,
         } => {
             let opts = rakedem::bench::BenchOptions {
+                settled_by,
                 sizes,
                 threads,
                 steps,

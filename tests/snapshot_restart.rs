@@ -378,6 +378,80 @@ fn last_dump_frame(path: &Path) -> Vec<SnapshotRow> {
     rows
 }
 
+/// `replicate bench --settled-by lammps` (issue #12 item 4): LAMMPS settles the benchmark's
+/// poured lattice (tests/lammps/bench_settle_bed.in), and both engines start the pushed bed
+/// from that dump, rakedem through the snapshot reader with the overlaps kept. The bed is at
+/// rest (no particle as fast as a fall through the smallest diameter, sqrt(2 g d_min)), every
+/// particle is in the box, and the two engines count the same contacts at the start within 5 %:
+/// rakedem counts after a 50-step warm-up in which a particle at the bed's speeds (mm/s) moves
+/// by ~1e-10 m, against overlaps of ~1e-8 m, so only a contact at the edge can change.
+#[test]
+fn the_benchmark_starts_both_engines_from_a_bed_settled_by_lammps() {
+    if !lmp_available() {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_replicate"))
+        .args([
+            "bench",
+            "--sizes",
+            "300",
+            "--threads",
+            "1",
+            "--steps",
+            "200",
+            "--lammps",
+            "--settled-by",
+            "lammps",
+            "--dir",
+        ])
+        .arg(dir.path())
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let bed = last_dump_frame(&dir.path().join("bed-300-lammps.lammpstrj"));
+    assert_eq!(bed.len(), 300);
+    let d_min = 45e-6;
+    let fall = (2.0 * G * d_min).sqrt();
+    for r in &bed {
+        let v = r.velocity.iter().map(|c| c * c).sum::<f64>().sqrt();
+        assert!(v < fall, "particle {} moves at {v} m/s", r.id);
+        assert!(
+            r.position[2] - r.radius > -0.01 * r.radius,
+            "particle {} below the floor",
+            r.id
+        );
+        assert!(
+            r.position[0] > 0.0 && r.position[0] < 4.0e-4,
+            "particle {} out of the box",
+            r.id
+        );
+    }
+    let ms: Vec<serde_json::Value> =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("results.json")).unwrap())
+            .unwrap();
+    assert_eq!(ms.len(), 2);
+    let contacts = |engine: &str| {
+        let m = ms.iter().find(|m| m["engine"] == engine).unwrap();
+        assert_eq!(m["bed"], "bed-300-lammps.lammpstrj");
+        assert_eq!(m["particles"], 300);
+        m["contacts_per_particle"].as_f64().unwrap()
+    };
+    let (ours, theirs) = (contacts("rakedem"), contacts("lammps"));
+    assert!(
+        theirs > 1.0,
+        "a settled cohesive bed has contacts: {theirs}"
+    );
+    assert!(
+        (ours - theirs).abs() <= 0.05 * theirs,
+        "contacts per particle: rakedem {ours}, LAMMPS {theirs}"
+    );
+}
+
 #[test]
 fn a_bed_settled_by_lammps_restarts_with_its_contacts_kept() {
     if !lmp_available() {
