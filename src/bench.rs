@@ -41,9 +41,10 @@ pub enum BenchError {
     /// `lmp` (or `mpirun`) cannot be started.
     #[error("running lmp (install Debian's `lammps` package): {0}")]
     Lmp(std::io::Error),
-    /// `lmp` ended with an error (its standard error).
-    #[error("lmp failed: {stderr}")]
-    LmpFailed { stderr: String },
+    /// `lmp` ended with an error: its standard error and the end of its standard output
+    /// (where LAMMPS writes its `ERROR:` lines).
+    #[error("lmp failed: {stderr}\n{stdout_tail}")]
+    LmpFailed { stderr: String, stdout_tail: String },
     /// A line the LAMMPS output lacks (`key`: how it starts).
     #[error("no `{key}` line in the LAMMPS output")]
     NoLine { key: String },
@@ -269,6 +270,16 @@ fn lmp_command(ranks: usize) -> Command {
     }
 }
 
+/// The error of a failed `lmp`: its standard error and its last 20 lines of output.
+fn lmp_failed(out: &std::process::Output) -> BenchError {
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let lines: Vec<&str> = stdout.lines().collect();
+    BenchError::LmpFailed {
+        stderr: String::from_utf8_lossy(&out.stderr).into_owned(),
+        stdout_tail: lines[lines.len().saturating_sub(20)..].join("\n"),
+    }
+}
+
 /// `e_in` of LAMMPS' `damping tsuji` that gives rakedem's restitution 0.5 (docs/lammps.md Q1).
 fn lammps_tsuji_e() -> f64 {
     let alpha = crate::dem::restitution::alpha_for_restitution(0.5);
@@ -277,7 +288,9 @@ fn lammps_tsuji_e() -> f64 {
 
 /// Settles the poured lattice of N particles in LAMMPS with `ranks` ranks, at rakedem's time
 /// step and skin for the same scene, and writes the last frame to `out` (a LAMMPS text dump).
-/// The pour and the stopping rule are [`settle_bed`]'s.
+/// The pour and the stopping rule are [`settle_bed`]'s: 20 ms, then 5 ms at a time while the
+/// translational kinetic energy is above 1e-15 J per particle, at most 8 times (to 60 ms).
+/// LAMMPS' result depends on its rank count (the order of its sums), so `run` uses one.
 pub fn settle_bed_lammps(n: usize, seed: u64, out: &Path, ranks: usize) -> Result<()> {
     let dir = out.parent().unwrap_or(Path::new("."));
     let poured = poured_lattice(n, seed)?;
@@ -299,8 +312,8 @@ pub fn settle_bed_lammps(n: usize, seed: u64, out: &Path, ranks: usize) -> Resul
         ("e", format!("{:e}", lammps_tsuji_e())),
         ("skin", format!("{skin:e}")),
         ("n_pour", steps(0.02)),
-        ("n_rest", steps(0.04)),
         ("check_n", steps(0.005)),
+        ("n_checks", "8".to_string()),
         ("ke_max", format!("{:e}", 1e-15 * n as f64)),
     ];
     for (k, v) in &vars {
@@ -308,9 +321,7 @@ pub fn settle_bed_lammps(n: usize, seed: u64, out: &Path, ranks: usize) -> Resul
     }
     let res = cmd.output().map_err(BenchError::Lmp)?;
     if !res.status.success() {
-        return Err(BenchError::LmpFailed {
-            stderr: String::from_utf8_lossy(&res.stderr).into_owned(),
-        });
+        return Err(lmp_failed(&res));
     }
     // The dump appears under its own name only when it is whole.
     std::fs::rename(&tmp, out)?;
@@ -516,9 +527,7 @@ pub fn measure_lammps(
     }
     let out = cmd.output().map_err(BenchError::Lmp)?;
     if !out.status.success() {
-        return Err(BenchError::LmpFailed {
-            stderr: String::from_utf8_lossy(&out.stderr).into_owned(),
-        });
+        return Err(lmp_failed(&out));
     }
     let result = String::from_utf8_lossy(&out.stdout);
     let field = |key: &str, skip: usize| -> Result<f64> {
@@ -580,17 +589,14 @@ pub fn run(opts: &BenchOptions) -> Result<Vec<Measurement>> {
             );
             match opts.settled_by {
                 SettledBy::Rakedem => write_bed(&settle_bed(n, opts.seed)?, &bed)?,
-                SettledBy::Lammps => {
-                    let ranks = opts.threads.iter().copied().max().unwrap_or(1);
-                    settle_bed_lammps(n, opts.seed, &bed, ranks)?
-                }
+                // One rank, so that the bed does not depend on `--threads`.
+                SettledBy::Lammps => settle_bed_lammps(n, opts.seed, &bed, 1)?,
             }
-        }
-        // LAMMPS reads the bed as a data file: written from what rakedem reads, so that both
-        // start from the same numbers.
-        let data = data_path(&bed);
-        if !data.exists() {
-            write_lammps_data(n, &read_bed(&bed)?, &data)?;
+            // LAMMPS reads the bed as a data file: written from what rakedem reads, so that
+            // both start from the same numbers, and anew with every new bed.
+            write_lammps_data(n, &read_bed(&bed)?, &data_path(&bed))?;
+        } else if !data_path(&bed).exists() {
+            write_lammps_data(n, &read_bed(&bed)?, &data_path(&bed))?;
         }
     }
     let mut all = Vec::new();

@@ -902,7 +902,7 @@ pub fn write_all(summaries: &BTreeMap<String, Summary>, dir: &Path) -> Result<Ve
             xlabel: "time step [Rayleigh times]",
             ylabel: "change / seed std. error at the stage's step",
             caption: format!(
-                "{}; pipeline step {} Rayleigh times{}\nin the CSV only (seed error < 0.1 % of the value): {}\nlowers a step (Welch p < {}, change > seed error): {}; {} tested, {:.1} expected by chance",
+                "{}; pipeline step {} Rayleigh times{}\nin the CSV only (seed error < 0.1 % of the value): {}\nlowers a step (Welch p < {}, change > seed error and > 0.1 % of the value): {}; {} tested, {:.1} expected by chance",
                 caption(s),
                 c.pipeline_fraction,
                 {

@@ -380,9 +380,10 @@ fn last_dump_frame(path: &Path) -> Vec<SnapshotRow> {
 
 /// `replicate bench --settled-by lammps` (issue #12 item 4): LAMMPS settles the benchmark's
 /// poured lattice (tests/lammps/bench_settle_bed.in), and both engines start the pushed bed
-/// from that dump, rakedem through the snapshot reader with the overlaps kept. The bed is at
-/// rest (no particle as fast as a fall through the smallest diameter, sqrt(2 g d_min)), every
-/// particle is in the box, and the two engines count the same contacts at the start within 5 %:
+/// from that dump, rakedem through the snapshot reader with the overlaps kept. The bed met the
+/// settling rule (translational kinetic energy below 1e-15 J per particle, Ti-6Al-4V's 4430
+/// kg/m³), every particle is in the box, and the two engines count the same contacts at the
+/// start within 5 %:
 /// rakedem counts after a 50-step warm-up in which a particle at the bed's speeds (mm/s) moves
 /// by ~1e-10 m, against overlaps of ~1e-8 m, so only a contact at the edge can change.
 #[test]
@@ -415,11 +416,15 @@ fn the_benchmark_starts_both_engines_from_a_bed_settled_by_lammps() {
     );
     let bed = last_dump_frame(&dir.path().join("bed-300-lammps.lammpstrj"));
     assert_eq!(bed.len(), 300);
-    let d_min = 45e-6;
-    let fall = (2.0 * G * d_min).sqrt();
+    let kinetic: f64 = bed
+        .iter()
+        .map(|r| {
+            let m = 4430.0 * 4.0 / 3.0 * std::f64::consts::PI * r.radius.powi(3);
+            0.5 * m * r.velocity.iter().map(|c| c * c).sum::<f64>()
+        })
+        .sum();
+    assert!(kinetic < 1e-15 * 300.0, "not settled: {kinetic} J");
     for r in &bed {
-        let v = r.velocity.iter().map(|c| c * c).sum::<f64>().sqrt();
-        assert!(v < fall, "particle {} moves at {v} m/s", r.id);
         assert!(
             r.position[2] - r.radius > -0.01 * r.radius,
             "particle {} below the floor",

@@ -366,6 +366,7 @@ pub fn summarise(
             mean_z_over_d_seed_se: finite(z_se),
             deposited_length: finite(dl),
             deposited_length_seed_se: finite(dl_se),
+            deposited_seeds: rr.iter().filter(|r| r.deposited.is_some()).count(),
             deposited_area_ratio: finite(dar),
             deposited_area_ratio_seed_se: finite(dar_se),
             deposited_area_ratio_cell_std: finite(dar_cell),
@@ -676,7 +677,7 @@ const CONVERGED: &[(&str, Measured)] = &[
         (
             r.rake.deposited_area_ratio,
             r.rake.deposited_area_ratio_seed_se,
-            r.rake.seeds,
+            r.rake.deposited_seeds,
         )
     }),
 ];
@@ -695,7 +696,10 @@ pub fn welch(d: f64, sa: f64, na: usize, sb: f64, nb: usize) -> Option<(f64, f64
     if var.is_nan() || var <= 0.0 {
         return None;
     }
-    let dof = var * var / (va * va / (na - 1) as f64 + vb * vb / (nb - 1) as f64);
+    // (va + vb)² / (va²/(na − 1) + vb²/(nb − 1)), in shares of the variance so that tiny
+    // errors (1e-7 of a mean z/d) do not underflow when squared twice.
+    let share = va / var;
+    let dof = 1.0 / (share * share / (na - 1) as f64 + (1.0 - share).powi(2) / (nb - 1) as f64);
     let t = StudentsT::new(0.0, 1.0, dof).ok()?;
     let p = 2.0 * t.sf(d.abs() / var.sqrt());
     Some((dof, p, t.inverse_cdf(0.975) * var.sqrt()))

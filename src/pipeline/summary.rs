@@ -111,6 +111,8 @@ pub struct RakeStats {
     /// that have one.
     pub deposited_length: Option<f64>,
     pub deposited_length_seed_se: Option<f64>,
+    /// The seeds that have a deposited region (the count behind the deposited seed errors).
+    pub deposited_seeds: usize,
     pub deposited_area_ratio: Option<f64>,
     pub deposited_area_ratio_seed_se: Option<f64>,
     pub deposited_area_ratio_cell_std: Option<f64>,
@@ -336,8 +338,9 @@ pub struct ConvergencePoint {
     pub change_ci95: Option<(f64, f64)>,
     /// Whether the step is shown to move the observable by more than its seed error (the rule
     /// of `stages::TIMESTEP_RULE`: significant, above the seed error at the stage's step and
-    /// above the measurement's resolution): the criterion for lowering the stage's step.
-    #[serde(alias = "exceeds_seed_error")]
+    /// above the measurement's resolution): the criterion for lowering the stage's step. (A
+    /// summary from before that rule has `exceeds_seed_error` instead, which is not read.)
+    #[serde(default)]
     pub lowers_step: Option<bool>,
 }
 
