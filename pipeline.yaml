@@ -43,8 +43,9 @@ rayleigh_fraction: 0.2       # time step = 0.2 x the Rayleigh time of the smalle
                              # (figure tsc_timestep_convergence, tsc_timestep_decision.csv).
                              # Measured at 0.2 (engine a72a66f1f1d6): raking 106-150 um moved by
                              # 4.5 seed errors in area ratio and 7.9 in volume fraction, so
-                             # rake_size_ranges runs at 0.1 (README, "The time step"); on engine
-                             # 17c252c25c67 the rule lowers nothing more (smallest p 0.30).
+                             # rake_size_ranges runs its coarse ranges at 0.1 (README, "The time
+                             # step"); on engine 17c252c25c67 the rule lowers nothing more
+                             # (smallest p 0.30).
 
 # The blade's compliant mount (src/scenario/rake.rs, BladeMount; `blade_mount: null` is a rigid
 # blade). With the reduced modulus a particle wedged under a rigid blade is squeezed ~1e4 times
@@ -130,7 +131,12 @@ stages:
     counts: {"45-75": 10000, "75-106": 4000, "106-150": 3000}  # paper, for its 60 x 2 mm box
     speed: 0.04                                              # m/s (paper)
     gap: 1.5e-4                                              # m (paper)
-    rayleigh_fraction: 0.1                                   # the convergence rule above
+    # The convergence rule above, by size range: 106-150 um moved by 4.5 and 7.9 seed errors at
+    # 0.2, so it runs at 0.1; 75-106 um was not tested at 0.2 and runs at 0.1 with it; 45-75 um
+    # keeps the file's 0.2, the step that stage rake_speed_gap passes the rule at for the same
+    # range and gap. Its job is then the (40 mm/s, 150 um) job of rake_speed_gap, which the
+    # store runs once and copies (a twin: the same engine and spec).
+    rayleigh_fraction_by_range: {"75-106": 0.1, "106-150": 0.1}
 
   rake_speed_gap:
     kind: rake_speed_gap

@@ -393,13 +393,27 @@ fn timestep_convergence_reruns_its_jobs_at_the_smaller_steps_in_default_only() {
         .unwrap();
     // 4 representative conditions × 3 seeds × 2 refinements.
     assert_eq!(jobs.len(), 4 * prof.seeds.len() * 2);
-    // rake_size_ranges runs at its own step (the convergence rule), the others at the file's.
-    assert_eq!(p.step_of("rake_size_ranges"), 0.1);
-    assert_eq!(p.step_of("rake_speed_gap"), p.file.rayleigh_fraction);
+    // rake_size_ranges runs its coarse ranges at its own step (the convergence rule), the
+    // others at the file's.
+    let range = |r: &str| {
+        [("range".to_string(), serde_json::json!(r))]
+            .into_iter()
+            .collect::<BTreeMap<_, _>>()
+    };
+    assert_eq!(p.step_of("rake_size_ranges", &range("106-150")), 0.1);
+    assert_eq!(p.step_of("rake_size_ranges", &range("75-106")), 0.1);
+    assert_eq!(
+        p.step_of("rake_size_ranges", &range("45-75")),
+        p.file.rayleigh_fraction
+    );
+    assert_eq!(
+        p.step_of("rake_speed_gap", &BTreeMap::new()),
+        p.file.rayleigh_fraction
+    );
     for j in &jobs {
         let of = j.params["of"].as_str().unwrap();
         let fr = j.params["rayleigh_fraction"].as_f64().unwrap();
-        let step = p.step_of(of);
+        let step = p.step_of(of, &j.params);
         assert!(fr == step / 2.0 || fr == step / 4.0, "{of}: {fr}");
         // The same job as the stage's own but for the step.
         let theirs = plan::expand(&p, of, prof, &u).unwrap().unwrap();
@@ -593,6 +607,7 @@ fn store_entry(s: &Store, profile: &str, stage: &str, key: &str, result: &[u8]) 
         seconds: 0.0,
         threads: 1,
         versions: BTreeMap::new(),
+        twin_of: None,
     };
     store::write_hashed(&tmp, "manifest.json", &serde_json::to_vec(&m).unwrap()).unwrap();
     s.commit(&tmp, profile, stage, key).unwrap();
@@ -1283,4 +1298,281 @@ fn the_discovery_context_follows_the_stored_pile_size_study() {
     // No method given: each recording's own set-up decides.
     let as_recorded = Context::new(&p, "default").unwrap().with_pile_method(None);
     assert!(as_recorded.pile_method.is_none());
+}
+
+/// The tiny fixture pipeline with a second stage whose only job runs the same simulation as
+/// one of `rake_speed_gap`'s (45–75 µm at 0.15 m/s over a 150 µm gap, γ pinned): a twin.
+fn with_a_twin_stage(extra: &str) -> (tempfile::TempDir, Pipeline) {
+    let text = std::fs::read_to_string(root().join("tests/fixtures/pipeline/tiny.yaml")).unwrap();
+    let text = format!(
+        "{text}
+  rake_size_ranges:
+    kind: rake_size_ranges
+    surface_energy: 1.0e-4
+    ranges: [\"45-75\", \"106-150\"]
+    counts: {{\"45-75\": 6000, \"106-150\": 3000}}
+    speed: 0.15
+    gap: 1.5e-4
+{extra}"
+    );
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("pipeline.yaml");
+    std::fs::write(&path, text).unwrap();
+    let p = Pipeline::load(&path).unwrap();
+    (dir, p)
+}
+
+#[test]
+fn a_simulation_is_keyed_by_its_engine_and_spec_alone() {
+    let a = golden_job();
+    let inputs = |j: &Job, stage: &str, engine: &str| key::key_inputs(j, stage, "ci", engine);
+    let sim = |v: &serde_json::Value| key::simulation_key(v).unwrap();
+    // Another stage, other conditions, other reads: other cache keys, the same simulation.
+    let mut b = a.clone();
+    b.stage = "rake_size_ranges".into();
+    b.params = [("range".to_string(), serde_json::json!("45-75"))]
+        .into_iter()
+        .collect();
+    b.reads.insert("calibrate_gamma".into(), "ab".repeat(32));
+    let (ia, ib) = (
+        inputs(&a, "calibrate_gamma", "e1"),
+        inputs(&b, "rake_size_ranges", "e1"),
+    );
+    assert_ne!(
+        key::sha256_hex(key::canonical(&ia).as_bytes()),
+        key::sha256_hex(key::canonical(&ib).as_bytes())
+    );
+    assert_eq!(sim(&ia), sim(&ib));
+    // Another engine, seed or step: another simulation.
+    assert_ne!(sim(&ia), sim(&inputs(&a, "calibrate_gamma", "e2")));
+    let mut c = a.clone();
+    c.spec.set_rayleigh_fraction(0.1);
+    assert_ne!(sim(&ia), sim(&inputs(&c, "calibrate_gamma", "e1")));
+    assert_eq!(key::simulation_key(&serde_json::json!({"job": 1})), None);
+}
+
+#[test]
+fn a_stage_can_set_its_step_by_size_range_and_a_range_it_does_not_run_is_refused() {
+    let (_d, p) = with_a_twin_stage("    rayleigh_fraction_by_range: {\"106-150\": 0.1}\n");
+    let prof = &p.file.profiles["ci"];
+    let jobs = plan::expand(&p, "rake_size_ranges", prof, &BTreeMap::new())
+        .unwrap()
+        .unwrap();
+    let step = |r: &str| {
+        jobs.iter()
+            .find(|j| j.params["range"] == r)
+            .unwrap()
+            .spec
+            .rayleigh_fraction()
+    };
+    assert_eq!((step("45-75"), step("106-150")), (0.2, 0.1));
+    let range = |r: &str| {
+        [("range".to_string(), serde_json::json!(r))]
+            .into_iter()
+            .collect::<BTreeMap<_, _>>()
+    };
+    assert_eq!(p.step_of("rake_size_ranges", &range("106-150")), 0.1);
+    assert_eq!(p.step_of("rake_size_ranges", &range("45-75")), 0.2);
+    for (extra, why) in [
+        (
+            "{\"75-106\": 0.1}",
+            "is not one of the stage's ranges (45-75, 106-150)",
+        ),
+        ("{\"106-150\": 0.7}", "must lie in (0, 0.5]"),
+    ] {
+        let text =
+            std::fs::read_to_string(root().join("tests/fixtures/pipeline/tiny.yaml")).unwrap();
+        let text = format!(
+            "{text}
+  rake_size_ranges:
+    kind: rake_size_ranges
+    surface_energy: 1.0e-4
+    ranges: [\"45-75\", \"106-150\"]
+    counts: {{\"45-75\": 6000, \"106-150\": 3000}}
+    speed: 0.15
+    gap: 1.5e-4
+    rayleigh_fraction_by_range: {extra}
+"
+        );
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("pipeline.yaml");
+        std::fs::write(&path, text).unwrap();
+        let e = Pipeline::load(&path).unwrap_err().to_string();
+        assert!(
+            e.contains("stages.rake_size_ranges.rayleigh_fraction_by_range."),
+            "{e}"
+        );
+        assert!(e.contains(why), "{e}");
+    }
+}
+
+#[test]
+fn twins_run_once_and_are_copied_in_the_wave_and_from_the_store() {
+    use rakedem::pipeline::{self as pl, Executor, RunOptions};
+    let (_d, p) = with_a_twin_stage("");
+    let dir = tempfile::tempdir().unwrap();
+    let opts = |stages: &[&str]| RunOptions {
+        profile: "ci".into(),
+        jobs: 2,
+        force: false,
+        dry_run: false,
+        stages: stages.iter().map(|s| s.to_string()).collect(),
+        results: dir.path().to_path_buf(),
+        require_cached: false,
+        executor: Executor::Local,
+        only: Vec::new(),
+    };
+    // The dry run already knows: one of the pair costs nothing.
+    let mut dry = opts(&["rake_speed_gap", "rake_size_ranges"]);
+    dry.dry_run = true;
+    let est = pl::dry_run(&p, &dry).unwrap();
+    let twins: Vec<_> = est.jobs.iter().filter(|j| j.twin_of.is_some()).collect();
+    assert_eq!(twins.len(), 1, "{:?}", est.jobs);
+    let pair = [
+        "rake_size_ranges range=45-75 seed=1".to_string(),
+        "rake_speed_gap gap=0.00015 speed=0.15 seed=1".to_string(),
+    ];
+    let me = format!("{} {}", twins[0].stage, twins[0].label);
+    let other = twins[0].twin_of.clone().unwrap();
+    assert!(twins[0].cached, "{:?}", twins[0]);
+    assert!(
+        pair.contains(&me) && pair.contains(&other) && me != other,
+        "{:?}",
+        twins[0]
+    );
+    assert!(
+        est.render().contains("1 twins of another job"),
+        "{}",
+        est.render()
+    );
+    // One wave: five simulations run, the sixth job is copied from its twin.
+    let r = pl::run(&p, &opts(&["rake_speed_gap", "rake_size_ranges"])).unwrap();
+    let ran: usize = r.iter().map(|x| x.ran).sum();
+    let twins: usize = r.iter().map(|x| x.twins).sum();
+    assert_eq!((ran, twins), (5, 1), "{r:?}");
+    let (table, ok) = pl::report_table(&r);
+    assert!(ok, "{table}");
+    let store = Store::open_read(dir.path());
+    let keyed = |stage: &str| {
+        let sums = pl::summaries(&p, dir.path(), "ci");
+        rakedem::pipeline::execute::keyed(
+            &p,
+            "ci",
+            plan::expand(&p, stage, &p.file.profiles["ci"], &sums)
+                .unwrap()
+                .unwrap(),
+        )
+    };
+    let a = keyed("rake_size_ranges")
+        .into_iter()
+        .find(|k| k.job.params["range"] == "45-75")
+        .unwrap();
+    let b = keyed("rake_speed_gap")
+        .into_iter()
+        .find(|k| k.job.label() == "gap=0.00015 speed=0.15 seed=1")
+        .unwrap();
+    assert_ne!(a.key, b.key);
+    // Which of the pair ran first is the runner's order; the other names it.
+    let twin_of =
+        |k: &rakedem::pipeline::Keyed| store.manifest("ci", &k.job.stage, &k.key).unwrap().twin_of;
+    let (copy, original) = if twin_of(&a).is_some() {
+        (a, b)
+    } else {
+        (b, a)
+    };
+    assert_eq!(store.verify("ci", &copy.job.stage, &copy.key), Ok(true));
+    let m = store.manifest("ci", &copy.job.stage, &copy.key).unwrap();
+    assert_eq!(
+        m.twin_of,
+        Some(format!("{}/{}", original.job.stage, original.key))
+    );
+    assert_eq!(m.seconds, 0.0, "a copy runs no simulation");
+    assert_eq!(
+        m.inputs, copy.inputs,
+        "the copy is stored under its own inputs"
+    );
+    assert!(twin_of(&original).is_none());
+    let bytes = |k: &rakedem::pipeline::Keyed| {
+        std::fs::read(
+            store
+                .job_dir("ci", &k.job.stage, &k.key)
+                .join("result.json"),
+        )
+        .unwrap()
+    };
+    assert_eq!(bytes(&copy), bytes(&original));
+    // From the store: with the copy gone, a run of its stage alone copies it again, runs nothing
+    // (and --require-cached accepts it), and the status says so before.
+    let stage = copy.job.stage.clone();
+    std::fs::remove_dir_all(store.job_dir("ci", &stage, &copy.key)).unwrap();
+    let status = pl::status(&p, "ci", dir.path()).unwrap().join("\n");
+    let says = format!(
+        "the same simulation is stored as {} {}: the next run copies it",
+        original.job.stage,
+        original.job.label()
+    );
+    assert!(status.contains(&says), "{status}");
+    let mut cached_only = opts(&[stage.as_str()]);
+    cached_only.require_cached = true;
+    let r = pl::run(&p, &cached_only).unwrap();
+    let rep = r.iter().find(|x| x.stage == stage).unwrap();
+    assert_eq!((rep.ran, rep.twins), (0, 1), "{rep:?}");
+    assert_eq!(store.verify("ci", &stage, &copy.key), Ok(true));
+    assert_eq!(bytes(&copy), bytes(&original));
+    // A twin whose output has changed on disk is not copied: the job runs, and its own run
+    // gives the original's bytes.
+    std::fs::remove_dir_all(store.job_dir("ci", &stage, &copy.key)).unwrap();
+    let original_bytes = bytes(&original);
+    std::fs::write(
+        store
+            .job_dir("ci", &original.job.stage, &original.key)
+            .join("result.json"),
+        b"{}",
+    )
+    .unwrap();
+    let r = pl::run(&p, &opts(&[stage.as_str()])).unwrap();
+    let rep = r.iter().find(|x| x.stage == stage).unwrap();
+    assert_eq!((rep.ran, rep.twins), (1, 0), "{rep:?}");
+    assert_eq!(bytes(&copy), original_bytes);
+    assert!(twin_of(&copy).is_none());
+}
+
+#[test]
+fn the_fine_size_range_of_fig_9_is_the_same_simulation_as_a_fig_10_job() {
+    // pipeline.yaml's claim beside `rayleigh_fraction_by_range`: at every profile, the 45–75 µm
+    // job of rake_size_ranges is the (40 mm/s, 150 µm) job of rake_speed_gap, run once.
+    let p = pipeline();
+    for profile in ["ci", "default", "paper"] {
+        let mut u = BTreeMap::new();
+        u.insert(
+            "calibrate_gamma".to_string(),
+            stand_in("calibrate_gamma", profile),
+        );
+        let prof = &p.file.profiles[profile];
+        let keyed = |stage: &str| {
+            rakedem::pipeline::execute::keyed(
+                &p,
+                profile,
+                plan::expand(&p, stage, prof, &u).unwrap().unwrap(),
+            )
+        };
+        let sim = |k: &rakedem::pipeline::Keyed| key::simulation_key(&k.inputs).unwrap();
+        let fig10 = keyed("rake_speed_gap");
+        for k in keyed("rake_size_ranges") {
+            let twins: Vec<String> = fig10
+                .iter()
+                .filter(|t| sim(t) == sim(&k))
+                .map(|t| t.job.label())
+                .collect();
+            if k.job.params["range"] == "45-75" {
+                assert_eq!(
+                    twins,
+                    vec![format!("gap=0.00015 speed=0.04 seed={}", k.job.seed)],
+                    "{profile}"
+                );
+            } else {
+                assert!(twins.is_empty(), "{profile}: {twins:?}");
+            }
+        }
+    }
 }

@@ -518,6 +518,7 @@ pub fn estimate(
         planned.push(crate::pipeline::cost::Planned {
             cached: matches!(store.verify(&ctx.profile_name, stage, &k.key), Ok(true)),
             keyed: k,
+            twin_of: None,
             waits_for: Vec::new(),
             wave: 0,
         });

@@ -133,6 +133,12 @@ pub enum StageDef {
         /// than the file's `rayleigh_fraction` (the rule there) [-].
         #[serde(default)]
         rayleigh_fraction: Option<f64>,
+        /// The same for single size ranges (above the stage's own, for those ranges): the step
+        /// is a fraction of the smallest particle's Rayleigh time, and how small a fraction the
+        /// rule asks for differs with the range (a coarse bed's particles collide where a fine
+        /// one's cohere) [-].
+        #[serde(default)]
+        rayleigh_fraction_by_range: BTreeMap<String, f64>,
     },
     /// Raking over speed × gap (Fig. 10).
     RakeSpeedGap {
@@ -275,6 +281,27 @@ impl StageDef {
         }
     }
 
+    /// The step of one of the stage's jobs, by its conditions (`params`, e.g. `{range:
+    /// "106-150"}`): the stage's `rayleigh_fraction_by_range` for the job's range where it
+    /// gives one, else [`StageDef::rayleigh_fraction`] (`None`: the file's).
+    pub fn rayleigh_fraction_for(
+        &self,
+        params: &BTreeMap<String, serde_json::Value>,
+    ) -> Option<f64> {
+        if let StageDef::RakeSizeRanges {
+            rayleigh_fraction_by_range,
+            ..
+        } = self
+            && let Some(fr) = params
+                .get("range")
+                .and_then(|r| r.as_str())
+                .and_then(|r| rayleigh_fraction_by_range.get(r))
+        {
+            return Some(*fr);
+        }
+        self.rayleigh_fraction()
+    }
+
     /// The kind name, as in the file.
     pub fn kind(&self) -> &'static str {
         match self {
@@ -404,13 +431,14 @@ impl Pipeline {
         }
     }
 
-    /// A stage's time step as a fraction of the Rayleigh time: its own `rayleigh_fraction`, or
+    /// The time step of a stage's job with the conditions `params`, as a fraction of the
+    /// Rayleigh time: the stage's own for the job ([`StageDef::rayleigh_fraction_for`]), or
     /// the file's.
-    pub fn step_of(&self, stage: &str) -> f64 {
+    pub fn step_of(&self, stage: &str, params: &BTreeMap<String, serde_json::Value>) -> f64 {
         self.file
             .stages
             .get(stage)
-            .and_then(StageDef::rayleigh_fraction)
+            .and_then(|d| d.rayleigh_fraction_for(params))
             .unwrap_or(self.file.rayleigh_fraction)
     }
 
@@ -540,6 +568,28 @@ impl Pipeline {
                 && !(fr > 0.0 && fr <= crate::dem::simulation::MAX_RAYLEIGH_FRACTION)
             {
                 return Err(self.error(&format!("{k}.rayleigh_fraction"), "must lie in (0, 0.5]"));
+            }
+            if let StageDef::RakeSizeRanges {
+                ranges,
+                rayleigh_fraction_by_range,
+                ..
+            } = st
+            {
+                for (r, &fr) in rayleigh_fraction_by_range {
+                    let key = format!("{k}.rayleigh_fraction_by_range.{r}");
+                    if !ranges.contains(r) {
+                        return Err(self.error(
+                            &key,
+                            format!(
+                                "`{r}` is not one of the stage's ranges ({}); give a step only for a range it runs",
+                                ranges.join(", ")
+                            ),
+                        ));
+                    }
+                    if !(fr > 0.0 && fr <= crate::dem::simulation::MAX_RAYLEIGH_FRACTION) {
+                        return Err(self.error(&key, "must lie in (0, 0.5]"));
+                    }
+                }
             }
             for (i, dep) in st.needs().iter().enumerate() {
                 if !f.stages.contains_key(dep) {

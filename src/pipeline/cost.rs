@@ -219,7 +219,8 @@ fn stored_jobs(store: &Store, stages: &[String], profile: &str) -> Vec<(Manifest
     let mut out = Vec::new();
     for s in stages {
         for m in store.manifests_of(profile, s) {
-            if m.key.len() < 16 {
+            // A twin is a copy of another job's run: counted once, there.
+            if m.key.len() < 16 || m.twin_of.is_some() {
                 continue;
             }
             let path = store.job_dir(profile, s, &m.key).join("result.json");
@@ -328,7 +329,11 @@ pub fn lpt_makespan(durations: &[f64], workers: usize) -> f64 {
 #[derive(Debug, Clone)]
 pub struct Planned {
     pub keyed: Keyed,
+    /// Stored, or a twin (below): nothing to run.
     pub cached: bool,
+    /// The stored or earlier planned job with the same simulation that this one is copied from
+    /// (`stage label`), not run ([`super::key::simulation_key`]).
+    pub twin_of: Option<String>,
     /// Upstream stages whose summaries are not known before they run: the job's γ, and so its
     /// key, are not known yet (its particles and steps are).
     pub waits_for: Vec<String>,
@@ -344,6 +349,8 @@ pub struct JobCost {
     pub kind: Kind,
     pub steps: Steps,
     pub cached: bool,
+    /// Copied from this job (`stage label`) of the same simulation instead of run.
+    pub twin_of: Option<String>,
     /// Upstream stages it waits for (its γ is not known before they run).
     pub waits_for: Vec<String>,
     /// Wave of the local runner.
@@ -487,6 +494,7 @@ pub fn estimate(
             kind: Kind::of(&k.spec),
             steps,
             cached: p.cached,
+            twin_of: p.twin_of.clone(),
             waits_for: p.waits_for.clone(),
             wave: p.wave,
             seconds: 0.0,
@@ -610,6 +618,9 @@ impl Estimate {
             if !j.waits_for.is_empty() {
                 notes.push(format!("waits for {}", j.waits_for.join(", ")));
             }
+            if let Some(t) = &j.twin_of {
+                notes.push(format!("the same simulation as {t}: copied"));
+            }
             t.push_str(&format!(
                 "\n| {} | {} | {} | {}{} | {} | {} | {} |",
                 j.stage,
@@ -622,7 +633,9 @@ impl Estimate {
                 } else {
                     format!("{}{:.2e}", le(j), j.steps.particle_steps())
                 },
-                if j.cached {
+                if j.twin_of.is_some() {
+                    "twin".to_string()
+                } else if j.cached {
                     "cached".to_string()
                 } else {
                     format!("{}{}", le(j), human(j.seconds))
@@ -631,7 +644,13 @@ impl Estimate {
             ));
         }
         let todo: Vec<&JobCost> = self.jobs.iter().filter(|j| !j.cached).collect();
-        let cached = self.jobs.len() - todo.len();
+        let twins = self.jobs.iter().filter(|j| j.twin_of.is_some()).count();
+        let cached = self.jobs.len() - todo.len() - twins;
+        let cached = if twins > 0 {
+            format!("{cached} cached, {twins} twins of another job")
+        } else {
+            format!("{cached} cached")
+        };
         if todo.iter().any(|j| j.steps.upper_bound) {
             t.push_str(
                 "\n\n≤: a drop ends when its pile has settled (or its funnel has arched), at the \
@@ -678,7 +697,7 @@ impl Estimate {
             .collect();
         let bound = todo.iter().any(|j| j.steps.upper_bound);
         t.push_str(&format!(
-            "\n\ntotal: {} jobs to run ({cached} cached), {}{ps:.2e} particle-steps, about {}{} on {} worker{}",
+            "\n\ntotal: {} jobs to run ({cached}), {}{ps:.2e} particle-steps, about {}{} on {} worker{}",
             todo.len(),
             if bound { "≤ " } else { "" },
             human(self.seconds),
@@ -911,6 +930,7 @@ mod tests {
             seconds,
             threads,
             versions: BTreeMap::new(),
+            twin_of: None,
         };
         std::fs::write(dir.join("manifest.json"), serde_json::to_vec(&m).unwrap()).unwrap();
     }
@@ -991,6 +1011,7 @@ mod tests {
                     inputs: serde_json::Value::Null,
                 },
                 cached: false,
+                twin_of: None,
                 waits_for: Vec::new(),
                 wave: 0,
             })
@@ -1047,6 +1068,7 @@ mod tests {
             seconds: 10.0,
             threads: 1,
             versions: BTreeMap::new(),
+            twin_of: None,
         };
         std::fs::write(
             job_dir.join("manifest.json"),

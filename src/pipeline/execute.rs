@@ -196,6 +196,7 @@ pub fn execute(
         seconds,
         threads,
         versions,
+        twin_of: None,
     };
     // The manifest last: a directory with a manifest is complete.
     store::write_hashed(
@@ -210,6 +211,96 @@ pub fn execute(
         _ => {}
     }
     Ok((result, dest))
+}
+
+/// Stores a job whose simulation is stored under another key (its twin, `stage`/`key` in the
+/// same profile: another stage's job with the same engine and spec, or one planned from an
+/// older summary; see [`key::simulation_key`]), without running it: the twin's `result.json`
+/// and, where present, its snapshot are copied after checking them against the twin's manifest,
+/// under this job's own key and inputs. The manifest names the twin (`twin_of`) and records
+/// 0 seconds and the twin's threads: the copy ran no simulation, so run costs ([`super::cost`])
+/// leave it out. `Ok(None)`, and nothing written, when the twin is not a complete, unchanged job
+/// of the same simulation.
+pub fn copy_twin(
+    store: &Store,
+    profile: &str,
+    k: &Keyed,
+    twin_stage: &str,
+    twin_key: &str,
+) -> Result<Option<PathBuf>> {
+    let Some(twin) = store.manifest(profile, twin_stage, twin_key) else {
+        return Ok(None);
+    };
+    let same = key::simulation_key(&twin.inputs).is_some()
+        && key::simulation_key(&twin.inputs) == key::simulation_key(&k.inputs);
+    if !same || !matches!(store.verify(profile, twin_stage, twin_key), Ok(true)) {
+        return Ok(None);
+    }
+    let from = store.job_dir(profile, twin_stage, twin_key);
+    let tmp = store.temp_dir(&k.key)?;
+    let read = |name: &str| {
+        std::fs::read(from.join(name)).map_err(|error| ExecuteError::Read {
+            path: from.join(name),
+            error,
+        })
+    };
+    let mut outputs = BTreeMap::new();
+    for (name, hash) in &twin.outputs {
+        let copied = store::write_hashed(&tmp, name, &read(name)?)?;
+        if copied != *hash {
+            std::fs::remove_dir_all(&tmp).ok();
+            return Ok(None);
+        }
+        outputs.insert(name.clone(), copied);
+    }
+    // The snapshot is an artifact: it may be absent (it is not committed); a present one must
+    // be the twin's.
+    for (name, hash) in &twin.artifacts {
+        if let Ok(bytes) = std::fs::read(from.join(name))
+            && key::sha256_hex(&bytes) == *hash
+        {
+            store::write_hashed(&tmp, name, &bytes)?;
+        }
+    }
+    let spec_bytes = serde_json::to_vec_pretty(&k.inputs)?;
+    store::write_hashed(&tmp, "job.json", &spec_bytes)?;
+    let manifest = Manifest {
+        key: k.key.clone(),
+        stage: k.job.stage.clone(),
+        label: k.job.label(),
+        inputs: k.inputs.clone(),
+        outputs,
+        artifacts: twin.artifacts.clone(),
+        seconds: 0.0,
+        threads: twin.threads,
+        versions: twin.versions.clone(),
+        twin_of: Some(format!("{twin_stage}/{twin_key}")),
+    };
+    store::write_hashed(
+        &tmp,
+        "manifest.json",
+        &serde_json::to_vec_pretty(&manifest)?,
+    )?;
+    Ok(Some(store.commit(&tmp, profile, &k.job.stage, &k.key)?))
+}
+
+/// Copies a job from the first stored twin in `candidates` that checks out ([`copy_twin`]);
+/// returns the twin's `stage/key` label, or `None` when none does.
+pub fn copy_from_any(
+    store: &Store,
+    profile: &str,
+    k: &Keyed,
+    candidates: &[(String, String)],
+) -> Result<Option<String>> {
+    for (stage, key) in candidates {
+        if (stage.as_str(), key.as_str()) == (k.job.stage.as_str(), k.key.as_str()) {
+            continue;
+        }
+        if copy_twin(store, profile, k, stage, key)?.is_some() {
+            return Ok(Some(format!("{stage}/{}", &key[..16.min(key.len())])));
+        }
+    }
+    Ok(None)
 }
 
 /// Reads a stored job result.

@@ -38,6 +38,18 @@ pub fn key_inputs(job: &Job, stage_kind: &str, profile: &str, engine: &str) -> V
     })
 }
 
+/// The key of a job's simulation: SHA-256 of the key scheme, the engine and the job's spec (its
+/// seed and every parameter of the run) taken from its key inputs, without the stage, its
+/// conditions, the profile or the summaries it was planned from. A job's outputs are a function
+/// of these alone (the run reads nothing else, and is bitwise the same for any thread count), so
+/// two jobs with the same simulation key are twins: the store keeps one run and copies it
+/// ([`super::execute::copy_twin`]). `None` for inputs without an engine or a spec.
+pub fn simulation_key(inputs: &Value) -> Option<String> {
+    let (engine, job) = (inputs.get("engine")?, inputs.get("job")?);
+    let what = json!({"scheme": KEY_SCHEME, "engine": engine, "job": job});
+    Some(sha256_hex(canonical(&what).as_bytes()))
+}
+
 /// The cache key of a job.
 pub fn job_key(job: &Job, stage_kind: &str, profile: &str, engine: &str) -> String {
     sha256_hex(canonical(&key_inputs(job, stage_kind, profile, engine)).as_bytes())

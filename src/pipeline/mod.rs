@@ -232,6 +232,9 @@ pub struct StageReport {
     pub stage: String,
     pub ran: usize,
     pub reused: usize,
+    /// Jobs not run but copied from a stored job of the same simulation
+    /// ([`key::simulation_key`]).
+    pub twins: usize,
     pub failed: usize,
     /// Jobs left out by `--only` (the stage stays without a summary).
     pub left_out: usize,
@@ -336,6 +339,14 @@ pub fn dry_run(pipe: &Pipeline, opts: &RunOptions) -> Result<cost::Estimate> {
     let store = Store::open_read(&opts.results);
     let mut wave: BTreeMap<String, usize> = BTreeMap::new();
     let mut planned = Vec::new();
+    // Twins (see `take_twins`): simulations stored under another key, and those planned
+    // already in this run, by simulation key → `stage label`.
+    let stored = if opts.force {
+        BTreeMap::new()
+    } else {
+        store.simulations(&opts.profile)
+    };
+    let mut first: BTreeMap<String, String> = BTreeMap::new();
     let mut only = OnlyTally::new(&opts.only);
     for s in &selected {
         let needs = pipe.file.stages[s].needs();
@@ -372,6 +383,7 @@ pub fn dry_run(pipe: &Pipeline, opts: &RunOptions) -> Result<cost::Estimate> {
                         false
                     }
                 };
+            let mut twin_of = None;
             if cached {
                 results.push((
                     k.job.clone(),
@@ -381,10 +393,40 @@ pub fn dry_run(pipe: &Pipeline, opts: &RunOptions) -> Result<cost::Estimate> {
             } else if opts.left_out(&k) {
                 // `--only` leaves it out: not run, not costed.
                 continue;
+            } else if let Some(sim) = key::simulation_key(&k.inputs) {
+                // A job waiting for a summary has a provisional γ, the same for every job
+                // planned from it, so its twins in this run are still found; a stored twin
+                // needs its key's real γ.
+                let here = format!("{s} {}", k.job.label());
+                let stored_twin = stored
+                    .get(&sim)
+                    .filter(|_| waits_for.is_empty())
+                    .into_iter()
+                    .flatten()
+                    .filter(|(st, key)| *st != *s || *key != k.key)
+                    .find_map(|(st, key)| {
+                        let m = store.manifest(&opts.profile, st, key)?;
+                        if !matches!(store.verify(&opts.profile, st, key), Ok(true)) {
+                            return None;
+                        }
+                        let path = store.job_dir(&opts.profile, st, key).join("result.json");
+                        let r: job::JobResult =
+                            serde_json::from_slice(&std::fs::read(path).ok()?).ok()?;
+                        Some((format!("{st} {}", m.label), r))
+                    });
+                if let Some((from, r)) = stored_twin {
+                    // Its result is the twin's: the stage can be summarised as after the run.
+                    results.push((k.job.clone(), k.key.clone(), r));
+                    twin_of = Some(from);
+                } else {
+                    twin_of = first.get(&sim).cloned();
+                }
+                first.entry(sim).or_insert(here);
             }
             planned.push(cost::Planned {
                 keyed: k,
-                cached,
+                cached: cached || twin_of.is_some(),
+                twin_of,
                 waits_for: waits_for.clone(),
                 wave: w,
             });
@@ -526,9 +568,11 @@ pub fn run(pipe: &Pipeline, opts: &RunOptions) -> Result<Vec<StageReport>> {
                 }
             }
         }
-        if opts.require_cached && !todo.is_empty() {
+        let (mut todo, later) = take_twins(&store, opts, todo, &mut reports)?;
+        if opts.require_cached && !(todo.is_empty() && later.is_empty()) {
             let jobs: Vec<String> = todo
                 .iter()
+                .chain(later.iter().map(|(k, _)| k))
                 .map(|k| format!("{} {}", k.job.stage, k.job.label()))
                 .collect();
             return Err(PipelineError::NotCached { jobs });
@@ -545,12 +589,13 @@ pub fn run(pipe: &Pipeline, opts: &RunOptions) -> Result<Vec<StageReport>> {
             match slurm_wave(&store, opts, so, todo, terminal)? {
                 Some(outcomes) => {
                     tally(&mut reports, outcomes);
+                    copy_later_twins(&store, opts, &later, &mut reports)?;
                 }
                 None => {
                     // Detached: what depends on this wave cannot be planned yet.
                     for (s, ks) in &planned {
                         let r = reports.get_mut(s).unwrap();
-                        if r.reused < ks.len() {
+                        if r.reused + r.twins < ks.len() {
                             r.note = "submitted to Slurm (detached)".into();
                         }
                     }
@@ -619,6 +664,7 @@ pub fn run(pipe: &Pipeline, opts: &RunOptions) -> Result<Vec<StageReport>> {
         });
         bar.finish_and_clear();
         tally(&mut reports, outcomes.into_inner().unwrap());
+        copy_later_twins(&store, opts, &later, &mut reports)?;
         finish_wave(pipe, &store, opts, &planned, &reports, &mut summaries)?;
     }
     only.check(
@@ -661,6 +707,83 @@ enum JobFailure {
 
 /// A job and how it ended: its run time [s] or why it failed.
 type Outcome = (Keyed, Result<f64, JobFailure>);
+
+/// A wave's jobs to run, without their twins ([`key::simulation_key`]: the same engine and
+/// spec, so the same outputs bit for bit). A job whose simulation the profile's store holds
+/// under another key (another stage's job, or one planned from an older summary) is copied
+/// from it now and counted as a twin; of several jobs to run with the same simulation the
+/// first is run and each other is returned with it, to be copied once it has run
+/// ([`copy_later_twins`]). `--force` copies nothing stored (it reruns), but still runs one of
+/// each simulation.
+fn take_twins(
+    store: &Store,
+    opts: &RunOptions,
+    todo: Vec<Keyed>,
+    reports: &mut BTreeMap<String, StageReport>,
+) -> Result<(Vec<Keyed>, Vec<LaterTwin>)> {
+    let stored = if opts.force {
+        BTreeMap::new()
+    } else {
+        store.simulations(&opts.profile)
+    };
+    let mut first: BTreeMap<String, Keyed> = BTreeMap::new();
+    let (mut run, mut later) = (Vec::new(), Vec::new());
+    for k in todo {
+        let Some(sim) = key::simulation_key(&k.inputs) else {
+            run.push(k);
+            continue;
+        };
+        if let Some(candidates) = stored.get(&sim)
+            && let Some(from) = execute::copy_from_any(store, &opts.profile, &k, candidates)?
+        {
+            eprintln!(
+                "{} {}: the same simulation as {from}, copied",
+                k.job.stage,
+                k.job.label()
+            );
+            reports.get_mut(&k.job.stage).unwrap().twins += 1;
+            continue;
+        }
+        match first.get(&sim) {
+            Some(f) => later.push((k, f.clone())),
+            None => {
+                first.insert(sim, k.clone());
+                run.push(k);
+            }
+        }
+    }
+    Ok((run, later))
+}
+
+/// A job to copy once its twin (the second) has run in the same wave.
+type LaterTwin = (Keyed, Keyed);
+
+/// Copies each job of `later` from the twin that ran in its wave; a job whose twin did not
+/// complete fails with it (its stage gets no summary).
+fn copy_later_twins(
+    store: &Store,
+    opts: &RunOptions,
+    later: &[LaterTwin],
+    reports: &mut BTreeMap<String, StageReport>,
+) -> Result<()> {
+    for (k, twin) in later {
+        let copied = execute::copy_twin(store, &opts.profile, k, &twin.job.stage, &twin.key)?;
+        let rep = reports.get_mut(&k.job.stage).unwrap();
+        if copied.is_some() {
+            rep.twins += 1;
+        } else {
+            eprintln!(
+                "error: job {} {} not run: the same simulation as {} {}, which did not complete",
+                k.job.stage,
+                k.job.label(),
+                twin.job.stage,
+                twin.job.label()
+            );
+            rep.failed += 1;
+        }
+    }
+    Ok(())
+}
 
 /// Counts the outcomes of a wave's jobs into the stage reports.
 fn tally(reports: &mut BTreeMap<String, StageReport>, outcomes: Vec<Outcome>) {
@@ -940,6 +1063,23 @@ pub fn status(pipe: &Pipeline, profile_name: &str, results: &Path) -> Result<Vec
     let mut summaries: BTreeMap<String, Summary> = BTreeMap::new();
     let submitted = slurm::latest_submissions(results, profile_name);
     let mut slurm_counts: BTreeMap<&'static str, usize> = BTreeMap::new();
+    let sims = store.simulations(profile_name);
+    // A job not stored under its key whose simulation is (a twin; see `take_twins`).
+    let twin_note = |k: &Keyed| -> String {
+        let Some(c) = key::simulation_key(&k.inputs).and_then(|sim| sims.get(&sim)) else {
+            return String::new();
+        };
+        c.iter()
+            .filter(|(st, key)| *st != k.job.stage || *key != k.key)
+            .find_map(|(st, key)| {
+                let m = store.manifest(profile_name, st, key)?;
+                Some(format!(
+                    " — the same simulation is stored as {st} {}: the next run copies it",
+                    m.label
+                ))
+            })
+            .unwrap_or_default()
+    };
     for s in pipe.topological_order() {
         if let Some(from) = profile.borrow.get(&s) {
             match load_summary(&store, from, &s) {
@@ -1018,7 +1158,7 @@ pub fn status(pipe: &Pipeline, profile_name: &str, results: &Path) -> Result<Vec
             format!(" — Slurm task {}: {text}", sub.task_id())
         };
         let note_of = |k: &Keyed, counts: &mut BTreeMap<&'static str, usize>| {
-            slurm_note(k, counts) + &progress_note(&store, k)
+            slurm_note(k, counts) + &progress_note(&store, k) + &twin_note(k)
         };
         for k in &ks {
             match store.verify(profile_name, &s, &k.key) {
@@ -1443,7 +1583,7 @@ pub fn pile_size_notes(pipe: &Pipeline, results: &Path, profile: &str) -> Vec<St
 /// stage ran without failures or notes.
 pub fn report_table(reports: &[StageReport]) -> (String, bool) {
     let mut t = String::from(
-        "| stage | ran | reused | failed | job seconds | note |\n|---|---|---|---|---|---|",
+        "| stage | ran | reused | twins | failed | job seconds | note |\n|---|---|---|---|---|---|---|",
     );
     let mut ok = true;
     for r in reports {
@@ -1459,10 +1599,11 @@ pub fn report_table(reports: &[StageReport]) -> (String, bool) {
             r.note.clone()
         };
         t.push_str(&format!(
-            "\n| {} | {} | {} | {} | {:.0} | {} |",
+            "\n| {} | {} | {} | {} | {} | {:.0} | {} |",
             r.stage,
             r.ran,
             r.reused,
+            r.twins,
             r.failed,
             r.seconds,
             note.trim_end()
@@ -1647,8 +1788,8 @@ mod tests {
         assert!(pass);
         assert_eq!(
             t,
-            "| stage | ran | reused | failed | job seconds | note |\n|---|---|---|---|---|---|\n\
-             | a | 2 | 1 | 0 | 12 |  |"
+            "| stage | ran | reused | twins | failed | job seconds | note |\n|---|---|---|---|---|---|---|\n\
+             | a | 2 | 1 | 0 | 0 | 12 |  |"
         );
         let noted = StageReport {
             note: "skipped".into(),

@@ -406,9 +406,10 @@ pub fn expand(
         }
         StageDef::ContactAngles { .. } | StageDef::GapAnalysis { .. } => {}
     }
-    // A stage that sets its own step (the convergence rule in pipeline.yaml).
-    if let Some(fr) = def.rayleigh_fraction() {
-        for j in &mut jobs {
+    // A stage that sets its own step, for all its jobs or by size range (the convergence rule
+    // in pipeline.yaml).
+    for j in &mut jobs {
+        if let Some(fr) = def.rayleigh_fraction_for(&j.params) {
             j.spec.set_rayleigh_fraction(fr);
         }
     }

@@ -522,7 +522,10 @@ pub fn summarise(
                 s.rows.push(row);
             }
             // Each referenced stage's own step: its rows.
-            let steps: Vec<f64> = refs.iter().map(|r| pipe.step_of(&r.stage)).collect();
+            let steps: Vec<f64> = refs
+                .iter()
+                .map(|r| pipe.step_of(&r.stage, &r.params))
+                .collect();
             // (Nothing to compare with in a profile it does not run in.)
             for (r, &fraction) in refs.iter().zip(&steps).filter(|_| !jobs.is_empty()) {
                 let Some(u) = upstream.get(&r.stage) else {

@@ -35,6 +35,11 @@ pub struct Manifest {
     pub threads: usize,
     /// Versions: rakedem, rustc target, engine fingerprint.
     pub versions: std::collections::BTreeMap<String, String>,
+    /// `<stage>/<key>` of the stored job whose outputs this one's are, copied because both run
+    /// the same simulation ([`super::key::simulation_key`]); its `seconds` is then the copy's
+    /// (the run's own are the twin's). Absent for a job that ran.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub twin_of: Option<String>,
 }
 
 /// The store of one results directory.
@@ -432,6 +437,34 @@ impl Store {
                     && let Ok(m) = serde_json::from_slice(&b)
                 {
                     out.push(m);
+                }
+            }
+        }
+        out
+    }
+
+    /// Every stored job of a profile, of every stage and engine, by its simulation key
+    /// ([`super::key::simulation_key`]): `(stage, key)` in path order. A job stale under its own
+    /// key (planned from another summary) still holds its simulation's outputs. Unchecked here:
+    /// [`super::execute::copy_twin`] verifies the one it copies.
+    pub fn simulations(
+        &self,
+        profile: &str,
+    ) -> std::collections::BTreeMap<String, Vec<(String, String)>> {
+        let mut out: std::collections::BTreeMap<String, Vec<(String, String)>> = Default::default();
+        let Ok(rd) = fs::read_dir(self.root.join(profile)) else {
+            return out;
+        };
+        let mut stages: Vec<String> = rd
+            .filter_map(|e| e.ok())
+            .filter(|e| e.path().is_dir())
+            .filter_map(|e| e.file_name().into_string().ok())
+            .collect();
+        stages.sort();
+        for stage in stages {
+            for m in self.manifests_of(profile, &stage) {
+                if let Some(sk) = super::key::simulation_key(&m.inputs) {
+                    out.entry(sk).or_default().push((stage.clone(), m.key));
                 }
             }
         }
