@@ -69,13 +69,19 @@ pub fn write_csv(path: &Path, cols: Vec<Col>) -> Result<()> {
     })?)
 }
 
+/// The caption line: profile, counts, seeds and the engine of the jobs behind the figure (its
+/// summary's `engines`, read from the jobs' manifests: a figure redrawn by another build names
+/// the engine its results were made with; this build's where the summary knows none), then
+/// what was borrowed.
 fn caption(s: &Summary) -> String {
+    let engine = match s.engines.as_slice() {
+        [] => ENGINE_FINGERPRINT[..12].to_string(),
+        [one] => one.clone(),
+        [first, rest @ ..] => format!("{first} and {}", rest.join(", ")),
+    };
     let mut c = format!(
-        "profile {}, particles {:?}, seeds {:?}, engine {}",
-        s.profile,
-        s.particles,
-        s.seeds,
-        &ENGINE_FINGERPRINT[..12]
+        "profile {}, particles {:?}, seeds {:?}, engine {engine}",
+        s.profile, s.particles, s.seeds,
     );
     for (stage, from) in &s.borrowed {
         c.push_str(&format!("; {stage} from profile {from}"));
@@ -1299,6 +1305,7 @@ mod tests {
             job_keys: vec![],
             borrowed: BTreeMap::new(),
             hash: String::new(),
+            engines: Vec::new(),
         };
         assert!(!caption(&s).contains("from profile"));
         s.borrowed
@@ -1309,6 +1316,19 @@ mod tests {
                 && c.ends_with("; calibrate_gamma from profile default"),
             "{c}"
         );
+        // Without engines known, this build's; with them, the jobs' (the first where several,
+        // which is the one the report page reads).
+        assert!(c.contains(&ENGINE_FINGERPRINT[..12]), "{c}");
+        s.engines = vec!["6101a8b2aa69".into()];
+        assert!(
+            caption(&s).contains("engine 6101a8b2aa69;"),
+            "{}",
+            caption(&s)
+        );
+        s.engines = vec!["6101a8b2aa69".into(), "e9df52bfd3ec".into()];
+        let c = caption(&s);
+        assert!(c.contains("engine 6101a8b2aa69 and e9df52bfd3ec;"), "{c}");
+        assert_eq!(crate::report::caption_engine_of(&c), Some("6101a8b2aa69"));
     }
 
     #[test]
@@ -1392,6 +1412,7 @@ mod tests {
             job_keys: vec![],
             borrowed: BTreeMap::new(),
             hash: String::new(),
+            engines: Vec::new(),
         };
         let dir = tempfile::tempdir().unwrap();
         // Found by its kind, whatever the stage is called.

@@ -327,6 +327,12 @@ fn unescape_xml(s: &str) -> String {
     out + rest
 }
 
+/// The engine a figure's caption line names (the 12 hex digits after `engine `; the first
+/// where it names several).
+pub fn caption_engine_of(s: &str) -> Option<&str> {
+    caption_engine(s)
+}
+
 /// The 12 hex digits after `engine ` in a caption line.
 fn caption_engine(s: &str) -> Option<&str> {
     let mut from = 0;
@@ -860,6 +866,7 @@ mod tests {
             job_keys: vec![KEY.into()],
             borrowed: Default::default(),
             hash: String::new(),
+            engines: Vec::new(),
         };
         let dir = root.join("ci/calibrate_gamma").join(&KEY[..16]);
         std::fs::create_dir_all(&dir).unwrap();

@@ -300,6 +300,7 @@ fn profiles_scale_counts_with_platform_area_and_never_sizes() {
             job_keys: vec![],
             borrowed: BTreeMap::new(),
             hash: "h".into(),
+            engines: Vec::new(),
         };
         u.insert("calibrate_gamma".to_string(), cal);
         plan::expand(&p, "rake_size_ranges", &p.file.profiles[prof], &u)
@@ -367,6 +368,7 @@ fn stand_in(stage: &str, profile: &str) -> rakedem::pipeline::summary::Summary {
         job_keys: vec![],
         borrowed: BTreeMap::new(),
         hash: format!("hash-of-{stage}"),
+        engines: Vec::new(),
     }
 }
 
@@ -1501,6 +1503,12 @@ fn twins_run_once_and_are_copied_in_the_wave_and_from_the_store() {
         .unwrap()
     };
     assert_eq!(bytes(&copy), bytes(&original));
+    // The figures' captions name the engine of the jobs behind each summary.
+    let sums = pl::summaries(&p, dir.path(), "ci");
+    assert_eq!(
+        sums["rake_speed_gap"].engines,
+        vec![key::ENGINE_FINGERPRINT[..12].to_string()]
+    );
     // From the store: with the copy gone, a run of its stage alone copies it again, runs nothing
     // (and --require-cached accepts it), and the status says so before.
     let stage = copy.job.stage.clone();

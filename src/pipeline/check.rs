@@ -1031,6 +1031,7 @@ mod tests {
                 job_keys: vec![],
                 borrowed: Default::default(),
                 hash: String::new(),
+                engines: Vec::new(),
             };
             [("calibrate_gamma".to_string(), s)].into_iter().collect()
         };

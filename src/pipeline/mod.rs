@@ -322,6 +322,7 @@ fn pending_summary(pipe: &Pipeline, stage: &str, profile: &str) -> Summary {
         job_keys: Vec::new(),
         borrowed: Default::default(),
         hash: "pending".to_string(),
+        engines: Vec::new(),
     }
 }
 
@@ -1357,10 +1358,30 @@ pub fn prune(
 /// The stored summaries of a profile, by stage (stages without one are left out).
 pub fn summaries(pipe: &Pipeline, results: &Path, profile: &str) -> BTreeMap<String, Summary> {
     let store = Store::open_read(results);
-    pipe.topological_order()
-        .into_iter()
-        .filter_map(|s| load_summary(&store, profile, &s).map(|x| (s, x)))
-        .collect()
+    let mut out: BTreeMap<String, Summary> = BTreeMap::new();
+    for stage in pipe.topological_order() {
+        let Some(mut s) = load_summary(&store, profile, &stage) else {
+            continue;
+        };
+        // The engines its jobs ran on (a borrowed stage's jobs are under the profile that ran
+        // them), else those of the summaries it reads.
+        let mut engines: BTreeSet<String> = s
+            .job_keys
+            .iter()
+            .filter_map(|k| store.manifest(&s.profile, &stage, k))
+            .filter_map(|m| Some(m.inputs.get("engine")?.as_str()?.get(..12)?.to_string()))
+            .collect();
+        if s.job_keys.is_empty() {
+            for n in pipe.file.stages[&stage].needs() {
+                if let Some(u) = out.get(n) {
+                    engines.extend(u.engines.iter().cloned());
+                }
+            }
+        }
+        s.engines = engines.into_iter().collect();
+        out.insert(stage, s);
+    }
+    out
 }
 
 /// The calibrated surface energy [J/m²] of a profile, from its stored `calibrate_gamma` summary;
@@ -1669,6 +1690,7 @@ mod tests {
             job_keys: Vec::new(),
             borrowed: BTreeMap::new(),
             hash: String::new(),
+            engines: Vec::new(),
         };
         let store = Store::open_write(dir.path()).unwrap();
         let path = store.summary_path("paper", "pile_size_convergence");

@@ -284,6 +284,7 @@ pub fn summarise(
         job_keys: jobs.iter().map(|(_, k, _)| k.clone()).collect(),
         borrowed: BTreeMap::new(),
         hash: String::new(),
+        engines: Vec::new(),
     };
     // What came from another profile's store, directly or through the stages it needs.
     for n in def.needs() {

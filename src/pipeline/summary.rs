@@ -40,6 +40,11 @@ pub struct Summary {
     /// Content hash (not serialised; set when read or written).
     #[serde(skip)]
     pub hash: String,
+    /// The engine fingerprints (12 hex digits) of the jobs behind it, from their manifests, or
+    /// for a stage without jobs of its own those behind the summaries it reads; for captions
+    /// (not serialised: set by [`crate::pipeline::summaries`], empty elsewhere).
+    #[serde(skip)]
+    pub engines: Vec<String>,
 }
 
 /// A finite number, or `None` (written as `null`).
@@ -574,6 +579,7 @@ mod tests {
             job_keys: vec![],
             borrowed: Default::default(),
             hash: String::new(),
+            engines: Vec::new(),
         };
         let r = &s.drop_rows()[0];
         assert_eq!(r.at.range.as_deref(), Some("45-75"));
