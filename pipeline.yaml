@@ -120,6 +120,9 @@ stages:
     # and its outlet arches at >= 1 mJ/m^2; the lifted cylinder leaves a fixed-base cone without an
     # outlet (measured: 15.6, 16.9, 21.3 deg at 0, 0.1, 1 mJ/m^2 for 1,000 particles of 106-150 um).
     # The paper's funnel remains available: {method: funnel, drop_ratio: 0.8333} (50 mm over 60 mm).
+    # 10 mm/s is not quasi-static: the 45-75 um pile at 0.1 mJ/m^2 stands 17.7 deg here and
+    # 23.4 / 24.4 deg at 5 / 2.5 mm/s (scripts/pile-cost-study; README, "What a pile costs, and
+    # the lift speed"). Not changed yet: a slower lift reruns the calibration and may move gamma.
     method: {method: cylinder, radius_ratio: 0.5, lift_speed: 0.01}
     fallback_gamma: 1.0e-4   # J/m^2, the paper's pick: used downstream (and reported) if no range brackets its experiment
 

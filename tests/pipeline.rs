@@ -1584,3 +1584,52 @@ fn the_fine_size_range_of_fig_9_is_the_same_simulation_as_a_fig_10_job() {
         }
     }
 }
+
+#[test]
+fn a_calibration_fill_time_reaches_every_pile_and_must_end_before_max_time() {
+    let from = "    method: {method: cylinder, radius_ratio: 0.5, lift_speed: 0.01}\n";
+    let (_d, p) = edited(from, &format!("{from}    fill_time: 0.035\n"));
+    let jobs = plan::expand(
+        &p,
+        "calibrate_gamma",
+        &p.file.profiles["default"],
+        &BTreeMap::new(),
+    )
+    .unwrap()
+    .unwrap();
+    assert!(!jobs.is_empty());
+    for j in &jobs {
+        match &j.spec {
+            JobSpec::Drop(d) => assert_eq!(d.fill_time, 0.035),
+            _ => panic!("a calibration job is a drop"),
+        }
+    }
+    // Without it, the drop module's 0.05 s (and the committed keys).
+    let q = pipeline();
+    let base = plan::expand(
+        &q,
+        "calibrate_gamma",
+        &q.file.profiles["default"],
+        &BTreeMap::new(),
+    )
+    .unwrap()
+    .unwrap();
+    assert!(
+        base.iter()
+            .all(|j| matches!(&j.spec, JobSpec::Drop(d) if d.fill_time == 0.05))
+    );
+    // Past the shortest profile's max_time (ci: 0.3 s) it is refused, naming the key.
+    let text = std::fs::read_to_string(root().join("pipeline.yaml")).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("pipeline.yaml");
+    std::fs::write(
+        &path,
+        text.replacen(from, &format!("{from}    fill_time: 0.5\n"), 1),
+    )
+    .unwrap();
+    let e = Pipeline::load(&path).unwrap_err().to_string();
+    assert!(
+        e.contains("stages.calibrate_gamma.fill_time") && e.contains("max_time"),
+        "{e}"
+    );
+}

@@ -111,6 +111,10 @@ pub enum StageDef {
         /// Experimental angles of repose per range [°]: mean and standard deviation.
         experiment_deg: BTreeMap<String, [f64; 2]>,
         method: PourMethod,
+        /// When the cylinder starts to rise (the funnel's plug is removed) [s]; the drop
+        /// module's 0.05 s when not given.
+        #[serde(default)]
+        fill_time: Option<f64>,
         /// Used downstream when no size range brackets its experimental angle [J/m²]
         /// (reported as such; the paper's pick).
         fallback_gamma: f64,
@@ -638,9 +642,23 @@ impl Pipeline {
                     experiment_deg,
                     method,
                     fallback_gamma,
+                    fill_time,
                     ..
                 } => {
                     check_method(format!("{k}.method"), method)?;
+                    if let Some(t) = fill_time
+                        && !(*t > 0.0
+                            && *t
+                                < f.profiles
+                                    .values()
+                                    .map(|p| p.drop.max_time)
+                                    .fold(f64::INFINITY, f64::min))
+                    {
+                        return Err(self.error(
+                            &format!("{k}.fill_time"),
+                            format!("{t} s: the fill must last > 0 s and end before every profile's drop max_time"),
+                        ));
+                    }
                     if !(*fallback_gamma >= 0.0 && fallback_gamma.is_finite()) {
                         return Err(self.error(
                             &format!("{k}.fallback_gamma"),

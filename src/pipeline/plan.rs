@@ -204,12 +204,13 @@ pub fn expand(
             ranges,
             counts,
             method,
+            fill_time,
             ..
         } => {
             for r in ranges {
                 for &g in surface_energies {
                     for &seed in &profile.seeds {
-                        let spec = drop_spec(
+                        let mut spec = drop_spec(
                             f,
                             profile,
                             uni(r),
@@ -218,6 +219,9 @@ pub fn expand(
                             g,
                             seed,
                         );
+                        if let Some(t) = fill_time {
+                            spec.fill_time = *t;
+                        }
                         push(
                             &mut jobs,
                             vec![("range", r.as_str().into()), ("gamma", g.into())],
