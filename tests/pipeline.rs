@@ -1304,7 +1304,8 @@ fn the_discovery_context_follows_the_stored_pile_size_study() {
 
 /// The tiny fixture pipeline with a second stage whose only job runs the same simulation as
 /// one of `rake_speed_gap`'s (45–75 µm at 0.15 m/s over a 150 µm gap, γ pinned): a twin.
-fn with_a_twin_stage(extra: &str) -> (tempfile::TempDir, Pipeline) {
+/// `extra`: more lines of that stage. The file is written, not loaded.
+fn twin_stage_file(extra: &str) -> (tempfile::TempDir, std::path::PathBuf) {
     let text = std::fs::read_to_string(root().join("tests/fixtures/pipeline/tiny.yaml")).unwrap();
     let text = format!(
         "{text}
@@ -1320,6 +1321,11 @@ fn with_a_twin_stage(extra: &str) -> (tempfile::TempDir, Pipeline) {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("pipeline.yaml");
     std::fs::write(&path, text).unwrap();
+    (dir, path)
+}
+
+fn with_a_twin_stage(extra: &str) -> (tempfile::TempDir, Pipeline) {
+    let (dir, path) = twin_stage_file(extra);
     let p = Pipeline::load(&path).unwrap();
     (dir, p)
 }
@@ -1382,23 +1388,7 @@ fn a_stage_can_set_its_step_by_size_range_and_a_range_it_does_not_run_is_refused
         ),
         ("{\"106-150\": 0.7}", "must lie in (0, 0.5]"),
     ] {
-        let text =
-            std::fs::read_to_string(root().join("tests/fixtures/pipeline/tiny.yaml")).unwrap();
-        let text = format!(
-            "{text}
-  rake_size_ranges:
-    kind: rake_size_ranges
-    surface_energy: 1.0e-4
-    ranges: [\"45-75\", \"106-150\"]
-    counts: {{\"45-75\": 6000, \"106-150\": 3000}}
-    speed: 0.15
-    gap: 1.5e-4
-    rayleigh_fraction_by_range: {extra}
-"
-        );
-        let dir = tempfile::tempdir().unwrap();
-        let path = dir.path().join("pipeline.yaml");
-        std::fs::write(&path, text).unwrap();
+        let (_d, path) = twin_stage_file(&format!("    rayleigh_fraction_by_range: {extra}\n"));
         let e = Pipeline::load(&path).unwrap_err().to_string();
         assert!(
             e.contains("stages.rake_size_ranges.rayleigh_fraction_by_range."),
