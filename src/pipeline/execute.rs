@@ -284,6 +284,17 @@ pub fn copy_twin(
     Ok(Some(store.commit(&tmp, profile, &k.job.stage, &k.key)?))
 }
 
+/// The stored jobs `(stage, key)` of `candidates` other than `k` itself (its own stale directory
+/// is a twin of it; the one under its own key is not).
+pub fn others<'a>(
+    candidates: &'a [(String, String)],
+    k: &'a Keyed,
+) -> impl Iterator<Item = &'a (String, String)> + 'a {
+    candidates
+        .iter()
+        .filter(move |(stage, key)| *stage != k.job.stage || *key != k.key)
+}
+
 /// Copies a job from the first stored twin in `candidates` that checks out ([`copy_twin`]);
 /// returns the twin's `stage/key` label, or `None` when none does.
 pub fn copy_from_any(
@@ -292,10 +303,7 @@ pub fn copy_from_any(
     k: &Keyed,
     candidates: &[(String, String)],
 ) -> Result<Option<String>> {
-    for (stage, key) in candidates {
-        if (stage.as_str(), key.as_str()) == (k.job.stage.as_str(), k.key.as_str()) {
-            continue;
-        }
+    for (stage, key) in others(candidates, k) {
         if copy_twin(store, profile, k, stage, key)?.is_some() {
             return Ok(Some(format!("{stage}/{}", &key[..16.min(key.len())])));
         }

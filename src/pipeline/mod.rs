@@ -403,8 +403,7 @@ pub fn dry_run(pipe: &Pipeline, opts: &RunOptions) -> Result<cost::Estimate> {
                     .get(&sim)
                     .filter(|_| waits_for.is_empty())
                     .into_iter()
-                    .flatten()
-                    .filter(|(st, key)| *st != *s || *key != k.key)
+                    .flat_map(|c| execute::others(c, &k))
                     .find_map(|(st, key)| {
                         let m = store.manifest(&opts.profile, st, key)?;
                         if !matches!(store.verify(&opts.profile, st, key), Ok(true)) {
@@ -1070,8 +1069,7 @@ pub fn status(pipe: &Pipeline, profile_name: &str, results: &Path) -> Result<Vec
         let Some(c) = key::simulation_key(&k.inputs).and_then(|sim| sims.get(&sim)) else {
             return String::new();
         };
-        c.iter()
-            .filter(|(st, key)| *st != k.job.stage || *key != k.key)
+        execute::others(c, k)
             .find_map(|(st, key)| {
                 let m = store.manifest(profile_name, st, key)?;
                 Some(format!(
