@@ -423,7 +423,8 @@ enum Command {
         #[arg(long)]
         profile_piles: bool,
         /// Only list the simulations and their estimated time: the search's first round
-        /// (baseline and every screen) and every candidate's full design (the most it spends).
+        /// (baseline and every screen) and every candidate's full design, also on its widened
+        /// range (the most it spends).
         #[arg(long)]
         dry_run: bool,
         #[command(flatten)]
@@ -847,8 +848,8 @@ fn run() -> Result<ExitCode> {
                 let d = discover::dry_run(&ctx, &rec, &opts)?;
                 println!(
                     "The search's first round (the baseline's replicates and every candidate's \
-                     screen):\n\n{}\n\nEvery candidate's full design (the most the search can \
-                     spend):\n\n{}",
+                     screen):\n\n{}\n\nEvery candidate's full design, on the catalog's range and on \
+                     the ranges a pinned fit is widened to (the most the search can spend):\n\n{}",
                     d.screen.render(),
                     d.full.render()
                 );

@@ -165,7 +165,7 @@ fn discover_names_each_concealed_mechanism_and_nothing_for_the_null() {
             // about the best fit is, for a parabolic χ², the Δχ² = 9 interval, which a
             // calibrated fit misses in 0.3 % of cases (1 % for the four cases together). The 1 σ
             // interval itself misses in 32 % of cases by the draw alone (the scoring run in
-            // DISCOVERY.md measures its coverage: 58 % against the nominal 68 %), so asserting it
+            // DISCOVERY.md measures its coverage: 53 % against the nominal 68 %), so asserting it
             // here only held for seeds chosen to pass, and broke at the next change of rounding
             // (rolling resistance, seed 11: [0.226, 0.300] on the Morton-ordered engine). Asserted
             // for the scored design's cases only: the profile case is not a row of DISCOVERY.md

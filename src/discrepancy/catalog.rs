@@ -3,13 +3,17 @@
 //! how it changes a raking or angle-of-repose job. `replicate discover` fits them; `replicate
 //! conceal` plants them in a truth model.
 //!
+//! Each parameter has a range a fit explores first and a *limit*, the largest value the model
+//! allows (each entry gives its reason): where a fit is pinned at the top of the range, the
+//! search widens it up to the limit (`discover::widen_pinned`).
+//!
 //! | name | physics | parameter(s) | engine support | verified by |
 //! | --- | --- | --- | --- | --- |
-//! | `rolling_resistance` | non-spherical particles and surface asperities resist rolling (the usual DEM stand-in for shape) | μ_r ∈ [0, 0.3] of powder–powder and powder–wall contacts | SDS rolling sub-model (`dem::contact`) | tests/physics_tangential.rs: a rolling sphere decelerates at (5/7)μ_r g |
-//! | `wall_friction` | blade and platform roughness of a few µm: more sliding and rolling resistance at the walls only | roughness r ∈ [0, 1]: powder–steel μ_w = μ + 0.3r, μ_rw = 0.1r | per-pair overrides (`dem::PairOverride`) | tests/physics_catalog.rs: 5/7 rule and rolling deceleration with the wall's own coefficients |
-//! | `fines` | a tail of particles below the sieve's lower bound (satellites broken off, sieving efficiency) | number fraction f ∈ [0, 0.3] below the sieve | truncated log-normal (`DiameterDistribution::Lognormal`) | tests/physics_catalog.rs: sampled fraction below the sieve equals f within binomial error |
-//! | `modulus` | the paper's own suspect, "elastic deformation of particles": the model's powder has a reduced E = 10 MPa (Ti-6Al-4V: about 110 GPa). With JKR (γ the surface energy, work of adhesion 2γ) the zero-load contact radius a₀ = (9πγR*²/E*)^{1/3} ∝ E*^{-1/3}, the pull-off overlap δ_c = (3π²γ²R*/(16E*²))^{1/3} ∝ E*^{-2/3}, the pull-off force 3πγR* does not depend on E, and the Rayleigh time ∝ E^{-1/2} | θ = log₂ of the factor on the powder's E, θ ∈ [0, 2] (× 1 to × 4); steel's own E unchanged | the powder's `Material::youngs_modulus`; the step follows (`time_step: auto` is a fraction of the particles' Rayleigh time) | tests/physics_catalog.rs: E × 2^θ on the powder alone, step × 2^{-θ/2}; JKR zero-load radius × 4^{-1/3} and pull-off force unchanged (contact law); engine settles at the zero-load overlap of the mixed E* (sphere on steel, sphere pair) |
-//! | `clumps` | satellites: a fraction of the particles carry a smaller sphere half sunk into their surface, as one rigid clump (non-spherical particles) | satellite fraction f ∈ [0, 0.6], satellite radius 0.3 × host | rigid clumps (`dem::clump`), `dem::Satellites` | tests/physics_clumps.rs: restitution and 5/7 rule of a dumbbell, torque-free precession Ω = \|L\|/I₁, lever-rule loads at rest, generation, determinism |
+//! | `rolling_resistance` | non-spherical particles and surface asperities resist rolling (the usual DEM stand-in for shape) | μ_r ∈ [0, 0.3] (limit 0.5) of powder–powder and powder–wall contacts | SDS rolling sub-model (`dem::contact`) | tests/physics_tangential.rs: a rolling sphere decelerates at (5/7)μ_r g |
+//! | `wall_friction` | blade and platform roughness of a few µm: more sliding and rolling resistance at the walls only | roughness r ∈ [0, 1] (limit 2): powder–steel μ_w = μ + 0.3r, μ_rw = 0.1r | per-pair overrides (`dem::PairOverride`) | tests/physics_catalog.rs: 5/7 rule and rolling deceleration with the wall's own coefficients |
+//! | `fines` | a tail of particles below the sieve's lower bound (satellites broken off, sieving efficiency) | number fraction f ∈ [0, 0.3] (limit 0.5) below the sieve | truncated log-normal (`DiameterDistribution::Lognormal`) | tests/physics_catalog.rs: sampled fraction below the sieve equals f within binomial error |
+//! | `modulus` | the paper's own suspect, "elastic deformation of particles": the model's powder has a reduced E = 10 MPa (Ti-6Al-4V: about 110 GPa). With JKR (γ the surface energy, work of adhesion 2γ) the zero-load contact radius a₀ = (9πγR*²/E*)^{1/3} ∝ E*^{-1/3}, the pull-off overlap δ_c = (3π²γ²R*/(16E*²))^{1/3} ∝ E*^{-2/3}, the pull-off force 3πγR* does not depend on E, and the Rayleigh time ∝ E^{-1/2} | θ = log₂ of the factor on the powder's E, θ ∈ [0, 2] (× 1 to × 4; limit 2); steel's own E unchanged | the powder's `Material::youngs_modulus`; the step follows (`time_step: auto` is a fraction of the particles' Rayleigh time) | tests/physics_catalog.rs: E × 2^θ on the powder alone, step × 2^{-θ/2}; JKR zero-load radius × 4^{-1/3} and pull-off force unchanged (contact law); engine settles at the zero-load overlap of the mixed E* (sphere on steel, sphere pair) |
+//! | `clumps` | satellites: a fraction of the particles carry a smaller sphere half sunk into their surface, as one rigid clump (non-spherical particles) | satellite fraction f ∈ [0, 0.6] (limit 1), satellite radius 0.3 × host | rigid clumps (`dem::clump`), `dem::Satellites` | tests/physics_clumps.rs: restitution and 5/7 rule of a dumbbell, torque-free precession Ω = \|L\|/I₁, lever-rule loads at rest, generation, determinism |
 //!
 //! The modulus factor is fitted as its base-2 logarithm θ, the powder's E × 2^θ, for two
 //! reasons: discovery's response surfaces are polynomials in θ with no constant term, so the
@@ -69,14 +73,16 @@ pub enum CatalogError {
         parameters: String,
         got: usize,
     },
-    /// A parameter value outside its range.
-    #[error("`{name}`: {parameter} = {value} is outside [{min}, {max}]")]
+    /// A parameter value outside what the model allows (its range up to its limit).
+    #[error(
+        "`{name}`: {parameter} = {value} is outside [{min}, {limit}], the values the model allows"
+    )]
     OutOfRange {
         name: &'static str,
         parameter: &'static str,
         value: f64,
         min: f64,
-        max: f64,
+        limit: f64,
     },
     /// A size tail (`fines` or `oversize`) on a distribution that is not a sieve range.
     #[error(
@@ -139,11 +145,15 @@ macro_rules! settings {
 pub struct Parameter {
     pub name: &'static str,
     pub unit: &'static str,
-    /// The range a fit explores.
+    /// The range a fit explores first.
     pub min: f64,
     pub max: f64,
     /// The value that switches the mechanism off (the default model).
     pub off: f64,
+    /// The largest value the model allows: where a fit is pinned at `max`, discovery widens
+    /// the range explored up to here (`discover::widen_pinned`), and no further. Each entry
+    /// gives its reason.
+    pub limit: f64,
 }
 
 /// A catalog entry.
@@ -200,12 +210,13 @@ impl Mechanism {
     /// Its catalog entry.
     pub fn entry(self) -> Entry {
         use Observable::*;
-        let p = |name, unit, min, max, off| Parameter {
+        let p = |name, unit, min, max, off, limit| Parameter {
             name,
             unit,
             min,
             max,
             off,
+            limit,
         };
         match self {
             Mechanism::RollingResistance => Entry {
@@ -214,7 +225,10 @@ impl Mechanism {
                 description: "Rolling resistance of every contact (spring-dashpot-slider, cap μ_r·F_crit·R*): \
                               the usual DEM stand-in for non-spherical particles and surface asperities. \
                               Steepens piles and hinders spreading.",
-                parameters: vec![p("mu_r", "-", 0.0, 0.3, 0.0)],
+                // Limit 0.5, the powder's sliding friction: a rolling cap above the sliding one
+                // would make a contact harder to roll than to slide, which no shape correction
+                // means.
+                parameters: vec![p("mu_r", "-", 0.0, 0.3, 0.0, 0.5)],
                 moves: vec![
                     AngleOfRepose,
                     AreaRatio,
@@ -230,7 +244,10 @@ impl Mechanism {
                 description: "Rough blade and platform (asperities of a few µm): higher sliding friction \
                               and a rolling resistance in powder–steel contacts only. Moves what the walls \
                               touch: the bed left on the platform, the powder on the dish's floor.",
-                parameters: vec![p("roughness", "-", 0.0, 1.0, 0.0)],
+                // Limit 2: powder-steel sliding friction 0.5 + 0.6 = 1.1 and rolling 0.2, about
+                // the highest friction coefficient of dry, clean metal on metal; rougher is no
+                // longer asperities of a few µm.
+                parameters: vec![p("roughness", "-", 0.0, 1.0, 0.0, 2.0)],
                 moves: vec![
                     AreaRatio,
                     AreaRatioSpread,
@@ -246,7 +263,9 @@ impl Mechanism {
                 description: "A fines tail below the sieve's lower bound (down to half of it): small \
                               particles are relatively more cohesive (pull-off ∝ R, weight ∝ R³), fill \
                               gaps and change coverage.",
-                parameters: vec![p("fines_fraction", "-", 0.0, 0.3, 0.0)],
+                // Limit 0.5: below what a tail down to half the sieve's lower bound can hold
+                // for every sieve range of the paper (0.95 × 0.58 for 45-75 µm, module doc).
+                parameters: vec![p("fines_fraction", "-", 0.0, 0.3, 0.0, 0.5)],
                 moves: vec![
                     AngleOfRepose,
                     AreaRatio,
@@ -263,7 +282,8 @@ impl Mechanism {
                               sphere of 0.3 × their radius, centred on their surface, moving with them as \
                               one rigid clump. Clumps interlock and resist rolling; they steepen piles and \
                               change how the bed packs.",
-                parameters: vec![p("satellite_fraction", "-", 0.0, 0.6, 0.0)],
+                // Limit 1: every particle carries a satellite.
+                parameters: vec![p("satellite_fraction", "-", 0.0, 0.6, 0.0, 1.0)],
                 moves: vec![AngleOfRepose, AreaRatio, MeanZOverD, VolumeFraction],
                 available: true,
             },
@@ -277,7 +297,9 @@ impl Mechanism {
                               shrink (a₀ ∝ E*^(-1/3), pull-off overlap ∝ E*^(-2/3)) at the same \
                               pull-off force 3πγR*: less work breaks a contact. The time step (a \
                               fraction of the Rayleigh time, ∝ E^(-1/2)) follows: × 4 costs 2 × the steps.",
-                parameters: vec![p("log2_modulus_factor", "-", 0.0, 2.0, 0.0)],
+                // Limit 2, the range itself: beyond × 4 every run's step shrinks by more than
+                // 2 × (module doc), so a fit pinned there is reported, not widened.
+                parameters: vec![p("log2_modulus_factor", "-", 0.0, 2.0, 0.0, 2.0)],
                 // What cohesion decides: the work that breaks a contact, F_c·δ_c ∝ E*^(-2/3), so
                 // the pile's angle (the paper's suspect) and the clusters that leave gaps in the
                 // spread layer (area ratio) and loosen the bed (volume fraction, also shallower
@@ -311,13 +333,13 @@ impl Mechanism {
             });
         }
         for (p, &v) in e.parameters.iter().zip(values) {
-            if !(v.is_finite() && v >= p.min.min(p.off) && v <= p.max) {
+            if !(v.is_finite() && v >= p.min.min(p.off) && v <= p.limit) {
                 return Err(CatalogError::OutOfRange {
                     name: e.name,
                     parameter: p.name,
                     value: v,
                     min: p.min,
-                    max: p.max,
+                    limit: p.limit,
                 });
             }
         }
@@ -553,7 +575,21 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("takes 1 parameter"), "{e}");
-        let e = Mechanism::Clumps.check(&[0.9]).unwrap_err().to_string();
-        assert!(e.contains("outside [0, 0.6]"), "{e}");
+        // Above the range explored first, up to the limit a widened search may reach.
+        assert!(Mechanism::Clumps.check(&[0.9]).is_ok());
+        let e = Mechanism::Clumps.check(&[1.2]).unwrap_err().to_string();
+        assert!(e.contains("outside [0, 1]"), "{e}");
+    }
+
+    /// Every parameter's limit lies at or above its range, and the values between are
+    /// accepted (a widened search runs them): at least the limit itself for every mechanism.
+    #[test]
+    fn every_limit_holds_the_range_and_is_accepted() {
+        for m in Mechanism::ALL {
+            let p = &m.entry().parameters[0];
+            assert!(p.limit >= p.max && p.max > p.min.min(p.off), "{}", m.name());
+            assert!(m.check(&[p.limit]).is_ok(), "{}", m.name());
+            assert!(m.check(&[p.limit * 1.01 + 1e-9]).is_err(), "{}", m.name());
+        }
     }
 }

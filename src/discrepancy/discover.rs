@@ -64,7 +64,13 @@
 //!    no refinement could change it (`budget.settled_at_screens`; `--full-design` makes no
 //!    such assumption). The threshold's bootstrap uses each candidate's surface as far as it
 //!    was run. `report.json` records what
-//!    was refined, the slack and the full design's cost (`budget`); `--full-design` runs the
+//!    was refined, the slack and the full design's cost (`budget`). *Widening*: when the
+//!    leading candidate (lowest AIC), refined, is pinned at the top of its range (below) with
+//!    Δχ² ≥ `WIDEN_MIN_DELTA_CHI2` against γ only, the search doubles the span from off and
+//!    runs its full design there (the old top is the new mid, already run), capped at the
+//!    parameter's limit (`catalog::Parameter::limit`, the largest value the model allows), at
+//!    most `MAX_WIDENINGS` times, before anything is decided (`widen_pinned`,
+//!    `budget.widened`); a range cut where runs failed is not widened. `--full-design` runs the
 //!    full design of every candidate at once. Every run is cached in the store, so a discovery
 //!    killed mid-way reruns nothing it finished, and a second one on the same conditions
 //!    reruns nothing.
@@ -91,7 +97,8 @@
 //!    mechanism switched off, an answer inside the range); ℓ at ±ln 2, where γ is free and its
 //!    profile interval excludes the calibrated value ℓ = 0 (where it includes it, χ² is flat
 //!    in γ and the edge is where a flat minimum happened to fall). Such a
-//!    value is not a finding, since the fit may want one beyond the range: rows record it
+//!    value is not a finding, since the fit may want one beyond the range (the search widens
+//!    the leading candidate's range first, above; what is still pinned is reported): rows record it
 //!    (`at_edge`), a best candidate at the edge in θ is not named (`not_explained`, with a
 //!    summary line giving its value, the range and its Δχ², and saying that a wider range must
 //!    be simulated; `edge_candidate` keeps its fit), and a γ-only fit at the γ edge is not
@@ -416,6 +423,102 @@ pub fn lower_failed_screens(
     cut
 }
 
+/// How often the search may widen the range of a candidate whose fit is pinned at its top:
+/// twice doubles the span from `off` to four times the catalog's, and the limit of each
+/// parameter (`catalog::Parameter::limit`) caps it before that for every mechanism.
+pub const MAX_WIDENINGS: usize = 2;
+
+/// The least Δχ² against the γ-only refit a pinned candidate needs before its range is
+/// widened: `SLACK_AIC`, so that runs are spent only on a mechanism the data support
+/// strongly (the verdict's noise threshold, 6.5–10 on the scoring set, is lower), and a null's
+/// best candidate, which wanders to an edge by chance (Δχ² ≤ 6 on the scoring set's nulls), is
+/// not chased.
+pub const WIDEN_MIN_DELTA_CHI2: f64 = SLACK_AIC;
+
+/// A range the search widened (`report.json`): the candidate's fit was pinned at the top of
+/// [off, `from`] (at `fitted`, `delta_chi2` better than γ only), so it is explored on
+/// [off, `to`] with its full design there.
+#[derive(Debug, Clone, Serialize)]
+pub struct WidenedRange {
+    pub candidate: String,
+    pub from: f64,
+    pub to: f64,
+    pub fitted: f64,
+    pub delta_chi2: f64,
+}
+
+impl WidenedRange {
+    fn parameter(&self) -> Option<super::catalog::Parameter> {
+        Mechanism::from_name(&self.candidate)
+            .ok()
+            .map(|m| m.entry().parameters[0].clone())
+    }
+
+    /// Its parameter's name.
+    fn candidate_parameter(&self) -> &'static str {
+        self.parameter().map_or("θ", |p| p.name)
+    }
+
+    /// Its parameter's bottom of range (off, or min where lower).
+    fn off(&self) -> f64 {
+        self.parameter().map_or(0.0, |p| p.off.min(p.min))
+    }
+}
+
+/// Widens the range of the leading candidate (the lowest criterion of all, refined to its
+/// full design) when its fit is pinned at the top of the range explored, the data support it
+/// (Δχ² ≥ `WIDEN_MIN_DELTA_CHI2`), the range was not cut where runs failed, and it lies below
+/// the parameter's limit: the span from `off` doubles, capped at the limit, at most
+/// `MAX_WIDENINGS` times. The full design on the new range keeps θ = off and runs the new mid
+/// and top (after a doubling the new mid is the old top, whose runs the store has). Returns
+/// what it widened, `None` when nothing is to widen.
+pub fn widen_pinned(
+    candidates: &[Mechanism],
+    reports: &[&CandidateReport],
+    stages: &[DesignStage],
+    tops: &mut [f64],
+    widenings: &mut [usize],
+) -> Option<WidenedRange> {
+    let ci = (0..reports.len())
+        .min_by(|&a, &b| reports[a].criterion.total_cmp(&reports[b].criterion))?;
+    let r = reports[ci];
+    let p = &candidates[ci].entry().parameters[0];
+    let pinned = theta_at_edge(r).filter(|e| e.edge == e.range[1] && !e.range_cut)?;
+    if stages[ci] != DesignStage::Full
+        || r.delta_chi2 < WIDEN_MIN_DELTA_CHI2
+        || widenings[ci] >= MAX_WIDENINGS
+        || tops[ci] >= p.limit
+    {
+        return None;
+    }
+    let from = tops[ci];
+    tops[ci] = (p.off + 2.0 * (from - p.off)).min(p.limit);
+    widenings[ci] += 1;
+    Some(WidenedRange {
+        candidate: candidates[ci].name().to_string(),
+        from,
+        to: tops[ci],
+        fitted: pinned.value,
+        delta_chi2: r.delta_chi2,
+    })
+}
+
+/// The top of each candidate's range after `k` widenings (`widen_pinned`): the span from off
+/// doubled `k` times, capped at the parameter's limit (`k = 0`: the catalog's top).
+pub fn widened_tops(candidates: &[Mechanism], k: usize) -> Vec<f64> {
+    candidates
+        .iter()
+        .map(|m| {
+            let p = &m.entry().parameters[0];
+            let mut top = p.max;
+            for _ in 0..k {
+                top = (p.off + 2.0 * (top - p.off)).min(p.limit);
+            }
+            top
+        })
+        .collect()
+}
+
 /// The catalog's top of each candidate's range: where the search starts.
 pub fn catalog_tops(candidates: &[Mechanism]) -> Vec<f64> {
     candidates
@@ -437,6 +540,9 @@ pub struct Budget {
     /// The screens lowered (their ranges cut to the lower half), because a run at the top failed.
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub lowered: Vec<LoweredScreen>,
+    /// The ranges widened, because the leading candidate's fit was pinned at their top.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub widened: Vec<WidenedRange>,
     /// Where the search stopped because no candidate could become an acceptable fit
     /// (`reach_of_screens`): each candidate's bound, refined or screened; empty otherwise.
     #[serde(skip_serializing_if = "Vec::is_empty")]
@@ -535,6 +641,10 @@ pub struct EdgeFlag {
     /// failed, so a wider range cannot simply be simulated.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub range_cut: bool,
+    /// Whether `range` reaches the parameter's limit (`catalog::Parameter::limit`): the
+    /// model allows no stronger value, so no wider range can be simulated.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub at_limit: bool,
 }
 
 impl EdgeFlag {
@@ -543,8 +653,11 @@ impl EdgeFlag {
         if self.range_cut {
             "the model's runs failed above it (the range was cut there), so a wider range cannot \
              be simulated as set up"
+        } else if self.at_limit {
+            "the range already reaches the largest value the model allows for it (the catalog's \
+             limit): the recordings ask for more of it than the mechanism as modelled can give"
         } else {
-            "a wider range must be simulated"
+            "a wider range must be simulated before it can be named"
         }
     }
 
@@ -877,6 +990,7 @@ pub fn discover(
     decision
         .summary
         .extend(cut_range_notes(&candidates, &s.tops, &s.lowered));
+    decision.summary.extend(widened_range_notes(&s.widened));
     let sizes = group_sizes(ctx, &groups, &numerics, o.gamma)?;
     decision.summary.extend(pile_notes(ctx, &sizes));
     // Report.
@@ -941,7 +1055,10 @@ struct Search {
     refined: Vec<String>,
     /// The screens that failed and were lowered.
     lowered: Vec<LoweredScreen>,
-    /// The top of each candidate's range as explored (cut where a screen failed).
+    /// The ranges widened where the leading fit was pinned at their top.
+    widened: Vec<WidenedRange>,
+    /// The top of each candidate's range as explored (cut where a screen failed, widened
+    /// where the leading fit was pinned at it).
     tops: Vec<f64>,
     /// Why the search stopped at the screens (empty: it did not).
     settled: Vec<Reach>,
@@ -975,6 +1092,8 @@ fn search(
     let mut lowered: Vec<LoweredScreen> = Vec::new();
     let mut tops = catalog_tops(candidates);
     let mut lowerings = vec![0usize; candidates.len()];
+    let mut widened: Vec<WidenedRange> = Vec::new();
+    let mut widenings = vec![0usize; candidates.len()];
     let mut settled: Vec<Reach> = Vec::new();
     let mut spent_jobs: BTreeSet<String> = BTreeSet::new();
     let mut spent_seconds: BTreeMap<std::path::PathBuf, f64> = BTreeMap::new();
@@ -1034,6 +1153,13 @@ fn search(
             lowered.extend(cut);
             continue;
         }
+        // The leading candidate's fit pinned at the top of its range: explore further before
+        // anything is decided (a pinned value is not a finding).
+        let reports: Vec<&CandidateReport> = fits.candidates.iter().map(|c| &c.report).collect();
+        if let Some(w) = widen_pinned(candidates, &reports, &stages, &mut tops, &mut widenings) {
+            widened.push(w);
+            continue;
+        }
         let criteria: Vec<f64> = fits.candidates.iter().map(|c| c.report.criterion).collect();
         for (ci, st) in stages.iter().enumerate() {
             if st.is_screen() {
@@ -1065,6 +1191,7 @@ fn search(
         screens,
         refined,
         lowered,
+        widened,
         tops,
         settled,
         spent_jobs,
@@ -1084,6 +1211,7 @@ fn budget(s: &Search, groups: &[Group], candidates: &[Mechanism], o: &DiscoverOp
             .map(|(m, _)| m.name().to_string())
             .collect(),
         lowered: s.lowered.clone(),
+        widened: s.widened.clone(),
         settled_at_screens: s.settled.clone(),
         full_design_simulations: distinct_jobs(
             groups,
@@ -1098,6 +1226,27 @@ fn budget(s: &Search, groups: &[Group], candidates: &[Mechanism], o: &DiscoverOp
             .runs,
         ),
     }
+}
+
+/// A sentence for every range the search widened: what was pinned where, and the range the
+/// fit then explored.
+fn widened_range_notes(widened: &[WidenedRange]) -> Vec<String> {
+    widened
+        .iter()
+        .map(|w| {
+            format!(
+                "{}'s fit was pinned at {} = {}, the top of the range explored (Δχ² = {:.1} \
+                 against the γ-only refit): its range was widened to [{}, {}] and its full design \
+                 run there.",
+                w.candidate,
+                w.candidate_parameter(),
+                short(w.fitted),
+                w.delta_chi2,
+                short(w.off()),
+                short(w.to)
+            )
+        })
+        .collect()
 }
 
 /// A sentence for every range the search cut: the fit never reached above its new top.
@@ -1151,7 +1300,8 @@ pub struct DryRun {
     /// The first round: the baseline's replicates and every candidate's screen (what the
     /// budgeted search certainly runs).
     pub screen: crate::pipeline::cost::Estimate,
-    /// Every candidate's full design: the most the search can spend.
+    /// Every candidate's full design, on the catalog's range and on the range widened to its
+    /// limit: the most the search can spend.
     pub full: crate::pipeline::cost::Estimate,
 }
 
@@ -1164,26 +1314,35 @@ pub fn dry_run(ctx: &Context, rec: &Recordings, o: &DiscoverOptions) -> Result<D
         rayleigh_fraction: ctx.pipe.file.rayleigh_fraction,
     };
     let candidates = o.available_candidates();
-    let cost = |stage: DesignStage| -> Result<crate::pipeline::cost::Estimate> {
-        let plan = plan_runs(
+    let runs = |stage: DesignStage, tops: &[f64]| {
+        plan_runs(
             &groups,
             &candidates,
             o.gamma,
             o.replicates,
             &vec![stage; candidates.len()],
-            &catalog_tops(&candidates),
-        );
+            tops,
+        )
+        .runs
+    };
+    let cost = |runs: &[Run]| -> Result<crate::pipeline::cost::Estimate> {
         Ok(model::estimate(
-            ctx, "discover", &groups, &plan.runs, &numerics, o.results, o.workers,
+            ctx, "discover", &groups, runs, &numerics, o.results, o.workers,
         )?)
     };
+    let first = if o.full_design {
+        DesignStage::Full
+    } else {
+        DesignStage::Screen
+    };
+    // The most: every full design on the catalog's ranges and on every range a widening can
+    // reach (`widen_pinned`; a run several need is counted once).
+    let most: Vec<Run> = (0..=MAX_WIDENINGS)
+        .flat_map(|k| runs(DesignStage::Full, &widened_tops(&candidates, k)))
+        .collect();
     Ok(DryRun {
-        screen: cost(if o.full_design {
-            DesignStage::Full
-        } else {
-            DesignStage::Screen
-        })?,
-        full: cost(DesignStage::Full)?,
+        screen: cost(&runs(first, &catalog_tops(&candidates)))?,
+        full: cost(&most)?,
     })
 }
 
@@ -1730,6 +1889,7 @@ fn fit_family(
                 range: [gamma * (-ELL).exp(), gamma * ELL.exp()],
                 unit: "J/m^2".into(),
                 range_cut: false,
+                at_limit: false,
             });
         }
         parameters.insert(
@@ -1754,6 +1914,7 @@ fn fit_family(
                 range: [lo, hi],
                 unit: p.unit.into(),
                 range_cut: edge == hi && hi < p.max,
+                at_limit: edge == hi && hi >= p.limit,
             });
         }
         parameters.insert(
@@ -2052,7 +2213,7 @@ pub fn decide(
             summary.push(format!(
                 "Not named: {} fits best (Δχ² = {:.1} against the γ-only refit, threshold {:.1} \
                  from the simulation's own noise; χ² {:.1} → {:.1} for {} observations), but its \
-                 {}: pinned there, it is not a finding; {} before it can be named.",
+                 {}: pinned there, it is not a finding; {}.",
                 best.name,
                 best.delta_chi2,
                 threshold,
@@ -2376,6 +2537,15 @@ pub fn write_report(r: &Report, fits: &Fits, out: &Path) -> Result<()> {
                     .map(|r| format!("{} {:.1}", r.candidate, r.chi2))
                     .collect::<Vec<_>>()
                     .join(", "),
+            ));
+        }
+        for w in &b.widened {
+            md.push_str(&format!(
+                "\n{}: its fit was pinned at {}, the top of the range explored (Δχ² = {:.1} against γ only), so its range was widened to {} and its full design run there.\n",
+                w.candidate,
+                short(w.fitted),
+                w.delta_chi2,
+                short(w.to),
             ));
         }
         for l in &b.lowered {
@@ -2717,6 +2887,7 @@ mod tests {
                 range: [0.0, 0.3],
                 unit: "-".into(),
                 range_cut: false,
+                at_limit: false,
             }]
         );
         let d = decide_on(&fits);
@@ -2761,6 +2932,112 @@ mod tests {
         assert_eq!(
             (d.verdict, d.mechanism.as_deref()),
             ("found", Some("rolling_resistance"))
+        );
+    }
+
+    /// `case` with the candidate explored on [0, `hi`] (a range the search widened).
+    fn case_on(theta: f64, hi: f64) -> Fits {
+        let (obs, null) = observed(theta, 0.0);
+        let cand = Surface {
+            coef: (0..4)
+                .map(|j| (key(j), if j == 0 { IN_ELL } else { IN_THETA }))
+                .collect(),
+            theta: Some((0.0, hi)),
+        };
+        fit_on_surfaces(obs, 1, G0, None, null, vec![(M, cand, Scatter::new())])
+    }
+
+    /// A refined candidate pinned at the top of its range, with strong support, has its range
+    /// widened (the span doubled, capped at the parameter's limit); on the wider range its
+    /// interior minimum is named; pinned at the limit it is refused, saying why.
+    #[test]
+    fn a_pinned_leader_is_widened_up_to_its_limit_and_then_named_or_refused() {
+        // μ_r: range [0, 0.3], limit 0.5. The recordings want 0.45.
+        let p = M.entry().parameters[0].clone();
+        assert_eq!((p.max, p.limit), (0.3, 0.5));
+        let fits = case(0.45, 0.0);
+        let r = fits.candidates[0].report.clone();
+        assert!(r.delta_chi2 > WIDEN_MIN_DELTA_CHI2 && theta_at_edge(&r).is_some());
+        let (mut tops, mut n) = (vec![0.3], vec![0]);
+        let full = [DesignStage::Full];
+        let w = widen_pinned(&[M], &[&r], &full, &mut tops, &mut n).expect("widened");
+        // Doubling the span would reach 0.6; the limit caps it at 0.5.
+        assert_eq!(
+            (w.from, w.to, w.fitted, tops[0], n[0]),
+            (0.3, 0.5, 0.3, 0.5, 1)
+        );
+        // The tops the dry run costs: the same rule, once and twice.
+        let all = Mechanism::ALL;
+        assert_eq!(widened_tops(&all, 0), catalog_tops(&all));
+        assert_eq!(widened_tops(&all, 1), [0.5, 2.0, 0.5, 1.0, 2.0]);
+        assert_eq!(widened_tops(&all, 2), widened_tops(&all, 1));
+        assert_eq!(w.candidate, "rolling_resistance");
+        // Not widened: a screened leader (refined first), weak support, the widenings spent,
+        // a range cut where runs failed.
+        let (mut t, mut k) = (vec![0.3], vec![0]);
+        assert!(widen_pinned(&[M], &[&r], &[DesignStage::Screen], &mut t, &mut k).is_none());
+        let mut weak = r.clone();
+        weak.delta_chi2 = WIDEN_MIN_DELTA_CHI2 - 0.1;
+        assert!(widen_pinned(&[M], &[&weak], &full, &mut t, &mut k).is_none());
+        let mut spent = vec![MAX_WIDENINGS];
+        assert!(widen_pinned(&[M], &[&r], &full, &mut t, &mut spent).is_none());
+        let cut = case_on(0.152, 0.15);
+        let rc = cut.candidates[0].report.clone();
+        assert!(widen_pinned(&[M], &[&rc], &full, &mut [0.15], &mut k).is_none());
+        assert_eq!((t[0], k[0]), (0.3, 0));
+        // Of two candidates the leader (lowest AIC) is the one widened, at its own index.
+        let mut far = r.clone();
+        far.criterion += 50.0;
+        far.at_edge.clear();
+        let (mut t2, mut k2) = (vec![0.3, 1.0], vec![0, 0]);
+        let two = [M, Mechanism::WallFriction];
+        let w = widen_pinned(&two, &[&far, &r], &[DesignStage::Full; 2], &mut t2, &mut k2);
+        assert_eq!(
+            w.map(|w| (w.candidate, w.to)),
+            Some(("wall_friction".into(), 2.0))
+        );
+        assert_eq!((t2, k2), (vec![0.3, 2.0], vec![0, 1]));
+
+        // On the widened range [0, 0.5] the minimum at 0.45 is interior: named.
+        let d = decide_on(&case_on(0.45, 0.5));
+        assert_eq!(
+            (d.verdict, d.mechanism.as_deref()),
+            ("found", Some("rolling_resistance"))
+        );
+        assert!(
+            (d.parameters["mu_r"].value - 0.45).abs() < 0.01,
+            "{:?}",
+            d.parameters
+        );
+        // Wanting 0.6, beyond the limit: pinned at 0.5, not widened again, refused as such.
+        let fits = case_on(0.6, 0.5);
+        let r = fits.candidates[0].report.clone();
+        let e = theta_at_edge(&r).expect("pinned").clone();
+        assert!(e.at_limit && !e.range_cut && e.range == [0.0, 0.5], "{e:?}");
+        assert!(widen_pinned(&[M], &[&r], &full, &mut [0.5], &mut [1]).is_none());
+        let d = decide_on(&fits);
+        assert_eq!(d.verdict, "not_explained");
+        let s = d.summary.join(" ");
+        assert!(
+            s.contains("mu_r = 0.5, at the upper end of the range explored [0, 0.5]")
+                && s.contains("the largest value the model allows for it"),
+            "{s}"
+        );
+        // The report's sentence for a widening.
+        let notes = widened_range_notes(&[WidenedRange {
+            candidate: "rolling_resistance".into(),
+            from: 0.3,
+            to: 0.5,
+            fitted: 0.3,
+            delta_chi2: 123.4,
+        }]);
+        assert_eq!(
+            notes,
+            [
+                "rolling_resistance's fit was pinned at mu_r = 0.3, the top of the range explored \
+              (Δχ² = 123.4 against the γ-only refit): its range was widened to [0, 0.5] and its \
+              full design run there."
+            ]
         );
     }
 
