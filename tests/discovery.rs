@@ -65,6 +65,16 @@ fn discover_names_each_concealed_mechanism_and_nothing_for_the_null() {
             &design,
         ),
         ("wall_friction", "wall_friction", 0.7, 12, "found", &design),
+        // Pinned at the catalog's top roughness 1 on [0, 1]: the search widens the range to
+        // [0, 2] (its limit) and names it there (DISCOVERY.md, session 27).
+        (
+            "wall_friction_widened",
+            "wall_friction",
+            0.7,
+            11,
+            "found",
+            &design,
+        ),
         ("fines", "fines", 0.15, 12, "found", &design),
         ("clumps", "clumps", 0.5, 12, "found", &design),
         ("none", "none", 0.0, 21, "nothing_missing", &design),
@@ -147,6 +157,26 @@ fn discover_names_each_concealed_mechanism_and_nothing_for_the_null() {
         }
         let best = report["candidates"][0].clone();
         assert_eq!(best["design"], "full", "{best}");
+        // Only the widened case widened, once, from the catalog's top to the limit.
+        let widened = budget["widened"].as_array().cloned().unwrap_or_default();
+        if name == "wall_friction_widened" {
+            assert_eq!(widened.len(), 1, "{budget:#}");
+            let w = &widened[0];
+            assert_eq!(
+                (
+                    w["candidate"].as_str(),
+                    w["from"].as_f64(),
+                    w["to"].as_f64()
+                ),
+                (Some("wall_friction"), Some(1.0), Some(2.0)),
+                "{w}"
+            );
+            assert!(w["delta_chi2"].as_f64().unwrap() >= 10.0, "{w}");
+            let s = report["summary"].to_string();
+            assert!(s.contains("its range was widened to [0, 2]"), "{s}");
+        } else {
+            assert!(widened.is_empty(), "{name}: {budget:#}");
+        }
         if verdict == "found" {
             assert_eq!(report["mechanism"], mechanism, "{mechanism}: {report:#}");
             assert!(report["parameters"]["surface_energy"]["value"].is_number());
@@ -211,7 +241,11 @@ fn discover_names_each_concealed_mechanism_and_nothing_for_the_null() {
             assert!(pattern.contains("rake-45-75-profile"), "{pattern}");
         }
     }
-    // A dry run costs a discovery without running it: here every simulation is stored.
+    // A dry run costs a discovery without running it: here every simulation of the first
+    // round and of the full designs on the catalog's ranges is stored (the null refined every
+    // candidate); of the designs on the widened ranges only wall roughness's ([0, 2]) is. The
+    // others are capped at their limits below a doubling (μ_r 0.5, fines 0.5, satellites 1),
+    // so both their mid and top points are new: 2 θ × 3 ℓ × 4 groups = 24 runs each.
     let dry = replicate(
         &[
             "discover",
@@ -230,8 +264,9 @@ fn discover_names_each_concealed_mechanism_and_nothing_for_the_null() {
     assert!(
         dry.contains("The search's first round")
             && dry.contains("Every candidate's full design")
-            && dry.matches("total: 0 jobs to run (").count() == 2
-            && dry.contains(" cached), 0.00e0 particle-steps"),
+            && dry.matches("total: 0 jobs to run (").count() == 1
+            && dry.contains(" cached), 0.00e0 particle-steps")
+            && dry.contains("total: 72 jobs to run ("),
         "{dry}"
     );
     assert!(!dir.path().join("dry").exists(), "a dry run wrote a report");

@@ -67,7 +67,7 @@
 //!    was refined, the slack and the full design's cost (`budget`). *Widening*: when the
 //!    leading candidate (lowest AIC), refined, is pinned at the top of its range (below) with
 //!    Δχ² ≥ `WIDEN_MIN_DELTA_CHI2` against γ only, the search doubles the span from off and
-//!    runs its full design there (the old top is the new mid, already run), capped at the
+//!    runs its full design there (uncapped, the old top is the new mid, already run), capped at the
 //!    parameter's limit (`catalog::Parameter::limit`, the largest value the model allows), at
 //!    most `MAX_WIDENINGS` times, before anything is decided (`widen_pinned`,
 //!    `budget.widened`); a range cut where runs failed is not widened. `--full-design` runs the
@@ -470,7 +470,8 @@ impl WidenedRange {
 /// (Δχ² ≥ `WIDEN_MIN_DELTA_CHI2`), the range was not cut where runs failed, and it lies below
 /// the parameter's limit: the span from `off` doubles, capped at the limit, at most
 /// `MAX_WIDENINGS` times. The full design on the new range keeps θ = off and runs the new mid
-/// and top (after a doubling the new mid is the old top, whose runs the store has). Returns
+/// and top (after a full doubling the new mid is the old top, whose runs the store has; where
+/// the limit caps it, both are new). Returns
 /// what it widened, `None` when nothing is to widen.
 pub fn widen_pinned(
     candidates: &[Mechanism],
