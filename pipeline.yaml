@@ -122,7 +122,9 @@ stages:
     # The paper's funnel remains available: {method: funnel, drop_ratio: 0.8333} (50 mm over 60 mm).
     # 10 mm/s is not quasi-static: the 45-75 um pile at 0.1 mJ/m^2 stands 17.7 deg here and
     # 23.4 / 24.4 deg at 5 / 2.5 mm/s (scripts/pile-cost-study; README, "What a pile costs, and
-    # the lift speed"). Not changed yet: a slower lift reruns the calibration and may move gamma.
+    # the lift speed"). At 5 mm/s doubling every pile moves it by +0.4, -0.7, -1.7 deg (<= 1.6
+    # seed errors; at 10 mm/s +1.7 to +2.5 deg). Not changed yet: a slower lift reruns the
+    # calibration and may move gamma.
     method: {method: cylinder, radius_ratio: 0.5, lift_speed: 0.01}
     fallback_gamma: 1.0e-4   # J/m^2, the paper's pick: used downstream (and reported) if no range brackets its experiment
 
