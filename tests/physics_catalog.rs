@@ -139,7 +139,10 @@ fn mechanisms_change_exactly_their_own_settings() {
             .apply_rake(&[0.5, 0.1], &mut s)
             .is_err()
     );
-    assert!(Mechanism::WallFriction.apply_rake(&[1.5], &mut s).is_err());
+    // Above the range explored first, up to the limit a widened search reaches (2), and no
+    // further.
+    assert!(Mechanism::WallFriction.apply_rake(&[1.5], &mut s).is_ok());
+    assert!(Mechanism::WallFriction.apply_rake(&[2.5], &mut s).is_err());
     assert!(Mechanism::Clumps.apply_rake(&[0.1, 0.3], &mut s).is_err());
     let mut s = (*base).clone();
     Mechanism::Clumps.apply_rake(&[0.4], &mut s).unwrap();
