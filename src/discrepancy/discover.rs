@@ -493,7 +493,7 @@ pub fn widen_pinned(
         return None;
     }
     let from = tops[ci];
-    tops[ci] = (p.off + 2.0 * (from - p.off)).min(p.limit);
+    tops[ci] = widened_top(p, from);
     widenings[ci] += 1;
     Some(WidenedRange {
         candidate: candidates[ci].name().to_string(),
@@ -511,13 +511,14 @@ pub fn widened_tops(candidates: &[Mechanism], k: usize) -> Vec<f64> {
         .iter()
         .map(|m| {
             let p = &m.entry().parameters[0];
-            let mut top = p.max;
-            for _ in 0..k {
-                top = (p.off + 2.0 * (top - p.off)).min(p.limit);
-            }
-            top
+            (0..k).fold(p.max, |top, _| widened_top(p, top))
         })
         .collect()
+}
+
+/// One widening of a range [off, `top`]: its span doubled, capped at the parameter's limit.
+fn widened_top(p: &super::catalog::Parameter, top: f64) -> f64 {
+    (p.off + 2.0 * (top - p.off)).min(p.limit)
 }
 
 /// The catalog's top of each candidate's range: where the search starts.
